@@ -1,0 +1,41 @@
+"""Tracking metrics of a run, from time series alone (no ROS, no plant).
+
+RMS of (actual - reference) after a settling time, over a whole number of PWM
+periods, and as a percentage of the reference's amplitude ((max - min)/2 in
+the window).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def evaluation_window(time_s, settle_s: float, pwm_period_s: float):
+    """Boolean mask of samples in [settle_s, settle_s + N pwm periods), N as large as the data allows."""
+    time_s = np.asarray(time_s, dtype=float)
+    if time_s.size == 0:
+        return np.zeros(0, dtype=bool)
+    whole_periods = np.floor((time_s[-1] - settle_s) / pwm_period_s + 1e-9)
+    end_s = settle_s + max(whole_periods, 0.0) * pwm_period_s
+    return (time_s >= settle_s - 1e-12) & (time_s < end_s - 1e-12)
+
+
+def rms_error(reference, actual, mask) -> float:
+    """sqrt(mean((actual - reference)^2)) over the masked samples."""
+    error = np.asarray(actual, dtype=float)[mask] - np.asarray(reference, dtype=float)[mask]
+    return float(np.sqrt(np.mean(error * error))) if error.size else float("nan")
+
+
+def amplitude(reference, mask) -> float:
+    """(max - min) / 2 of the reference in the window."""
+    values = np.asarray(reference, dtype=float)[mask]
+    return float(0.5 * (values.max() - values.min())) if values.size else float("nan")
+
+
+def tracking_metrics(name: str, unit_suffix: str, time_s, reference, actual, settle_s: float,
+                     pwm_period_s: float, suffix: str = "") -> dict:
+    """``<name>_rms_error_<unit_suffix><suffix>`` and ``<name>_rms_error_pct<suffix>``."""
+    mask = evaluation_window(time_s, settle_s, pwm_period_s)
+    error = rms_error(reference, actual, mask)
+    reference_amplitude = amplitude(reference, mask)
+    percent = 100.0 * error / reference_amplitude if reference_amplitude > 0.0 else float("nan")
+    return {f"{name}_rms_error_{unit_suffix}{suffix}": error, f"{name}_rms_error_pct{suffix}": percent}

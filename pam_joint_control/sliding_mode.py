@@ -1,0 +1,120 @@
+"""Sliding-mode force controller of one muscle (paper eq 14-19), SI units.
+
+The paper's surface s = (Pd - P) + integral (Fd - F) dt adds Pa to N s. We
+weight the integral so that s is a pressure [Pa]:
+
+    s = (Pd - P) + integral (Fd - F) / (phi(L) T_i) dt                (eq 14')
+
+phi(L) [N/Pa] turns the force error into a pressure error and T_i [s] is the
+integral time: a constant pressure-equivalent force error e closes as e/T_i.
+Differentiating with the average model (eq 12) and solving ds/dt = 0:
+
+    u_eq = (tau/Ps) [dPd/dt + P/tau + (Fd - F)/(phi(L) T_i)]          (eq 17')
+
+which keeps the dPd/dt term the paper drops (DESIGN.md 2.2). The robust term
+is u = u_eq + lambda tanh(Y s) (eq 19): lambda is in duty units, Y in 1/Pa
+(1/Y is the boundary-layer width). Then ds/dt = -(Ps/tau) lambda tanh(Y s) on
+the model. Table I's Y = 0.01 read per kPa is 1e-5 per Pa.
+
+Every term is a ratio of like quantities, so the duty does not depend on the
+pressure unit the configuration was written in (tested).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pam_joint_control.muscle import MuscleGeometry, force_per_pressure
+
+_MIN_PHI = 1e-6   # m^2; below it the muscle is (nearly) fully contracted
+
+
+@dataclass(frozen=True)
+class SlidingModeGains:
+    """Parameters of eq 14'-19 in SI units.
+
+    Attributes:
+        supply_pressure_pa: Ps [Pa].
+        time_constant_s: tau of the controller's average model [s].
+        switching_gain: lambda [duty, 0..1].
+        smoothing_factor_per_pa: Y [1/Pa].
+        integral_time_s: T_i [s]; larger means a weaker force-error integral.
+        max_step_s: longest dt integrated in one step [s] (guards pauses).
+    """
+
+    supply_pressure_pa: float = 400e3
+    time_constant_s: float = 0.1
+    switching_gain: float = 0.1
+    smoothing_factor_per_pa: float = 1e-4
+    integral_time_s: float = 0.05
+    max_step_s: float = 0.01
+
+    @classmethod
+    def from_config(cls, config: dict) -> "SlidingModeGains":
+        """Gains from a config whose pressures use ``config['pressure_unit']`` ('Pa' or 'kPa').
+
+        Keys: supply_pressure, time_constant_s, switching_gain,
+        smoothing_factor (per pressure unit), integral_time_s.
+        """
+        pascal_per_unit = {"Pa": 1.0, "kPa": 1e3, "bar": 1e5}[config.get("pressure_unit", "Pa")]
+        return cls(
+            supply_pressure_pa=config["supply_pressure"] * pascal_per_unit,
+            time_constant_s=config["time_constant_s"],
+            switching_gain=config["switching_gain"],
+            smoothing_factor_per_pa=config["smoothing_factor"] / pascal_per_unit,
+            integral_time_s=config["integral_time_s"],
+        )
+
+
+@dataclass(frozen=True)
+class SlidingModeOutput:
+    """One step of the law: u in [0, 1], its parts and the surface s [Pa]."""
+
+    control_input: float
+    equivalent_input: float
+    switching_input: float
+    surface_pa: float
+    saturated: bool
+
+
+class SlidingModeForceController:
+    """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
+
+    def __init__(self, gains: SlidingModeGains, geometry: MuscleGeometry):
+        self.gains = gains
+        self.geometry = geometry
+        self.integral_pa = 0.0
+
+    def reset(self) -> None:
+        self.integral_pa = 0.0
+
+    def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
+               pressure_target_rate_pa_per_s: float, length_m: float,
+               pressure_pa: float, force_n: float) -> SlidingModeOutput:
+        """Advance the integral by dt and return the control input u.
+
+        Args:
+            dt_s: time since the previous step [s] (clamped to [0, max_step_s]).
+            force_target_n: Fd [N]; pressure_target_pa: Pd [Pa];
+            pressure_target_rate_pa_per_s: dPd/dt [Pa/s];
+            length_m: muscle length for phi(L) [m];
+            pressure_pa: measured P [Pa]; force_n: measured F [N].
+        """
+        g = self.gains
+        dt = min(max(dt_s, 0.0), g.max_step_s)
+        phi = max(force_per_pressure(length_m, self.geometry), _MIN_PHI)
+        force_error_as_pressure = (force_target_n - force_n) / (phi * g.integral_time_s)
+
+        surface = (pressure_target_pa - pressure_pa) + self.integral_pa
+        equivalent = (g.time_constant_s / g.supply_pressure_pa) * (
+            pressure_target_rate_pa_per_s + pressure_pa / g.time_constant_s + force_error_as_pressure)
+        switching = g.switching_gain * math.tanh(g.smoothing_factor_per_pa * surface)
+        raw = equivalent + switching
+        control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
+        saturated = control != raw
+        # Conditional integration (anti-windup): do not integrate further into saturation.
+        if not (saturated and (raw - control) * force_error_as_pressure > 0.0):
+            self.integral_pa += force_error_as_pressure * dt
+            limit = g.supply_pressure_pa
+            self.integral_pa = min(max(self.integral_pa, -limit), limit)
+        return SlidingModeOutput(control, equivalent, switching, surface, saturated)

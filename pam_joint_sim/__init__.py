@@ -1,0 +1,1 @@
+"""Plant simulator: valves, muscles, joint and sensors of the antagonistic pneumatic joint."""

@@ -1,0 +1,90 @@
+"""Closed loop without ROS: the same core objects the nodes use, chained in one process.
+
+For fast studies, tuning and tests. Each step: sample the sensors at t_k,
+evaluate the setpoint at t_k, allocate, run both force loops, hold the duties
+for one control period.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from pam_joint_control.allocator import targets_for_setpoint
+from pam_joint_control.metrics import tracking_metrics
+from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
+from pam_joint_control.muscle_controller import MuscleForceLoop, ValveTimingModel
+from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
+from pam_joint_control.sliding_mode import SlidingModeGains
+from pam_joint_sim.plant import JointPlant, PlantParameters
+
+
+@dataclass
+class BatchResult:
+    time_s: np.ndarray
+    columns: dict
+    wall_s: float
+    projected_steps: int
+
+
+def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, generator: SetpointGenerator,
+                    duration_s: float, duty_map: str = "averaging",
+                    valves: ValveTimingModel = ValveTimingModel()) -> BatchResult:
+    geometry = plant_params.geometry
+    plant = JointPlant(plant_params)
+    loops = [MuscleForceLoop(gains, geometry, duty_map, valves) for _ in range(2)]
+    steps = int(round(duration_s / plant_params.control_period_s))
+    names = ("torque_ref", "torque_true", "torque_meas", "stiffness_ref", "stiffness_true", "stiffness_meas",
+             "p1", "p2", "p1_ref", "p2_ref", "f1", "f2", "f1_ref", "f2_ref", "angle",
+             "inlet_1", "exhaust_1", "inlet_2", "exhaust_2")
+    columns = {name: np.zeros(steps + 1) for name in names}
+    time_s = np.zeros(steps + 1)
+    projected_steps = 0
+    dt = plant_params.control_period_s
+    start = time.perf_counter()
+    for k in range(steps + 1):
+        sensors = plant.read_sensors()
+        truth = plant.true_state()
+        setpoint = generator.at(sensors.time_s)
+        target_1, target_2, projected = targets_for_setpoint(setpoint, sensors.angle_rad,
+                                                             gains.supply_pressure_pa, geometry)
+        projected_steps += projected
+        commands = [loop.update(dt if k else 0.0, target, sensors.pressures_pa[i], sensors.forces_n[i])
+                    for i, (loop, target) in enumerate(zip(loops, (target_1, target_2)))]
+        for i, command in enumerate(commands):
+            plant.set_duties(i, command.inlet_duty, command.exhaust_duty)
+        lengths = muscle_lengths(sensors.angle_rad, geometry)
+        row = columns
+        time_s[k] = sensors.time_s
+        if isinstance(setpoint, JointSetpoint):
+            row["torque_ref"][k] = setpoint.torque_nm
+            row["stiffness_ref"][k] = setpoint.stiffness_nm_per_rad
+        row["torque_true"][k] = truth.torque_nm
+        row["stiffness_true"][k] = truth.stiffness_nm_per_rad
+        row["torque_meas"][k] = joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry)
+        row["stiffness_meas"][k] = joint_stiffness(muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
+                                                   muscle_stiffness(sensors.pressures_pa[1], lengths[1], geometry),
+                                                   geometry)
+        row["p1"][k], row["p2"][k] = truth.pressures_pa
+        row["f1"][k], row["f2"][k] = truth.forces_n
+        row["p1_ref"][k], row["p2_ref"][k] = target_1.pressure_pa, target_2.pressure_pa
+        row["f1_ref"][k], row["f2_ref"][k] = target_1.force_n, target_2.force_n
+        row["angle"][k] = truth.angle_rad
+        row["inlet_1"][k], row["exhaust_1"][k] = commands[0].inlet_duty, commands[0].exhaust_duty
+        row["inlet_2"][k], row["exhaust_2"][k] = commands[1].inlet_duty, commands[1].exhaust_duty
+        if k < steps:
+            plant.step()
+    return BatchResult(time_s, columns, time.perf_counter() - start, projected_steps)
+
+
+def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> dict:
+    c, t = result.columns, result.time_s
+    metrics = {}
+    for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
+        metrics.update(tracking_metrics(name, unit, t, c[f"{name}_ref"], c[f"{name}_true"], settle_s, pwm_period_s))
+        metrics.update(tracking_metrics(name, unit, t, c[f"{name}_ref"], c[f"{name}_meas"], settle_s, pwm_period_s,
+                                        "_measured"))
+    return metrics
