@@ -5,8 +5,13 @@ import math
 from dataclasses import dataclass
 
 from pam_joint_control.duty_maps import DUTY_MAPS, compensate_valve_delays
-from pam_joint_control.muscle import MuscleGeometry
+from pam_joint_control.muscle import MuscleGeometry, force_per_pressure
 from pam_joint_control.sliding_mode import SlidingModeForceController, SlidingModeGains, SlidingModeOutput
+
+
+# Floor on phi(L) in the law: near full contraction phi -> 0 and the weighted
+# force error would blow up; 1e-5 m^2 is 0.4 % of phi at the working length.
+MIN_FORCE_PER_PRESSURE_M2 = 1e-5
 
 
 @dataclass(frozen=True)
@@ -45,14 +50,16 @@ class MuscleForceLoop:
                  valves: ValveTimingModel = ValveTimingModel()):
         if duty_map not in DUTY_MAPS:
             raise ValueError(f"duty_map {duty_map!r} not in {tuple(DUTY_MAPS)}")
-        self.law = SlidingModeForceController(gains, geometry)
+        self.law = SlidingModeForceController(gains)
+        self.geometry = geometry
         self.duty_map = DUTY_MAPS[duty_map]
         self.valves = valves
 
     def update(self, dt_s: float, target: MuscleTarget, pressure_pa: float, force_n: float) -> ValveCommand:
         """Duties for this control step from the target and the measured pressure [Pa] and force [N]."""
+        phi = max(force_per_pressure(target.length_m, self.geometry), MIN_FORCE_PER_PRESSURE_M2)
         law = self.law.update(dt_s, target.force_n, target.pressure_pa, target.pressure_rate_pa_per_s,
-                              target.length_m, pressure_pa, force_n)
+                              phi, pressure_pa, force_n)
         inlet, exhaust = self.duty_map(law.control_input, pressure_pa, self.law.gains.supply_pressure_pa)
         valves = self.valves
         if valves.compensate_delays:

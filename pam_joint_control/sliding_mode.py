@@ -17,16 +17,15 @@ is u = u_eq + lambda tanh(Y s) (eq 19): lambda is in duty units, Y in 1/Pa
 the model. Table I's Y = 0.01 read per kPa is 1e-5 per Pa.
 
 Every term is a ratio of like quantities, so the duty does not depend on the
-pressure unit the configuration was written in (tested).
+pressure unit: with gains and signals written in kPa (phi in N/kPa, Y per kPa)
+the law gives the same duty as in Pa (tested). The paper's unweighted
+surface would not pass that test.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from pam_joint_control.muscle import MuscleGeometry, force_per_pressure
-
-_MIN_PHI = 1e-6   # m^2; below it the muscle is (nearly) fully contracted
 
 
 @dataclass(frozen=True)
@@ -49,22 +48,6 @@ class SlidingModeGains:
     integral_time_s: float = 0.05
     max_step_s: float = 0.01
 
-    @classmethod
-    def from_config(cls, config: dict) -> "SlidingModeGains":
-        """Gains from a config whose pressures use ``config['pressure_unit']`` ('Pa' or 'kPa').
-
-        Keys: supply_pressure, time_constant_s, switching_gain,
-        smoothing_factor (per pressure unit), integral_time_s.
-        """
-        pascal_per_unit = {"Pa": 1.0, "kPa": 1e3, "bar": 1e5}[config.get("pressure_unit", "Pa")]
-        return cls(
-            supply_pressure_pa=config["supply_pressure"] * pascal_per_unit,
-            time_constant_s=config["time_constant_s"],
-            switching_gain=config["switching_gain"],
-            smoothing_factor_per_pa=config["smoothing_factor"] / pascal_per_unit,
-            integral_time_s=config["integral_time_s"],
-        )
-
 
 @dataclass(frozen=True)
 class SlidingModeOutput:
@@ -80,16 +63,15 @@ class SlidingModeOutput:
 class SlidingModeForceController:
     """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
 
-    def __init__(self, gains: SlidingModeGains, geometry: MuscleGeometry):
+    def __init__(self, gains: SlidingModeGains):
         self.gains = gains
-        self.geometry = geometry
         self.integral_pa = 0.0
 
     def reset(self) -> None:
         self.integral_pa = 0.0
 
     def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
-               pressure_target_rate_pa_per_s: float, length_m: float,
+               pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
                pressure_pa: float, force_n: float) -> SlidingModeOutput:
         """Advance the integral by dt and return the control input u.
 
@@ -97,13 +79,13 @@ class SlidingModeForceController:
             dt_s: time since the previous step [s] (clamped to [0, max_step_s]).
             force_target_n: Fd [N]; pressure_target_pa: Pd [Pa];
             pressure_target_rate_pa_per_s: dPd/dt [Pa/s];
-            length_m: muscle length for phi(L) [m];
+            force_per_pressure_m2: phi(L) at the muscle's length, eq 18 [N/Pa],
+                floored by the caller away from zero;
             pressure_pa: measured P [Pa]; force_n: measured F [N].
         """
         g = self.gains
         dt = min(max(dt_s, 0.0), g.max_step_s)
-        phi = max(force_per_pressure(length_m, self.geometry), _MIN_PHI)
-        force_error_as_pressure = (force_target_n - force_n) / (phi * g.integral_time_s)
+        force_error_as_pressure = (force_target_n - force_n) / (force_per_pressure_m2 * g.integral_time_s)
 
         surface = (pressure_target_pa - pressure_pa) + self.integral_pa
         equivalent = (g.time_constant_s / g.supply_pressure_pa) * (

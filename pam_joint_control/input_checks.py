@@ -1,0 +1,32 @@
+"""Counting and rate-limited reporting of rejected inputs (shared by the nodes)."""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+
+def all_finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class RejectionLog:
+    """Counts rejections per reason; logs each reason at most once per ``period_s``."""
+
+    def __init__(self, logger, period_s: float = 1.0):
+        self.logger = logger
+        self.period_s = period_s
+        self.counts = Counter()
+        self._last_logged = {}
+
+    def reject(self, topic: str, reason: str) -> None:
+        key = f"{topic}: {reason}"
+        self.counts[key] += 1
+        now = time.monotonic()
+        if now - self._last_logged.get(key, -math.inf) >= self.period_s:
+            self._last_logged[key] = now
+            self.logger.warning(f"rejected message on {key} (total {self.counts[key]})")
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())

@@ -1,0 +1,61 @@
+"""When a control step may run, given the latest stamped message of each input.
+
+Two rules, chosen by the clock, not by the node:
+
+* exact (use_sim_time): a step runs for stamp t once every input holds a
+  message stamped t. In lockstep the simulator stops the clock until the
+  step's duties arrive, so waiting costs nothing and the run is
+  deterministic. If the same complete set shows up again (the simulator
+  re-sends a step whose duties it never got), the step is *repeated*: the
+  node re-publishes its cached output without integrating twice.
+* latest (wall clock): a step runs whenever the trigger input arrives,
+  with the newest message of every other input, as on hardware.
+
+A message older than the one already held is refused (counted by caller).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+NEW, REPEAT, WAIT, STALE = "new", "repeat", "wait", "stale"
+
+
+@dataclass
+class SyncResult:
+    verdict: str
+    stamp_ns: int = 0
+    values: dict | None = None
+
+
+class StampedInputs:
+    def __init__(self, names, trigger: str, exact: bool):
+        if trigger not in names:
+            raise ValueError(f"trigger {trigger!r} not among inputs {names}")
+        self.names = tuple(names)
+        self.trigger = trigger
+        self.exact = exact
+        self.latest = {name: None for name in self.names}
+        self.last_step_ns = -1
+
+    def offer(self, name: str, stamp_ns: int, value) -> SyncResult:
+        held = self.latest[name]
+        if held is not None and stamp_ns < held[0]:
+            return SyncResult(STALE, stamp_ns)
+        self.latest[name] = (stamp_ns, value)
+        if any(entry is None for entry in self.latest.values()):
+            return SyncResult(WAIT)
+        if self.exact:
+            stamps = {entry[0] for entry in self.latest.values()}
+            if len(stamps) != 1:
+                return SyncResult(WAIT)
+            step_ns = stamps.pop()
+            if step_ns == self.last_step_ns:
+                return SyncResult(REPEAT, step_ns)
+            if step_ns < self.last_step_ns:
+                return SyncResult(STALE, step_ns)
+        else:
+            if name != self.trigger:
+                return SyncResult(WAIT)
+            step_ns = stamp_ns
+        self.last_step_ns = step_ns
+        return SyncResult(NEW, step_ns, {key: entry[1] for key, entry in self.latest.items()})

@@ -1,0 +1,91 @@
+"""Each controller node's parameters, declared once (see parameters.py), and their conversions.
+
+``python -m pam_joint_control.node_parameters`` prints the README tables.
+"""
+from __future__ import annotations
+
+from pam_joint_control.muscle import MuscleGeometry
+from pam_joint_control.muscle_controller import ValveTimingModel
+from pam_joint_control.parameters import ParameterSchema, ParameterSpec as P
+from pam_joint_control.references import REFERENCE_KINDS
+from pam_joint_control.setpoints import SETPOINT_MODES
+from pam_joint_control.duty_maps import DUTY_MAPS
+from pam_joint_control.sliding_mode import SlidingModeGains
+
+# The controller's model of the joint (allocator and both force loops).
+MODEL = (
+    P("braid_length_m", 0.24, "m", "strand length b of the braid (Table I, printed h)", 0.01, 2.0, read_only=True),
+    P("braid_turns", 1.4, "-", "turns n of one strand around the muscle (Table I)", 0.1, 20.0, read_only=True),
+    P("pulley_radius_m", 0.024, "m", "joint pulley radius r (Table I)", 1e-3, 1.0, read_only=True),
+    P("working_length_m", 0.20, "m", "muscle length L0 at joint angle 0; makes Fig. 6/7 feasible", 0.01, 2.0,
+      read_only=True),
+    P("supply_pressure_pa", 400e3, "Pa", "supply pressure Ps (Table I: 400 kPa)", 1e3, 2e6, read_only=True),
+)
+
+_SIGNALS = []
+for _name, _kind, _offset, _amplitude, _unit, _low, _high in (
+        ("torque", "sine", 6.8, 1.0, "N m", -200.0, 200.0),
+        ("stiffness", "sine", 5.0, 0.5, "N m/rad", -1e3, 1e3),
+        ("force_1", "sine", 440.0, 50.0, "N", -1e4, 1e4),
+        ("force_2", "constant", 0.0, 0.0, "N", -1e4, 1e4)):
+    _SIGNALS += [
+        P(f"{_name}_kind", _kind, "", f"shape of the {_name} reference", choices=REFERENCE_KINDS),
+        P(f"{_name}_offset", _offset, _unit, f"{_name} offset (start level for smooth_step)", _low, _high),
+        P(f"{_name}_amplitude", _amplitude, _unit, f"{_name} amplitude (step height for smooth_step)", _low, _high),
+        P(f"{_name}_frequency_hz", 1.5, "Hz", f"{_name} frequency (chirp: start frequency)", 0.0, 100.0),
+    ]
+
+REFERENCE_GENERATOR = ParameterSchema((
+    P("mode", "torque_stiffness", "", "joint torque/stiffness (Fig. 7) or per-muscle force (Fig. 6)",
+      choices=SETPOINT_MODES, read_only=True),
+    P("rate_hz", 1000.0, "Hz", "publish rate on the wall clock (with use_sim_time: every /clock tick)",
+      1.0, 10000.0, read_only=True),
+    P("end_frequency_hz", 5.0, "Hz", "chirp end frequency", 0.0, 100.0),
+    P("start_s", 0.5, "s", "smooth_step start time", 0.0, 1e6),
+    P("duration_s", 10.0, "s", "chirp sweep duration, smooth_step rise time", 0.0, 1e6),
+), _SIGNALS)
+
+ALLOCATOR = ParameterSchema(MODEL, (
+    P("mode", "torque_stiffness", "", "which setpoint topic drives the targets", choices=SETPOINT_MODES,
+      read_only=True),
+))
+
+SMC = ParameterSchema(MODEL, (
+    P("muscle_index", 1, "-", "which muscle this controller drives (1 flexor, 2 extensor)", 1, 2, read_only=True),
+    P("time_constant_s", 0.1, "s", "tau of the average valve model, eq 12 (Table I)", 1e-3, 10.0),
+    P("switching_gain", 0.1, "duty", "lambda of eq 19 (Table I)", 0.0, 1.0),
+    P("smoothing_factor_per_pa", 1e-4, "1/Pa", "Y of eq 19; 1/Y is the boundary layer", 0.0, 1.0),
+    P("integral_time_s", 0.05, "s", "T_i weighting the force-error integral of the surface, eq 14'", 1e-4, 100.0),
+    P("duty_map", "averaging", "", "u to duty: 'paper' (eq 13) or 'averaging' (exact)", choices=tuple(DUTY_MAPS)),
+    P("pwm_frequency_hz", 400.0, "Hz", "valve PWM frequency, for dead-time compensation", 1.0, 10000.0),
+    P("valve_open_delay_s", 0.45e-3, "s", "controller's belief of the valve opening delay", 0.0, 0.05),
+    P("valve_close_delay_s", 0.2e-3, "s", "controller's belief of the valve closing delay", 0.0, 0.05),
+    P("compensate_valve_delays", True, "", "lengthen non-zero duties by the net valve dead time"),
+    P("max_step_s", 0.01, "s", "longest dt integrated in one step (guards pauses)", 1e-4, 1.0),
+))
+
+
+def geometry_from(values: dict) -> MuscleGeometry:
+    return MuscleGeometry(values["braid_length_m"], values["braid_turns"], values["pulley_radius_m"],
+                          values["working_length_m"])
+
+
+def gains_from(values: dict) -> SlidingModeGains:
+    return SlidingModeGains(values["supply_pressure_pa"], values["time_constant_s"], values["switching_gain"],
+                            values["smoothing_factor_per_pa"], values["integral_time_s"], values["max_step_s"])
+
+
+def valve_timing_from(values: dict) -> ValveTimingModel:
+    return ValveTimingModel(1.0 / values["pwm_frequency_hz"], values["valve_open_delay_s"],
+                            values["valve_close_delay_s"], values["compensate_valve_delays"])
+
+
+def main() -> None:
+    from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
+    for title, schema in (("reference_generator", REFERENCE_GENERATOR), ("allocator", ALLOCATOR),
+                          ("smc_1, smc_2", SMC), ("plant_simulator", PLANT_SIMULATOR)):
+        print(f"#### {title}\n\n{schema.markdown_table()}\n")
+
+
+if __name__ == "__main__":
+    main()

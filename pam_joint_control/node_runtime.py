@@ -1,0 +1,74 @@
+"""The main() every node shares: init, spin, stop on SIGINT/SIGTERM, always clean up.
+
+rclpy's own signal handling is turned off so that SIGTERM (what process
+managers send) and SIGINT (Ctrl-C) take the same path: a flag the spin loop
+sees within ``poll_s``, after which the node's ``shutdown()`` runs (valves
+safe, bag closed), the node is destroyed and the context shut down.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import traceback
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+
+class StopFlag:
+    def __init__(self):
+        self.requested = False
+        self.signal_name = ""
+
+    def __call__(self, signum, _frame):
+        self.requested = True
+        self.signal_name = signal.Signals(signum).name
+
+
+def default_loopback_environment() -> None:
+    """Keep DDS discovery on this machine unless the user chose otherwise."""
+    if "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ and "ROS_LOCALHOST_ONLY" not in os.environ:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
+    """Create ``node_class()``, spin it until a signal, ``run()`` returns, or shutdown.
+
+    A node may define ``run(executor, stop)`` to drive its own loop (the
+    lockstep simulator); otherwise it is spun. Returns the exit code.
+    """
+    default_loopback_environment()
+    stop = StopFlag()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    node = None
+    code = 0
+    try:
+        rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+        node = node_class()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        if hasattr(node, "run"):
+            code = node.run(executor, stop) or 0
+        else:
+            while not stop.requested and rclpy.ok():
+                executor.spin_once(timeout_sec=poll_s)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as error:   # a start-up error: say it in one line, exit non-zero
+        message = f"{node_class.__name__}: {error}"
+        traceback.print_exc()
+        if node is not None:
+            node.get_logger().fatal(message)
+        else:
+            print(message, file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            if hasattr(node, "shutdown"):
+                node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,66 @@
+"""reference_generator: publishes the torque/stiffness (or per-muscle force) setpoint with its rates.
+
+With use_sim_time it publishes once per /clock tick, stamped with that tick,
+so the allocator in lockstep always has the setpoint of the step it runs;
+on the wall clock it publishes at ``rate_hz``, reference time counted from
+its start.
+"""
+from __future__ import annotations
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+
+from pam_joint_control.node_parameters import REFERENCE_GENERATOR
+from pam_joint_control.node_runtime import run_node
+from pam_joint_control.ros_parameters import DeclaredParameters
+from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
+from pam_joint_msgs_py import qos
+from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, stamp_to_ns
+
+
+class ReferenceGenerator(Node):
+    def __init__(self):
+        super().__init__("reference_generator")
+        self.params = DeclaredParameters(self, REFERENCE_GENERATOR, on_change=self._rebuild)
+        self.generator = SetpointGenerator(self.params["mode"], self.params.values)
+        topic = JOINT_SETPOINT if self.params["mode"] == "torque_stiffness" else MUSCLE_FORCE_SETPOINT
+        self.layout = topic.layout
+        self.publisher = self.create_publisher(Float64MultiArray, topic.name, qos.CONTROL)
+        self.published = 0
+        self.origin_ns = None
+        if self.get_parameter("use_sim_time").value:
+            self.origin_ns = 0   # simulated time starts at zero
+            self.create_subscription(Clock, CLOCK.name, self._on_clock, qos.CONTROL)
+        else:
+            self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+
+    def _rebuild(self, _changed) -> None:
+        self.generator = SetpointGenerator(self.params["mode"], self.params.values)
+
+    def _on_clock(self, message: Clock) -> None:
+        self.publish_at(stamp_to_ns(message.clock))
+
+    def _on_timer(self) -> None:
+        self.publish_at(self.get_clock().now().nanoseconds)
+
+    def publish_at(self, stamp_ns: int) -> None:
+        if self.origin_ns is None:
+            self.origin_ns = stamp_ns
+        setpoint = self.generator.at((stamp_ns - self.origin_ns) * 1e-9)
+        if isinstance(setpoint, JointSetpoint):
+            values = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
+                      setpoint.stiffness_rate_nm_per_rad_s)
+        else:
+            values = (setpoint.forces_n[0], setpoint.force_rates_n_per_s[0], setpoint.forces_n[1],
+                      setpoint.force_rates_n_per_s[1])
+        self.publisher.publish(self.layout.pack(stamp_ns, values))
+        self.published += 1
+
+
+def main(args=None) -> int:
+    return run_node(ReferenceGenerator, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,117 @@
+"""smc: the sliding-mode force controller of one muscle, publishing its two valves' duty cycles.
+
+Which muscle is the read-only parameter ``muscle_index`` (1 or 2); run one
+process per muscle, e.g. ``ros2 run pam_joint smc --ros-args -r __node:=smc_2
+-p muscle_index:=2``. One step per target; the target, pressure and force
+must carry the same stamp in lockstep (input_sync).
+"""
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure
+from std_msgs.msg import Float64MultiArray
+
+from pam_joint_control.input_checks import RejectionLog, all_finite
+from pam_joint_control.input_sync import NEW, REPEAT, STALE, StampedInputs
+from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
+from pam_joint_control.node_parameters import SMC, gains_from, geometry_from, valve_timing_from
+from pam_joint_control.node_runtime import run_node
+from pam_joint_control.ros_parameters import DeclaredParameters
+from pam_joint_msgs_py import qos
+from pam_joint_msgs_py.topics import LayoutError, muscle_topics, stamp_to_ns
+
+
+class SlidingModeController(Node):
+    def __init__(self):
+        super().__init__("smc")
+        self.params = DeclaredParameters(self, SMC, on_change=self._configure)
+        self.loop = None
+        self._configure(())
+        self.rejections = RejectionLog(self.get_logger())
+        self.steps = 0
+        self.saturated_steps = 0
+        self.previous_stamp_ns = None
+        self.topics = muscle_topics(self.params["muscle_index"])
+        exact = bool(self.get_parameter("use_sim_time").value)
+        self.inputs = StampedInputs(("target", "pressure", "force"), trigger="target", exact=exact)
+        self.duty_publisher = self.create_publisher(Float64MultiArray, self.topics["valve_duty"].name, qos.CONTROL)
+        self.state_publisher = self.create_publisher(Float64MultiArray, self.topics["controller_state"].name,
+                                                     qos.CONTROL)
+        self.cached_duty = None
+        self.create_subscription(Float64MultiArray, self.topics["target"].name, self._on_target, qos.CONTROL)
+        self.create_subscription(FluidPressure, self.topics["pressure"].name, self._on_pressure, qos.CONTROL)
+        self.create_subscription(Float64MultiArray, self.topics["force"].name, self._on_force, qos.CONTROL)
+
+    def _configure(self, _changed) -> None:
+        """(Re)build the force loop from the parameters, keeping the integral (bumpless)."""
+        values = self.params.values
+        integral = self.loop.law.integral_pa if self.loop is not None else 0.0
+        self.loop = MuscleForceLoop(gains_from(values), geometry_from(values), values["duty_map"],
+                                    valve_timing_from(values))
+        self.loop.law.integral_pa = integral
+
+    def _unpack(self, leaf: str, message):
+        topic = self.topics[leaf]
+        try:
+            stamp_ns, values = topic.layout.unpack(message)
+        except LayoutError as error:
+            self.rejections.reject(topic.name, str(error))
+            return None
+        if not all_finite(values):
+            self.rejections.reject(topic.name, "non-finite value")
+            return None
+        return stamp_ns, values
+
+    def _on_target(self, message: Float64MultiArray) -> None:
+        unpacked = self._unpack("target", message)
+        if unpacked is not None:
+            stamp_ns, (force, pressure, pressure_rate, length, _projected) = unpacked
+            self._offer("target", stamp_ns, MuscleTarget(force, pressure, pressure_rate, length))
+
+    def _on_pressure(self, message: FluidPressure) -> None:
+        if not math.isfinite(message.fluid_pressure):
+            self.rejections.reject(self.topics["pressure"].name, "non-finite pressure")
+            return
+        self._offer("pressure", stamp_to_ns(message.header.stamp), message.fluid_pressure)
+
+    def _on_force(self, message: Float64MultiArray) -> None:
+        unpacked = self._unpack("force", message)
+        if unpacked is not None:
+            self._offer("force", unpacked[0], unpacked[1][0])
+
+    def _offer(self, name: str, stamp_ns: int, value) -> None:
+        result = self.inputs.offer(name, stamp_ns, value)
+        if result.verdict == NEW:
+            self._step(result.stamp_ns, result.values)
+        elif result.verdict == REPEAT and self.cached_duty is not None:
+            self.duty_publisher.publish(self.cached_duty)
+        elif result.verdict == STALE:
+            self.rejections.reject(name, "stamp older than the last one")
+
+    def _step(self, stamp_ns: int, values: dict) -> None:
+        dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
+        self.previous_stamp_ns = stamp_ns
+        command = self.loop.update(dt_s, values["target"], values["pressure"], values["force"])
+        duty = self.topics["valve_duty"].layout.pack(stamp_ns, (command.inlet_duty, command.exhaust_duty))
+        self.duty_publisher.publish(duty)
+        self.cached_duty = duty
+        law = command.law
+        self.state_publisher.publish(self.topics["controller_state"].layout.pack(
+            stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
+                       self.loop.law.integral_pa)))
+        self.steps += 1
+        self.saturated_steps += law.saturated
+
+    def shutdown(self) -> None:
+        self.get_logger().info(f"smc muscle {self.params['muscle_index']}: {self.steps} steps, "
+                               f"{self.saturated_steps} saturated, {self.rejections.total} messages rejected")
+
+
+def main(args=None) -> int:
+    return run_node(SlidingModeController, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,178 @@
+"""Topics, their message types and the layouts of their Float64MultiArray payloads.
+
+Names are relative (one namespace holds one joint); only /clock is absolute.
+Every Float64MultiArray carries its stamp in its first two fields
+(``stamp_sec``, ``stamp_nanosec``, exact integers in float64) and one
+dimension whose label lists the fields, e.g.
+``stamp_sec,stamp_nanosec,inlet_duty,exhaust_duty``. ``unpack`` checks size
+and label, so a message of another layout is rejected, never misread.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+STAMP_FIELDS = ("stamp_sec", "stamp_nanosec")
+
+
+class LayoutError(ValueError):
+    """A message does not have the layout its topic promises."""
+
+
+@dataclass(frozen=True)
+class ArrayLayout:
+    """Named fields of a Float64MultiArray, stamp first."""
+
+    fields: tuple
+    units: tuple
+
+    @property
+    def label(self) -> str:
+        return ",".join(self.fields)
+
+    def pack(self, stamp_ns: int, values) -> Float64MultiArray:
+        """A message with the stamp [ns] and ``values`` (the fields after the stamp)."""
+        message = Float64MultiArray()
+        dimension = MultiArrayDimension()
+        dimension.label = self.label
+        dimension.size = len(self.fields)
+        dimension.stride = len(self.fields)
+        message.layout.dim = [dimension]
+        message.data = [float(stamp_ns // 1_000_000_000), float(stamp_ns % 1_000_000_000), *values]
+        return message
+
+    def unpack(self, message: Float64MultiArray):
+        """(stamp_ns, values after the stamp); raises LayoutError on a layout mismatch."""
+        data = message.data
+        if len(data) != len(self.fields):
+            raise LayoutError(f"expected {len(self.fields)} values ({self.label}), got {len(data)}")
+        dims = message.layout.dim
+        if len(dims) != 1 or dims[0].label != self.label:
+            got = dims[0].label if dims else "no dimension"
+            raise LayoutError(f"layout label {got!r} is not {self.label!r}")
+        seconds, nanoseconds = data[0], data[1]
+        if not (math.isfinite(seconds) and math.isfinite(nanoseconds)) or seconds < 0 or not (
+                0 <= nanoseconds < 1e9):
+            raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
+        return int(seconds) * 1_000_000_000 + int(nanoseconds), tuple(data[2:])
+
+
+def _layout(*fields_and_units) -> ArrayLayout:
+    fields = STAMP_FIELDS + tuple(f for f, _ in fields_and_units)
+    units = ("s", "ns") + tuple(u for _, u in fields_and_units)
+    return ArrayLayout(fields, units)
+
+
+JOINT_SETPOINT_LAYOUT = _layout(("torque_nm", "N m"), ("torque_rate_nm_per_s", "N m/s"),
+                                ("stiffness_nm_per_rad", "N m/rad"), ("stiffness_rate_nm_per_rad_s", "N m/(rad s)"))
+MUSCLE_FORCE_SETPOINT_LAYOUT = _layout(("force_1_n", "N"), ("force_1_rate_n_per_s", "N/s"),
+                                       ("force_2_n", "N"), ("force_2_rate_n_per_s", "N/s"))
+MUSCLE_TARGET_LAYOUT = _layout(("force_n", "N"), ("pressure_pa", "Pa"), ("pressure_rate_pa_per_s", "Pa/s"),
+                               ("length_m", "m"), ("projected", "0/1"))
+MUSCLE_FORCE_LAYOUT = _layout(("force_n", "N"))
+VALVE_DUTY_LAYOUT = _layout(("inlet_duty", "0..1"), ("exhaust_duty", "0..1"))
+CONTROLLER_STATE_LAYOUT = _layout(("control_input", "0..1"), ("equivalent_input", "0..1"),
+                                  ("switching_input", "duty"), ("surface_pa", "Pa"), ("integral_pa", "Pa"))
+TRUE_STATE_LAYOUT = _layout(
+    ("angle_rad", "rad"), ("velocity_rad_per_s", "rad/s"), ("pressure_1_pa", "Pa"), ("pressure_2_pa", "Pa"),
+    ("force_1_n", "N"), ("force_2_n", "N"), ("length_1_m", "m"), ("length_2_m", "m"), ("torque_nm", "N m"),
+    ("stiffness_nm_per_rad", "N m/rad"), ("inlet_1_open", "fraction"), ("exhaust_1_open", "fraction"),
+    ("inlet_2_open", "fraction"), ("exhaust_2_open", "fraction"))
+PLANT_STATUS_LAYOUT = _layout(
+    ("steps", "count"), ("lockstep_timeouts", "count"), ("rejected_duty_commands", "count"),
+    ("both_open_commands", "count"), ("both_open_physical_steps", "count"), ("max_pressure_pa", "Pa"),
+    ("finished", "0/1"))
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the graph."""
+
+    name: str
+    msg_type: type
+    type_name: str
+    publisher: str
+    subscribers: str
+    description: str
+    layout: ArrayLayout | None = None
+
+
+def muscle_topic(muscle_index: int, leaf: str) -> str:
+    """Relative per-muscle topic name, e.g. muscle_topic(1, 'pressure') -> 'muscle_1/pressure'."""
+    return f"muscle_{muscle_index}/{leaf}"
+
+
+CLOCK = Topic("/clock", Clock, "rosgraph_msgs/msg/Clock", "plant_simulator (lockstep)", "all (use_sim_time)",
+              "simulated time, one tick per control period")
+JOINT_STATES = Topic("joint_states", JointState, "sensor_msgs/msg/JointState", "plant_simulator", "allocator",
+                     "encoder angle [rad], its difference quotient [rad/s], torque from the load cells [N m]")
+JOINT_SETPOINT = Topic("joint_setpoint", Float64MultiArray, "std_msgs/msg/Float64MultiArray",
+                       "reference_generator", "allocator", "torque and stiffness setpoint with rates",
+                       JOINT_SETPOINT_LAYOUT)
+MUSCLE_FORCE_SETPOINT = Topic("muscle_force_setpoint", Float64MultiArray, "std_msgs/msg/Float64MultiArray",
+                              "reference_generator", "allocator", "per-muscle force setpoint with rates (Fig. 6)",
+                              MUSCLE_FORCE_SETPOINT_LAYOUT)
+TRUE_STATE = Topic("plant/true_state", Float64MultiArray, "std_msgs/msg/Float64MultiArray", "plant_simulator",
+                   "analysis only", "noise-free plant state; valve fractions over the last period",
+                   TRUE_STATE_LAYOUT)
+
+PLANT_STATUS = Topic("plant/status", Float64MultiArray, "std_msgs/msg/Float64MultiArray", "plant_simulator",
+                     "analysis, bringup", "simulator counters at 10 Hz of simulated time and at the end",
+                     PLANT_STATUS_LAYOUT)
+
+
+def muscle_topics(muscle_index: int) -> dict:
+    """The per-muscle topics of muscle 1 or 2, keyed by leaf name."""
+    return {
+        "pressure": Topic(muscle_topic(muscle_index, "pressure"), FluidPressure, "sensor_msgs/msg/FluidPressure",
+                          "plant_simulator", f"smc_{muscle_index}", "muscle gauge pressure [Pa]"),
+        "force": Topic(muscle_topic(muscle_index, "force"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
+                       "plant_simulator", f"smc_{muscle_index}", "load cell force", MUSCLE_FORCE_LAYOUT),
+        "target": Topic(muscle_topic(muscle_index, "target"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
+                        "allocator", f"smc_{muscle_index}", "force and pressure target (eq 11), pressure rate",
+                        MUSCLE_TARGET_LAYOUT),
+        "valve_duty": Topic(muscle_topic(muscle_index, "valve_duty"), Float64MultiArray,
+                            "std_msgs/msg/Float64MultiArray", f"smc_{muscle_index}", "plant_simulator",
+                            "inlet and exhaust valve duty cycles, never both > 0", VALVE_DUTY_LAYOUT),
+        "controller_state": Topic(muscle_topic(muscle_index, "controller_state"), Float64MultiArray,
+                                  "std_msgs/msg/Float64MultiArray", f"smc_{muscle_index}", "analysis only",
+                                  "sliding-mode law internals (eq 14'-19)", CONTROLLER_STATE_LAYOUT),
+    }
+
+
+def all_topics() -> list:
+    """Every topic of one joint's graph, /clock included."""
+    topics = [CLOCK, JOINT_STATES, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, TRUE_STATE, PLANT_STATUS]
+    for index in (1, 2):
+        topics.extend(muscle_topics(index).values())
+    return topics
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time to integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(stamp_ns: int, stamp) -> None:
+    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
+    stamp.sec = stamp_ns // 1_000_000_000
+    stamp.nanosec = stamp_ns % 1_000_000_000
+
+
+def markdown_table() -> str:
+    lines = ["| topic | type | from | to | content |", "|---|---|---|---|---|"]
+    for topic in all_topics():
+        content = topic.description
+        if topic.layout is not None:
+            fields = [f"{f} [{u}]" for f, u in zip(topic.layout.fields, topic.layout.units)][2:]
+            content += ": " + ", ".join(fields)
+        lines.append(f"| `{topic.name}` | {topic.type_name} | {topic.publisher} | {topic.subscribers} | {content} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown_table())

@@ -1,0 +1,217 @@
+"""plant_simulator: valves, muscles, joint, encoder and sensors; the node a hardware driver replaces.
+
+It consumes what a valve driver would (per-muscle inlet/exhaust duty) and
+publishes what real sensors would (encoder JointState, FluidPressure, load
+cell force), plus its true state and counters on topics of their own.
+
+clock_mode lockstep: it owns /clock and advances one control period only
+when both muscles' duties for the current step have arrived. A step whose
+duties do not come within lockstep_timeout_s is re-sent once (a lost
+message), then counted as a timeout and run with the last duties held.
+clock_mode realtime: a wall-clock timer steps the plant with the latest duties.
+"""
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Float64MultiArray
+
+from pam_joint_control.input_checks import RejectionLog
+from pam_joint_control.ros_parameters import DeclaredParameters
+from pam_joint_control.node_runtime import run_node
+from pam_joint_msgs_py import qos
+from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, PLANT_STATUS, TRUE_STATE, LayoutError, muscle_topics,
+                                      ns_to_stamp)
+from pam_joint_sim.plant import JointPlant
+from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
+
+_STATUS_PERIOD_NS = 100_000_000   # counters every 0.1 s of simulated time
+_STARTUP_RESEND_S = 0.2
+
+
+class PlantSimulator(Node):
+    def __init__(self):
+        super().__init__("plant_simulator")
+        self.params = DeclaredParameters(self, PLANT_SIMULATOR)
+        self.plant = JointPlant(plant_parameters_from(self.params.values))
+        self.lockstep = self.params["clock_mode"] == "lockstep"
+        self.rejections = RejectionLog(self.get_logger())
+        self.lockstep_timeouts = 0
+        self.rejected_duty_commands = 0
+        self.both_open_commands = 0
+        self.steps = 0
+        self.geometry = self.plant.geometry
+        self.muscle_topics = [muscle_topics(i) for i in (1, 2)]
+        self.latest_duty_stamp_ns = [-1, -1]
+        self.clock_publisher = self.create_publisher(Clock, CLOCK.name, qos.CONTROL) if self.lockstep else None
+        self.joint_publisher = self.create_publisher(JointState, JOINT_STATES.name, qos.CONTROL)
+        self.pressure_publishers = [self.create_publisher(FluidPressure, t["pressure"].name, qos.CONTROL)
+                                    for t in self.muscle_topics]
+        self.force_publishers = [self.create_publisher(Float64MultiArray, t["force"].name, qos.CONTROL)
+                                 for t in self.muscle_topics]
+        self.truth_publisher = self.create_publisher(Float64MultiArray, TRUE_STATE.name, qos.CONTROL)
+        self.status_publisher = self.create_publisher(Float64MultiArray, PLANT_STATUS.name, qos.CONTROL)
+        self.duty_subscriptions = [
+            self.create_subscription(Float64MultiArray, t["valve_duty"].name,
+                                     lambda message, index=i: self._on_duty(index, message), qos.CONTROL)
+            for i, t in enumerate(self.muscle_topics)]
+        self.joint_state = JointState()
+        self.joint_state.name = [self.params["joint_name"]]
+        self.pressure_messages = [FluidPressure(), FluidPressure()]
+        self.wall_origin_ns = None
+        self.finished = False
+        self.stepping_started = None
+        if not self.lockstep:
+            self.create_timer(self.params["control_period_s"], self._on_realtime_tick)
+
+    # -- duties in -------------------------------------------------------------------------
+    def _on_duty(self, index: int, message: Float64MultiArray) -> None:
+        topic = self.muscle_topics[index]["valve_duty"]
+        try:
+            stamp_ns, (inlet, exhaust) = topic.layout.unpack(message)
+        except LayoutError as error:
+            self.rejections.reject(topic.name, str(error))
+            self.rejected_duty_commands += 1
+            return
+        if stamp_ns < self.latest_duty_stamp_ns[index]:
+            return   # a late re-send of an older step; the newer command stands
+        check = self.plant.set_duties(index, inlet, exhaust)
+        if check.rejected_reason:
+            self.rejections.reject(topic.name, check.rejected_reason)
+            self.rejected_duty_commands += 1
+            self.both_open_commands += check.rejected_reason == "both valves commanded open"
+        self.latest_duty_stamp_ns[index] = stamp_ns
+
+    # -- sensors out -----------------------------------------------------------------------
+    def _publish_step(self, stamp_ns: int) -> None:
+        if self.clock_publisher is not None:
+            clock = Clock()
+            ns_to_stamp(stamp_ns, clock.clock)
+            self.clock_publisher.publish(clock)
+        readings = self.plant.read_sensors()
+        truth = self.plant.true_state()
+        joint_state = self.joint_state
+        ns_to_stamp(stamp_ns, joint_state.header.stamp)
+        joint_state.position = [readings.angle_rad]
+        joint_state.velocity = [readings.velocity_rad_per_s]
+        joint_state.effort = [self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])]
+        self.joint_publisher.publish(joint_state)
+        for i in range(2):
+            pressure = self.pressure_messages[i]
+            ns_to_stamp(stamp_ns, pressure.header.stamp)
+            pressure.fluid_pressure = readings.pressures_pa[i]
+            self.pressure_publishers[i].publish(pressure)
+            self.force_publishers[i].publish(
+                self.muscle_topics[i]["force"].layout.pack(stamp_ns, (readings.forces_n[i],)))
+        self.truth_publisher.publish(TRUE_STATE.layout.pack(stamp_ns, (
+            truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
+            truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions)))
+
+    def _publish_status(self, stamp_ns: int) -> None:
+        self.status_publisher.publish(PLANT_STATUS.layout.pack(stamp_ns, (
+            float(self.steps), float(self.lockstep_timeouts), float(self.rejected_duty_commands),
+            float(self.both_open_commands), float(self.plant.both_open_steps), self.plant.max_pressure_pa,
+            float(self.finished))))
+
+    def _advance(self, stamp_ns: int) -> None:
+        self.plant.step()
+        self.steps += 1
+        if self.plant.time_ns % _STATUS_PERIOD_NS < self.plant.step_ns:
+            self._publish_status(stamp_ns)
+
+    # -- lockstep --------------------------------------------------------------------------
+    def _wait_for_graph(self, executor, stop) -> bool:
+        """Before step 0: every duty topic has a publisher, every sensor topic its subscribers."""
+        deadline = time.monotonic() + self.params["startup_timeout_s"]
+        needed = self.params["min_subscribers"]
+        sensor_publishers = [self.joint_publisher, *self.pressure_publishers, *self.force_publishers]
+        while not stop.requested and time.monotonic() < deadline:
+            ready = (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
+                     and all(p.get_subscription_count() >= needed for p in sensor_publishers))
+            if ready:
+                return True
+            executor.spin_once(timeout_sec=0.05)
+        return False
+
+    def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not stop.requested:
+            if min(self.latest_duty_stamp_ns) >= stamp_ns:
+                return True
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                return False
+            executor.spin_once(timeout_sec=min(remaining, 0.1))
+        return False
+
+    def run(self, executor, stop) -> int:
+        if not self.lockstep:
+            while not stop.requested and not self.finished:
+                executor.spin_once(timeout_sec=0.05)
+            return 0
+        if not self._wait_for_graph(executor, stop):
+            if not stop.requested:
+                self.get_logger().error("controllers did not appear within startup_timeout_s")
+                return 2
+            return 0
+        duration_ns = int(round(self.params["duration_s"] * 1e9))
+        timeout_s = self.params["lockstep_timeout_s"]
+        self.stepping_started = time.monotonic()
+        startup_deadline = time.monotonic() + self.params["startup_timeout_s"]
+        while not stop.requested:
+            stamp_ns = self.plant.time_ns
+            self._publish_step(stamp_ns)
+            if duration_ns and stamp_ns >= duration_ns:
+                break
+            if self.steps == 0:
+                # Discovery between the other nodes may still be under way: re-send step 0 until it closes.
+                while not self._wait_for_duties(executor, stop, stamp_ns, _STARTUP_RESEND_S):
+                    if stop.requested or time.monotonic() > startup_deadline:
+                        self.get_logger().error("first lockstep step never closed within startup_timeout_s")
+                        return 2
+                    self._publish_step(stamp_ns)
+            elif not self._wait_for_duties(executor, stop, stamp_ns, timeout_s):
+                if stop.requested:
+                    break
+                self._publish_step(stamp_ns)   # one re-send, in case a message was lost
+                if not self._wait_for_duties(executor, stop, stamp_ns, timeout_s) and not stop.requested:
+                    self.lockstep_timeouts += 1
+                    self.get_logger().warning(
+                        f"lockstep timeout at t={stamp_ns * 1e-9:.3f} s: duties missing "
+                        f"{[i + 1 for i in range(2) if self.latest_duty_stamp_ns[i] < stamp_ns]}, holding last")
+            self._advance(stamp_ns)
+        self.finished = True
+        self._publish_status(self.plant.time_ns)
+        return 0
+
+    # -- real time -------------------------------------------------------------------------
+    def _on_realtime_tick(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if self.wall_origin_ns is None:
+            self.wall_origin_ns = now_ns
+            self._publish_step(now_ns)
+            return
+        self._advance(now_ns)
+        self._publish_step(now_ns)
+        duration_ns = int(round(self.params["duration_s"] * 1e9))
+        if duration_ns and self.plant.time_ns >= duration_ns:
+            self.finished = True
+            self._publish_status(now_ns)
+
+    def shutdown(self) -> None:
+        wall_s = time.monotonic() - self.stepping_started if self.stepping_started else 0.0
+        self.get_logger().info(
+            f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
+            f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "
+            f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa")
+
+
+def main(args=None) -> int:
+    return run_node(PlantSimulator, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,90 @@
+"""The plant simulator's parameters, declared once, and their conversion to PlantParameters.
+
+Plant values carry a ``plant_`` prefix so that the controller's shared model
+(``/**`` in the YAML) never sets the plant by accident: the two may differ.
+"""
+from __future__ import annotations
+
+from pam_joint_control.muscle import MuscleGeometry
+from pam_joint_control.parameters import ParameterSchema, ParameterSpec as P
+from pam_joint_sim.plant import LoadParameters, PlantParameters, SensorParameters
+
+CLOCK_MODES = ("lockstep", "realtime")
+
+PLANT_SIMULATOR = ParameterSchema((
+    P("clock_mode", "lockstep", "", "lockstep: own /clock, step when both duties arrived; realtime: wall clock",
+      choices=CLOCK_MODES, read_only=True),
+    P("control_period_s", 1e-3, "s", "control and sensor period (paper: 1 kHz)", 1e-4, 0.1, read_only=True),
+    P("duration_s", 0.0, "s", "simulated time after which the simulator stops (0: run until stopped)",
+      0.0, 1e7, read_only=True),
+    P("lockstep_timeout_s", 0.5, "s", "wall time to wait for a step's duties before holding the last ones",
+      0.001, 60.0, read_only=True),
+    P("startup_timeout_s", 60.0, "s", "wall time to wait for the controllers before the first step",
+      0.1, 3600.0, read_only=True),
+    P("min_subscribers", 1, "-", "subscribers each sensor topic must have before the first step", 0, 100,
+      read_only=True),
+    P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
+    P("plant_braid_length_m", 0.24, "m", "braid strand length b", 0.01, 2.0, read_only=True),
+    P("plant_braid_turns", 1.4, "-", "braid turns n", 0.1, 20.0, read_only=True),
+    P("plant_pulley_radius_m", 0.024, "m", "pulley radius r", 1e-3, 1.0, read_only=True),
+    P("plant_working_length_m", 0.20, "m", "muscle length at joint angle 0", 0.01, 2.0, read_only=True),
+    P("plant_supply_pressure_pa", 400e3, "Pa", "supply pressure", 1e3, 2e6, read_only=True),
+    P("plant_fill_time_constant_s", 0.1, "s", "tau while the inlet valve is open, eq 4", 1e-3, 10.0, read_only=True),
+    P("plant_vent_time_constant_s", 0.1, "s", "tau while the exhaust valve is open, eq 4", 1e-3, 10.0,
+      read_only=True),
+    P("plant_valve_open_delay_s", 0.45e-3, "s", "delay from command to open (paper: 0.45 ms boost)", 0.0, 0.05,
+      read_only=True),
+    P("plant_valve_close_delay_s", 0.2e-3, "s", "delay from command to closed (paper: 0.2 ms)", 0.0, 0.05,
+      read_only=True),
+    P("plant_pwm_frequency_hz", 400.0, "Hz", "valve PWM frequency; duty latched per period", 1.0, 10000.0,
+      read_only=True),
+    P("joint_substeps", 4, "-", "RK4 substeps of the joint per control period", 1, 100, read_only=True),
+    P("initial_pressure_1_pa", 0.0, "Pa", "muscle 1 pressure at t = 0", 0.0, 2e6, read_only=True),
+    P("initial_pressure_2_pa", 0.0, "Pa", "muscle 2 pressure at t = 0", 0.0, 2e6, read_only=True),
+    P("initial_angle_rad", -0.34, "rad", "joint angle at t = 0 (the load spring's rest angle)", -3.0, 3.0,
+      read_only=True),
+    P("load_inertia_kg_m2", 0.01, "kg m^2", "joint and load inertia", 1e-6, 100.0, read_only=True),
+    P("load_viscous_friction_nm_s_per_rad", 0.5, "N m s/rad", "viscous friction", 0.0, 1e3, read_only=True),
+    P("load_spring_stiffness_nm_per_rad", 20.0, "N m/rad", "spring from the joint to ground", 0.0, 1e4,
+      read_only=True),
+    P("load_spring_rest_angle_rad", -0.34, "rad", "angle where the load spring is relaxed", -3.0, 3.0,
+      read_only=True),
+    P("load_offset_torque_nm", 0.0, "N m", "constant torque opposing positive angles", -1e3, 1e3, read_only=True),
+    P("load_gravity_torque_nm", 0.0, "N m", "m g l of a pendulum load (torque -m g l sin theta)", -1e3, 1e3,
+      read_only=True),
+    P("load_lower_limit_rad", -0.6, "rad", "lower end stop", -3.0, 3.0, read_only=True),
+    P("load_upper_limit_rad", 0.6, "rad", "upper end stop", -3.0, 3.0, read_only=True),
+    P("load_end_stop_stiffness_nm_per_rad", 2000.0, "N m/rad", "end stop stiffness", 0.0, 1e6, read_only=True),
+    P("load_end_stop_damping_nm_s_per_rad", 5.0, "N m s/rad", "end stop damping", 0.0, 1e4, read_only=True),
+    P("joint_locked", False, "", "clamp the joint (Fig. 6 force experiment)", read_only=True),
+    P("locked_angle_rad", 0.0, "rad", "angle of the clamped joint", -3.0, 3.0, read_only=True),
+    P("encoder_counts_per_rev", 8000, "counts", "incremental encoder resolution (quadrature)", 1, 10**9,
+      read_only=True),
+    P("pressure_noise_std_pa", 300.0, "Pa", "pressure sensor noise, standard deviation", 0.0, 1e5, read_only=True),
+    P("force_noise_std_n", 0.5, "N", "load cell noise, standard deviation", 0.0, 1e3, read_only=True),
+    P("sensor_noise", True, "", "add sensor noise", read_only=True),
+    P("seed", 1, "-", "seed of the sensor noise", 0, 2**31 - 1, read_only=True),
+))
+
+
+def plant_parameters_from(values: dict) -> PlantParameters:
+    """PlantParameters from resolved simulator parameter values."""
+    geometry = MuscleGeometry(values["plant_braid_length_m"], values["plant_braid_turns"],
+                              values["plant_pulley_radius_m"], values["plant_working_length_m"])
+    load = LoadParameters(
+        values["load_inertia_kg_m2"], values["load_viscous_friction_nm_s_per_rad"],
+        values["load_spring_stiffness_nm_per_rad"], values["load_spring_rest_angle_rad"],
+        values["load_offset_torque_nm"], values["load_gravity_torque_nm"], values["load_lower_limit_rad"],
+        values["load_upper_limit_rad"], values["load_end_stop_stiffness_nm_per_rad"],
+        values["load_end_stop_damping_nm_s_per_rad"], values["joint_locked"], values["locked_angle_rad"])
+    sensors = SensorParameters(values["encoder_counts_per_rev"], values["pressure_noise_std_pa"],
+                               values["force_noise_std_n"], values["sensor_noise"], values["seed"])
+    return PlantParameters(
+        geometry=geometry, supply_pressure_pa=values["plant_supply_pressure_pa"],
+        fill_time_constant_s=values["plant_fill_time_constant_s"],
+        vent_time_constant_s=values["plant_vent_time_constant_s"],
+        valve_open_delay_s=values["plant_valve_open_delay_s"], valve_close_delay_s=values["plant_valve_close_delay_s"],
+        pwm_frequency_hz=values["plant_pwm_frequency_hz"], control_period_s=values["control_period_s"],
+        joint_substeps=values["joint_substeps"],
+        initial_pressures_pa=(values["initial_pressure_1_pa"], values["initial_pressure_2_pa"]),
+        initial_angle_rad=values["initial_angle_rad"], load=load, sensors=sensors)
