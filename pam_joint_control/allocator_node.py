@@ -18,7 +18,8 @@ from pam_joint_control.node_parameters import ALLOCATOR, geometry_from
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.setpoints import JointSetpoint, MuscleForceSetpoint
-from pam_joint_msgs_py import qos
+from pam_joint_control.hot_loop import HotLoop
+from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, LayoutError,
                                       muscle_topics, stamp_to_ns)
 
@@ -50,18 +51,17 @@ class Allocator(Node):
         self.projected_steps = 0
         exact = bool(self.get_parameter("use_sim_time").value)
         self.inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=exact)
-        self.target_publishers = [self.create_publisher(Float64MultiArray, muscle_topics(i)["target"].name,
-                                                        qos.CONTROL) for i in (1, 2)]
+        self.target_publishers = [create_publisher(self, muscle_topics(i)["target"]) for i in (1, 2)]
         self.target_layout = muscle_topics(1)["target"].layout
         self.cached_targets = None
-        self.create_subscription(JointState, JOINT_STATES.name, self._on_joint_states, qos.CONTROL)
+        self.hot = HotLoop(self)
+        self.hot.subscribe(JOINT_STATES, self._on_joint_states)
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
-            self.create_subscription(Float64MultiArray, JOINT_SETPOINT.name, self._on_joint_setpoint, qos.CONTROL)
+            self.hot.subscribe(JOINT_SETPOINT, self._on_joint_setpoint)
         else:
             self.setpoint_topic = MUSCLE_FORCE_SETPOINT
-            self.create_subscription(Float64MultiArray, MUSCLE_FORCE_SETPOINT.name, self._on_force_setpoint,
-                                     qos.CONTROL)
+            self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint)
 
     def _configure(self, _changed) -> None:
         self.geometry = geometry_from(self.params.values)

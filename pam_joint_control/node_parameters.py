@@ -62,6 +62,8 @@ SMC = ParameterSchema(MODEL, (
     P("valve_close_delay_s", 0.2e-3, "s", "controller's belief of the valve closing delay", 0.0, 0.05),
     P("compensate_valve_delays", True, "", "lengthen non-zero duties by the net valve dead time"),
     P("max_step_s", 0.01, "s", "longest dt integrated in one step (guards pauses)", 1e-4, 1.0),
+    P("publish_controller_state", False, "", "also publish the law's internals (u, u_eq, s) each step",
+      read_only=True),
 ))
 
 

@@ -37,7 +37,8 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     """Create ``node_class()``, spin it until a signal, ``run()`` returns, or shutdown.
 
     A node may define ``run(executor, stop)`` to drive its own loop (the
-    lockstep simulator); otherwise it is spun. Returns the exit code.
+    lockstep simulator), or a ``hot`` HotLoop that serves it; otherwise it is
+    spun. Returns the exit code.
     """
     default_loopback_environment()
     stop = StopFlag()
@@ -52,6 +53,8 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
         executor.add_node(node)
         if hasattr(node, "run"):
             code = node.run(executor, stop) or 0
+        elif hasattr(node, "hot"):
+            node.hot.run(executor, stop)
         else:
             while not stop.requested and rclpy.ok():
                 executor.spin_once(timeout_sec=poll_s)

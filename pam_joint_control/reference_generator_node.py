@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
 
 from pam_joint_control.node_parameters import REFERENCE_GENERATOR
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
-from pam_joint_msgs_py import qos
+from pam_joint_control.hot_loop import HotLoop
+from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, stamp_to_ns
 
 
@@ -26,14 +26,15 @@ class ReferenceGenerator(Node):
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)
         topic = JOINT_SETPOINT if self.params["mode"] == "torque_stiffness" else MUSCLE_FORCE_SETPOINT
         self.layout = topic.layout
-        self.publisher = self.create_publisher(Float64MultiArray, topic.name, qos.CONTROL)
+        self.publisher = create_publisher(self, topic)
         self.published = 0
         self.origin_ns = None
+        self.hot = HotLoop(self)
         if self.get_parameter("use_sim_time").value:
             self.origin_ns = 0   # simulated time starts at zero
-            self.create_subscription(Clock, CLOCK.name, self._on_clock, qos.CONTROL)
+            self.hot.subscribe(CLOCK, self._on_clock)
         else:
-            self.create_timer(1.0 / self.params["rate_hz"], self._on_timer)
+            self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
 
     def _rebuild(self, _changed) -> None:
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)

@@ -19,7 +19,8 @@ from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
 from pam_joint_control.node_parameters import SMC, gains_from, geometry_from, valve_timing_from
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
-from pam_joint_msgs_py import qos
+from pam_joint_control.hot_loop import HotLoop
+from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import LayoutError, muscle_topics, stamp_to_ns
 
 
@@ -36,13 +37,14 @@ class SlidingModeController(Node):
         self.topics = muscle_topics(self.params["muscle_index"])
         exact = bool(self.get_parameter("use_sim_time").value)
         self.inputs = StampedInputs(("target", "pressure", "force"), trigger="target", exact=exact)
-        self.duty_publisher = self.create_publisher(Float64MultiArray, self.topics["valve_duty"].name, qos.CONTROL)
-        self.state_publisher = self.create_publisher(Float64MultiArray, self.topics["controller_state"].name,
-                                                     qos.CONTROL)
+        self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
+        self.state_publisher = (create_publisher(self, self.topics["controller_state"])
+                                if self.params["publish_controller_state"] else None)
         self.cached_duty = None
-        self.create_subscription(Float64MultiArray, self.topics["target"].name, self._on_target, qos.CONTROL)
-        self.create_subscription(FluidPressure, self.topics["pressure"].name, self._on_pressure, qos.CONTROL)
-        self.create_subscription(Float64MultiArray, self.topics["force"].name, self._on_force, qos.CONTROL)
+        self.hot = HotLoop(self)
+        self.hot.subscribe(self.topics["target"], self._on_target)
+        self.hot.subscribe(self.topics["pressure"], self._on_pressure)
+        self.hot.subscribe(self.topics["force"], self._on_force)
 
     def _configure(self, _changed) -> None:
         """(Re)build the force loop from the parameters, keeping the integral (bumpless)."""
@@ -98,9 +100,10 @@ class SlidingModeController(Node):
         self.duty_publisher.publish(duty)
         self.cached_duty = duty
         law = command.law
-        self.state_publisher.publish(self.topics["controller_state"].layout.pack(
-            stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
-                       self.loop.law.integral_pa)))
+        if self.state_publisher is not None:
+            self.state_publisher.publish(self.topics["controller_state"].layout.pack(
+                stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
+                           self.loop.law.integral_pa)))
         self.steps += 1
         self.saturated_steps += law.saturated
 

@@ -17,12 +17,12 @@ import time
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import Float64MultiArray
 
 from pam_joint_control.input_checks import RejectionLog
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.node_runtime import run_node
-from pam_joint_msgs_py import qos
+from pam_joint_control.hot_loop import HotLoop
+from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, PLANT_STATUS, TRUE_STATE, LayoutError, muscle_topics,
                                       ns_to_stamp)
 from pam_joint_sim.plant import JointPlant
@@ -46,17 +46,15 @@ class PlantSimulator(Node):
         self.geometry = self.plant.geometry
         self.muscle_topics = [muscle_topics(i) for i in (1, 2)]
         self.latest_duty_stamp_ns = [-1, -1]
-        self.clock_publisher = self.create_publisher(Clock, CLOCK.name, qos.CONTROL) if self.lockstep else None
-        self.joint_publisher = self.create_publisher(JointState, JOINT_STATES.name, qos.CONTROL)
-        self.pressure_publishers = [self.create_publisher(FluidPressure, t["pressure"].name, qos.CONTROL)
-                                    for t in self.muscle_topics]
-        self.force_publishers = [self.create_publisher(Float64MultiArray, t["force"].name, qos.CONTROL)
-                                 for t in self.muscle_topics]
-        self.truth_publisher = self.create_publisher(Float64MultiArray, TRUE_STATE.name, qos.CONTROL)
-        self.status_publisher = self.create_publisher(Float64MultiArray, PLANT_STATUS.name, qos.CONTROL)
+        self.clock_publisher = create_publisher(self, CLOCK) if self.lockstep else None
+        self.joint_publisher = create_publisher(self, JOINT_STATES)
+        self.pressure_publishers = [create_publisher(self, t["pressure"]) for t in self.muscle_topics]
+        self.force_publishers = [create_publisher(self, t["force"]) for t in self.muscle_topics]
+        self.truth_publisher = create_publisher(self, TRUE_STATE)
+        self.status_publisher = create_publisher(self, PLANT_STATUS)
+        self.hot = HotLoop(self)
         self.duty_subscriptions = [
-            self.create_subscription(Float64MultiArray, t["valve_duty"].name,
-                                     lambda message, index=i: self._on_duty(index, message), qos.CONTROL)
+            self.hot.subscribe(t["valve_duty"], lambda message, index=i: self._on_duty(index, message))
             for i, t in enumerate(self.muscle_topics)]
         self.joint_state = JointState()
         self.joint_state.name = [self.params["joint_name"]]
@@ -65,7 +63,7 @@ class PlantSimulator(Node):
         self.finished = False
         self.stepping_started = None
         if not self.lockstep:
-            self.create_timer(self.params["control_period_s"], self._on_realtime_tick)
+            self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
 
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, message: Float64MultiArray) -> None:
@@ -128,29 +126,19 @@ class PlantSimulator(Node):
         deadline = time.monotonic() + self.params["startup_timeout_s"]
         needed = self.params["min_subscribers"]
         sensor_publishers = [self.joint_publisher, *self.pressure_publishers, *self.force_publishers]
-        while not stop.requested and time.monotonic() < deadline:
-            ready = (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
-                     and all(p.get_subscription_count() >= needed for p in sensor_publishers))
-            if ready:
-                return True
-            executor.spin_once(timeout_sec=0.05)
-        return False
+        def ready() -> bool:
+            return (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
+                    and all(p.get_subscription_count() >= needed for p in sensor_publishers))
+        return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not stop.requested:
-            if min(self.latest_duty_stamp_ns) >= stamp_ns:
-                return True
-            remaining = deadline - time.monotonic()
-            if remaining <= 0.0:
-                return False
-            executor.spin_once(timeout_sec=min(remaining, 0.1))
-        return False
+        latest = self.latest_duty_stamp_ns
+        return self.hot.run(executor, stop, until=lambda: latest[0] >= stamp_ns and latest[1] >= stamp_ns,
+                            timeout_s=timeout_s)
 
     def run(self, executor, stop) -> int:
         if not self.lockstep:
-            while not stop.requested and not self.finished:
-                executor.spin_once(timeout_sec=0.05)
+            self.hot.run(executor, stop, until=lambda: self.finished)
             return 0
         if not self._wait_for_graph(executor, stop):
             if not stop.requested:

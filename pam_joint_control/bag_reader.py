@@ -1,0 +1,131 @@
+"""Read a pam_joint bag into numpy arrays (rosbags; no rclpy).
+
+Float64MultiArray payloads are read straight from the CDR bytes: the
+float64 sequence is the message's tail, and its length is fixed by the
+topic's layout, so no per-message deserialisation is needed. Other types go
+through the rosbags typestore.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from pam_joint_msgs_py.topics import all_topics
+
+RUN_DESCRIPTION_KEY = "pam_joint.run"
+
+
+class BagError(Exception):
+    """The path is not a readable pam_joint bag (message says what is wrong)."""
+
+
+@dataclass
+class TopicSeries:
+    """Messages of one topic: receive times [ns], message stamps [ns], values (rows)."""
+
+    receive_ns: np.ndarray
+    stamp_ns: np.ndarray
+    values: np.ndarray
+    fields: tuple = ()
+
+    def column(self, name: str) -> np.ndarray:
+        return self.values[:, self.fields.index(name)]
+
+
+@dataclass
+class BagContents:
+    path: Path
+    topics: dict = field(default_factory=dict)     # resolved name -> TopicSeries
+    types: dict = field(default_factory=dict)      # resolved name -> type name
+    description: dict = field(default_factory=dict)
+    namespace: str = "/"
+
+    def series(self, relative_name: str) -> TopicSeries:
+        name = relative_name if relative_name.startswith("/") else self.namespace.rstrip("/") + "/" + relative_name
+        if name not in self.topics:
+            raise BagError(f"{self.path}: topic {name} missing from the bag")
+        return self.topics[name]
+
+
+def _run_description(path: Path) -> dict:
+    from ruamel.yaml import YAML
+    metadata = YAML(typ="safe").load((path / "metadata.yaml").read_text())
+    custom = metadata.get("rosbag2_bagfile_information", {}).get("custom_data") or {}
+    return json.loads(custom.get(RUN_DESCRIPTION_KEY, "{}"))
+
+
+def _namespace_of(names) -> str:
+    for name in names:
+        if name.endswith("/plant/true_state"):
+            return name[: -len("/plant/true_state")] or "/"
+    return "/"
+
+
+def read_bag(path, relative_topics=None) -> BagContents:
+    """Load the listed topics (relative names; default all of the contract) from a bag folder."""
+    path = Path(path)
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path}: not a rosbag2 folder (no metadata.yaml)")
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as error:   # rosbags raises several types for a damaged bag
+        raise BagError(f"{path}: cannot open bag: {error}") from error
+    contents = BagContents(path, description=_run_description(path))
+    contents.namespace = _namespace_of([c.topic for c in reader.connections])
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    contract = {t.name: t for t in all_topics()}
+    wanted_relative = set(relative_topics) if relative_topics is not None else set(contract)
+
+    def relative(name: str) -> str:
+        if name == "/clock":
+            return name
+        prefix = contents.namespace.rstrip("/") + "/"
+        return name[len(prefix):] if name.startswith(prefix) else name
+
+    connections = [c for c in reader.connections if relative(c.topic) in wanted_relative]
+    raw = {c.topic: ([], []) for c in connections}
+    for connection, timestamp, data in reader.messages(connections=connections):
+        times, payloads = raw[connection.topic]
+        times.append(timestamp)
+        payloads.append(data)
+    reader.close()
+    for connection in connections:
+        topic = contract.get(relative(connection.topic))
+        contents.types[connection.topic] = connection.msgtype
+        times, payloads = raw[connection.topic]
+        receive = np.asarray(times, dtype=np.int64)
+        if topic is not None and topic.layout is not None:
+            width = len(topic.layout.fields)
+            values = np.array([np.frombuffer(p[len(p) - 8 * width:], dtype="<f8") for p in payloads]).reshape(
+                -1, width)
+            stamps = (values[:, 0].astype(np.int64) * 1_000_000_000 + values[:, 1].astype(np.int64))
+            contents.topics[connection.topic] = TopicSeries(receive, stamps, values[:, 2:], topic.layout.fields[2:])
+        else:
+            contents.topics[connection.topic] = _decode(connection.msgtype, receive, payloads, typestore)
+    return contents
+
+
+def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> TopicSeries:
+    messages = [typestore.deserialize_cdr(p, msgtype) for p in payloads]
+    if msgtype == "sensor_msgs/msg/JointState":
+        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
+        values = [(m.position[0], m.velocity[0], m.effort[0]) for m in messages]
+        fields = ("position", "velocity", "effort")
+    elif msgtype == "sensor_msgs/msg/FluidPressure":
+        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
+        values = [(m.fluid_pressure,) for m in messages]
+        fields = ("fluid_pressure",)
+    elif msgtype == "rosgraph_msgs/msg/Clock":
+        stamps = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in messages]
+        values = [() for _ in messages]
+        fields = ()
+    else:
+        stamps, values, fields = [0] * len(messages), [() for _ in messages], ()
+    return TopicSeries(receive, np.asarray(stamps, dtype=np.int64),
+                       np.asarray(values, dtype=float).reshape(len(messages), len(fields)), fields)

@@ -1,0 +1,317 @@
+"""Start a whole pam_joint graph, one process per node, as ``ros2 launch`` would, and stop it cleanly.
+
+Needs neither ros2cli nor launch. Each node runs as ``python -m <module>
+--ros-args ...`` with the YAML config, its name, namespace and overrides;
+its output goes to ``<log_dir>/<namespace>_<node>.log``. On Ctrl-C or
+SIGTERM, or when the simulator finishes a lockstep run of fixed duration,
+the controllers get SIGINT first, then the recorder (so it drains and closes
+the bag), then anything still alive after a grace period is killed. Children
+also get SIGTERM if this process dies (PR_SET_PDEATHSIG), so none is orphaned.
+
+    python -m pam_joint_control.bringup --duration 10 --record runs/x/bag
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pam_joint_control.node_runtime import default_loopback_environment
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG = PACKAGE_ROOT / "config" / "pam_joint.yaml"
+
+SCENARIOS = {
+    # Fig. 7: torque 6.8 +- 1 N m and stiffness 5 +- 0.5 N m/rad at 1.5 Hz, joint free.
+    "fig7_torque_stiffness": {},
+    # Fig. 6: muscle 1 force 440 +- 50 N at 1.5 Hz, joint locked at 0.
+    "fig6_force": {
+        "reference_generator": {"mode": "muscle_force"},
+        "allocator": {"mode": "muscle_force"},
+        "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
+    },
+}
+
+CONTROLLER_NODES = (
+    ("reference_generator", "pam_joint_control.reference_generator_node"),
+    ("allocator", "pam_joint_control.allocator_node"),
+    ("smc_1", "pam_joint_control.smc_node"),
+    ("smc_2", "pam_joint_control.smc_node"),
+)
+SIMULATOR = ("plant_simulator", "pam_joint_sim.plant_simulator_node")
+RECORDER = ("recorder", "pam_joint_control.recorder_node")
+
+
+def _format_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"   # a YAML string, whatever it contains
+    return str(value)
+
+
+def _die_with_parent() -> None:
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    namespace: str
+    command: list
+    log_path: Path
+    process: subprocess.Popen | None = None
+
+    @property
+    def label(self) -> str:
+        return f"{self.namespace.rstrip('/')}/{self.name}"
+
+
+@dataclass
+class GraphSpec:
+    """What to start. ``overrides`` maps node name -> {parameter: value}."""
+
+    config: Path = DEFAULT_CONFIG
+    clock_mode: str = "lockstep"
+    duration_s: float = 0.0
+    scenario: str = "fig7_torque_stiffness"
+    duty_map: str | None = None
+    record: Path | None = None
+    joints: int = 1
+    namespace: str = ""
+    log_dir: Path = Path("runs/latest/logs")
+    overrides: dict = field(default_factory=dict)
+
+    def namespaces(self) -> list:
+        if self.joints == 1:
+            return ["/" + self.namespace.strip("/")]
+        base = self.namespace.strip("/")
+        return [f"/{base}/joint_{k + 1}".replace("//", "/") if base else f"/joint_{k + 1}"
+                for k in range(self.joints)]
+
+
+class Bringup:
+    def __init__(self, spec: GraphSpec, env: dict | None = None):
+        if spec.scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {spec.scenario!r}; choose from {sorted(SCENARIOS)}")
+        if spec.clock_mode == "lockstep" and spec.joints != 1:
+            raise ValueError("lockstep owns /clock: run one joint per ROS_DOMAIN_ID, or use --clock-mode realtime")
+        self.spec = spec
+        default_loopback_environment()
+        self.env = dict(os.environ if env is None else env)
+        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.env["PYTHONUNBUFFERED"] = "1"
+        self.processes: list[NodeProcess] = []
+
+    def _parameters(self, node: str) -> dict:
+        spec = self.spec
+        values = {}
+        for source in (SCENARIOS[spec.scenario], spec.overrides):
+            values.update(source.get(node, {}))
+        sim_time = spec.clock_mode == "lockstep"
+        if node == SIMULATOR[0]:
+            values.setdefault("clock_mode", spec.clock_mode)
+            values.setdefault("duration_s", float(spec.duration_s))
+            values.setdefault("min_subscribers", 2 if spec.record else 1)
+        else:
+            values.setdefault("use_sim_time", sim_time)
+        if node.startswith("smc_"):
+            values.setdefault("muscle_index", int(node[-1]))
+            if spec.duty_map:
+                values.setdefault("duty_map", spec.duty_map)
+        return values
+
+    def _controller_topics(self) -> list:
+        """Topics the controller nodes publish in this scenario."""
+        mode = self._parameters("reference_generator").get("mode", "torque_stiffness")
+        topics = ["joint_setpoint" if mode == "torque_stiffness" else "muscle_force_setpoint"]
+        for index in (1, 2):
+            topics += [f"muscle_{index}/target", f"muscle_{index}/valve_duty"]
+            if self._parameters(f"smc_{index}").get("publish_controller_state"):
+                topics.append(f"muscle_{index}/controller_state")
+        return topics
+
+    def _node(self, name: str, module: str, namespace: str, extra: dict | None = None) -> NodeProcess:
+        values = self._parameters(name)
+        values.update(extra or {})
+        command = [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
+                   "--params-file", str(self.spec.config)]
+        for key, value in values.items():
+            command += ["-p", f"{key}:={_format_value(value)}"]
+        label = namespace.strip("/").replace("/", "_") or "root"
+        return NodeProcess(name, namespace, command, self.spec.log_dir / f"{label}_{name}.log")
+
+    def _launch(self, node: NodeProcess) -> None:
+        node.log_path.parent.mkdir(parents=True, exist_ok=True)
+        log = open(node.log_path, "w")
+        node.process = subprocess.Popen(node.command, stdout=log, stderr=subprocess.STDOUT, env=self.env,
+                                        start_new_session=True, preexec_fn=_die_with_parent)
+        log.close()
+        self.processes.append(node)
+
+    def start(self) -> None:
+        spec = self.spec
+        for index, namespace in enumerate(spec.namespaces()):
+            if spec.record is not None:
+                bag = spec.record if spec.joints == 1 else spec.record / namespace.strip("/").replace("/", "_")
+                description = {"scenario": spec.scenario, "clock_mode": spec.clock_mode,
+                               "duty_map": spec.duty_map or "averaging", "namespace": namespace,
+                               "duration_s": spec.duration_s}
+                recorder = self._node(*RECORDER, namespace, {
+                    "bag_path": str(bag), "run_description": json.dumps(description),
+                    "wait_for_publishers": ",".join(self._controller_topics())})
+                self._launch(recorder)
+                self._wait_for_line(recorder, "recording ", 30.0)
+            for name, module in CONTROLLER_NODES:
+                self._launch(self._node(name, module, namespace))
+            if spec.record is not None:
+                # Volatile topics: a message sent before the recorder matched its publisher is lost.
+                self._wait_for_line(recorder, "publishers matched", 30.0)
+            self._launch(self._node(*SIMULATOR, namespace))
+
+    def _wait_for_line(self, node: NodeProcess, text: str, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if node.process.poll() is not None:
+                raise RuntimeError(f"{node.label} exited with {node.process.returncode}: "
+                                   f"{self.tail(node)}")
+            if text in node.log_path.read_text(errors="replace"):
+                return
+            time.sleep(0.05)
+        raise RuntimeError(f"{node.label} not ready after {timeout_s} s")
+
+    @staticmethod
+    def tail(node: NodeProcess, lines: int = 5) -> str:
+        try:
+            content = [line for line in node.log_path.read_text(errors="replace").splitlines()
+                       if "bootstrap" not in line]
+        except OSError:
+            return ""
+        return " | ".join(content[-lines:])
+
+    def simulators(self):
+        return [p for p in self.processes if p.name == SIMULATOR[0]]
+
+    def wait(self, stop_requested=lambda: False, poll_s: float = 0.1) -> str:
+        """Block until every simulator ended, a node died, or ``stop_requested()``; say which."""
+        while True:
+            if stop_requested():
+                return "stop requested"
+            for node in self.processes:
+                code = node.process.poll()
+                if code is not None and (node.name != SIMULATOR[0] or code != 0):
+                    return f"{node.label} exited with {code}: {self.tail(node)}"
+            if self.simulators() and all(p.process.poll() == 0 for p in self.simulators()):
+                return "finished"
+            time.sleep(poll_s)
+
+    def stop(self, grace_s: float = 5.0) -> dict:
+        """SIGINT controllers and simulators, then recorders; kill what outlives the grace period."""
+        first = [p for p in self.processes if p.name != RECORDER[0]]
+        last = [p for p in self.processes if p.name == RECORDER[0]]
+        for group in (first, last):
+            for node in group:
+                if node.process.poll() is None:
+                    node.process.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + grace_s
+            for node in group:
+                try:
+                    node.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
+                except subprocess.TimeoutExpired:
+                    node.process.kill()
+                    node.process.wait()
+        return {node.label: node.process.returncode for node in self.processes}
+
+
+def parse_overrides(items) -> dict:
+    """'node:param=value' strings into {node: {param: value}}, values as YAML scalars."""
+    from ruamel.yaml import YAML
+    overrides: dict = {}
+    for item in items or []:
+        try:
+            target, value = item.split("=", 1)
+            node, parameter = target.split(":", 1)
+        except ValueError:
+            raise SystemExit(f"--set {item!r}: expected node:parameter=value")
+        overrides.setdefault(node, {})[parameter] = YAML(typ="safe").load(value)
+    return overrides
+
+
+def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="parameter YAML")
+    parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--duration", type=float, default=0.0, help="simulated seconds (0: until Ctrl-C)")
+    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="fig7_torque_stiffness")
+    parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
+    parser.add_argument("--joints", type=int, default=1, help="joints side by side, each in its own namespace")
+    parser.add_argument("--namespace", default="", help="namespace of the joint (or prefix of joint_<k>)")
+    parser.add_argument("--log-dir", type=Path, default=Path("runs/latest/logs"))
+    parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
+    return parser
+
+
+def spec_from_arguments(arguments) -> GraphSpec:
+    return GraphSpec(config=arguments.config, clock_mode=arguments.clock_mode, duration_s=arguments.duration,
+                     scenario=arguments.scenario, duty_map=arguments.duty_map,
+                     record=getattr(arguments, "record", None), joints=arguments.joints,
+                     namespace=arguments.namespace, log_dir=arguments.log_dir,
+                     overrides=parse_overrides(arguments.set))
+
+
+class SignalFlag:
+    def __init__(self):
+        self.raised = False
+        signal.signal(signal.SIGINT, self)
+        signal.signal(signal.SIGTERM, self)
+
+    def __call__(self, *_):
+        self.raised = True
+
+
+def run_graph(spec: GraphSpec) -> tuple[str, dict]:
+    """Start the graph, wait for the end or a signal, stop it; (reason, exit codes)."""
+    flag = SignalFlag()
+    bringup = Bringup(spec)
+    try:
+        bringup.start()
+        reason = bringup.wait(lambda: flag.raised)
+    except RuntimeError as error:
+        reason = str(error)
+    finally:
+        codes = bringup.stop()
+    return reason, codes
+
+
+def main(argv=None) -> int:
+    parser = argument_parser()
+    parser.add_argument("--record", type=Path, default=None, help="record every topic to this bag folder")
+    arguments = parser.parse_args(argv)
+    try:
+        spec = spec_from_arguments(arguments)
+        print(f"bringup: {spec.joints} joint(s), {spec.clock_mode}, scenario {spec.scenario}, logs in {spec.log_dir}")
+        reason, codes = run_graph(spec)
+    except ValueError as error:
+        print(f"bringup: {error}", file=sys.stderr)
+        return 2
+    print(f"bringup: {reason}")
+    failed = {label: code for label, code in codes.items() if code not in (0, None)}
+    for label, code in failed.items():
+        print(f"bringup: {label} exited with {code}", file=sys.stderr)
+    return 0 if reason in ("finished", "stop requested") and not failed else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,63 @@
+"""The quick-start run: the paper's Fig. 7 experiment through the real node graph, recorded and scored.
+
+Starts the graph in lockstep (separate processes), records every topic to
+``<out>/bag`` (rosbag2, mcap), then computes the metrics from the bag alone,
+prints them and writes ``<out>/metrics.json``.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from pam_joint_control.bag_reader import BagError, read_bag
+from pam_joint_control.bringup import argument_parser, run_graph, spec_from_arguments
+from pam_joint_control.run_metrics import run_metrics
+
+
+def format_metrics(metrics: dict) -> str:
+    width = max(len(k) for k in metrics)
+    lines = []
+    for key, value in metrics.items():
+        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        lines.append(f"  {key:<{width}}  {shown}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argument_parser(__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="run folder (replaced)")
+    parser.set_defaults(duration=10.0)
+    arguments = parser.parse_args(argv)
+    out = arguments.out
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    arguments.log_dir = out / "logs"
+    arguments.record = out / "bag"
+    spec = spec_from_arguments(arguments)
+    print(f"demo: {spec.scenario}, {spec.duration_s:g} s simulated, {spec.clock_mode}, "
+          f"duty map {spec.duty_map or 'averaging'}; logs in {spec.log_dir}")
+    started = time.monotonic()
+    reason, codes = run_graph(spec)
+    graph_s = time.monotonic() - started
+    failed = {label: code for label, code in codes.items() if code not in (0, None)}
+    if reason != "finished" or failed:
+        print(f"demo: the graph did not finish cleanly: {reason}; exit codes {codes}", file=sys.stderr)
+        return 1
+    try:
+        metrics = run_metrics(read_bag(spec.record))
+    except BagError as error:
+        print(f"demo: {error}", file=sys.stderr)
+        return 1
+    metrics["graph_wall_s_including_startup"] = graph_s
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    print(format_metrics(metrics))
+    print(f"demo: wrote {out / 'metrics.json'} and {spec.record}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

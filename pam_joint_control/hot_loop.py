@@ -1,0 +1,131 @@
+"""A lean spin loop for the 1 kHz path, beside the ordinary executor.
+
+rclpy's executor rebuilds its wait set from every entity and wraps each
+callback in a task on every message: about 0.15 ms of CPU per message here,
+more than the control law. The subscriptions of the control path join a
+callback group that the executor never runs (:class:`HotPath`); HotLoop
+waits on just those, takes every waiting message and calls its callback
+directly. The executor still serves parameter services, rosout and the
+use_sim_time clock every ``service_period_s``. Remapping, namespaces and
+introspection see ordinary subscriptions on the node.
+
+Measured in a two-process ping-pong on this machine: 104 us of CPU per hop
+against 250 us through SingleThreadedExecutor (see README, Performance).
+"""
+from __future__ import annotations
+
+import contextlib
+import time
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+from pam_joint_msgs_py import qos
+
+
+class HotPath(CallbackGroup):
+    """A callback group the executor leaves alone (HotLoop serves it)."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+class HotLoop:
+    def __init__(self, node, service_period_s: float = 0.01):
+        self.node = node
+        self.group = HotPath()
+        self.subscriptions = []
+        self.with_info = []
+        self.periodic = []          # [period_ns, next_due_ns, callback]
+        self.service_period_ns = int(service_period_s * 1e9)
+        self._wait_set = None
+
+    def subscribe(self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False):
+        """Subscribe to a contract Topic; ``callback(message)`` (or ``(message, info)``) runs in this loop.
+
+        ``info`` is the middleware's dict (received_timestamp, publication_sequence_number, ...).
+        """
+        subscription = self.node.create_subscription(
+            topic.msg_type, topic.name, callback, profile, raw=raw, callback_group=self.group,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self.subscriptions.append(subscription)
+        self.with_info.append(with_info)
+        self._wait_set = None
+        return subscription
+
+    def every(self, period_s: float, callback) -> None:
+        """Call ``callback()`` every ``period_s`` of monotonic time, without drift."""
+        period_ns = int(round(period_s * 1e9))
+        self.periodic.append([period_ns, time.monotonic_ns() + period_ns, callback])
+
+    def take_all(self) -> int:
+        """Call the callback of every waiting message; return how many."""
+        taken = 0
+        for subscription, with_info in zip(self.subscriptions, self.with_info):
+            handle, msg_type, raw, callback = (subscription.handle, subscription.msg_type, subscription.raw,
+                                               subscription.callback)
+            while True:
+                result = handle.take_message(msg_type, raw)
+                if result is None:
+                    break
+                if with_info:
+                    callback(*result)
+                else:
+                    callback(result[0])
+                taken += 1
+        return taken
+
+    def _wait(self, timeout_ns: int) -> None:
+        if not self.subscriptions:
+            time.sleep(max(timeout_ns, 0) * 1e-9)
+            return
+        if self._wait_set is None:
+            self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, self.node.context.handle)
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        for subscription in self.subscriptions:
+            wait_set.add_subscription(subscription.handle)
+        wait_set.wait(max(timeout_ns, 0))
+
+    def run(self, executor, stop, until=None, timeout_s: float | None = None) -> bool:
+        """Serve messages, periodic callbacks and the executor until ``stop``, ``until()`` or the timeout.
+
+        Returns True when ``until()`` became true, False otherwise.
+        """
+        deadline_ns = None if timeout_s is None else time.monotonic_ns() + int(timeout_s * 1e9)
+        with contextlib.ExitStack() as handles:
+            handles.enter_context(self.node.context.handle)
+            for subscription in self.subscriptions:
+                handles.enter_context(subscription.handle)
+            next_service_ns = 0
+            while not stop.requested and self.node.context.ok():
+                if until is not None and until():
+                    return True
+                now_ns = time.monotonic_ns()
+                if deadline_ns is not None and now_ns >= deadline_ns:
+                    return False
+                if now_ns >= next_service_ns:
+                    executor.spin_once(timeout_sec=0.0)
+                    next_service_ns = now_ns + self.service_period_ns
+                for entry in self.periodic:
+                    if now_ns >= entry[1]:
+                        entry[1] += entry[0]
+                        if entry[1] <= now_ns:   # fell behind by whole periods: skip them
+                            entry[1] = now_ns + entry[0]
+                        entry[2]()
+                if self.take_all():
+                    continue
+                wake_ns = next_service_ns
+                for entry in self.periodic:
+                    wake_ns = min(wake_ns, entry[1])
+                if deadline_ns is not None:
+                    wake_ns = min(wake_ns, deadline_ns)
+                self._wait(wake_ns - time.monotonic_ns())
+        return False
