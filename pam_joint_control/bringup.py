@@ -25,8 +25,23 @@ from pathlib import Path
 
 from pam_joint_control.node_runtime import default_loopback_environment
 
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_CONFIG = PACKAGE_ROOT / "config" / "pam_joint.yaml"
+PACKAGE = "pam_joint"
+
+
+def find_config(name: str = "pam_joint.yaml") -> Path:
+    """The package's config file: the source tree's, else the installed share/pam_joint/config."""
+    source = Path(__file__).resolve().parent.parent / "config" / name
+    if source.is_file():
+        return source
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    for prefix in prefixes:
+        installed = Path(prefix) / "share" / PACKAGE / "config" / name
+        if installed.is_file():
+            return installed
+    raise FileNotFoundError(f"{name} found neither in the source tree nor in share/{PACKAGE}/config")
+
+
+DEFAULT_CONFIG = find_config()
 
 SCENARIOS = {
     # Fig. 7: torque 6.8 +- 1 N m and stiffness 5 +- 0.5 N m/rad at 1.5 Hz, joint free.

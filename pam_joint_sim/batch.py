@@ -10,6 +10,7 @@ import argparse
 import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -80,6 +81,21 @@ def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, gene
     return BatchResult(time_s, columns, time.perf_counter() - start, projected_steps)
 
 
+def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
+    """The closed loop on the values the nodes would read from ``config_path`` (+ {node: {param: value}})."""
+    from pam_joint_control.config_file import parameters_for
+    from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC, gains_from, valve_timing_from
+    from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
+    overrides = overrides or {}
+    reference = parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
+                               overrides.get("reference_generator"))
+    controller = parameters_for("smc_1", SMC, config_path, overrides.get("smc_1"))
+    plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator"))
+    return run_closed_loop(plant_parameters_from(plant), gains_from(controller),
+                           SetpointGenerator(reference["mode"], reference), duration_s, controller["duty_map"],
+                           valve_timing_from(controller))
+
+
 def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> dict:
     c, t = result.columns, result.time_s
     metrics = {}
@@ -88,3 +104,28 @@ def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> 
         metrics.update(tracking_metrics(name, unit, t, c[f"{name}_ref"], c[f"{name}_meas"], settle_s, pwm_period_s,
                                         "_measured"))
     return metrics
+
+
+def main(argv=None) -> int:
+    from pam_joint_control.bringup import DEFAULT_CONFIG, SCENARIOS, parse_overrides
+    parser = argparse.ArgumentParser(description="Closed loop without ROS, on the nodes' YAML parameters.")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
+    parser.add_argument("--scenario", choices=["fig7_torque_stiffness"], default="fig7_torque_stiffness")
+    parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
+    parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
+    arguments = parser.parse_args(argv)
+    overrides = parse_overrides(arguments.set)
+    for node, values in SCENARIOS[arguments.scenario].items():
+        overrides.setdefault(node, {}).update(values)
+    if arguments.duty_map:
+        overrides.setdefault("smc_1", {})["duty_map"] = arguments.duty_map
+    result = run_from_config(arguments.config, arguments.duration, overrides)
+    metrics = joint_metrics(result, 1.0, 1.0 / 400.0)
+    metrics["batch_rtf"] = arguments.duration / result.wall_s
+    print(json.dumps(metrics, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

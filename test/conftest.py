@@ -1,0 +1,34 @@
+"""Every ROS graph a test starts stays on loopback, in a DDS domain no other test session uses.
+
+The domain is claimed with an exclusive lock on /tmp/pam_joint_test_domain_<id>.lock,
+held for the whole session, so two sessions on one machine never share one.
+"""
+import fcntl
+import os
+
+import pytest
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+_DOMAIN_LOCK = None
+
+
+def _claim_domain() -> int:
+    global _DOMAIN_LOCK
+    for domain in range(120, 232 - 1):   # 120-231: above the usual 0-101 range users pick by hand
+        handle = open(f"/tmp/pam_joint_test_domain_{domain}.lock", "w")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _DOMAIN_LOCK = handle
+        return domain
+    raise RuntimeError("no free ROS_DOMAIN_ID for this test session")
+
+
+os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
+
+
+@pytest.fixture(scope="session")
+def ros_domain_id() -> int:
+    return int(os.environ["ROS_DOMAIN_ID"])

@@ -1,0 +1,81 @@
+"""The real node graph, each node its own process, in lockstep: tracking, safety, determinism, the bag."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pam_joint_control.bag_reader import read_bag
+from pam_joint_control.bringup import DEFAULT_CONFIG, Bringup, GraphSpec
+from pam_joint_control.run_metrics import run_metrics
+from pam_joint_sim.batch import joint_metrics, run_from_config
+
+DURATION_S = 3.0
+
+
+def _run(spec: GraphSpec, timeout_s: float = 120.0) -> dict:
+    bringup = Bringup(spec)
+    try:
+        bringup.start()
+        deadline = time.monotonic() + timeout_s
+        reason = bringup.wait(lambda: time.monotonic() > deadline)
+    finally:
+        codes = bringup.stop()
+    assert reason == "finished", reason
+    assert all(code == 0 for code in codes.values()), codes
+    return codes
+
+
+@pytest.fixture(scope="module")
+def lockstep_bag(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("lockstep")
+    _run(GraphSpec(duration_s=DURATION_S, record=folder / "bag", log_dir=folder / "logs"))
+    return folder / "bag"
+
+
+def test_lockstep_graph_tracks_the_fig7_profile_safely(lockstep_bag):
+    metrics = run_metrics(read_bag(lockstep_bag))
+    assert metrics["control_steps"] == int(DURATION_S * 1000)
+    assert metrics["torque_rms_error_pct"] <= 5.0
+    assert metrics["stiffness_rms_error_pct"] <= 5.0
+    assert metrics["max_pressure_kpa"] <= metrics["supply_pressure_kpa"]
+    assert metrics["valves_both_open_steps"] == 0
+    assert metrics["lockstep_timeouts"] == 0
+
+
+def test_lockstep_graph_equals_the_batch_loop_bit_for_bit(lockstep_bag):
+    """Same core objects, same order, same seed: the distributed run is the batch run."""
+    graph = run_metrics(read_bag(lockstep_bag))
+    batch = joint_metrics(run_from_config(DEFAULT_CONFIG, DURATION_S), 1.0, 1.0 / 400.0)
+    for key, value in batch.items():
+        assert graph[key] == pytest.approx(value, rel=1e-12), key
+
+
+def test_bag_holds_every_step_of_every_topic(lockstep_bag):
+    bag = read_bag(lockstep_bag)
+    steps = int(DURATION_S * 1000) + 1
+    for name in ("/clock", "/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/pressure",
+                 "/muscle_2/force", "/muscle_1/target", "/muscle_2/valve_duty"):
+        assert bag.topics[name].stamp_ns.size == steps, name
+    duties = bag.series("muscle_1/valve_duty").values
+    assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()
+    assert bag.types["/muscle_1/pressure"] == "sensor_msgs/msg/FluidPressure"
+
+
+def test_bringup_stops_every_node_on_sigint(tmp_path):
+    """The bringup command itself, Ctrl-C mid-run: every node exits, within the grace period."""
+    command = [sys.executable, "-m", "pam_joint_control.bringup", "--log-dir", str(tmp_path / "logs"),
+               "--record", str(tmp_path / "bag")]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(8.0)
+    started = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    output, _ = process.communicate(timeout=30)
+    assert process.returncode == 0, output
+    assert time.monotonic() - started < 10.0
+    assert "stop requested" in output
+    assert read_bag(tmp_path / "bag").series("plant/true_state").stamp_ns.size > 0
+    leftovers = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert [p for p in leftovers if int(p) != os.getpid()] == []

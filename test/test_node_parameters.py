@@ -1,0 +1,35 @@
+"""A running node refuses an invalid parameter with a reason and keeps the old value (in-process rclpy)."""
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+from pam_joint_control.smc_node import SlidingModeController
+
+
+@pytest.fixture
+def smc_node():
+    rclpy.init(args=["--ros-args", "-r", "__node:=smc_test", "-p", "switching_gain:=5.0"])
+    node = SlidingModeController()
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def test_invalid_startup_value_is_rejected_and_default_kept(smc_node):
+    assert smc_node.params["switching_gain"] == 0.1
+    assert smc_node.params.rejections == 1
+
+
+def test_live_change_validated_and_applied_between_steps(smc_node):
+    result = smc_node.set_parameters([Parameter("switching_gain", value=1.5)])[0]
+    assert not result.successful   # rclpy's range check (from our descriptor) or ours: both name it all
+    assert "switching_gain" in result.reason and "1.5" in result.reason and "1.0" in result.reason
+    assert smc_node.loop.law.gains.switching_gain == 0.1
+    smc_node.loop.law.integral_pa = 123.0
+    assert smc_node.set_parameters([Parameter("switching_gain", value=0.2)])[0].successful
+    assert smc_node.loop.law.gains.switching_gain == 0.2
+    assert smc_node.loop.law.integral_pa == 123.0          # bumpless: the integral survives the rebuild
+    assert not smc_node.set_parameters([Parameter("muscle_index", value=2)])[0].successful   # read-only
+    result = smc_node.set_parameters([Parameter("duty_map", value="bang_bang")])[0]
+    assert not result.successful and "duty_map='bang_bang' is not one of" in result.reason
+    assert smc_node.params["duty_map"] == "averaging"

@@ -1,0 +1,35 @@
+"""Array layouts: stamp and values survive a round trip; another layout is refused."""
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Float64MultiArray
+
+from pam_joint_msgs_py.topics import (MUSCLE_TARGET_LAYOUT, VALVE_DUTY_LAYOUT, LayoutError, all_topics,
+                                      markdown_table)
+
+
+def test_round_trip_through_cdr():
+    message = VALVE_DUTY_LAYOUT.pack(12_345_678_901, (0.25, 0.0))
+    back = deserialize_message(serialize_message(message), Float64MultiArray)
+    assert VALVE_DUTY_LAYOUT.unpack(back) == (12_345_678_901, (0.25, 0.0))
+
+
+def test_other_layout_or_length_is_refused():
+    message = MUSCLE_TARGET_LAYOUT.pack(1, (1.0, 2.0, 3.0, 4.0, 0.0))
+    with pytest.raises(LayoutError):
+        VALVE_DUTY_LAYOUT.unpack(message)
+    message = VALVE_DUTY_LAYOUT.pack(1, (0.1, 0.0))
+    message.layout.dim[0].label = "inlet,exhaust"
+    message.data = [0.0, 1.0, 0.1, 0.0]
+    with pytest.raises(LayoutError, match="label"):
+        VALVE_DUTY_LAYOUT.unpack(message)
+    message.data = [float("nan"), 0.0, 0.1, 0.0]
+    message.layout.dim[0].label = VALVE_DUTY_LAYOUT.label
+    with pytest.raises(LayoutError, match="stamp"):
+        VALVE_DUTY_LAYOUT.unpack(message)
+
+
+def test_topic_names_are_relative_except_clock():
+    names = [t.name for t in all_topics()]
+    assert len(names) == len(set(names))
+    assert [n for n in names if n.startswith("/")] == ["/clock"]
+    assert "muscle_1/valve_duty" in markdown_table()
