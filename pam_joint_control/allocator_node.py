@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from pam_joint_control.allocator import targets_for_setpoint
 from pam_joint_control.input_checks import RejectionLog, all_finite
@@ -58,10 +57,10 @@ class Allocator(Node):
         self.hot.subscribe(JOINT_STATES, self._on_joint_states)
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
-            self.hot.subscribe(JOINT_SETPOINT, self._on_joint_setpoint)
+            self.hot.subscribe(JOINT_SETPOINT, self._on_joint_setpoint, raw=True)
         else:
             self.setpoint_topic = MUSCLE_FORCE_SETPOINT
-            self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint)
+            self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint, raw=True)
 
     def _configure(self, _changed) -> None:
         self.geometry = geometry_from(self.params.values)
@@ -73,9 +72,9 @@ class Allocator(Node):
             return
         self._offer("measurement", stamp_to_ns(message.header.stamp), message.position[0])
 
-    def _unpack_setpoint(self, message):
+    def _unpack_setpoint(self, data: bytes):
         try:
-            stamp_ns, values = self.setpoint_topic.layout.unpack(message)
+            stamp_ns, values = self.setpoint_topic.layout.deserialize(data)
         except LayoutError as error:
             self.rejections.reject(self.setpoint_topic.name, str(error))
             return None
@@ -84,14 +83,14 @@ class Allocator(Node):
             return None
         return stamp_ns, values
 
-    def _on_joint_setpoint(self, message: Float64MultiArray) -> None:
-        unpacked = self._unpack_setpoint(message)
+    def _on_joint_setpoint(self, data: bytes) -> None:
+        unpacked = self._unpack_setpoint(data)
         if unpacked is not None:
             stamp_ns, values = unpacked
             self._offer("setpoint", stamp_ns, (stamp_ns, JointSetpoint(*values)))
 
-    def _on_force_setpoint(self, message: Float64MultiArray) -> None:
-        unpacked = self._unpack_setpoint(message)
+    def _on_force_setpoint(self, data: bytes) -> None:
+        unpacked = self._unpack_setpoint(data)
         if unpacked is not None:
             stamp_ns, (f1, r1, f2, r2) = unpacked
             self._offer("setpoint", stamp_ns, (stamp_ns, MuscleForceSetpoint((f1, f2), (r1, r2))))
@@ -111,8 +110,8 @@ class Allocator(Node):
         targets = targets_for_setpoint(setpoint, joint_angle_rad, self.supply_pa, self.geometry)
         projected = targets[2]
         self.projected_steps += projected
-        messages = [self.target_layout.pack(stamp_ns, (t.force_n, t.pressure_pa, t.pressure_rate_pa_per_s,
-                                                        t.length_m, float(projected))) for t in targets[:2]]
+        messages = [self.target_layout.serialize(stamp_ns, (t.force_n, t.pressure_pa, t.pressure_rate_pa_per_s,
+                                                             t.length_m, float(projected))) for t in targets[:2]]
         for publisher, message in zip(self.target_publishers, messages):
             publisher.publish(message)
         self.cached_targets = messages

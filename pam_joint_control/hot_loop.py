@@ -45,6 +45,7 @@ class HotLoop:
         self.with_info = []
         self.periodic = []          # [period_ns, next_due_ns, callback]
         self.service_period_ns = int(service_period_s * 1e9)
+        self.next_service_ns = 0    # kept across run() calls: the lockstep simulator calls run() every step
         self._wait_set = None
 
     def subscribe(self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False):
@@ -104,16 +105,15 @@ class HotLoop:
             handles.enter_context(self.node.context.handle)
             for subscription in self.subscriptions:
                 handles.enter_context(subscription.handle)
-            next_service_ns = 0
             while not stop.requested and self.node.context.ok():
                 if until is not None and until():
                     return True
                 now_ns = time.monotonic_ns()
                 if deadline_ns is not None and now_ns >= deadline_ns:
                     return False
-                if now_ns >= next_service_ns:
+                if now_ns >= self.next_service_ns:
                     executor.spin_once(timeout_sec=0.0)
-                    next_service_ns = now_ns + self.service_period_ns
+                    self.next_service_ns = now_ns + self.service_period_ns
                 for entry in self.periodic:
                     if now_ns >= entry[1]:
                         entry[1] += entry[0]
@@ -122,7 +122,7 @@ class HotLoop:
                         entry[2]()
                 if self.take_all():
                     continue
-                wake_ns = next_service_ns
+                wake_ns = self.next_service_ns
                 for entry in self.periodic:
                     wake_ns = min(wake_ns, entry[1])
                 if deadline_ns is not None:

@@ -55,7 +55,7 @@ class ReferenceGenerator(Node):
         else:
             values = (setpoint.forces_n[0], setpoint.force_rates_n_per_s[0], setpoint.forces_n[1],
                       setpoint.force_rates_n_per_s[1])
-        self.publisher.publish(self.layout.pack(stamp_ns, values))
+        self.publisher.publish(self.layout.serialize(stamp_ns, values))
         self.published += 1
 
 

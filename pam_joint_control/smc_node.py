@@ -11,7 +11,6 @@ import math
 
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure
-from std_msgs.msg import Float64MultiArray
 
 from pam_joint_control.input_checks import RejectionLog, all_finite
 from pam_joint_control.input_sync import NEW, REPEAT, STALE, StampedInputs
@@ -42,9 +41,9 @@ class SlidingModeController(Node):
                                 if self.params["publish_controller_state"] else None)
         self.cached_duty = None
         self.hot = HotLoop(self)
-        self.hot.subscribe(self.topics["target"], self._on_target)
+        self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
         self.hot.subscribe(self.topics["pressure"], self._on_pressure)
-        self.hot.subscribe(self.topics["force"], self._on_force)
+        self.hot.subscribe(self.topics["force"], self._on_force, raw=True)
 
     def _configure(self, _changed) -> None:
         """(Re)build the force loop from the parameters, keeping the integral (bumpless)."""
@@ -54,10 +53,10 @@ class SlidingModeController(Node):
                                     valve_timing_from(values))
         self.loop.law.integral_pa = integral
 
-    def _unpack(self, leaf: str, message):
+    def _unpack(self, leaf: str, data: bytes):
         topic = self.topics[leaf]
         try:
-            stamp_ns, values = topic.layout.unpack(message)
+            stamp_ns, values = topic.layout.deserialize(data)
         except LayoutError as error:
             self.rejections.reject(topic.name, str(error))
             return None
@@ -66,8 +65,8 @@ class SlidingModeController(Node):
             return None
         return stamp_ns, values
 
-    def _on_target(self, message: Float64MultiArray) -> None:
-        unpacked = self._unpack("target", message)
+    def _on_target(self, data: bytes) -> None:
+        unpacked = self._unpack("target", data)
         if unpacked is not None:
             stamp_ns, (force, pressure, pressure_rate, length, _projected) = unpacked
             self._offer("target", stamp_ns, MuscleTarget(force, pressure, pressure_rate, length))
@@ -78,8 +77,8 @@ class SlidingModeController(Node):
             return
         self._offer("pressure", stamp_to_ns(message.header.stamp), message.fluid_pressure)
 
-    def _on_force(self, message: Float64MultiArray) -> None:
-        unpacked = self._unpack("force", message)
+    def _on_force(self, data: bytes) -> None:
+        unpacked = self._unpack("force", data)
         if unpacked is not None:
             self._offer("force", unpacked[0], unpacked[1][0])
 
@@ -96,12 +95,12 @@ class SlidingModeController(Node):
         dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
         self.previous_stamp_ns = stamp_ns
         command = self.loop.update(dt_s, values["target"], values["pressure"], values["force"])
-        duty = self.topics["valve_duty"].layout.pack(stamp_ns, (command.inlet_duty, command.exhaust_duty))
+        duty = self.topics["valve_duty"].layout.serialize(stamp_ns, (command.inlet_duty, command.exhaust_duty))
         self.duty_publisher.publish(duty)
         self.cached_duty = duty
         law = command.law
         if self.state_publisher is not None:
-            self.state_publisher.publish(self.topics["controller_state"].layout.pack(
+            self.state_publisher.publish(self.topics["controller_state"].layout.serialize(
                 stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
                            self.loop.law.integral_pa)))
         self.steps += 1

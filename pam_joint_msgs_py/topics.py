@@ -10,7 +10,9 @@ and label, so a message of another layout is rejected, never misread.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
+from functools import cached_property
 
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -33,6 +35,29 @@ class ArrayLayout:
     @property
     def label(self) -> str:
         return ",".join(self.fields)
+
+    @cached_property
+    def _cdr_prefix(self) -> bytes:
+        """CDR (little endian) of everything before the float64 values: the layout and the data length."""
+        label = self.label.encode() + b"\0"
+        body = struct.pack("<II", 1, len(label)) + label
+        body += b"\0" * (-len(body) % 4)
+        body += struct.pack("<IIII", len(self.fields), len(self.fields), 0, len(self.fields))
+        body += b"\0" * (-len(body) % 8)   # float64 aligns to 8 from the start of the body
+        return b"\x00\x01\x00\x00" + body
+
+    @cached_property
+    def _cdr_values(self) -> struct.Struct:
+        return struct.Struct(f"<{len(self.fields)}d")
+
+    def serialize(self, stamp_ns: int, values) -> bytes:
+        """The serialized message :meth:`pack` would give, built directly (publish it raw).
+
+        rclpy converts a message object to C before the middleware serializes it; handing it the
+        bytes skips that, about a third of a publish's CPU here (test_topics checks the bytes).
+        """
+        return self._cdr_prefix + self._cdr_values.pack(
+            float(stamp_ns // 1_000_000_000), float(stamp_ns % 1_000_000_000), *values)
 
     def pack(self, stamp_ns: int, values) -> Float64MultiArray:
         """A message with the stamp [ns] and ``values`` (the fields after the stamp)."""
@@ -59,6 +84,28 @@ class ArrayLayout:
                 0 <= nanoseconds < 1e9):
             raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
         return int(seconds) * 1_000_000_000 + int(nanoseconds), tuple(data[2:])
+
+
+    def deserialize(self, data: bytes):
+        """(stamp_ns, values) from a serialized message (subscribe with raw=True); LayoutError if not ours.
+
+        A message of this layout is the fixed prefix followed by the values, so checking the
+        prefix checks dimension label, size and data length at once.
+        """
+        prefix = self._cdr_prefix
+        if len(data) != len(prefix) + self._cdr_values.size or not data.startswith(prefix):
+            from rclpy.serialization import deserialize_message
+            try:
+                message = deserialize_message(data, Float64MultiArray)
+            except Exception as error:   # not even a Float64MultiArray
+                raise LayoutError(f"not a Float64MultiArray: {error}") from error
+            return self.unpack(message)   # raises the precise LayoutError (or accepts big-endian CDR)
+        values = self._cdr_values.unpack_from(data, len(prefix))
+        seconds, nanoseconds = values[0], values[1]
+        if not (math.isfinite(seconds) and math.isfinite(nanoseconds)) or seconds < 0 or not (
+                0 <= nanoseconds < 1e9):
+            raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
+        return int(seconds) * 1_000_000_000 + int(nanoseconds), values[2:]
 
 
 def _layout(*fields_and_units) -> ArrayLayout:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
@@ -54,7 +55,7 @@ class PlantSimulator(Node):
         self.status_publisher = create_publisher(self, PLANT_STATUS)
         self.hot = HotLoop(self)
         self.duty_subscriptions = [
-            self.hot.subscribe(t["valve_duty"], lambda message, index=i: self._on_duty(index, message))
+            self.hot.subscribe(t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True)
             for i, t in enumerate(self.muscle_topics)]
         self.joint_state = JointState()
         self.joint_state.name = [self.params["joint_name"]]
@@ -66,10 +67,10 @@ class PlantSimulator(Node):
             self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
 
     # -- duties in -------------------------------------------------------------------------
-    def _on_duty(self, index: int, message: Float64MultiArray) -> None:
+    def _on_duty(self, index: int, data: bytes) -> None:
         topic = self.muscle_topics[index]["valve_duty"]
         try:
-            stamp_ns, (inlet, exhaust) = topic.layout.unpack(message)
+            stamp_ns, (inlet, exhaust) = topic.layout.deserialize(data)
         except LayoutError as error:
             self.rejections.reject(topic.name, str(error))
             self.rejected_duty_commands += 1
@@ -88,7 +89,7 @@ class PlantSimulator(Node):
         if self.clock_publisher is not None:
             clock = Clock()
             ns_to_stamp(stamp_ns, clock.clock)
-            self.clock_publisher.publish(clock)
+            self.clock_publisher.publish(serialize_message(clock))
         readings = self.plant.read_sensors()
         truth = self.plant.true_state()
         joint_state = self.joint_state
@@ -96,20 +97,20 @@ class PlantSimulator(Node):
         joint_state.position = [readings.angle_rad]
         joint_state.velocity = [readings.velocity_rad_per_s]
         joint_state.effort = [self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])]
-        self.joint_publisher.publish(joint_state)
+        self.joint_publisher.publish(serialize_message(joint_state))
         for i in range(2):
             pressure = self.pressure_messages[i]
             ns_to_stamp(stamp_ns, pressure.header.stamp)
             pressure.fluid_pressure = readings.pressures_pa[i]
-            self.pressure_publishers[i].publish(pressure)
+            self.pressure_publishers[i].publish(serialize_message(pressure))
             self.force_publishers[i].publish(
-                self.muscle_topics[i]["force"].layout.pack(stamp_ns, (readings.forces_n[i],)))
-        self.truth_publisher.publish(TRUE_STATE.layout.pack(stamp_ns, (
+                self.muscle_topics[i]["force"].layout.serialize(stamp_ns, (readings.forces_n[i],)))
+        self.truth_publisher.publish(TRUE_STATE.layout.serialize(stamp_ns, (
             truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
             truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions)))
 
     def _publish_status(self, stamp_ns: int) -> None:
-        self.status_publisher.publish(PLANT_STATUS.layout.pack(stamp_ns, (
+        self.status_publisher.publish(PLANT_STATUS.layout.serialize(stamp_ns, (
             float(self.steps), float(self.lockstep_timeouts), float(self.rejected_duty_commands),
             float(self.both_open_commands), float(self.plant.both_open_steps), self.plant.max_pressure_pa,
             float(self.finished))))

@@ -33,3 +33,14 @@ def test_topic_names_are_relative_except_clock():
     assert len(names) == len(set(names))
     assert [n for n in names if n.startswith("/")] == ["/clock"]
     assert "muscle_1/valve_duty" in markdown_table()
+
+
+def test_direct_serialization_equals_rclpy_serialization():
+    """Same length and same decoded message (padding bytes are unspecified in CDR, so not compared)."""
+    for layout in (VALVE_DUTY_LAYOUT, MUSCLE_TARGET_LAYOUT):
+        values = tuple(0.5 + i for i in range(len(layout.fields) - 2))
+        ours = layout.serialize(98_765_432_101, values)
+        reference = serialize_message(layout.pack(98_765_432_101, values))
+        assert len(ours) == len(reference)
+        assert deserialize_message(ours, Float64MultiArray) == layout.pack(98_765_432_101, values)
+        assert layout.unpack(deserialize_message(ours, Float64MultiArray)) == (98_765_432_101, values)
