@@ -1,27 +1,35 @@
-# Quick start: `make demo` and `make test` set everything up themselves (Python 3.11+ is all they need).
+# Quick start: `make demo` and `make test` set everything up themselves (Python 3.11-3.13 is all they need).
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
-# DDS stays on this machine; a fixed domain keeps the demo apart from other ROS graphs here.
+PIP    := $(PY) -m pip --disable-pip-version-check --quiet
+RUNTIME_STAMP := $(VENV)/.runtime-installed
+DEV_STAMP     := $(VENV)/.dev-installed
+# DDS stays on this machine unless you chose otherwise; a fixed domain keeps the demo apart from other graphs.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 DEMO_DOMAIN_ID ?= 37
 
 .PHONY: setup demo test clean
 
-$(STAMP): requirements.txt requirements-dev.txt setup.py
-	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
-	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
-	touch $(VENV)/COLCON_IGNORE $(STAMP)
+$(RUNTIME_STAMP): requirements.txt setup.py
+	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if (3, 11) <= v <= (3, 13) else \
+	  f"pam_joint needs Python 3.11-3.13 (ROS 2 Jazzy wheels); {sys.executable} is {v[0]}.{v[1]}")'
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -r requirements.txt
+	$(PIP) install --no-deps -e .
+	touch $(VENV)/COLCON_IGNORE $@
 
-setup: $(STAMP)
+$(DEV_STAMP): $(RUNTIME_STAMP) requirements-dev.txt
+	$(PIP) install -r requirements-dev.txt
+	touch $@
 
-demo: setup
+setup: $(DEV_STAMP)
+
+demo: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.demo $(ARGS)
 
-test: setup
+test: $(DEV_STAMP)
 	$(PY) -m pytest -q test $(ARGS)
 
 clean:
-	rm -rf $(VENV) build install log runs .pytest_cache
+	rm -rf $(VENV) build install log runs .pytest_cache .hypothesis
