@@ -177,23 +177,25 @@ class Bringup:
         self.processes.append(node)
 
     def start(self) -> None:
+        """Recorders and controllers at once; each simulator once its recorder matched every publisher."""
         spec = self.spec
-        for index, namespace in enumerate(spec.namespaces()):
+        recorders = {}
+        for namespace in spec.namespaces():
             if spec.record is not None:
                 bag = spec.record if spec.joints == 1 else spec.record / namespace.strip("/").replace("/", "_")
                 description = {"scenario": spec.scenario, "clock_mode": spec.clock_mode,
                                "duty_map": spec.duty_map or "averaging", "namespace": namespace,
                                "duration_s": spec.duration_s}
-                recorder = self._node(*RECORDER, namespace, {
+                recorders[namespace] = self._node(*RECORDER, namespace, {
                     "bag_path": str(bag), "run_description": json.dumps(description),
                     "wait_for_publishers": ",".join(self._controller_topics())})
-                self._launch(recorder)
-                self._wait_for_line(recorder, "recording ", 30.0)
+                self._launch(recorders[namespace])
             for name, module in CONTROLLER_NODES:
                 self._launch(self._node(name, module, namespace))
-            if spec.record is not None:
+        for namespace in spec.namespaces():
+            if namespace in recorders:
                 # Volatile topics: a message sent before the recorder matched its publisher is lost.
-                self._wait_for_line(recorder, "publishers matched", 30.0)
+                self._wait_for_line(recorders[namespace], "publishers matched", 60.0)
             self._launch(self._node(*SIMULATOR, namespace))
 
     def _wait_for_line(self, node: NodeProcess, text: str, timeout_s: float) -> None:
