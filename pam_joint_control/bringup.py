@@ -70,7 +70,7 @@ def _format_value(value) -> str:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, str):
-        return "'" + value.replace("'", "''") + "'"   # a YAML string, whatever it contains
+        return "'" + value.replace("'", "''") + "'"   # a single-quoted YAML string, whatever it contains
     return str(value)
 
 
@@ -161,11 +161,16 @@ class Bringup:
     def _node(self, name: str, module: str, namespace: str, extra: dict | None = None) -> NodeProcess:
         values = self._parameters(name)
         values.update(extra or {})
-        command = [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
-                   "--params-file", str(self.spec.config)]
-        for key, value in values.items():
-            command += ["-p", f"{key}:={_format_value(value)}"]
         label = namespace.strip("/").replace("/", "_") or "root"
+        # Overrides go in a node-specific file after the package YAML: rcl ranks a `-p` override like a
+        # `/**` entry, below the YAML's `/**/<node>` sections, so `-p` would silently lose to them.
+        overrides = self.spec.log_dir / f"{label}_{name}.params.yaml"
+        overrides.parent.mkdir(parents=True, exist_ok=True)
+        lines = [f"/**/{name}:", "  ros__parameters:"]
+        lines += [f"    {key}: {_format_value(value)}" for key, value in values.items()]
+        overrides.write_text("\n".join(lines) + "\n")
+        command = [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
+                   "--params-file", str(self.spec.config), "--params-file", str(overrides)]
         return NodeProcess(name, namespace, command, self.spec.log_dir / f"{label}_{name}.log")
 
     def _launch(self, node: NodeProcess) -> None:
