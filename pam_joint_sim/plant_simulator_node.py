@@ -63,8 +63,6 @@ class PlantSimulator(Node):
         self.wall_origin_ns = None
         self.finished = False
         self.stepping_started = None
-        if not self.lockstep:
-            self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
 
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, data: bytes) -> None:
@@ -138,13 +136,16 @@ class PlantSimulator(Node):
                             timeout_s=timeout_s)
 
     def run(self, executor, stop) -> int:
-        if not self.lockstep:
-            self.hot.run(executor, stop, until=lambda: self.finished)
-            return 0
+        # Both modes: start only once the controllers (and a recorder, if asked) are connected.
         if not self._wait_for_graph(executor, stop):
             if not stop.requested:
                 self.get_logger().error("controllers did not appear within startup_timeout_s")
                 return 2
+            return 0
+        if not self.lockstep:
+            self.stepping_started = time.monotonic()
+            self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
+            self.hot.run(executor, stop, until=lambda: self.finished)
             return 0
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         timeout_s = self.params["lockstep_timeout_s"]

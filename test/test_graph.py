@@ -79,3 +79,18 @@ def test_bringup_stops_every_node_on_sigint(tmp_path):
     assert read_bag(tmp_path / "bag").series("plant/true_state").stamp_ns.size > 0
     leftovers = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert [p for p in leftovers if int(p) != os.getpid()] == []
+
+
+def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
+    """Real time: the simulator steps on the wall clock (stamps are wall time) and stays safe."""
+    _run(GraphSpec(clock_mode="realtime", duration_s=2.0, record=tmp_path / "bag", log_dir=tmp_path / "logs",
+                   overrides={"smc_1": {"switching_gain": 0.2}}))
+    bag = read_bag(tmp_path / "bag")
+    truth = bag.series("plant/true_state")
+    assert truth.stamp_ns.min() > 1_600_000_000 * 10**9          # wall-clock stamps, not simulated time
+    assert "/clock" not in bag.topics or bag.topics["/clock"].stamp_ns.size == 0
+    assert truth.column("pressure_1_pa").max() <= 400e3
+    for index in (1, 2):
+        duties = bag.series(f"muscle_{index}/valve_duty").values
+        assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()
+    assert "switching_gain: 0.2" in (tmp_path / "logs" / "root_smc_1.params.yaml").read_text()
