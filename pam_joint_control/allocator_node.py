@@ -19,8 +19,7 @@ from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.setpoints import JointSetpoint, MuscleForceSetpoint
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import (JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, LayoutError,
-                                      muscle_topics, stamp_to_ns)
+from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
 
 # Longest gap over which a wall-clock setpoint is carried forward by its rates.
 _MAX_EXTRAPOLATION_S = 0.01
@@ -72,25 +71,14 @@ class Allocator(Node):
             return
         self._offer("measurement", stamp_to_ns(message.header.stamp), message.position[0])
 
-    def _unpack_setpoint(self, data: bytes):
-        try:
-            stamp_ns, values = self.setpoint_topic.layout.deserialize(data)
-        except LayoutError as error:
-            self.rejections.reject(self.setpoint_topic.name, str(error))
-            return None
-        if not all_finite(values):
-            self.rejections.reject(self.setpoint_topic.name, "non-finite value")
-            return None
-        return stamp_ns, values
-
     def _on_joint_setpoint(self, data: bytes) -> None:
-        unpacked = self._unpack_setpoint(data)
+        unpacked = self.rejections.decode(self.setpoint_topic, data)
         if unpacked is not None:
             stamp_ns, values = unpacked
             self._offer("setpoint", stamp_ns, (stamp_ns, JointSetpoint(*values)))
 
     def _on_force_setpoint(self, data: bytes) -> None:
-        unpacked = self._unpack_setpoint(data)
+        unpacked = self.rejections.decode(self.setpoint_topic, data)
         if unpacked is not None:
             stamp_ns, (f1, r1, f2, r2) = unpacked
             self._offer("setpoint", stamp_ns, (stamp_ns, MuscleForceSetpoint((f1, f2), (r1, r2))))

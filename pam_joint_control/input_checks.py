@@ -30,3 +30,19 @@ class RejectionLog:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+    def decode(self, topic, data: bytes):
+        """(stamp_ns, values) of a serialized array message of ``topic``, or None once rejected and counted.
+
+        Rejects another layout and any non-finite value.
+        """
+        from pam_joint_msgs_py.topics import LayoutError
+        try:
+            stamp_ns, values = topic.layout.deserialize(data)
+        except LayoutError as error:
+            self.reject(topic.name, str(error))
+            return None
+        if not all_finite(values):
+            self.reject(topic.name, "non-finite value")
+            return None
+        return stamp_ns, values

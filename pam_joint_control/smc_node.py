@@ -12,7 +12,7 @@ import math
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure
 
-from pam_joint_control.input_checks import RejectionLog, all_finite
+from pam_joint_control.input_checks import RejectionLog
 from pam_joint_control.input_sync import NEW, REPEAT, STALE, StampedInputs
 from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
 from pam_joint_control.node_parameters import SMC, gains_from, geometry_from, valve_timing_from
@@ -20,7 +20,7 @@ from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import LayoutError, muscle_topics, stamp_to_ns
+from pam_joint_msgs_py.topics import muscle_topics, stamp_to_ns
 
 
 class SlidingModeController(Node):
@@ -53,20 +53,8 @@ class SlidingModeController(Node):
                                     valve_timing_from(values))
         self.loop.law.integral_pa = integral
 
-    def _unpack(self, leaf: str, data: bytes):
-        topic = self.topics[leaf]
-        try:
-            stamp_ns, values = topic.layout.deserialize(data)
-        except LayoutError as error:
-            self.rejections.reject(topic.name, str(error))
-            return None
-        if not all_finite(values):
-            self.rejections.reject(topic.name, "non-finite value")
-            return None
-        return stamp_ns, values
-
     def _on_target(self, data: bytes) -> None:
-        unpacked = self._unpack("target", data)
+        unpacked = self.rejections.decode(self.topics["target"], data)
         if unpacked is not None:
             stamp_ns, (force, pressure, pressure_rate, length, _projected) = unpacked
             self._offer("target", stamp_ns, MuscleTarget(force, pressure, pressure_rate, length))
@@ -78,7 +66,7 @@ class SlidingModeController(Node):
         self._offer("pressure", stamp_to_ns(message.header.stamp), message.fluid_pressure)
 
     def _on_force(self, data: bytes) -> None:
-        unpacked = self._unpack("force", data)
+        unpacked = self.rejections.decode(self.topics["force"], data)
         if unpacked is not None:
             self._offer("force", unpacked[0], unpacked[1][0])
 

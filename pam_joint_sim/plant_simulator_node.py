@@ -69,7 +69,7 @@ class PlantSimulator(Node):
         topic = self.muscle_topics[index]["valve_duty"]
         try:
             stamp_ns, (inlet, exhaust) = topic.layout.deserialize(data)
-        except LayoutError as error:
+        except LayoutError as error:   # non-finite duties are not rejected here: sanitize_duties closes the valves
             self.rejections.reject(topic.name, str(error))
             self.rejected_duty_commands += 1
             return
