@@ -15,8 +15,8 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "rosbags"],
-    extras_require={"test": ["pytest", "hypothesis"]},
+    install_requires=["setuptools", "numpy", "rosbags", "matplotlib", "tqdm"],
+    extras_require={"test": ["pytest", "hypothesis", "mcap", "mcap-ros2-support"]},
     zip_safe=True,
     maintainer="pam_joint maintainers",
     maintainer_email="maintainers@pam-joint.dev",
@@ -32,6 +32,7 @@ setup(
             "recorder = pam_joint_control.recorder_node:main",
             "bringup = pam_joint_control.bringup:main",
             "demo = pam_joint_control.demo:main",
+            "pam_joint_inspect = pam_joint_control.inspect_bag:main",
         ],
     },
 )

@@ -40,23 +40,44 @@ class TopicSeries:
 @dataclass
 class BagContents:
     path: Path
+    storage: str = ""
     topics: dict = field(default_factory=dict)     # resolved name -> TopicSeries
     types: dict = field(default_factory=dict)      # resolved name -> type name
     description: dict = field(default_factory=dict)
     namespace: str = "/"
 
+    def resolve(self, relative_name: str) -> str:
+        return relative_name if relative_name.startswith("/") else self.namespace.rstrip("/") + "/" + relative_name
+
+    def has(self, relative_name: str) -> bool:
+        name = self.resolve(relative_name)
+        return name in self.topics and self.topics[name].stamp_ns.size > 0
+
     def series(self, relative_name: str) -> TopicSeries:
-        name = relative_name if relative_name.startswith("/") else self.namespace.rstrip("/") + "/" + relative_name
-        if name not in self.topics:
-            raise BagError(f"{self.path}: topic {name} missing from the bag")
+        name = self.resolve(relative_name)
+        if name not in self.topics or self.topics[name].stamp_ns.size == 0:
+            raise BagError(f"{self.path}: topic {name} missing from the bag (not a pam_joint run of this kind?)")
         return self.topics[name]
 
 
-def _run_description(path: Path) -> dict:
+def _metadata(path: Path) -> dict:
     from ruamel.yaml import YAML
-    metadata = YAML(typ="safe").load((path / "metadata.yaml").read_text())
-    custom = metadata.get("rosbag2_bagfile_information", {}).get("custom_data") or {}
-    return json.loads(custom.get(RUN_DESCRIPTION_KEY, "{}"))
+    try:
+        return YAML(typ="safe").load((path / "metadata.yaml").read_text()).get("rosbag2_bagfile_information", {})
+    except Exception as error:
+        raise BagError(f"{path}: metadata.yaml is not rosbag2 metadata: {error}") from error
+
+
+def _run_description(path: Path) -> dict:
+    custom = _metadata(path).get("custom_data") or {}
+    try:
+        return json.loads(custom.get(RUN_DESCRIPTION_KEY, "{}"))
+    except json.JSONDecodeError as error:
+        raise BagError(f"{path}: custom data {RUN_DESCRIPTION_KEY} is not JSON: {error}") from error
+
+
+def _storage_of(path: Path) -> str:
+    return str(_metadata(path).get("storage_identifier", "unknown"))
 
 
 def _namespace_of(names) -> str:
@@ -66,8 +87,11 @@ def _namespace_of(names) -> str:
     return "/"
 
 
-def read_bag(path, relative_topics=None) -> BagContents:
-    """Load the listed topics (relative names; default all of the contract) from a bag folder."""
+def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
+    """Load the listed topics (relative names; default all of the contract) from a bag folder.
+
+    ``progress``: show a progress bar on stderr (tqdm) while reading.
+    """
     path = Path(path)
     if not (path / "metadata.yaml").is_file():
         raise BagError(f"{path}: not a rosbag2 folder (no metadata.yaml)")
@@ -76,8 +100,8 @@ def read_bag(path, relative_topics=None) -> BagContents:
         reader.open()
     except Exception as error:   # rosbags raises several types for a damaged bag
         raise BagError(f"{path}: cannot open bag: {error}") from error
-    contents = BagContents(path, description=_run_description(path))
-    contents.namespace = _namespace_of([c.topic for c in reader.connections])
+    contents = BagContents(path, description=_run_description(path), storage=_storage_of(path))
+    contents.namespace = contents.description.get("namespace") or _namespace_of([c.topic for c in reader.connections])
     typestore = get_typestore(Stores.ROS2_JAZZY)
     contract = {t.name: t for t in all_topics()}
     wanted_relative = set(relative_topics) if relative_topics is not None else set(contract)
@@ -90,7 +114,12 @@ def read_bag(path, relative_topics=None) -> BagContents:
 
     connections = [c for c in reader.connections if relative(c.topic) in wanted_relative]
     raw = {c.topic: ([], []) for c in connections}
-    for connection, timestamp, data in reader.messages(connections=connections):
+    messages = reader.messages(connections=connections) if connections else []   # [] would mean "all"
+    if progress:
+        from tqdm import tqdm
+        messages = tqdm(messages, total=sum(c.msgcount for c in connections), unit="msg", desc=f"reading {path.name}",
+                        leave=False, mininterval=0.5)
+    for connection, timestamp, data in messages:
         times, payloads = raw[connection.topic]
         times.append(timestamp)
         payloads.append(data)

@@ -294,10 +294,20 @@ def spec_from_arguments(arguments) -> GraphSpec:
 
 
 class SignalFlag:
+    """While entered, SIGINT and SIGTERM only raise this flag; the previous handlers come back on exit."""
+
     def __init__(self):
         self.raised = False
-        signal.signal(signal.SIGINT, self)
-        signal.signal(signal.SIGTERM, self)
+        self._previous = {}
+
+    def __enter__(self):
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            self._previous[signum] = signal.signal(signum, self)
+        return self
+
+    def __exit__(self, *_):
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
 
     def __call__(self, *_):
         self.raised = True
@@ -305,15 +315,15 @@ class SignalFlag:
 
 def run_graph(spec: GraphSpec) -> tuple[str, dict]:
     """Start the graph, wait for the end or a signal, stop it; (reason, exit codes)."""
-    flag = SignalFlag()
-    bringup = Bringup(spec)
-    try:
-        bringup.start()
-        reason = bringup.wait(lambda: flag.raised)
-    except RuntimeError as error:
-        reason = str(error)
-    finally:
-        codes = bringup.stop()
+    with SignalFlag() as flag:
+        bringup = Bringup(spec)
+        try:
+            bringup.start()
+            reason = bringup.wait(lambda: flag.raised)
+        except RuntimeError as error:
+            reason = str(error)
+        finally:
+            codes = bringup.stop()
     return reason, codes
 
 

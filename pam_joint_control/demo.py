@@ -2,7 +2,9 @@
 
 Starts the graph in lockstep (separate processes), records every topic to
 ``<out>/bag`` (rosbag2, mcap), then computes the metrics from the bag alone,
-prints them and writes ``<out>/metrics.json``.
+prints them, writes ``<out>/metrics.json`` and draws the figures
+``<out>/*.png``, through the same code as ``pam_joint_inspect metrics`` and
+``plot`` (so the inspector on the bag reproduces metrics.json exactly).
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ from pathlib import Path
 
 from pam_joint_control.bag_reader import BagError, read_bag
 from pam_joint_control.bringup import argument_parser, run_graph, spec_from_arguments
-from pam_joint_control.run_metrics import run_metrics
+from pam_joint_control.plots import write_figures
+from pam_joint_control.run_metrics import run_metrics, run_signals
 
 
 def format_metrics(metrics: dict) -> str:
@@ -48,14 +51,16 @@ def main(argv=None) -> int:
         print(f"demo: the graph did not finish cleanly: {reason}; exit codes {codes}", file=sys.stderr)
         return 1
     try:
-        metrics = run_metrics(read_bag(spec.record))
+        bag = read_bag(spec.record, progress=True)
+        metrics = run_metrics(bag)
+        figures = write_figures(run_signals(bag), out)
     except BagError as error:
         print(f"demo: {error}", file=sys.stderr)
         return 1
-    metrics["graph_wall_s_including_startup"] = graph_s
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     print(format_metrics(metrics))
-    print(f"demo: wrote {out / 'metrics.json'} and {spec.record}")
+    print(f"demo: graph ran {graph_s:.1f} s wall including start-up and shutdown")
+    print(f"demo: wrote {out / 'metrics.json'}, {spec.record} and {len(figures)} figures in {out}")
     return 0
 
 

@@ -63,6 +63,7 @@ class Recorder(Node):
         self.writer = Writer(path, version=9, storage_plugin=storage)
         description = json.loads(self.params["run_description"])
         description["model"] = {spec.name: self.params[spec.name] for spec in MODEL}
+        description.setdefault("namespace", self.get_namespace())
         self.writer.set_custom_data(RUN_DESCRIPTION_KEY, json.dumps(description, sort_keys=True))
         self.writer.open()
         self.closed = False

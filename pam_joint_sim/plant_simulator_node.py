@@ -12,6 +12,7 @@ clock_mode realtime: a wall-clock timer steps the plant with the latest duties.
 """
 from __future__ import annotations
 
+import json
 import time
 
 from rclpy.node import Node
@@ -63,6 +64,7 @@ class PlantSimulator(Node):
         self.wall_origin_ns = None
         self.finished = False
         self.stepping_started = None
+        self.stepping_ended = None
 
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, data: bytes) -> None:
@@ -174,6 +176,7 @@ class PlantSimulator(Node):
                         f"{[i + 1 for i in range(2) if self.latest_duty_stamp_ns[i] < stamp_ns]}, holding last")
             self._advance(stamp_ns)
         self.finished = True
+        self.stepping_ended = time.monotonic()
         self._publish_status(self.plant.time_ns)
         return 0
 
@@ -189,10 +192,18 @@ class PlantSimulator(Node):
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         if duration_ns and self.plant.time_ns >= duration_ns:
             self.finished = True
+            self.stepping_ended = time.monotonic()
             self._publish_status(now_ns)
 
     def shutdown(self) -> None:
-        wall_s = time.monotonic() - self.stepping_started if self.stepping_started else 0.0
+        wall_s = (self.stepping_ended or time.monotonic()) - self.stepping_started if self.stepping_started else 0.0
+        if self.params["summary_path"]:
+            summary = {"steps": self.steps, "simulated_s": self.plant.time_s, "stepping_wall_s": wall_s,
+                       "lockstep_timeouts": self.lockstep_timeouts,
+                       "rejected_duty_commands": self.rejected_duty_commands,
+                       "max_pressure_pa": self.plant.max_pressure_pa, "clock_mode": self.params["clock_mode"]}
+            with open(self.params["summary_path"], "w") as handle:
+                json.dump(summary, handle, indent=2)
         self.get_logger().info(
             f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
             f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "

@@ -24,6 +24,8 @@ PLANT_SIMULATOR = ParameterSchema((
     P("min_subscribers", 1, "-", "subscribers each sensor topic must have before the first step", 0, 100,
       read_only=True),
     P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
+    P("summary_path", "", "", "if set, write a JSON summary (steps, stepping wall time, counters) here on exit",
+      read_only=True),
     P("plant_braid_length_m", 0.24, "m", "braid strand length b", 0.01, 2.0, read_only=True),
     P("plant_braid_turns", 1.4, "-", "braid turns n", 0.1, 20.0, read_only=True),
     P("plant_pulley_radius_m", 0.024, "m", "pulley radius r", 1e-3, 1.0, read_only=True),

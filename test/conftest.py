@@ -32,3 +32,15 @@ os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
 @pytest.fixture(scope="session")
 def ros_domain_id() -> int:
     return int(os.environ["ROS_DOMAIN_ID"])
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory):
+    """A shortened `make demo` (3 s simulated): the real graph in lockstep, recorded, scored and plotted."""
+    from pam_joint_control import demo
+    out = tmp_path_factory.mktemp("demo") / "run"
+    assert demo.main(["--duration", str(DEMO_DURATION_S), "--out", str(out)]) == 0
+    return out
+
+
+DEMO_DURATION_S = 3.0

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-EXECUTABLES = ("reference_generator", "allocator", "smc", "plant_simulator", "recorder", "bringup")
+EXECUTABLES = ("reference_generator", "allocator", "smc", "plant_simulator", "recorder", "bringup", "pam_joint_inspect")
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from pam_joint_control.bringup import DEFAULT_CONFIG, Bringup, GraphSpec
 from pam_joint_control.run_metrics import run_metrics
 from pam_joint_sim.batch import joint_metrics, run_from_config
 
-DURATION_S = 3.0
+from conftest import DEMO_DURATION_S as DURATION_S
 
 
 def _run(spec: GraphSpec, timeout_s: float = 120.0) -> dict:
@@ -29,10 +29,8 @@ def _run(spec: GraphSpec, timeout_s: float = 120.0) -> dict:
 
 
 @pytest.fixture(scope="module")
-def lockstep_bag(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("lockstep")
-    _run(GraphSpec(duration_s=DURATION_S, record=folder / "bag", log_dir=folder / "logs"))
-    return folder / "bag"
+def lockstep_bag(demo_run):
+    return demo_run / "bag"
 
 
 def test_lockstep_graph_tracks_the_fig7_profile_safely(lockstep_bag):
