@@ -81,6 +81,18 @@ def _die_with_parent() -> None:
         pass
 
 
+# The recorder runs at a lower CPU priority (set before it starts, so its DDS threads inherit it):
+# on a saturated machine the control loop goes first and the recorder catches up in the gaps.
+# The writers' history (1000 samples, 1 s at 1 kHz; pam_joint_msgs_py/qos.py) bounds how far
+# behind it may fall without losing a message; the tests count every message of every step.
+RECORDER_NICENESS = 10
+
+
+def _recorder_preexec() -> None:
+    _die_with_parent()
+    os.nice(RECORDER_NICENESS)
+
+
 @dataclass
 class NodeProcess:
     name: str
@@ -176,8 +188,9 @@ class Bringup:
     def _launch(self, node: NodeProcess) -> None:
         node.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(node.log_path, "w")
+        preexec = _recorder_preexec if node.name == RECORDER[0] else _die_with_parent
         node.process = subprocess.Popen(node.command, stdout=log, stderr=subprocess.STDOUT, env=self.env,
-                                        start_new_session=True, preexec_fn=_die_with_parent)
+                                        start_new_session=True, preexec_fn=preexec)
         log.close()
         self.processes.append(node)
 

@@ -65,6 +65,7 @@ class PlantSimulator(Node):
         self.finished = False
         self.stepping_started = None
         self.stepping_ended = None
+        self.sent_step = None   # (stamp_ns, [(publisher, bytes)]) of the last step published
 
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, data: bytes) -> None:
@@ -86,10 +87,20 @@ class PlantSimulator(Node):
 
     # -- sensors out -----------------------------------------------------------------------
     def _publish_step(self, stamp_ns: int) -> None:
+        """Sample the sensors once for this stamp and publish; a re-send of the same stamp repeats the bytes.
+
+        Sampling again would draw new noise and shift the noise stream, so a run that needed a
+        re-send (slow discovery at start-up, a lost message) would no longer be deterministic.
+        """
+        if self.sent_step is not None and self.sent_step[0] == stamp_ns:
+            for publisher, data in self.sent_step[1]:
+                publisher.publish(data)
+            return
+        outgoing = []
         if self.clock_publisher is not None:
             clock = Clock()
             ns_to_stamp(stamp_ns, clock.clock)
-            self.clock_publisher.publish(serialize_message(clock))
+            outgoing.append((self.clock_publisher, serialize_message(clock)))
         readings = self.plant.read_sensors()
         truth = self.plant.true_state()
         joint_state = self.joint_state
@@ -97,17 +108,20 @@ class PlantSimulator(Node):
         joint_state.position = [readings.angle_rad]
         joint_state.velocity = [readings.velocity_rad_per_s]
         joint_state.effort = [self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])]
-        self.joint_publisher.publish(serialize_message(joint_state))
+        outgoing.append((self.joint_publisher, serialize_message(joint_state)))
         for i in range(2):
             pressure = self.pressure_messages[i]
             ns_to_stamp(stamp_ns, pressure.header.stamp)
             pressure.fluid_pressure = readings.pressures_pa[i]
-            self.pressure_publishers[i].publish(serialize_message(pressure))
-            self.force_publishers[i].publish(
-                self.muscle_topics[i]["force"].layout.serialize(stamp_ns, (readings.forces_n[i],)))
-        self.truth_publisher.publish(TRUE_STATE.layout.serialize(stamp_ns, (
+            outgoing.append((self.pressure_publishers[i], serialize_message(pressure)))
+            outgoing.append((self.force_publishers[i],
+                             self.muscle_topics[i]["force"].layout.serialize(stamp_ns, (readings.forces_n[i],))))
+        outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
             truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
-            truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions)))
+            truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions))))
+        for publisher, data in outgoing:
+            publisher.publish(data)
+        self.sent_step = (stamp_ns, outgoing)
 
     def _publish_status(self, stamp_ns: int) -> None:
         self.status_publisher.publish(PLANT_STATUS.layout.serialize(stamp_ns, (

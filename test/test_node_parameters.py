@@ -33,3 +33,23 @@ def test_live_change_validated_and_applied_between_steps(smc_node):
     result = smc_node.set_parameters([Parameter("duty_map", value="bang_bang")])[0]
     assert not result.successful and "duty_map='bang_bang' is not one of" in result.reason
     assert smc_node.params["duty_map"] == "averaging"
+
+
+def test_simulator_resends_a_step_byte_for_byte_without_new_noise():
+    """A lockstep re-send must not draw new sensor noise, or the run would depend on timing."""
+    from pam_joint_sim.plant_simulator_node import PlantSimulator
+    rclpy.init(args=["--ros-args", "-r", "__node:=plant_simulator_test"])
+    try:
+        node = PlantSimulator()
+        node._publish_step(0)
+        first = [data for _, data in node.sent_step[1]]
+        state = node.plant.rng.bit_generator.state
+        node._publish_step(0)
+        assert node.plant.rng.bit_generator.state == state
+        assert [data for _, data in node.sent_step[1]] == first
+        node.plant.step()
+        node._publish_step(node.plant.time_ns)
+        assert node.plant.rng.bit_generator.state != state
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
