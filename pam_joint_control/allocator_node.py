@@ -7,16 +7,21 @@ measurement's time with its own rates.
 """
 from __future__ import annotations
 
+import time
+
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from pam_joint_control.allocator import targets_for_setpoint
+from pam_joint_control.diagnostics import DiagnosticsReporter
+from pam_joint_control.health import ERROR, STALE, WARN, Health
 from pam_joint_control.input_checks import RejectionLog, all_finite
-from pam_joint_control.input_sync import NEW, REPEAT, STALE, StampedInputs
+from pam_joint_control.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
 from pam_joint_control.node_parameters import ALLOCATOR, geometry_from
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.setpoints import JointSetpoint, MuscleForceSetpoint
+from pam_joint_control.supervision import FRESH, HOLDING, RECOVERING, SetpointSupervisor, Watchdog
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
@@ -43,12 +48,17 @@ class Allocator(Node):
     def __init__(self):
         super().__init__("allocator")
         self.params = DeclaredParameters(self, ALLOCATOR, on_change=self._configure)
+        self.supervisor = None
         self._configure(())
         self.rejections = RejectionLog(self.get_logger())
         self.steps = 0
         self.projected_steps = 0
-        exact = bool(self.get_parameter("use_sim_time").value)
-        self.inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=exact)
+        self.projected_at_last_report = 0
+        self.exact = bool(self.get_parameter("use_sim_time").value)
+        self.inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=self.exact)
+        self.setpoint_live = True          # lockstep: wait for each step's setpoint while it keeps coming
+        self.pending_since = None
+        self.setpoint_waits_expired = 0
         self.target_publishers = [create_publisher(self, muscle_topics(i)["target"]) for i in (1, 2)]
         self.target_layout = muscle_topics(1)["target"].layout
         self.cached_targets = None
@@ -60,28 +70,56 @@ class Allocator(Node):
         else:
             self.setpoint_topic = MUSCLE_FORCE_SETPOINT
             self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint, raw=True)
+        self.measurement_watchdog = Watchdog(self.params["measurement_timeout_s"])
+        self.health = Health()
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.hot.every(0.005, self._watch_setpoint)
+
+    def _safe_setpoint(self):
+        values = self.params.values
+        if values["mode"] == "torque_stiffness":
+            return JointSetpoint(values["safe_torque_nm"], 0.0, values["safe_stiffness_nm_per_rad"], 0.0)
+        return MuscleForceSetpoint((0.0, 0.0), (0.0, 0.0))
 
     def _configure(self, _changed) -> None:
-        self.geometry = geometry_from(self.params.values)
-        self.supply_pa = self.params["supply_pressure_pa"]
+        values = self.params.values
+        self.geometry = geometry_from(values)
+        self.supply_pa = values["supply_pressure_pa"]
+        state = self.supervisor
+        self.supervisor = SetpointSupervisor(values["setpoint_timeout_s"], values["setpoint_hold_s"],
+                                             values["safe_ramp_s"], self._safe_setpoint())
+        if state is not None:   # keep where it was, so a live change does not jump
+            self.supervisor.state, self.supervisor.last_output = state.state, state.last_output
+            self.supervisor.stale_from, self.supervisor.recover_from = state.stale_from, state.recover_from
+            self.supervisor.recover_start_s = state.recover_start_s
 
     def _on_joint_states(self, message: JointState) -> None:
-        if len(message.position) < 1 or not all_finite(message.position[:1]):
-            self.rejections.reject(JOINT_STATES.name, "missing or non-finite position")
+        if len(message.position) < 1 or not all_finite(message.position[:1]) or abs(message.position[0]) > 10.0:
+            self.rejections.reject(JOINT_STATES.name, "missing, non-finite or implausible (> 10 rad) position")
             return
-        self._offer("measurement", stamp_to_ns(message.header.stamp), message.position[0])
+        self.measurement_watchdog.feed(time.monotonic())
+        stamp_ns = stamp_to_ns(message.header.stamp)
+        self._offer("measurement", stamp_ns, message.position[0])
+        if self.exact and not self.setpoint_live and self.inputs.pending() is not None:
+            self._step_without_fresh_setpoint()
 
     def _on_joint_setpoint(self, data: bytes) -> None:
         unpacked = self.rejections.decode(self.setpoint_topic, data)
         if unpacked is not None:
             stamp_ns, values = unpacked
-            self._offer("setpoint", stamp_ns, (stamp_ns, JointSetpoint(*values)))
+            self._on_setpoint(stamp_ns, JointSetpoint(*values))
 
     def _on_force_setpoint(self, data: bytes) -> None:
         unpacked = self.rejections.decode(self.setpoint_topic, data)
         if unpacked is not None:
             stamp_ns, (f1, r1, f2, r2) = unpacked
-            self._offer("setpoint", stamp_ns, (stamp_ns, MuscleForceSetpoint((f1, f2), (r1, r2))))
+            self._on_setpoint(stamp_ns, MuscleForceSetpoint((f1, f2), (r1, r2)))
+
+    def _on_setpoint(self, stamp_ns: int, setpoint) -> None:
+        if not self.setpoint_live:
+            self.get_logger().info("setpoints back: blending to them")
+            self.setpoint_live = True
+        self._offer("setpoint", stamp_ns, (stamp_ns, setpoint))
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
         result = self.inputs.offer(name, stamp_ns, value)
@@ -90,11 +128,39 @@ class Allocator(Node):
         elif result.verdict == REPEAT and self.cached_targets is not None:
             for publisher, message in zip(self.target_publishers, self.cached_targets):
                 publisher.publish(message)
-        elif result.verdict == STALE:
+        elif result.verdict == OUT_OF_ORDER:
             self.rejections.reject(name, "stamp older than the last one")
 
+    def _watch_setpoint(self) -> None:
+        """Lockstep: a step whose setpoint does not come within setpoint_wait_s runs on the held one."""
+        if not self.exact or self.inputs.latest["setpoint"] is None:
+            return   # before the first setpoint the simulator re-sends step 0 until the graph is connected
+        pending = self.inputs.pending()
+        now = time.monotonic()
+        if pending is None:
+            self.pending_since = None
+            return
+        if self.pending_since is None or self.pending_since[0] != pending[0]:
+            self.pending_since = (pending[0], now)
+        elif now - self.pending_since[1] > self.params["setpoint_wait_s"]:
+            if self.setpoint_live:
+                self.get_logger().warning("no setpoint for this step: going on with the held one")
+                self.setpoint_live = False
+                self.setpoint_waits_expired += 1
+            self._step_without_fresh_setpoint()
+
+    def _step_without_fresh_setpoint(self) -> None:
+        stamp_ns, angle = self.inputs.pending()
+        held = self.inputs.latest["setpoint"]
+        setpoint_stamp_ns, setpoint = held[1] if held is not None else (-(10 ** 18), self._safe_setpoint())
+        self.inputs.mark_done(stamp_ns)
+        self._step(stamp_ns, angle, setpoint_stamp_ns, setpoint)
+
     def _step(self, stamp_ns: int, joint_angle_rad: float, setpoint_stamp_ns: int, setpoint) -> None:
-        setpoint = setpoint_at(setpoint, (stamp_ns - setpoint_stamp_ns) * 1e-9)
+        age_s = (stamp_ns - setpoint_stamp_ns) * 1e-9
+        if age_s <= self.params["setpoint_timeout_s"]:
+            setpoint = setpoint_at(setpoint, age_s)
+        setpoint = self.supervisor.effective(stamp_ns * 1e-9, setpoint, setpoint_stamp_ns * 1e-9)
         targets = targets_for_setpoint(setpoint, joint_angle_rad, self.supply_pa, self.geometry)
         projected = targets[2]
         self.projected_steps += projected
@@ -104,6 +170,34 @@ class Allocator(Node):
             publisher.publish(message)
         self.cached_targets = messages
         self.steps += 1
+        if self.supervisor.state != FRESH and self.health.conditions.get("setpoint", (None,))[0] is None:
+            self._refresh_health()
+            self.diagnostics.publish_if_changed()
+
+    def _refresh_health(self) -> None:
+        h = self.health
+        h.counters.update(steps=self.steps, projected_steps=self.projected_steps,
+                          setpoint_state=self.supervisor.state, setpoint_waits_expired=self.setpoint_waits_expired)
+        self.rejections.report(h)
+        state = self.supervisor.state
+        if state == FRESH:
+            h.clear("setpoint")
+        elif state in (HOLDING, RECOVERING):
+            h.set("setpoint", WARN, f"setpoint {state.replace('_', ' ')}")
+        else:
+            h.set("setpoint", ERROR, "setpoints lost: ramping to the safe setpoint")
+        projected = self.projected_steps - self.projected_at_last_report
+        self.projected_at_last_report = self.projected_steps
+        if projected:
+            h.set("projected", WARN, f"setpoint outside the feasible set: projected in {projected} steps")
+        else:
+            h.clear("projected")
+        if self.measurement_watchdog.check(time.monotonic()) or self.measurement_watchdog.tripped:
+            h.set("measurement", STALE, "no joint_states")
+        elif self.measurement_watchdog.last_fed_s is None:
+            h.set("measurement", STALE, "no joint_states yet")
+        else:
+            h.clear("measurement")
 
     def shutdown(self) -> None:
         self.get_logger().info(f"allocator: {self.steps} steps, {self.projected_steps} projected, "

@@ -18,11 +18,13 @@ class RejectionLog:
         self.period_s = period_s
         self.counts = Counter()
         self._last_logged = {}
+        self.last_rejection = -math.inf   # time.monotonic() of the newest rejection
 
     def reject(self, topic: str, reason: str) -> None:
         key = f"{topic}: {reason}"
         self.counts[key] += 1
         now = time.monotonic()
+        self.last_rejection = now
         if now - self._last_logged.get(key, -math.inf) >= self.period_s:
             self._last_logged[key] = now
             self.logger.warning(f"rejected message on {key} (total {self.counts[key]})")
@@ -30,6 +32,16 @@ class RejectionLog:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+    def report(self, health, window_s: float = 1.0) -> None:
+        """ERROR in ``health`` while a rejection happened within ``window_s``; the total as a counter."""
+        from pam_joint_control.health import ERROR
+        health.counters["rejected_messages"] = self.total
+        if time.monotonic() - self.last_rejection <= window_s:
+            latest = max(self._last_logged, key=self._last_logged.get)
+            health.set("rejected_input", ERROR, f"rejecting input ({latest})")
+        else:
+            health.clear("rejected_input")
 
     def decode(self, topic, data: bytes):
         """(stamp_ns, values) of a serialized array message of ``topic``, or None once rejected and counted.

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-NEW, REPEAT, WAIT, STALE = "new", "repeat", "wait", "stale"
+NEW, REPEAT, WAIT, OUT_OF_ORDER = "new", "repeat", "wait", "out_of_order"
 
 
 @dataclass
@@ -37,10 +37,19 @@ class StampedInputs:
         self.latest = {name: None for name in self.names}
         self.last_step_ns = -1
 
+    def mark_done(self, stamp_ns: int) -> None:
+        """A step for ``stamp_ns`` ran without this rule (a watchdog went on without an input)."""
+        self.last_step_ns = max(self.last_step_ns, stamp_ns)
+
+    def pending(self):
+        """(stamp_ns, value) of the trigger input if it is newer than the last step, else None."""
+        held = self.latest[self.trigger]
+        return held if held is not None and held[0] > self.last_step_ns else None
+
     def offer(self, name: str, stamp_ns: int, value) -> SyncResult:
         held = self.latest[name]
         if held is not None and stamp_ns < held[0]:
-            return SyncResult(STALE, stamp_ns)
+            return SyncResult(OUT_OF_ORDER, stamp_ns)
         self.latest[name] = (stamp_ns, value)
         if any(entry is None for entry in self.latest.values()):
             return SyncResult(WAIT)
@@ -52,7 +61,7 @@ class StampedInputs:
             if step_ns == self.last_step_ns:
                 return SyncResult(REPEAT, step_ns)
             if step_ns < self.last_step_ns:
-                return SyncResult(STALE, step_ns)
+                return SyncResult(OUT_OF_ORDER, step_ns)
         else:
             if name != self.trigger:
                 return SyncResult(WAIT)

@@ -34,6 +34,9 @@ class ValveTimingModel:
     compensate_delays: bool = True
 
 
+HOLD_OUTPUT = SlidingModeOutput(0.0, 0.0, 0.0, 0.0, False)
+
+
 @dataclass(frozen=True)
 class ValveCommand:
     """Inlet and exhaust duty in [0, 1] (never both > 0) and the law's internals."""
@@ -56,7 +59,15 @@ class MuscleForceLoop:
         self.valves = valves
 
     def update(self, dt_s: float, target: MuscleTarget, pressure_pa: float, force_n: float) -> ValveCommand:
-        """Duties for this control step from the target and the measured pressure [Pa] and force [N]."""
+        """Duties for this control step from the target and the measured pressure [Pa] and force [N].
+
+        A non-finite input gives the hold command (both valves closed) and leaves the law's state
+        untouched, so one bad sample can neither open a valve nor poison the integral.
+        """
+        if not all(math.isfinite(v) for v in (dt_s, target.force_n, target.pressure_pa,
+                                               target.pressure_rate_pa_per_s, target.length_m, pressure_pa,
+                                               force_n)):
+            return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
         phi = max(force_per_pressure(target.length_m, self.geometry), MIN_FORCE_PER_PRESSURE_M2)
         law = self.law.update(dt_s, target.force_n, target.pressure_pa, target.pressure_rate_pa_per_s,
                               phi, pressure_pa, force_n)

@@ -11,6 +11,7 @@ from pam_joint_control.references import REFERENCE_KINDS
 from pam_joint_control.setpoints import SETPOINT_MODES
 from pam_joint_control.duty_maps import DUTY_MAPS
 from pam_joint_control.sliding_mode import SlidingModeGains
+from pam_joint_control.supervision import SAFE_VALVE_STATES
 
 # The controller's model of the joint (allocator and both force loops).
 MODEL = (
@@ -48,6 +49,14 @@ REFERENCE_GENERATOR = ParameterSchema((
 ALLOCATOR = ParameterSchema(MODEL, (
     P("mode", "torque_stiffness", "", "which setpoint topic drives the targets", choices=SETPOINT_MODES,
       read_only=True),
+    P("setpoint_timeout_s", 0.05, "s", "a setpoint older than this (in stamp time) is stale", 1e-3, 10.0),
+    P("setpoint_hold_s", 0.5, "s", "a stale setpoint is held this long, then ramped to the safe one", 0.0, 60.0),
+    P("safe_ramp_s", 2.0, "s", "duration of the ramp to the safe setpoint, and back to fresh ones", 1e-3, 60.0),
+    P("safe_torque_nm", 0.0, "N m", "safe joint torque when setpoints stop", -200.0, 200.0),
+    P("safe_stiffness_nm_per_rad", 2.0, "N m/rad", "safe joint stiffness when setpoints stop", 0.0, 1e3),
+    P("setpoint_wait_s", 0.1, "s", "lockstep: wall time to wait for a step's setpoint before going on without",
+      1e-3, 10.0),
+    P("measurement_timeout_s", 0.5, "s", "no joint_states for this long (wall): diagnostics STALE", 1e-3, 60.0),
 ))
 
 SMC = ParameterSchema(MODEL, (
@@ -64,6 +73,10 @@ SMC = ParameterSchema(MODEL, (
     P("max_step_s", 0.01, "s", "longest dt integrated in one step (guards pauses)", 1e-4, 1.0),
     P("publish_controller_state", False, "", "also publish the law's internals (u, u_eq, s) each step",
       read_only=True),
+    P("sensor_timeout_s", 0.25, "s", "no pressure reading for this long (wall): valves to the safe state",
+      1e-3, 60.0),
+    P("safe_valve_state", "hold", "", "safe state: hold (both valves closed) or vent (exhaust open)",
+      choices=SAFE_VALVE_STATES),
 ))
 
 

@@ -20,6 +20,8 @@ from rclpy.node import Node
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from pam_joint_control.diagnostics import DiagnosticsReporter
+from pam_joint_control.health import Health
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_control.node_parameters import MODEL
 from pam_joint_control.node_runtime import run_node
@@ -84,7 +86,12 @@ class Recorder(Node):
             raise ValueError(f"wait_for_publishers names topics not recorded: {unknown}")
         self.awaited = awaited
         self.hot.every(0.05, self._report_when_matched)
+        self.health = Health()
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
         self.get_logger().info(f"recording {len(topics)} topics to {path} ({self.params['storage']})")
+
+    def _refresh_health(self) -> None:
+        self.health.counters.update(messages=sum(self.counts.values()), bag=self.params["bag_path"])
 
     def _report_when_matched(self) -> None:
         if self.awaited and all(self.recorded[name].get_publisher_count() > 0 for name in self.awaited):

@@ -14,6 +14,8 @@ from pam_joint_control.node_parameters import REFERENCE_GENERATOR
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
+from pam_joint_control.diagnostics import DiagnosticsReporter
+from pam_joint_control.health import Health
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, stamp_to_ns
@@ -35,6 +37,11 @@ class ReferenceGenerator(Node):
             self.hot.subscribe(CLOCK, self._on_clock)
         else:
             self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
+        self.health = Health()
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+
+    def _refresh_health(self) -> None:
+        self.health.counters.update(published=self.published, mode=self.params["mode"])
 
     def _rebuild(self, _changed) -> None:
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)

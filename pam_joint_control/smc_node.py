@@ -8,16 +8,20 @@ must carry the same stamp in lockstep (input_sync).
 from __future__ import annotations
 
 import math
+import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure
 
+from pam_joint_control.diagnostics import DiagnosticsReporter
+from pam_joint_control.health import ERROR, STALE, WARN, Health
 from pam_joint_control.input_checks import RejectionLog
-from pam_joint_control.input_sync import NEW, REPEAT, STALE, StampedInputs
+from pam_joint_control.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
 from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
 from pam_joint_control.node_parameters import SMC, gains_from, geometry_from, valve_timing_from
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
+from pam_joint_control.supervision import Watchdog, safe_duties
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import muscle_topics, stamp_to_ns
@@ -44,10 +48,18 @@ class SlidingModeController(Node):
         self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
         self.hot.subscribe(self.topics["pressure"], self._on_pressure)
         self.hot.subscribe(self.topics["force"], self._on_force, raw=True)
+        self.sensor_watchdog = Watchdog(self.params["sensor_timeout_s"])
+        self.health = Health()
+        self.saturated_at_last_report = 0
+        self.steps_at_last_report = 0
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.hot.every(0.01, self._watch_sensors)
 
-    def _configure(self, _changed) -> None:
+    def _configure(self, changed) -> None:
         """(Re)build the force loop from the parameters, keeping the integral (bumpless)."""
         values = self.params.values
+        if "sensor_timeout_s" in changed:
+            self.sensor_watchdog.timeout_s = values["sensor_timeout_s"]
         integral = self.loop.law.integral_pa if self.loop is not None else 0.0
         self.loop = MuscleForceLoop(gains_from(values), geometry_from(values), values["duty_map"],
                                     valve_timing_from(values))
@@ -60,9 +72,14 @@ class SlidingModeController(Node):
             self._offer("target", stamp_ns, MuscleTarget(force, pressure, pressure_rate, length))
 
     def _on_pressure(self, message: FluidPressure) -> None:
-        if not math.isfinite(message.fluid_pressure):
-            self.rejections.reject(self.topics["pressure"].name, "non-finite pressure")
+        supply = self.params["supply_pressure_pa"]
+        if not math.isfinite(message.fluid_pressure) or not (-0.5 * supply <= message.fluid_pressure <= 2.0 * supply):
+            self.rejections.reject(self.topics["pressure"].name, "pressure not finite or far outside [0, supply]")
             return
+        if self.sensor_watchdog.feed(time.monotonic()):
+            self.get_logger().info("sensor data back: control resumed")
+            self.health.clear("sensor_watchdog")
+            self.diagnostics.publish_if_changed()
         self._offer("pressure", stamp_to_ns(message.header.stamp), message.fluid_pressure)
 
     def _on_force(self, data: bytes) -> None:
@@ -76,7 +93,7 @@ class SlidingModeController(Node):
             self._step(result.stamp_ns, result.values)
         elif result.verdict == REPEAT and self.cached_duty is not None:
             self.duty_publisher.publish(self.cached_duty)
-        elif result.verdict == STALE:
+        elif result.verdict == OUT_OF_ORDER:
             self.rejections.reject(name, "stamp older than the last one")
 
     def _step(self, stamp_ns: int, values: dict) -> None:
@@ -94,7 +111,38 @@ class SlidingModeController(Node):
         self.steps += 1
         self.saturated_steps += law.saturated
 
+    def _publish_safe(self) -> None:
+        stamp_ns = self.previous_stamp_ns or 0
+        self.duty_publisher.publish(self.topics["valve_duty"].layout.serialize(
+            stamp_ns, safe_duties(self.params["safe_valve_state"])))
+
+    def _watch_sensors(self) -> None:
+        if self.sensor_watchdog.check(time.monotonic()):
+            state = self.params["safe_valve_state"]
+            self._publish_safe()
+            self.get_logger().error(f"no sensor data for {self.sensor_watchdog.timeout_s} s: valves to {state}")
+            self.health.set("sensor_watchdog", ERROR, f"sensor watchdog tripped: valves {state}")
+            self.diagnostics.publish_if_changed()
+
+    def _refresh_health(self) -> None:
+        h = self.health
+        h.counters.update(steps=self.steps, saturated_steps=self.saturated_steps,
+                          watchdog_trips=self.sensor_watchdog.trips, integral_pa=round(self.loop.law.integral_pa, 3))
+        self.rejections.report(h)
+        steps = self.steps - self.steps_at_last_report
+        saturated = self.saturated_steps - self.saturated_at_last_report
+        self.steps_at_last_report, self.saturated_at_last_report = self.steps, self.saturated_steps
+        if saturated:
+            h.set("saturated", WARN, f"control input saturated in {saturated} of {steps} steps")
+        else:
+            h.clear("saturated")
+        if self.sensor_watchdog.last_fed_s is None:
+            h.set("no_data", STALE, "no sensor data yet")
+        else:
+            h.clear("no_data")
+
     def shutdown(self) -> None:
+        self._publish_safe()   # leave the valves safe for a driver that applies every command
         self.get_logger().info(f"smc muscle {self.params['muscle_index']}: {self.steps} steps, "
                                f"{self.saturated_steps} saturated, {self.rejections.total} messages rejected")
 

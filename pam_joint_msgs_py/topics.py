@@ -14,6 +14,7 @@ import struct
 from dataclasses import dataclass
 from functools import cached_property
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -132,7 +133,7 @@ TRUE_STATE_LAYOUT = _layout(
 PLANT_STATUS_LAYOUT = _layout(
     ("steps", "count"), ("lockstep_timeouts", "count"), ("rejected_duty_commands", "count"),
     ("both_open_commands", "count"), ("both_open_physical_steps", "count"), ("max_pressure_pa", "Pa"),
-    ("finished", "0/1"))
+    ("finished", "0/1"), ("muscle_1_safe", "0/1"), ("muscle_2_safe", "0/1"), ("command_watchdog_trips", "count"))
 
 
 @dataclass(frozen=True)
@@ -167,6 +168,8 @@ TRUE_STATE = Topic("plant/true_state", Float64MultiArray, "std_msgs/msg/Float64M
                    "analysis only", "noise-free plant state; valve fractions over the last period",
                    TRUE_STATE_LAYOUT)
 
+DIAGNOSTICS = Topic("/diagnostics", DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", "every node",
+                    "recorder, operators", "health: OK, WARN, ERROR or STALE with counters, at 1 Hz and on change")
 PLANT_STATUS = Topic("plant/status", Float64MultiArray, "std_msgs/msg/Float64MultiArray", "plant_simulator",
                      "analysis, bringup", "simulator counters at 10 Hz of simulated time and at the end",
                      PLANT_STATUS_LAYOUT)
@@ -193,7 +196,7 @@ def muscle_topics(muscle_index: int) -> dict:
 
 def all_topics() -> list:
     """Every topic of one joint's graph, /clock included."""
-    topics = [CLOCK, JOINT_STATES, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, TRUE_STATE, PLANT_STATUS]
+    topics = [CLOCK, DIAGNOSTICS, JOINT_STATES, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, TRUE_STATE, PLANT_STATUS]
     for index in (1, 2):
         topics.extend(muscle_topics(index).values())
     return topics

@@ -20,7 +20,10 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
+from pam_joint_control.diagnostics import DiagnosticsReporter
+from pam_joint_control.health import ERROR, WARN, Health
 from pam_joint_control.input_checks import RejectionLog
+from pam_joint_control.supervision import safe_duties
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.hot_loop import HotLoop
@@ -66,6 +69,12 @@ class PlantSimulator(Node):
         self.stepping_started = None
         self.stepping_ended = None
         self.sent_step = None   # (stamp_ns, [(publisher, bytes)]) of the last step published
+        self.commanding = [True, True]      # False: that muscle's valves are in the safe state
+        self.last_duty_wall = [None, None]
+        self.command_watchdog_trips = 0
+        self.last_timeout_wall = -1e9
+        self.health = Health()
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
 
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, data: bytes) -> None:
@@ -76,14 +85,34 @@ class PlantSimulator(Node):
             self.rejections.reject(topic.name, str(error))
             self.rejected_duty_commands += 1
             return
-        if stamp_ns < self.latest_duty_stamp_ns[index]:
-            return   # a late re-send of an older step; the newer command stands
+        if stamp_ns <= self.latest_duty_stamp_ns[index]:
+            # A re-send of a step already applied (identical), or a controller's own watchdog output
+            # for it: the command that stands is the newest by stamp; this driver has its own watchdog.
+            return
         check = self.plant.set_duties(index, inlet, exhaust)
         if check.rejected_reason:
             self.rejections.reject(topic.name, check.rejected_reason)
             self.rejected_duty_commands += 1
             self.both_open_commands += check.rejected_reason == "both valves commanded open"
         self.latest_duty_stamp_ns[index] = stamp_ns
+        self.last_duty_wall[index] = time.monotonic()
+        if not self.commanding[index]:
+            self.commanding[index] = True
+            self.get_logger().info(f"muscle {index + 1}: commands back, valves under control again")
+            self.health.clear(f"muscle_{index + 1}_safe")
+            self.diagnostics.publish_if_changed()
+
+    def _go_safe(self, index: int, why: str) -> None:
+        """Valve-driver watchdog: this muscle's valves to the safe state until its commands return."""
+        if not self.commanding[index]:
+            return
+        state = self.params["safe_valve_state"]
+        self.commanding[index] = False
+        self.command_watchdog_trips += 1
+        self.plant.set_duties(index, *safe_duties(state))
+        self.get_logger().error(f"muscle {index + 1}: {why}: valves {state}")
+        self.health.set(f"muscle_{index + 1}_safe", ERROR, f"muscle {index + 1} without commands: valves {state}")
+        self.diagnostics.publish_if_changed()
 
     # -- sensors out -----------------------------------------------------------------------
     def _publish_step(self, stamp_ns: int) -> None:
@@ -127,7 +156,8 @@ class PlantSimulator(Node):
         self.status_publisher.publish(PLANT_STATUS.layout.serialize(stamp_ns, (
             float(self.steps), float(self.lockstep_timeouts), float(self.rejected_duty_commands),
             float(self.both_open_commands), float(self.plant.both_open_steps), self.plant.max_pressure_pa,
-            float(self.finished))))
+            float(self.finished), float(not self.commanding[0]), float(not self.commanding[1]),
+            float(self.command_watchdog_trips))))
 
     def _advance(self, stamp_ns: int) -> None:
         self.plant.step()
@@ -147,9 +177,14 @@ class PlantSimulator(Node):
         return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
-        latest = self.latest_duty_stamp_ns
-        return self.hot.run(executor, stop, until=lambda: latest[0] >= stamp_ns and latest[1] >= stamp_ns,
-                            timeout_s=timeout_s)
+        """Until every commanding muscle sent its duties for ``stamp_ns`` (if none does: any muscle)."""
+        latest, commanding = self.latest_duty_stamp_ns, self.commanding
+
+        def arrived() -> bool:
+            waited = [i for i in (0, 1) if commanding[i]] or [0, 1]
+            done = [latest[i] >= stamp_ns for i in waited]
+            return all(done) if any(commanding) else any(done)
+        return self.hot.run(executor, stop, until=arrived, timeout_s=timeout_s)
 
     def run(self, executor, stop) -> int:
         # Both modes: start only once the controllers (and a recorder, if asked) are connected.
@@ -185,9 +220,11 @@ class PlantSimulator(Node):
                 self._publish_step(stamp_ns)   # one re-send, in case a message was lost
                 if not self._wait_for_duties(executor, stop, stamp_ns, timeout_s) and not stop.requested:
                     self.lockstep_timeouts += 1
-                    self.get_logger().warning(
-                        f"lockstep timeout at t={stamp_ns * 1e-9:.3f} s: duties missing "
-                        f"{[i + 1 for i in range(2) if self.latest_duty_stamp_ns[i] < stamp_ns]}, holding last")
+                    self.last_timeout_wall = time.monotonic()
+                    for i in (0, 1):
+                        if self.commanding[i] and self.latest_duty_stamp_ns[i] < stamp_ns:
+                            self._go_safe(i, f"no duties for t={stamp_ns * 1e-9:.3f} s within "
+                                             f"{2 * timeout_s:g} s (lockstep goes on without it)")
             self._advance(stamp_ns)
         self.finished = True
         self.stepping_ended = time.monotonic()
@@ -197,10 +234,16 @@ class PlantSimulator(Node):
     # -- real time -------------------------------------------------------------------------
     def _on_realtime_tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
+        now = time.monotonic()
         if self.wall_origin_ns is None:
             self.wall_origin_ns = now_ns
+            self.last_duty_wall = [now, now]   # arm the command watchdogs
             self._publish_step(now_ns)
             return
+        timeout_s = self.params["command_timeout_s"]
+        for i in (0, 1):
+            if self.commanding[i] and now - self.last_duty_wall[i] > timeout_s:
+                self._go_safe(i, f"no duty command for {timeout_s:g} s")
         self._advance(now_ns)
         self._publish_step(now_ns)
         duration_ns = int(round(self.params["duration_s"] * 1e9))
@@ -208,6 +251,18 @@ class PlantSimulator(Node):
             self.finished = True
             self.stepping_ended = time.monotonic()
             self._publish_status(now_ns)
+
+    def _refresh_health(self) -> None:
+        h = self.health
+        h.counters.update(steps=self.steps, simulated_s=round(self.plant.time_s, 3),
+                          lockstep_timeouts=self.lockstep_timeouts, command_watchdog_trips=self.command_watchdog_trips,
+                          rejected_duty_commands=self.rejected_duty_commands,
+                          max_pressure_kpa=round(self.plant.max_pressure_pa / 1e3, 2))
+        self.rejections.report(h)
+        if time.monotonic() - self.last_timeout_wall <= 1.0:
+            h.set("lockstep_timeout", WARN, "lockstep step timed out in the last second")
+        else:
+            h.clear("lockstep_timeout")
 
     def shutdown(self) -> None:
         wall_s = (self.stepping_ended or time.monotonic()) - self.stepping_started if self.stepping_started else 0.0

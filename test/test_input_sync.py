@@ -1,5 +1,5 @@
 """When a control step runs: exact stamps in lockstep, the trigger on the wall clock."""
-from pam_joint_control.input_sync import NEW, REPEAT, STALE, WAIT, StampedInputs
+from pam_joint_control.input_sync import NEW, OUT_OF_ORDER, REPEAT, WAIT, StampedInputs
 
 
 def test_exact_waits_for_all_inputs_of_one_stamp_then_repeats():
@@ -9,7 +9,7 @@ def test_exact_waits_for_all_inputs_of_one_stamp_then_repeats():
     result = inputs.offer("setpoint", 1000, "s1")
     assert result.verdict == NEW and result.values == {"measurement": "m1", "setpoint": "s1"}
     assert inputs.offer("measurement", 1000, "m1").verdict == REPEAT    # simulator re-sent the step
-    assert inputs.offer("measurement", 500, "old").verdict == STALE
+    assert inputs.offer("measurement", 500, "old").verdict == OUT_OF_ORDER
 
 
 def test_latest_runs_on_every_trigger():

@@ -60,7 +60,8 @@ def test_export_writes_one_csv_per_topic(demo_run, tmp_path):
     with (tmp_path / "muscle_1__valve_duty.csv").open() as handle:
         rows = list(csv.reader(handle))
     assert rows[0] == ["receive_time_s", "stamp_s", "inlet_duty", "exhaust_duty"]
-    assert len(rows) == 3002 and float(rows[1][1]) == 0.0
+    assert len(rows) >= 3002 and float(rows[1][1]) == 0.0
+    assert len({row[1] for row in rows[1:]}) == 3001         # one duty per step (re-sends and watchdog extra)
 
 
 def test_compare_prints_side_by_side_and_plots(demo_run, tmp_path):
@@ -111,7 +112,8 @@ def test_independent_mcap_reader_decodes_the_demo_bag(demo_run):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             types[channel.topic] = schema.name
             first.setdefault(channel.topic, decoded)
-    assert counts["/plant/true_state"] == 3001 and counts["/muscle_2/valve_duty"] == 3001
+    assert counts["/plant/true_state"] >= 3001 and counts["/muscle_2/valve_duty"] >= 3001
+    assert counts["/diagnostics"] > 0
     assert types["/muscle_1/pressure"] == "sensor_msgs/msg/FluidPressure"
     assert types["/joint_states"] == "sensor_msgs/msg/JointState"
     assert first["/joint_states"].position[0] == pytest.approx(-0.34, abs=1e-3)

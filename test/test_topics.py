@@ -31,7 +31,7 @@ def test_other_layout_or_length_is_refused():
 def test_topic_names_are_relative_except_clock():
     names = [t.name for t in all_topics()]
     assert len(names) == len(set(names))
-    assert [n for n in names if n.startswith("/")] == ["/clock"]
+    assert [n for n in names if n.startswith("/")] == ["/clock", "/diagnostics"]
     assert "muscle_1/valve_duty" in markdown_table()
 
 

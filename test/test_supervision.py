@@ -1,0 +1,79 @@
+"""Watchdogs, the setpoint supervisor, and the core's invariants for any input (hypothesis)."""
+import math
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from pam_joint_control.allocator import allocate
+from pam_joint_control.muscle import MuscleGeometry
+from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
+from pam_joint_control.setpoints import JointSetpoint
+from pam_joint_control.sliding_mode import SlidingModeGains
+from pam_joint_control.supervision import (FRESH, HOLDING, RAMPING_TO_SAFE, RECOVERING, SetpointSupervisor,
+                                           Watchdog, safe_duties)
+
+SAFE = JointSetpoint(0.0, 0.0, 2.0, 0.0)
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
+
+
+def test_watchdog_trips_once_and_recovers():
+    dog = Watchdog(0.1)
+    assert not dog.check(10.0)             # not armed before the first input
+    dog.feed(0.0)
+    assert not dog.check(0.1)
+    assert dog.check(0.11) and dog.tripped
+    assert not dog.check(0.5)              # trips once
+    assert dog.feed(0.6) and not dog.tripped and dog.trips == 1
+
+
+def test_safe_duties():
+    assert safe_duties("hold") == (0.0, 0.0) and safe_duties("vent") == (0.0, 1.0)
+    with pytest.raises(ValueError):
+        safe_duties("open")
+
+
+def test_supervisor_holds_then_ramps_to_safe_then_recovers_without_jumps():
+    supervisor = SetpointSupervisor(timeout_s=0.05, hold_s=0.15, ramp_s=1.0, safe=SAFE)
+    live = JointSetpoint(7.0, 3.0, 5.0, 1.0)
+    assert supervisor.effective(0.0, live, 0.0) == live and supervisor.state == FRESH
+    assert supervisor.effective(0.04, live, 0.0) == live and supervisor.state == FRESH
+    held = supervisor.effective(0.1, live, 0.0)
+    assert supervisor.state == HOLDING and held.torque_nm == 7.0 and held.torque_rate_nm_per_s == 0.0
+    middle = supervisor.effective(0.7, live, 0.0)
+    assert supervisor.state == RAMPING_TO_SAFE and 0.0 < middle.torque_nm < 7.0
+    end = supervisor.effective(2.0, live, 0.0)
+    assert end.torque_nm == pytest.approx(0.0) and end.stiffness_nm_per_rad == pytest.approx(2.0)
+    previous = end.torque_nm
+    back = JointSetpoint(6.0, 0.0, 5.0, 0.0)
+    states = set()
+    for k in range(1, 1200):                # 1 ms steps: each output within a small step of the last
+        now = 2.0 + k * 1e-3
+        output = supervisor.effective(now, back, now)
+        assert abs(output.torque_nm - previous) < 0.02
+        previous = output.torque_nm
+        states.add(supervisor.state)
+    assert supervisor.state == FRESH and previous == 6.0 and RECOVERING in states
+
+
+@settings(max_examples=200, deadline=None)
+@given(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT)
+def test_allocator_never_raises_and_targets_stay_in_the_box(torque, torque_rate, stiffness, stiffness_rate, angle):
+    finite = all(map(math.isfinite, (torque, torque_rate, stiffness, stiffness_rate, angle)))
+    if not finite:
+        return   # the nodes reject non-finite setpoints and angles before they reach the allocator
+    allocation = allocate(torque, torque_rate, stiffness, stiffness_rate, max(min(angle, 3.0), -3.0), 400e3,
+                          MuscleGeometry())
+    assert all(0.0 <= p <= 400e3 for p in allocation.pressures_pa)
+    assert all(f >= 0.0 and math.isfinite(f) for f in allocation.forces_n)
+
+
+@settings(max_examples=300, deadline=None)
+@given(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT)
+def test_force_loop_for_any_input_at_all(dt, force_target, pressure_target, rate, length, pressure, force):
+    """Any floats, NaN and infinities included: no exception, duties finite in [0, 1], never both open."""
+    loop = MuscleForceLoop(SlidingModeGains(), MuscleGeometry())
+    for _ in range(2):
+        command = loop.update(dt, MuscleTarget(force_target, pressure_target, rate, length), pressure, force)
+        assert 0.0 <= command.inlet_duty <= 1.0 and 0.0 <= command.exhaust_duty <= 1.0
+        assert command.inlet_duty == 0.0 or command.exhaust_duty == 0.0
+        assert math.isfinite(loop.law.integral_pa)
