@@ -122,6 +122,8 @@ class Allocator(Node):
         self._offer("setpoint", stamp_ns, (stamp_ns, setpoint))
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
+        if self.rejections.from_the_future(name, stamp_ns, self.get_clock().now().nanoseconds):
+            return
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:
             self._step(result.stamp_ns, result.values["measurement"], *result.values["setpoint"])

@@ -45,6 +45,7 @@ class BagContents:
     types: dict = field(default_factory=dict)      # resolved name -> type name
     description: dict = field(default_factory=dict)
     namespace: str = "/"
+    malformed: dict = field(default_factory=dict)   # resolved name -> messages not of the contract's layout
 
     def resolve(self, relative_name: str) -> str:
         return relative_name if relative_name.startswith("/") else self.namespace.rstrip("/") + "/" + relative_name
@@ -130,11 +131,18 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
         times, payloads = raw[connection.topic]
         receive = np.asarray(times, dtype=np.int64)
         if topic is not None and topic.layout is not None:
+            # Only messages of the contract's layout count; anything else (a foreign or broken
+            # publisher) is left out and counted in ``malformed``.
             width = len(topic.layout.fields)
-            values = np.array([np.frombuffer(p[len(p) - 8 * width:], dtype="<f8") for p in payloads]).reshape(
+            prefix = topic.layout._cdr_prefix
+            good = [i for i, p in enumerate(payloads) if len(p) == len(prefix) + 8 * width and p.startswith(prefix)]
+            if len(good) < len(payloads):
+                contents.malformed[connection.topic] = len(payloads) - len(good)
+            values = np.array([np.frombuffer(payloads[i], dtype="<f8", offset=len(prefix)) for i in good]).reshape(
                 -1, width)
-            stamps = (values[:, 0].astype(np.int64) * 1_000_000_000 + values[:, 1].astype(np.int64))
-            contents.topics[connection.topic] = TopicSeries(receive, stamps, values[:, 2:], topic.layout.fields[2:])
+            stamps = values[:, 0].astype(np.int64) * 1_000_000_000 + values[:, 1].astype(np.int64)
+            contents.topics[connection.topic] = TopicSeries(receive[good], stamps, values[:, 2:],
+                                                            topic.layout.fields[2:])
         else:
             contents.topics[connection.topic] = _decode(connection.msgtype, receive, payloads, typestore)
     return contents
@@ -144,7 +152,8 @@ def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> Top
     messages = [typestore.deserialize_cdr(p, msgtype) for p in payloads]
     if msgtype == "sensor_msgs/msg/JointState":
         stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
-        values = [(m.position[0], m.velocity[0], m.effort[0]) for m in messages]
+        values = [tuple(float(a[0]) if len(a) else float("nan") for a in (m.position, m.velocity, m.effort))
+                  for m in messages]
         fields = ("position", "velocity", "effort")
     elif msgtype == "sensor_msgs/msg/FluidPressure":
         stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
@@ -158,3 +167,32 @@ def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> Top
         stamps, values, fields = [0] * len(messages), [() for _ in messages], ()
     return TopicSeries(receive, np.asarray(stamps, dtype=np.int64),
                        np.asarray(values, dtype=float).reshape(len(messages), len(fields)), fields)
+
+
+@dataclass
+class DiagnosticRecord:
+    receive_ns: int
+    node: str
+    level: int
+    message: str
+    values: dict
+
+
+def read_diagnostics(path) -> list:
+    """Every DiagnosticStatus recorded on /diagnostics, in receive order."""
+    path = Path(path)
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    records = []
+    reader = Reader(path)
+    reader.open()
+    try:
+        connections = [c for c in reader.connections if c.topic == "/diagnostics"]
+        for connection, timestamp, data in (reader.messages(connections=connections) if connections else []):
+            array = typestore.deserialize_cdr(data, connection.msgtype)
+            for status in array.status:
+                level = status.level if isinstance(status.level, int) else int.from_bytes(bytes(status.level), "little")
+                records.append(DiagnosticRecord(timestamp, status.name, level, status.message,
+                                                {kv.key: kv.value for kv in status.values}))
+    finally:
+        reader.close()
+    return sorted(records, key=lambda r: r.receive_ns)

@@ -6,6 +6,11 @@ import time
 from collections import Counter
 
 
+# A message stamped further ahead of the node's clock than this is refused: one bogus future stamp
+# would otherwise out-rank every genuine message after it (newest stamp wins).
+FUTURE_ALLOWANCE_NS = 500_000_000
+
+
 def all_finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -42,6 +47,13 @@ class RejectionLog:
             health.set("rejected_input", ERROR, f"rejecting input ({latest})")
         else:
             health.clear("rejected_input")
+
+    def from_the_future(self, topic_name: str, stamp_ns: int, now_ns: int) -> bool:
+        """True (and counted) if ``stamp_ns`` is more than FUTURE_ALLOWANCE_NS ahead of ``now_ns``."""
+        if stamp_ns > now_ns + FUTURE_ALLOWANCE_NS:
+            self.reject(topic_name, "stamp too far in the future")
+            return True
+        return False
 
     def decode(self, topic, data: bytes):
         """(stamp_ns, values) of a serialized array message of ``topic``, or None once rejected and counted.

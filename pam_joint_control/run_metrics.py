@@ -37,9 +37,18 @@ class RunSignals:
 
 
 def _on_stamps(series, column: str, stamps_ns: np.ndarray) -> np.ndarray:
-    """``column`` of ``series`` at ``stamps_ns`` (exact where stamps coincide, else linear)."""
-    order = np.argsort(series.stamp_ns, kind="stable")
-    return np.interp(stamps_ns, series.stamp_ns[order], series.column(column)[order])
+    """``column`` of ``series`` at ``stamps_ns`` (exact where stamps coincide, else linear).
+
+    Samples that are not finite or lie outside the run's stamps (what a broken or foreign
+    publisher sent, which the nodes rejected) are left out.
+    """
+    values = series.column(column)
+    keep = np.isfinite(values) & (series.stamp_ns >= stamps_ns[0]) & (series.stamp_ns <= stamps_ns[-1])
+    if not keep.any():
+        raise BagError(f"no usable samples of {column} in the run's time span")
+    stamps, values = series.stamp_ns[keep], values[keep]
+    order = np.argsort(stamps, kind="stable")
+    return np.interp(stamps_ns, stamps[order], values[order])
 
 
 def run_signals(bag: BagContents) -> RunSignals:

@@ -88,6 +88,8 @@ class SlidingModeController(Node):
             self._offer("force", unpacked[0], unpacked[1][0])
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
+        if self.rejections.from_the_future(name, stamp_ns, self.get_clock().now().nanoseconds):
+            return
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:
             self._step(result.stamp_ns, result.values)

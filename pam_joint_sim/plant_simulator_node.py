@@ -85,6 +85,10 @@ class PlantSimulator(Node):
             self.rejections.reject(topic.name, str(error))
             self.rejected_duty_commands += 1
             return
+        now_ns = self.plant.time_ns if self.lockstep else self.get_clock().now().nanoseconds
+        if self.rejections.from_the_future(topic.name, stamp_ns, now_ns):
+            self.rejected_duty_commands += 1
+            return
         if stamp_ns <= self.latest_duty_stamp_ns[index]:
             # A re-send of a step already applied (identical), or a controller's own watchdog output
             # for it: the command that stands is the newest by stamp; this driver has its own watchdog.
@@ -195,12 +199,14 @@ class PlantSimulator(Node):
             return 0
         if not self.lockstep:
             self.stepping_started = time.monotonic()
+            self.get_logger().info("graph connected: real-time stepping started")
             self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
             self.hot.run(executor, stop, until=lambda: self.finished)
             return 0
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         timeout_s = self.params["lockstep_timeout_s"]
         self.stepping_started = time.monotonic()
+        self.get_logger().info("graph connected: lockstep stepping started")
         startup_deadline = time.monotonic() + self.params["startup_timeout_s"]
         while not stop.requested:
             stamp_ns = self.plant.time_ns
