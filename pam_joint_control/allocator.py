@@ -20,6 +20,9 @@ from dataclasses import dataclass
 from pam_joint_control.muscle import MuscleGeometry, force_per_pressure, muscle_lengths
 
 _EPS = 1e-12
+# |dPd/dt| is clamped to this many supply pressures per second: far beyond what any valve can do
+# (the supply is reached in a few time constants, 0.1 s), and keeps an absurd rate finite.
+MAX_RATE_SUPPLIES_PER_S = 100.0
 
 
 @dataclass(frozen=True)
@@ -143,7 +146,13 @@ def allocate(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad
         joint_angle_rad: measured joint angle [rad]; gives the lengths.
         supply_pa: supply pressure [Pa].
     A pressure held at a bound by the projection gets rate zero.
+
+    Raises:
+        ValueError: if any argument is not finite (the nodes reject such input before this).
     """
+    if not all(math.isfinite(v) for v in (torque_nm, torque_rate_nm_per_s, stiffness_nm_per_rad,
+                                          stiffness_rate_nm_per_rad_s, joint_angle_rad, supply_pa)):
+        raise ValueError("allocate: non-finite setpoint, angle or supply")
     lengths = muscle_lengths(joint_angle_rad, geometry)
     pressures, torque_clamped, stiffness_clamped = allocate_pressures(
         torque_nm, stiffness_nm_per_rad, lengths, supply_pa, geometry)
@@ -151,6 +160,9 @@ def allocate(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad
                                               lengths, geometry)
     if torque_clamped or stiffness_clamped:
         rates = tuple(0.0 if (p <= 0.0 or p >= supply_pa) else rate for p, rate in zip(pressures, rates))
+    rate_limit = MAX_RATE_SUPPLIES_PER_S * supply_pa
+    rates = tuple(min(max(rate, -rate_limit), rate_limit) if math.isfinite(rate) else math.copysign(rate_limit, rate)
+                  for rate in rates)
     phis = [max(force_per_pressure(length, geometry), 0.0) for length in lengths]
     forces = (phis[0] * pressures[0], phis[1] * pressures[1])
     r = geometry.pulley_radius_m
@@ -173,13 +185,18 @@ def muscle_force_targets(force_n: float, force_rate_n_per_s: float, length_m: fl
 
     Returns (force_n, pressure_pa, pressure_rate_pa_per_s, clamped): the force
     is clamped to [0, phi(L) Ps], what the muscle can pull at this length.
+    Raises ValueError on a non-finite argument.
     """
+    if not all(math.isfinite(v) for v in (force_n, force_rate_n_per_s, length_m, supply_pa)):
+        raise ValueError("muscle_force_targets: non-finite force, rate, length or supply")
     phi = max(force_per_pressure(length_m, geometry), 0.0)
     if phi <= _EPS:
         return 0.0, 0.0, 0.0, force_n != 0.0
     reachable = min(max(force_n, 0.0), phi * supply_pa)
     clamped = reachable != force_n
-    return reachable, reachable / phi, (0.0 if clamped else force_rate_n_per_s / phi), clamped
+    rate_limit = MAX_RATE_SUPPLIES_PER_S * supply_pa
+    rate = 0.0 if clamped else min(max(force_rate_n_per_s / phi, -rate_limit), rate_limit)
+    return reachable, reachable / phi, rate, clamped
 
 
 def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry):

@@ -57,14 +57,18 @@ def test_supervisor_holds_then_ramps_to_safe_then_recovers_without_jumps():
 
 @settings(max_examples=200, deadline=None)
 @given(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT)
-def test_allocator_never_raises_and_targets_stay_in_the_box(torque, torque_rate, stiffness, stiffness_rate, angle):
+def test_allocator_raises_only_its_validation_error_and_targets_stay_in_the_box(
+        torque, torque_rate, stiffness, stiffness_rate, angle):
     finite = all(map(math.isfinite, (torque, torque_rate, stiffness, stiffness_rate, angle)))
     if not finite:
-        return   # the nodes reject non-finite setpoints and angles before they reach the allocator
+        with pytest.raises(ValueError, match="non-finite"):
+            allocate(torque, torque_rate, stiffness, stiffness_rate, angle, 400e3, MuscleGeometry())
+        return
     allocation = allocate(torque, torque_rate, stiffness, stiffness_rate, max(min(angle, 3.0), -3.0), 400e3,
                           MuscleGeometry())
     assert all(0.0 <= p <= 400e3 for p in allocation.pressures_pa)
     assert all(f >= 0.0 and math.isfinite(f) for f in allocation.forces_n)
+    assert all(map(math.isfinite, allocation.pressure_rates_pa_per_s))
 
 
 @settings(max_examples=300, deadline=None)
