@@ -18,10 +18,10 @@ import contextlib
 import time
 
 from rclpy.callback_groups import CallbackGroup
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from pam_joint_msgs_py import qos
+from pam_joint_msgs_py.endpoints import create_subscription
 
 
 class HotPath(CallbackGroup):
@@ -53,9 +53,7 @@ class HotLoop:
 
         ``info`` is the middleware's dict (received_timestamp, publication_sequence_number, ...).
         """
-        subscription = self.node.create_subscription(
-            topic.msg_type, topic.name, callback, profile, raw=raw, callback_group=self.group,
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        subscription = create_subscription(self.node, topic, callback, profile, raw=raw, callback_group=self.group)
         self.subscriptions.append(subscription)
         self.with_info.append(with_info)
         self._wait_set = None

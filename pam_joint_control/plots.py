@@ -65,29 +65,27 @@ def figure_torque_stiffness(run: RunSignals):
     return figure
 
 
-def figure_forces(run: RunSignals):
-    """As the paper's Fig. 6: each muscle's force, target vs true vs load cell."""
+def _per_muscle(run: RunSignals, what: str, quantity: str, unit: str, scale: float, sensor: str):
+    """One panel per muscle: sensor (grey), allocator target (dashed), plant truth (blue)."""
     s, t = run.signals, run.time_s
-    figure, axes = _new(2, run, "Muscle forces")
+    figure, axes = _new(2, run, what)
+    signal_unit = "pa" if quantity == "pressure" else "n"
     for i, axis in zip((1, 2), axes):
-        axis.plot(t, s[f"measured_force_{i}_n"], color="0.7", lw=0.6, label="load cell")
-        axis.plot(t, s[f"target_force_{i}"], "k--", lw=1.0, label="target (allocator)")
-        axis.plot(t, s[f"true_force_{i}_n"], "C0", lw=1.0, label="true (plant)")
-        axis.set_ylabel(f"muscle {i} force [N]")
+        axis.plot(t, s[f"measured_{quantity}_{i}_{signal_unit}"] / scale, color="0.7", lw=0.6, label=sensor)
+        axis.plot(t, s[f"target_{quantity}_{i}"] / scale, "k--", lw=1.0, label="target (allocator)")
+        axis.plot(t, s[f"true_{quantity}_{i}_{signal_unit}"] / scale, "C0", lw=1.0, label="true (plant)")
+        axis.set_ylabel(f"muscle {i} {quantity} [{unit}]")
         axis.legend(loc="upper right", fontsize=8)
     return figure
+
+
+def figure_forces(run: RunSignals):
+    """As the paper's Fig. 6: each muscle's force, target vs true vs load cell."""
+    return _per_muscle(run, "Muscle forces", "force", "N", 1.0, "load cell")
 
 
 def figure_pressures(run: RunSignals):
-    s, t = run.signals, run.time_s
-    figure, axes = _new(2, run, "Muscle pressures")
-    for i, axis in zip((1, 2), axes):
-        axis.plot(t, s[f"measured_pressure_{i}_pa"] / 1e3, color="0.7", lw=0.6, label="sensor")
-        axis.plot(t, s[f"target_pressure_{i}"] / 1e3, "k--", lw=1.0, label="target")
-        axis.plot(t, s[f"true_pressure_{i}_pa"] / 1e3, "C0", lw=1.0, label="true")
-        axis.set_ylabel(f"muscle {i} pressure [kPa]")
-        axis.legend(loc="upper right", fontsize=8)
-    return figure
+    return _per_muscle(run, "Muscle pressures", "pressure", "kPa", 1e3, "pressure sensor")
 
 
 def figure_duties(run: RunSignals):

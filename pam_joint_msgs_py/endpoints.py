@@ -17,6 +17,7 @@ def create_publisher(node, topic, profile=qos.CONTROL):
                                  event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
 
 
-def create_subscription(node, topic, callback, profile=qos.CONTROL, raw: bool = False):
+def create_subscription(node, topic, callback, profile=qos.CONTROL, raw: bool = False, callback_group=None):
     return node.create_subscription(topic.msg_type, topic.name, callback, profile, raw=raw,
+                                    callback_group=callback_group,
                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))

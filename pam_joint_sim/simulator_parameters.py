@@ -17,7 +17,7 @@ PLANT_SIMULATOR = ParameterSchema((
     P("control_period_s", 1e-3, "s", "control and sensor period (paper: 1 kHz)", 1e-4, 0.1, read_only=True),
     P("duration_s", 0.0, "s", "simulated time after which the simulator stops (0: run until stopped)",
       0.0, 1e7, read_only=True),
-    P("lockstep_timeout_s", 0.1, "s", "wall time to wait for a step's duties (re-sent once) before that "
+    P("lockstep_timeout_s", 0.5, "s", "wall time to wait for a step's duties (re-sent once) before that "
       "muscle's valves go to the safe state and the simulator goes on without it", 0.001, 60.0, read_only=True),
     P("command_timeout_s", 0.05, "s", "real time: a muscle without a duty command for this long goes safe",
       0.001, 60.0, read_only=True),

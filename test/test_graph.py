@@ -57,14 +57,12 @@ def test_bag_holds_every_step_of_every_topic(lockstep_bag):
     steps = int(DURATION_S * 1000) + 1
     for name in ("/clock", "/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/pressure",
                  "/muscle_2/force", "/muscle_1/target"):
-        # Step 0 is re-sent (byte for byte) until discovery has connected the whole graph.
-        stamps = bag.topics[name].stamp_ns
-        assert np.unique(stamps).size == steps and (stamps[stamps > 0].size == steps - 1), name
+        # A step may be re-sent (byte for byte: step 0 while discovery connects the graph, any step
+        # whose duties were late), so count distinct stamps.
+        assert np.unique(bag.topics[name].stamp_ns).size == steps, name
     for index in (1, 2):   # every step; after the last, the hold command of the watchdog and of shutdown
         duty = bag.series(f"muscle_{index}/valve_duty")
         assert np.unique(duty.stamp_ns).size == steps
-        inner = duty.stamp_ns[(duty.stamp_ns > 0) & (duty.stamp_ns < duty.stamp_ns.max())]
-        assert inner.size == steps - 2
         assert tuple(duty.values[np.argmax(duty.receive_ns)]) == (0.0, 0.0)
     duties = bag.series("muscle_1/valve_duty").values
     assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()

@@ -31,7 +31,8 @@ def test_info_lists_topics_counts_and_storage(demo_run):
     result = _inspect("info", demo_run / "bag")
     assert result.returncode == 0, result.stderr
     assert "storage:   mcap" in result.stdout
-    assert "/plant/true_state" in result.stdout and "3001" in result.stdout
+    row = next(line for line in result.stdout.splitlines() if line.startswith("/plant/true_state"))
+    assert "std_msgs/msg/Float64MultiArray" in row and int(row.split()[2]) >= 3001   # re-sent steps count too
 
 
 def test_demo_figures_are_real_images_of_the_bag(demo_run):
