@@ -131,9 +131,15 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
     _assert_invariants(bag)
     records = read_diagnostics(graph.bag)
     assert any(r.node == "/smc_1" and r.level == ERROR and "watchdog" in r.message for r in records)
-    truth = bag.series("plant/true_state")
-    jumps = np.abs(np.diff(truth.column("pressure_1_pa")[np.argsort(truth.stamp_ns)]))
-    assert jumps.max() < 5e3           # no pressure jump on resume: < 5 kPa per 1 ms step
+    # Lockstep freezes simulated time while the simulator is stopped, so the controllers' safe
+    # commands (stamped with the last step) must not reach the valves, and the loop must go on as if
+    # nothing happened: no muscle went safe, tracking as before.
+    status = bag.series("plant/status")
+    assert status.column("muscle_1_safe").max() == 0 and status.column("muscle_2_safe").max() == 0
+    run = run_signals(bag)
+    tail = run.time_s > 2.0
+    error = np.sqrt(np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2))
+    assert error < 0.05, error
 
 
 INJECTOR = r'''

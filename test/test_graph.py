@@ -74,7 +74,12 @@ def test_bringup_stops_every_node_on_sigint(tmp_path):
     command = [sys.executable, "-m", "pam_joint_control.bringup", "--log-dir", str(tmp_path / "logs"),
                "--record", str(tmp_path / "bag")]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(8.0)
+    simulator_log = tmp_path / "logs" / "root_plant_simulator.log"
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline and not (
+            simulator_log.exists() and "stepping started" in simulator_log.read_text(errors="replace")):
+        time.sleep(0.1)
+    time.sleep(1.0)
     started = time.monotonic()
     process.send_signal(signal.SIGINT)
     output, _ = process.communicate(timeout=30)

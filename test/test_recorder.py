@@ -28,6 +28,7 @@ node = Node("test_publisher")
 publisher = create_publisher(node, JOINT_SETPOINT)
 while publisher.get_subscription_count() == 0:
     time.sleep(0.01)
+print("publishing", flush=True)
 sent = []
 start = time.monotonic()
 next_due = start
@@ -53,8 +54,10 @@ def _recorder(bag, *extra):
 def test_stopped_mid_run_the_bag_holds_everything_sent_before(tmp_path, signum):
     bag = tmp_path / "bag"
     recorder = _recorder(bag)
-    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER, "4.0", str(tmp_path / "sent.json")])
-    time.sleep(4.0)                     # start-up (~1.5 s), then ~2.5 s of 1 kHz publishing
+    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER, "4.0", str(tmp_path / "sent.json")],
+                                 stdout=subprocess.PIPE, text=True)
+    assert publisher.stdout.readline().strip() == "publishing"   # matched with the recorder
+    time.sleep(2.0)                     # 2 s of the 4 s of 1 kHz publishing
     signalled_ns = time.time_ns()
     recorder.send_signal(signum)
     output, _ = recorder.communicate(timeout=10)
