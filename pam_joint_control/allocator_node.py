@@ -28,6 +28,9 @@ from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_
 
 # Longest gap over which a wall-clock setpoint is carried forward by its rates.
 _MAX_EXTRAPOLATION_S = 0.01
+# Beyond these a setpoint is not a request to project but garbage: refused (and counted).
+_PLAUSIBLE_SETPOINT = 1e4        # |torque| [N m], |stiffness| [N m/rad], |force| [N]
+_PLAUSIBLE_SETPOINT_RATE = 1e6   # per second
 
 
 def setpoint_at(setpoint, age_s: float):
@@ -103,15 +106,22 @@ class Allocator(Node):
         if self.exact and not self.setpoint_live and self.inputs.pending() is not None:
             self._step_without_fresh_setpoint()
 
+    def _plausible(self, values) -> bool:
+        if all(abs(v) <= _PLAUSIBLE_SETPOINT for v in values[0::2]) and all(
+                abs(v) <= _PLAUSIBLE_SETPOINT_RATE for v in values[1::2]):
+            return True
+        self.rejections.reject(self.setpoint_topic.name, "implausible setpoint (|value| > 1e4 or |rate| > 1e6)")
+        return False
+
     def _on_joint_setpoint(self, data: bytes) -> None:
         unpacked = self.rejections.decode(self.setpoint_topic, data)
-        if unpacked is not None:
+        if unpacked is not None and self._plausible(unpacked[1]):
             stamp_ns, values = unpacked
             self._on_setpoint(stamp_ns, JointSetpoint(*values))
 
     def _on_force_setpoint(self, data: bytes) -> None:
         unpacked = self.rejections.decode(self.setpoint_topic, data)
-        if unpacked is not None:
+        if unpacked is not None and self._plausible(unpacked[1]):
             stamp_ns, (f1, r1, f2, r2) = unpacked
             self._on_setpoint(stamp_ns, MuscleForceSetpoint((f1, f2), (r1, r2)))
 

@@ -10,6 +10,12 @@ import math
 from dataclasses import dataclass
 
 
+def quintic_blend(x: float):
+    """(w, dw/dx) of the C2 blend w = 10x^3 - 15x^4 + 6x^5, x clamped to [0, 1]."""
+    x = min(max(x, 0.0), 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x)), 30.0 * x * x * (1.0 - x) * (1.0 - x)
+
+
 @dataclass(frozen=True)
 class Constant:
     level: float
@@ -53,14 +59,12 @@ class SmoothStep:
         return min(max((t_s - self.start_s) / self.duration_s, 0.0), 1.0)
 
     def value(self, t_s: float) -> float:
-        x = self._phase(t_s)
-        return self.initial + (self.final - self.initial) * x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+        return self.initial + (self.final - self.initial) * quintic_blend(self._phase(t_s))[0]
 
     def rate(self, t_s: float) -> float:
-        x = self._phase(t_s)
-        if x <= 0.0 or x >= 1.0 or self.duration_s <= 0.0:
+        if self.duration_s <= 0.0:
             return 0.0
-        return (self.final - self.initial) * 30.0 * x * x * (1.0 - x) * (1.0 - x) / self.duration_s
+        return (self.final - self.initial) * quintic_blend(self._phase(t_s))[1] / self.duration_s
 
 
 @dataclass(frozen=True)

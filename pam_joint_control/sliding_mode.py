@@ -67,9 +67,6 @@ class SlidingModeForceController:
         self.gains = gains
         self.integral_pa = 0.0
 
-    def reset(self) -> None:
-        self.integral_pa = 0.0
-
     def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
                pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
                pressure_pa: float, force_n: float) -> SlidingModeOutput:

@@ -99,6 +99,11 @@ class SlidingModeController(Node):
             self.rejections.reject(name, "stamp older than the last one")
 
     def _step(self, stamp_ns: int, values: dict) -> None:
+        if self.sensor_watchdog.tripped:
+            # Pressure readings stopped (another input may still arrive): no step on stale data; the
+            # integral stays frozen until fresh pressure readings return.
+            self._publish_safe()
+            return
         dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
         self.previous_stamp_ns = stamp_ns
         command = self.loop.update(dt_s, values["target"], values["pressure"], values["force"])

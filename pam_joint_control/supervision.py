@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import fields, replace
 
+from pam_joint_control.references import quintic_blend
+
 SAFE_VALVE_STATES = ("hold", "vent")
 
 
@@ -44,12 +46,6 @@ class Watchdog:
 
 
 FRESH, HOLDING, RAMPING_TO_SAFE, RECOVERING = "fresh", "holding", "ramping_to_safe", "recovering"
-
-
-def _smooth(x: float):
-    """Quintic blend weight and its derivative for x in [0, 1]."""
-    x = min(max(x, 0.0), 1.0)
-    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x)), 30.0 * x * x * (1.0 - x) * (1.0 - x)
 
 
 def blend(start, end, weight: float, weight_rate_per_s: float):
@@ -109,7 +105,7 @@ class SetpointSupervisor:
                 self.recover_from, self.recover_start_s = self.last_output, now_s
             output, self.state = setpoint, FRESH
             if self.recover_from is not None:
-                weight, weight_rate = _smooth((now_s - self.recover_start_s) / self.ramp_s)
+                weight, weight_rate = quintic_blend((now_s - self.recover_start_s) / self.ramp_s)
                 if weight < 1.0:
                     output = blend(self.recover_from, setpoint, weight, weight_rate / self.ramp_s)
                     self.state = RECOVERING
@@ -119,7 +115,7 @@ class SetpointSupervisor:
             if self.state not in (HOLDING, RAMPING_TO_SAFE):
                 self.stale_from = still(self.last_output if self.last_output is not None else setpoint)
                 self.recover_from = None
-            weight, weight_rate = _smooth((age - self.timeout_s - self.hold_s) / self.ramp_s)
+            weight, weight_rate = quintic_blend((age - self.timeout_s - self.hold_s) / self.ramp_s)
             output = blend(self.stale_from, self.safe, weight, weight_rate / self.ramp_s)
             self.state = HOLDING if weight == 0.0 else RAMPING_TO_SAFE
         self.last_output = output

@@ -26,6 +26,13 @@ class LayoutError(ValueError):
     """A message does not have the layout its topic promises."""
 
 
+def _stamp_ns(seconds: float, nanoseconds: float) -> int:
+    """The stamp fields as integer nanoseconds; LayoutError unless finite, non-negative, ns < 1e9."""
+    if not (math.isfinite(seconds) and math.isfinite(nanoseconds)) or seconds < 0 or not (0 <= nanoseconds < 1e9):
+        raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
+    return int(seconds) * 1_000_000_000 + int(nanoseconds)
+
+
 @dataclass(frozen=True)
 class ArrayLayout:
     """Named fields of a Float64MultiArray, stamp first."""
@@ -80,11 +87,7 @@ class ArrayLayout:
         if len(dims) != 1 or dims[0].label != self.label:
             got = dims[0].label if dims else "no dimension"
             raise LayoutError(f"layout label {got!r} is not {self.label!r}")
-        seconds, nanoseconds = data[0], data[1]
-        if not (math.isfinite(seconds) and math.isfinite(nanoseconds)) or seconds < 0 or not (
-                0 <= nanoseconds < 1e9):
-            raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
-        return int(seconds) * 1_000_000_000 + int(nanoseconds), tuple(data[2:])
+        return _stamp_ns(data[0], data[1]), tuple(data[2:])
 
 
     def deserialize(self, data: bytes):
@@ -102,11 +105,7 @@ class ArrayLayout:
                 raise LayoutError(f"not a Float64MultiArray: {error}") from error
             return self.unpack(message)   # raises the precise LayoutError (or accepts big-endian CDR)
         values = self._cdr_values.unpack_from(data, len(prefix))
-        seconds, nanoseconds = values[0], values[1]
-        if not (math.isfinite(seconds) and math.isfinite(nanoseconds)) or seconds < 0 or not (
-                0 <= nanoseconds < 1e9):
-            raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
-        return int(seconds) * 1_000_000_000 + int(nanoseconds), values[2:]
+        return _stamp_ns(values[0], values[1]), values[2:]
 
 
 def _layout(*fields_and_units) -> ArrayLayout:

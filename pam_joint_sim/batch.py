@@ -33,8 +33,9 @@ class BatchResult:
 
 def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, generator: SetpointGenerator,
                     duration_s: float, duty_map: str = "averaging",
-                    valves: ValveTimingModel = ValveTimingModel()) -> BatchResult:
-    geometry = plant_params.geometry
+                    valves: ValveTimingModel = ValveTimingModel(), geometry=None) -> BatchResult:
+    """``geometry``: the controller's model of the muscles (default: the plant's, i.e. no mismatch)."""
+    geometry = geometry if geometry is not None else plant_params.geometry
     plant = JointPlant(plant_params)
     loops = [MuscleForceLoop(gains, geometry, duty_map, valves) for _ in range(2)]
     steps = int(round(duration_s / plant_params.control_period_s))
@@ -84,7 +85,7 @@ def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, gene
 def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
     """The closed loop on the values the nodes would read from ``config_path`` (+ {node: {param: value}})."""
     from pam_joint_control.config_file import parameters_for
-    from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC, gains_from, valve_timing_from
+    from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC, gains_from, geometry_from, valve_timing_from
     from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
     overrides = overrides or {}
     reference = parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
@@ -93,7 +94,7 @@ def run_from_config(config_path, duration_s: float, overrides: dict | None = Non
     plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator"))
     return run_closed_loop(plant_parameters_from(plant), gains_from(controller),
                            SetpointGenerator(reference["mode"], reference), duration_s, controller["duty_map"],
-                           valve_timing_from(controller))
+                           valve_timing_from(controller), geometry_from(controller))
 
 
 def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> dict:

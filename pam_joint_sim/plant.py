@@ -156,7 +156,6 @@ class JointPlant:
         self.encoder_resolution_rad = resolution
         self.previous_encoder_angle = self._encoder_angle()
         self.last_open_fractions = (0.0, 0.0, 0.0, 0.0)
-        self.both_open_time_s = 0.0
         self.both_open_steps = 0
         self.max_pressure_pa = max(params.initial_pressures_pa)
 
@@ -206,9 +205,7 @@ class JointPlant:
                                        muscle.pressure_pa)
         fractions = [muscle.open_fractions() for muscle in self.muscles]
         self.last_open_fractions = (fractions[0][0], fractions[0][1], fractions[1][0], fractions[1][1])
-        both_open = fractions[0][2] + fractions[1][2]
-        if both_open > 0.0:
-            self.both_open_time_s += both_open * (end_s - start_s)
+        if fractions[0][2] > 0.0 or fractions[1][2] > 0.0:
             self.both_open_steps += 1
         if not self.params.load.locked:
             self._integrate_joint(start_s, end_s)

@@ -7,7 +7,8 @@ cell force), plus its true state and counters on topics of their own.
 clock_mode lockstep: it owns /clock and advances one control period only
 when both muscles' duties for the current step have arrived. A step whose
 duties do not come within lockstep_timeout_s is re-sent once (a lost
-message), then counted as a timeout and run with the last duties held.
+message), then counted as a timeout; the silent muscle's valves go to the safe
+state and lockstep goes on without it until its controller sends again.
 clock_mode realtime: a wall-clock timer steps the plant with the latest duties.
 """
 from __future__ import annotations
