@@ -39,3 +39,19 @@ def tracking_metrics(name: str, unit_suffix: str, time_s, reference, actual, set
     reference_amplitude = amplitude(reference, mask)
     percent = 100.0 * error / reference_amplitude if reference_amplitude > 0.0 else float("nan")
     return {f"{name}_rms_error_{unit_suffix}{suffix}": error, f"{name}_rms_error_pct{suffix}": percent}
+
+
+def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s: float) -> dict:
+    """Torque and stiffness tracking, true and ``_measured``, from signals named as RunSignals names them.
+
+    Keys read: ``torque_ref``, ``true_torque_nm``, ``measured_torque_nm`` and the same for
+    ``stiffness`` with unit ``nm_per_rad``. The bag scorer and the batch loop both use this.
+    """
+    metrics = {}
+    for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
+        reference = signals[f"{name}_ref"]
+        metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"true_{name}_{unit}"], settle_s,
+                                        pwm_period_s))
+        metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"measured_{name}_{unit}"], settle_s,
+                                        pwm_period_s, "_measured"))
+    return metrics

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pam_joint_control.bag_reader import BagContents, BagError
-from pam_joint_control.metrics import tracking_metrics
+from pam_joint_control.metrics import joint_tracking_metrics, tracking_metrics
 from pam_joint_control.muscle import joint_stiffness, muscle_stiffness
 from pam_joint_control.node_parameters import MODEL, geometry_from
 
@@ -107,11 +107,7 @@ def run_metrics(bag: BagContents, settle_s: float = SETTLE_S, pwm_period_s: floa
     }
     metrics["real_time_factor"] = metrics["duration_s"] / metrics["wall_s"] if metrics["wall_s"] > 0 else float("nan")
     if run.joint_mode:
-        for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
-            metrics.update(tracking_metrics(name, unit, t, s[f"{name}_ref"], s[f"true_{name}_{unit}"], settle_s,
-                                            pwm_period_s))
-            metrics.update(tracking_metrics(name, unit, t, s[f"{name}_ref"], s[f"measured_{name}_{unit}"],
-                                            settle_s, pwm_period_s, "_measured"))
+        metrics.update(joint_tracking_metrics(t, s, settle_s, pwm_period_s))
     else:
         reference = s.get("force_1_ref", s["target_force_1"])
         metrics.update(tracking_metrics("force_1", "n", t, reference, s["true_force_1_n"], settle_s, pwm_period_s))

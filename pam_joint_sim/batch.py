@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from pam_joint_control.allocator import targets_for_setpoint
-from pam_joint_control.metrics import tracking_metrics
+from pam_joint_control.metrics import joint_tracking_metrics
 from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
 from pam_joint_control.muscle_controller import MuscleForceLoop, ValveTimingModel
 from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
@@ -39,7 +39,7 @@ def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, gene
     plant = JointPlant(plant_params)
     loops = [MuscleForceLoop(gains, geometry, duty_map, valves) for _ in range(2)]
     steps = int(round(duration_s / plant_params.control_period_s))
-    names = ("torque_ref", "torque_true", "torque_meas", "stiffness_ref", "stiffness_true", "stiffness_meas",
+    names = ("torque_ref", "true_torque_nm", "measured_torque_nm", "stiffness_ref", "true_stiffness_nm_per_rad", "measured_stiffness_nm_per_rad",
              "p1", "p2", "p1_ref", "p2_ref", "f1", "f2", "f1_ref", "f2_ref", "angle",
              "inlet_1", "exhaust_1", "inlet_2", "exhaust_2")
     columns = {name: np.zeros(steps + 1) for name in names}
@@ -64,10 +64,10 @@ def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, gene
         if isinstance(setpoint, JointSetpoint):
             row["torque_ref"][k] = setpoint.torque_nm
             row["stiffness_ref"][k] = setpoint.stiffness_nm_per_rad
-        row["torque_true"][k] = truth.torque_nm
-        row["stiffness_true"][k] = truth.stiffness_nm_per_rad
-        row["torque_meas"][k] = joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry)
-        row["stiffness_meas"][k] = joint_stiffness(muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
+        row["true_torque_nm"][k] = truth.torque_nm
+        row["true_stiffness_nm_per_rad"][k] = truth.stiffness_nm_per_rad
+        row["measured_torque_nm"][k] = joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry)
+        row["measured_stiffness_nm_per_rad"][k] = joint_stiffness(muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
                                                    muscle_stiffness(sensors.pressures_pa[1], lengths[1], geometry),
                                                    geometry)
         row["p1"][k], row["p2"][k] = truth.pressures_pa
@@ -98,13 +98,8 @@ def run_from_config(config_path, duration_s: float, overrides: dict | None = Non
 
 
 def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> dict:
-    c, t = result.columns, result.time_s
-    metrics = {}
-    for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
-        metrics.update(tracking_metrics(name, unit, t, c[f"{name}_ref"], c[f"{name}_true"], settle_s, pwm_period_s))
-        metrics.update(tracking_metrics(name, unit, t, c[f"{name}_ref"], c[f"{name}_meas"], settle_s, pwm_period_s,
-                                        "_measured"))
-    return metrics
+    """The torque and stiffness metrics of a batch run, computed as for a recorded run."""
+    return joint_tracking_metrics(result.time_s, result.columns, settle_s, pwm_period_s)
 
 
 def main(argv=None) -> int:
