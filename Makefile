@@ -11,7 +11,7 @@ DEV_STAMP     := $(VENV)/.dev-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 DEMO_DOMAIN_ID ?= 37
 
-.PHONY: setup demo test clean
+.PHONY: setup demo test reproduce clean
 
 $(RUNTIME_STAMP): requirements.txt setup.py
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if (3, 11) <= v <= (3, 13) else \
@@ -29,6 +29,10 @@ setup: $(DEV_STAMP)
 
 demo: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.demo $(ARGS)
+
+# The paper's experiments into runs/reproduce/ (REPORT.md, results.json, figures); about 5 min here.
+reproduce: $(RUNTIME_STAMP)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.reproduce $(ARGS)
 
 test: $(DEV_STAMP)
 	$(PY) -m pytest -q test $(ARGS)

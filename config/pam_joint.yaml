@@ -15,7 +15,11 @@
     time_constant_s: 0.1            # tau, Table I
     switching_gain: 0.1             # lambda, Table I (duty units)
     smoothing_factor_per_pa: 0.0001 # Y: Table I's 0.01 has no unit; 1e-4 /Pa (0.1 /kPa) tuned, README
-    integral_time_s: 0.05           # T_i of the weighted surface (not in the paper)
+    integral_time_s: 0.02           # T_i of the weighted surface (not in the paper; tuned, make reproduce)
+    control_law: sliding_mode       # or "pid": the baseline (pid.py), gains below, tuned the same way
+    pid_proportional_gain_per_pa: 0.00002
+    pid_integral_time_s: 0.005
+    pid_derivative_time_s: 0.0
     duty_map: averaging             # or "paper" (eq 13)
     pwm_frequency_hz: 400.0
     valve_open_delay_s: 0.00045

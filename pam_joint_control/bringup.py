@@ -52,6 +52,14 @@ SCENARIOS = {
         "allocator": {"mode": "muscle_force"},
         "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
     },
+    # Fig. 5: muscle 1 driven open loop by a stepped sine u = 0.75 +- 0.1, 0.1-5 Hz, joint locked at 0
+    # (muscle 2 vented); no allocator. pam_joint_inspect identify fits the response from the bag.
+    "fig5_identification": {
+        "reference_generator": {"mode": "open_loop"},
+        "smc_1": {"control_law": "open_loop"},
+        "smc_2": {"control_law": "open_loop"},
+        "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
+    },
 }
 
 CONTROLLER_NODES = (
@@ -152,6 +160,8 @@ class Bringup:
             values.setdefault("clock_mode", spec.clock_mode)
             values.setdefault("duration_s", float(spec.duration_s))
             values.setdefault("min_subscribers", 2 if spec.record else 1)
+            if self._open_loop():
+                values.setdefault("min_joint_states_subscribers", 1 if spec.record else 0)
         else:
             values.setdefault("use_sim_time", sim_time)
         if node.startswith("smc_"):
@@ -160,8 +170,18 @@ class Bringup:
                 values.setdefault("duty_map", spec.duty_map)
         return values
 
+    def _open_loop(self) -> bool:
+        return self._parameters("reference_generator").get("mode") == "open_loop"
+
+    def _controller_nodes(self) -> list:
+        """The controller nodes of this scenario: open loop needs no allocator."""
+        return [(name, module) for name, module in CONTROLLER_NODES
+                if not (name == "allocator" and self._open_loop())]
+
     def _controller_topics(self) -> list:
         """Topics the controller nodes publish in this scenario."""
+        if self._open_loop():
+            return [f"muscle_{index}/{leaf}" for index in (1, 2) for leaf in ("excitation", "valve_duty")]
         mode = self._parameters("reference_generator").get("mode", "torque_stiffness")
         topics = ["joint_setpoint" if mode == "torque_stiffness" else "muscle_force_setpoint"]
         for index in (1, 2):
@@ -208,7 +228,7 @@ class Bringup:
                     "bag_path": str(bag), "run_description": json.dumps(description),
                     "wait_for_publishers": ",".join(self._controller_topics())})
                 self._launch(recorders[namespace])
-            for name, module in CONTROLLER_NODES:
+            for name, module in self._controller_nodes():
                 self._launch(self._node(name, module, namespace))
         for namespace in spec.namespaces():
             if namespace in recorders:

@@ -29,35 +29,43 @@ def format_metrics(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def run_and_score(spec, out: Path, progress: bool = True):
+    """Run ``spec`` recording to ``out/bag`` (out replaced); (metrics, figure paths, graph wall s).
+
+    Writes out/metrics.json and the figures. Raises RuntimeError if the graph did not finish
+    cleanly, BagError if the bag cannot be scored.
+    """
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    spec.log_dir, spec.record = out / "logs", out / "bag"
+    started = time.monotonic()
+    reason, codes = run_graph(spec)
+    graph_s = time.monotonic() - started
+    failed = {label: code for label, code in codes.items() if code not in (0, None)}
+    if reason != "finished" or failed:
+        raise RuntimeError(f"the graph did not finish cleanly: {reason}; exit codes {codes}")
+    bag = read_bag(spec.record, progress=progress)
+    metrics = run_metrics(bag)
+    figures = write_figures(run_signals(bag), out)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics, figures, graph_s
+
+
 def main(argv=None) -> int:
     parser = argument_parser(__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="run folder (replaced)")
     parser.set_defaults(duration=10.0)
     arguments = parser.parse_args(argv)
     out = arguments.out
-    if out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
-    arguments.log_dir = out / "logs"
-    arguments.record = out / "bag"
     spec = spec_from_arguments(arguments)
     print(f"demo: {spec.scenario}, {spec.duration_s:g} s simulated, {spec.clock_mode}, "
-          f"duty map {spec.duty_map or 'averaging'}; logs in {spec.log_dir}")
-    started = time.monotonic()
-    reason, codes = run_graph(spec)
-    graph_s = time.monotonic() - started
-    failed = {label: code for label, code in codes.items() if code not in (0, None)}
-    if reason != "finished" or failed:
-        print(f"demo: the graph did not finish cleanly: {reason}; exit codes {codes}", file=sys.stderr)
-        return 1
+          f"duty map {spec.duty_map or 'averaging'}; logs in {out / 'logs'}")
     try:
-        bag = read_bag(spec.record, progress=True)
-        metrics = run_metrics(bag)
-        figures = write_figures(run_signals(bag), out)
-    except BagError as error:
+        metrics, figures, graph_s = run_and_score(spec, out)
+    except (RuntimeError, BagError) as error:
         print(f"demo: {error}", file=sys.stderr)
         return 1
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     print(format_metrics(metrics))
     print(f"demo: graph ran {graph_s:.1f} s wall including start-up and shutdown")
     print(f"demo: wrote {out / 'metrics.json'}, {spec.record} and {len(figures)} figures in {out}")

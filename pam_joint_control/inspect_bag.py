@@ -5,6 +5,8 @@
     pam_joint_inspect plot BAG [--out DIR]     PNG figures (Fig. 6/7 style, pressures, duties, angle)
     pam_joint_inspect export BAG --csv DIR     one CSV per topic, time in seconds
     pam_joint_inspect compare BAG1 BAG2 [...]  metrics side by side and an overlay plot
+    pam_joint_inspect identify BAG [--muscle 1] [--out DIR]
+                                               Bode plot and first-order-plus-delay fit of an open-loop run
 
 Bad input (not a bag, a bag of another graph, a missing topic) is one line on
 stderr and exit status 2, never a traceback.
@@ -110,6 +112,32 @@ def command_compare(arguments) -> int:
     return 0
 
 
+def command_identify(arguments) -> int:
+    import matplotlib.pyplot as plt
+    from pam_joint_control.identify_bag import identify_run
+    from pam_joint_control.report_figures import DPI, figure_bode
+    result = identify_run(read_bag(arguments.bag, progress=True), arguments.muscle)
+    summary = result.summary()
+    rows = []
+    for name, unit in (("pressure", "Pa/u"), ("force", "N/u")):
+        rows.append((name, f"{summary[f'{name}_gain']:.5g} {unit}", f"{summary[f'{name}_time_constant_s'] * 1e3:.2f}",
+                     f"{summary[f'{name}_delay_s'] * 1e3:.3f}", f"{summary[f'{name}_plant_delay_s'] * 1e3:.3f}",
+                     f"{100 * summary[f'{name}_fit_rms_relative_error']:.2f} %"))
+    print(f"muscle {result.muscle}: {len(summary['frequencies_hz'])} frequencies "
+          f"{min(summary['frequencies_hz']):.3g}-{max(summary['frequencies_hz']):.3g} Hz, "
+          f"control period {result.control_period_s * 1e3:.3g} ms (hold delay {result.hold_delay_s * 1e3:.3g} ms)")
+    print(format_table(rows, ("output", "gain K", "tau [ms]", "delay [ms]", "delay - hold [ms]", "fit error")))
+    out = Path(arguments.out) if arguments.out else Path(arguments.bag).resolve().parent
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "identification.json").write_text(json.dumps(summary, indent=2) + "\n")
+    figure = figure_bode(result, f"Identification of muscle {result.muscle} from {arguments.bag}")
+    figure.savefig(out / "identification_bode.png", dpi=DPI)
+    plt.close(figure)
+    print(out / "identification.json")
+    print(out / "identification_bode.png")
+    return 0
+
+
 def argument_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pam_joint_inspect", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -134,6 +162,13 @@ def argument_parser() -> argparse.ArgumentParser:
     compare.add_argument("bags", type=Path, nargs="+", metavar="BAG")
     compare.add_argument("--out", type=Path, help="folder for comparison.png (default: here)")
     compare.set_defaults(run=command_compare)
+    identify = commands.add_parser("identify", help="frequency response and first-order-plus-delay fit of an "
+                                   "open-loop stepped-sine run (scenario fig5_identification)")
+    identify.add_argument("bag", type=Path)
+    identify.add_argument("--muscle", type=int, choices=(1, 2), default=1, help="the muscle that was excited")
+    identify.add_argument("--out", type=Path, help="folder for identification.json and the Bode PNG "
+                          "(default: beside the bag)")
+    identify.set_defaults(run=command_identify)
     return parser
 
 

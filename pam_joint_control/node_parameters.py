@@ -5,7 +5,8 @@
 from __future__ import annotations
 
 from pam_joint_control.muscle import MuscleGeometry
-from pam_joint_control.muscle_controller import ValveTimingModel
+from pam_joint_control.muscle_controller import MuscleForceLoop, ValveTimingModel
+from pam_joint_control.pid import PidGains
 from pam_joint_control.parameters import ParameterSchema, ParameterSpec as P
 from pam_joint_control.references import REFERENCE_KINDS
 from pam_joint_control.setpoints import SETPOINT_MODES
@@ -28,21 +29,30 @@ for _name, _kind, _offset, _amplitude, _unit, _low, _high in (
         ("torque", "sine", 6.8, 1.0, "N m", -200.0, 200.0),
         ("stiffness", "sine", 5.0, 0.5, "N m/rad", -1e3, 1e3),
         ("force_1", "sine", 440.0, 50.0, "N", -1e4, 1e4),
-        ("force_2", "constant", 0.0, 0.0, "N", -1e4, 1e4)):
+        ("force_2", "constant", 0.0, 0.0, "N", -1e4, 1e4),
+        ("excitation_1", "stepped_sine", 0.75, 0.1, "duty", 0.0, 1.0),
+        ("excitation_2", "constant", 0.0, 0.0, "duty", 0.0, 1.0)):
     _SIGNALS += [
         P(f"{_name}_kind", _kind, "", f"shape of the {_name} reference", choices=REFERENCE_KINDS),
         P(f"{_name}_offset", _offset, _unit, f"{_name} offset (start level for smooth_step)", _low, _high),
         P(f"{_name}_amplitude", _amplitude, _unit, f"{_name} amplitude (step height for smooth_step)", _low, _high),
-        P(f"{_name}_frequency_hz", 1.5, "Hz", f"{_name} frequency (chirp: start frequency)", 0.0, 100.0),
+        P(f"{_name}_frequency_hz", 0.1 if _kind == "stepped_sine" else 1.5, "Hz",
+          f"{_name} frequency (chirp, stepped_sine: start frequency)", 0.0, 100.0),
     ]
 
 REFERENCE_GENERATOR = ParameterSchema((
-    P("mode", "torque_stiffness", "", "joint torque/stiffness (Fig. 7) or per-muscle force (Fig. 6)",
+    P("mode", "torque_stiffness", "", "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6) or "
+      "open_loop: valve excitation u per muscle for identification (Fig. 5; the smc nodes in open_loop)",
       choices=SETPOINT_MODES, read_only=True),
     P("rate_hz", 1000.0, "Hz", "publish rate on the wall clock (with use_sim_time: every /clock tick)",
       1.0, 10000.0, read_only=True),
-    P("end_frequency_hz", 5.0, "Hz", "chirp end frequency", 0.0, 100.0),
-    P("start_s", 0.5, "s", "smooth_step start time", 0.0, 1e6),
+    P("end_frequency_hz", 5.0, "Hz", "chirp and stepped_sine end frequency", 0.0, 100.0),
+    P("sweep_steps", 9, "-", "stepped_sine: number of log-spaced frequencies", 1, 200),
+    P("sweep_settle_s", 0.5, "s", "stepped_sine: time left at each new frequency before it is measured",
+      0.0, 100.0),
+    P("sweep_min_measure_s", 2.0, "s", "stepped_sine: measure each frequency for whole periods, at least this "
+      "long", 0.0, 1e4),
+    P("start_s", 0.5, "s", "smooth_step and stepped_sine start time", 0.0, 1e6),
     P("duration_s", 10.0, "s", "chirp sweep duration, smooth_step rise time", 0.0, 1e6),
 ), _SIGNALS)
 
@@ -61,12 +71,23 @@ ALLOCATOR = ParameterSchema(MODEL, (
     P("measurement_timeout_s", 0.5, "s", "no joint_states for this long (wall): diagnostics STALE", 1e-3, 60.0),
 ))
 
+# sliding_mode: the paper's law (eq 14-19); pid: the baseline of its refs [13]-[15] (pid.py);
+# open_loop: no law, u from the reference generator's excitation (identification, Fig. 5).
+CONTROL_LAWS = ("sliding_mode", "pid", "open_loop")
+
 SMC = ParameterSchema(MODEL, (
     P("muscle_index", 1, "-", "which muscle this controller drives (1 flexor, 2 extensor)", 1, 2, read_only=True),
+    P("control_law", "sliding_mode", "", "sliding_mode (paper), pid (baseline) or open_loop (u from "
+      "muscle_<i>/excitation)", choices=CONTROL_LAWS, read_only=True),
     P("time_constant_s", 0.1, "s", "tau of the average valve model, eq 12 (Table I)", 1e-3, 10.0),
     P("switching_gain", 0.1, "duty", "lambda of eq 19 (Table I)", 0.0, 1.0),
     P("smoothing_factor_per_pa", 1e-4, "1/Pa", "Y of eq 19; 1/Y is the boundary layer", 0.0, 1.0),
-    P("integral_time_s", 0.05, "s", "T_i weighting the force-error integral of the surface, eq 14'", 1e-4, 100.0),
+    P("integral_time_s", 0.02, "s", "T_i weighting the force-error integral of the surface, eq 14' (tuned, "
+      "make reproduce)", 1e-4, 100.0),
+    P("pid_proportional_gain_per_pa", 2e-5, "1/Pa", "PID: Kp, duty per Pa of pressure-equivalent force error "
+      "(tuned, make reproduce)", 0.0, 1.0),
+    P("pid_integral_time_s", 0.005, "s", "PID: integral time T_i (0: no integral)", 0.0, 100.0),
+    P("pid_derivative_time_s", 0.0, "s", "PID: derivative time T_d (0: no derivative)", 0.0, 10.0),
     P("duty_map", "averaging", "", "u to duty: 'paper' (eq 13) or 'averaging' (exact)", choices=tuple(DUTY_MAPS)),
     P("pwm_frequency_hz", 400.0, "Hz", "valve PWM frequency, for dead-time compensation", 1.0, 10000.0),
     P("valve_open_delay_s", 0.45e-3, "s", "controller's belief of the valve opening delay", 0.0, 0.05),
@@ -90,6 +111,17 @@ def geometry_from(values: dict) -> MuscleGeometry:
 def gains_from(values: dict) -> SlidingModeGains:
     return SlidingModeGains(values["supply_pressure_pa"], values["time_constant_s"], values["switching_gain"],
                             values["smoothing_factor_per_pa"], values["integral_time_s"], values["max_step_s"])
+
+
+def pid_gains_from(values: dict) -> PidGains:
+    return PidGains(values["supply_pressure_pa"], values["pid_proportional_gain_per_pa"],
+                    values["pid_integral_time_s"], values["pid_derivative_time_s"], values["max_step_s"])
+
+
+def force_loop_from(values: dict) -> MuscleForceLoop:
+    """The muscle's force loop as the smc node's parameters configure it (PID gains for control_law pid)."""
+    gains = pid_gains_from(values) if values["control_law"] == "pid" else gains_from(values)
+    return MuscleForceLoop(gains, geometry_from(values), values["duty_map"], valve_timing_from(values))
 
 
 def valve_timing_from(values: dict) -> ValveTimingModel:

@@ -1,4 +1,5 @@
-"""reference_generator: publishes the torque/stiffness (or per-muscle force) setpoint with its rates.
+"""reference_generator: publishes the torque/stiffness (or per-muscle force) setpoint with its rates,
+or in mode open_loop each muscle's valve excitation (identification, Fig. 5).
 
 With use_sim_time it publishes once per /clock tick, stamped with that tick,
 so the allocator in lockstep always has the setpoint of the step it runs;
@@ -13,12 +14,12 @@ from rosgraph_msgs.msg import Clock
 from pam_joint_control.node_parameters import REFERENCE_GENERATOR
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
-from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
+from pam_joint_control.setpoints import Excitation, JointSetpoint, SetpointGenerator
 from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import Health
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, stamp_to_ns
+from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
 
 
 class ReferenceGenerator(Node):
@@ -26,9 +27,13 @@ class ReferenceGenerator(Node):
         super().__init__("reference_generator")
         self.params = DeclaredParameters(self, REFERENCE_GENERATOR, on_change=self._rebuild)
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)
-        topic = JOINT_SETPOINT if self.params["mode"] == "torque_stiffness" else MUSCLE_FORCE_SETPOINT
-        self.layout = topic.layout
-        self.publisher = create_publisher(self, topic)
+        mode = self.params["mode"]
+        if mode == "open_loop":
+            topics = [muscle_topics(index)["excitation"] for index in (1, 2)]
+        else:
+            topics = [JOINT_SETPOINT if mode == "torque_stiffness" else MUSCLE_FORCE_SETPOINT]
+        self.layout = topics[0].layout
+        self.setpoint_publishers = [create_publisher(self, topic) for topic in topics]
         self.published = 0
         self.origin_ns = None
         self.hot = HotLoop(self)
@@ -56,13 +61,19 @@ class ReferenceGenerator(Node):
         if self.origin_ns is None:
             self.origin_ns = stamp_ns
         setpoint = self.generator.at((stamp_ns - self.origin_ns) * 1e-9)
+        if isinstance(setpoint, Excitation):
+            for publisher, control_input, frequency in zip(self.setpoint_publishers, setpoint.control_inputs,
+                                                           setpoint.frequencies_hz):
+                publisher.publish(self.layout.serialize(stamp_ns, (control_input, frequency)))
+            self.published += 1
+            return
         if isinstance(setpoint, JointSetpoint):
             values = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
                       setpoint.stiffness_rate_nm_per_rad_s)
         else:
             values = (setpoint.forces_n[0], setpoint.force_rates_n_per_s[0], setpoint.forces_n[1],
                       setpoint.force_rates_n_per_s[1])
-        self.publisher.publish(self.layout.serialize(stamp_ns, values))
+        self.setpoint_publishers[0].publish(self.layout.serialize(stamp_ns, values))
         self.published += 1
 
 

@@ -1,11 +1,14 @@
-"""What the reference generator publishes: joint or per-muscle setpoints with their rates."""
+"""What the reference generator publishes: joint or per-muscle setpoints with their rates, or the
+open-loop excitation of the valves (identification)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pam_joint_control.references import make_reference
+from pam_joint_control.references import make_reference, measurement_frequency_hz
 
-SETPOINT_MODES = ("torque_stiffness", "muscle_force")
+SETPOINT_MODES = ("torque_stiffness", "muscle_force", "open_loop")
+SIGNALS_OF_MODE = {"torque_stiffness": ("torque", "stiffness"), "muscle_force": ("force_1", "force_2"),
+                   "open_loop": ("excitation_1", "excitation_2")}
 
 
 @dataclass(frozen=True)
@@ -26,6 +29,15 @@ class MuscleForceSetpoint:
     force_rates_n_per_s: tuple
 
 
+@dataclass(frozen=True)
+class Excitation:
+    """Average-model input u of each muscle (eq 12, in [0, 1]) and the frequency each sample measures
+    [Hz] (0 while settling); the open-loop drive of Fig. 5."""
+
+    control_inputs: tuple
+    frequencies_hz: tuple
+
+
 class SetpointGenerator:
     """Evaluates the configured references at a time.
 
@@ -39,15 +51,19 @@ class SetpointGenerator:
         if mode not in SETPOINT_MODES:
             raise ValueError(f"mode {mode!r} not in {SETPOINT_MODES}")
         self.mode = mode
-        names = ("torque", "stiffness") if mode == "torque_stiffness" else ("force_1", "force_2")
         self.references = [make_reference(config[f"{name}_kind"], config[f"{name}_offset"],
                                           config[f"{name}_amplitude"], config[f"{name}_frequency_hz"],
-                                          config["end_frequency_hz"], config["start_s"], config["duration_s"])
-                           for name in names]
+                                          config["end_frequency_hz"], config["start_s"], config["duration_s"],
+                                          config["sweep_steps"], config["sweep_settle_s"],
+                                          config["sweep_min_measure_s"])
+                           for name in SIGNALS_OF_MODE[mode]]
 
     def at(self, time_s: float):
         first, second = self.references
         if self.mode == "torque_stiffness":
             return JointSetpoint(first.value(time_s), first.rate(time_s), second.value(time_s), second.rate(time_s))
+        if self.mode == "open_loop":
+            return Excitation((first.value(time_s), second.value(time_s)),
+                              (measurement_frequency_hz(first, time_s), measurement_frequency_hz(second, time_s)))
         return MuscleForceSetpoint((first.value(time_s), second.value(time_s)),
                                    (first.rate(time_s), second.rate(time_s)))

@@ -3,7 +3,10 @@
 Which muscle is the read-only parameter ``muscle_index`` (1 or 2); run one
 process per muscle, e.g. ``ros2 run pam_joint smc --ros-args -r __node:=smc_2
 -p muscle_index:=2``. One step per target; the target, pressure and force
-must carry the same stamp in lockstep (input_sync).
+must carry the same stamp in lockstep (input_sync). ``control_law`` pid runs
+the PID baseline in its place; open_loop steps on ``muscle_<i>/excitation``
+instead of the target and applies its u through the same duty map
+(identification).
 """
 from __future__ import annotations
 
@@ -17,8 +20,8 @@ from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import ERROR, STALE, WARN, Health
 from pam_joint_control.input_checks import RejectionLog
 from pam_joint_control.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
-from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
-from pam_joint_control.node_parameters import SMC, gains_from, geometry_from, valve_timing_from
+from pam_joint_control.muscle_controller import MuscleTarget
+from pam_joint_control.node_parameters import SMC, force_loop_from
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.supervision import Watchdog, safe_duties
@@ -39,13 +42,18 @@ class SlidingModeController(Node):
         self.previous_stamp_ns = None
         self.topics = muscle_topics(self.params["muscle_index"])
         exact = bool(self.get_parameter("use_sim_time").value)
-        self.inputs = StampedInputs(("target", "pressure", "force"), trigger="target", exact=exact)
+        self.open_loop = self.params["control_law"] == "open_loop"
+        command_input = "excitation" if self.open_loop else "target"
+        self.inputs = StampedInputs((command_input, "pressure", "force"), trigger=command_input, exact=exact)
         self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
         self.state_publisher = (create_publisher(self, self.topics["controller_state"])
                                 if self.params["publish_controller_state"] else None)
         self.cached_duty = None
         self.hot = HotLoop(self)
-        self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
+        if self.open_loop:
+            self.hot.subscribe(self.topics["excitation"], self._on_excitation, raw=True)
+        else:
+            self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
         self.hot.subscribe(self.topics["pressure"], self._on_pressure)
         self.hot.subscribe(self.topics["force"], self._on_force, raw=True)
         self.sensor_watchdog = Watchdog(self.params["sensor_timeout_s"])
@@ -61,8 +69,7 @@ class SlidingModeController(Node):
         if "sensor_timeout_s" in changed:
             self.sensor_watchdog.timeout_s = values["sensor_timeout_s"]
         integral = self.loop.law.integral_pa if self.loop is not None else 0.0
-        self.loop = MuscleForceLoop(gains_from(values), geometry_from(values), values["duty_map"],
-                                    valve_timing_from(values))
+        self.loop = force_loop_from(values)
         self.loop.law.integral_pa = integral
 
     def _on_target(self, data: bytes) -> None:
@@ -70,6 +77,12 @@ class SlidingModeController(Node):
         if unpacked is not None:
             stamp_ns, (force, pressure, pressure_rate, length, _projected) = unpacked
             self._offer("target", stamp_ns, MuscleTarget(force, pressure, pressure_rate, length))
+
+    def _on_excitation(self, data: bytes) -> None:
+        unpacked = self.rejections.decode(self.topics["excitation"], data)
+        if unpacked is not None:
+            stamp_ns, (control_input, _frequency) = unpacked
+            self._offer("excitation", stamp_ns, control_input)
 
     def _on_pressure(self, message: FluidPressure) -> None:
         supply = self.params["supply_pressure_pa"]
@@ -106,7 +119,10 @@ class SlidingModeController(Node):
             return
         dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
         self.previous_stamp_ns = stamp_ns
-        command = self.loop.update(dt_s, values["target"], values["pressure"], values["force"])
+        if self.open_loop:
+            command = self.loop.open_loop(values["excitation"], values["pressure"])
+        else:
+            command = self.loop.update(dt_s, values["target"], values["pressure"], values["force"])
         duty = self.topics["valve_duty"].layout.serialize(stamp_ns, (command.inlet_duty, command.exhaust_duty))
         self.duty_publisher.publish(duty)
         self.cached_duty = duty

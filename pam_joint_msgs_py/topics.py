@@ -121,6 +121,7 @@ MUSCLE_FORCE_SETPOINT_LAYOUT = _layout(("force_1_n", "N"), ("force_1_rate_n_per_
 MUSCLE_TARGET_LAYOUT = _layout(("force_n", "N"), ("pressure_pa", "Pa"), ("pressure_rate_pa_per_s", "Pa/s"),
                                ("length_m", "m"), ("projected", "0/1"))
 MUSCLE_FORCE_LAYOUT = _layout(("force_n", "N"))
+EXCITATION_LAYOUT = _layout(("control_input", "0..1"), ("frequency_hz", "Hz"))
 VALVE_DUTY_LAYOUT = _layout(("inlet_duty", "0..1"), ("exhaust_duty", "0..1"))
 CONTROLLER_STATE_LAYOUT = _layout(("control_input", "0..1"), ("equivalent_input", "0..1"),
                                   ("switching_input", "duty"), ("surface_pa", "Pa"), ("integral_pa", "Pa"))
@@ -184,6 +185,11 @@ def muscle_topics(muscle_index: int) -> dict:
         "target": Topic(muscle_topic(muscle_index, "target"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
                         "allocator", f"smc_{muscle_index}", "force and pressure target (eq 11), pressure rate",
                         MUSCLE_TARGET_LAYOUT),
+        "excitation": Topic(muscle_topic(muscle_index, "excitation"), Float64MultiArray,
+                            "std_msgs/msg/Float64MultiArray", "reference_generator (open_loop)",
+                            f"smc_{muscle_index} (open_loop)", "average-model input u (eq 12) driven open loop "
+                            "and the sweep frequency it measures (0: settling); identification, Fig. 5",
+                            EXCITATION_LAYOUT),
         "valve_duty": Topic(muscle_topic(muscle_index, "valve_duty"), Float64MultiArray,
                             "std_msgs/msg/Float64MultiArray", f"smc_{muscle_index}", "plant_simulator",
                             "inlet and exhaust valve duty cycles, never both > 0", VALVE_DUTY_LAYOUT),

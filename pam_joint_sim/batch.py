@@ -17,9 +17,8 @@ import numpy as np
 from pam_joint_control.allocator import targets_for_setpoint
 from pam_joint_control.metrics import joint_tracking_metrics
 from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
-from pam_joint_control.muscle_controller import MuscleForceLoop, ValveTimingModel
+from pam_joint_control.node_parameters import force_loop_from, geometry_from
 from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
-from pam_joint_control.sliding_mode import SlidingModeGains
 from pam_joint_sim.plant import JointPlant, PlantParameters
 
 
@@ -31,13 +30,14 @@ class BatchResult:
     projected_steps: int
 
 
-def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, generator: SetpointGenerator,
-                    duration_s: float, duty_map: str = "averaging",
-                    valves: ValveTimingModel = ValveTimingModel(), geometry=None) -> BatchResult:
-    """``geometry``: the controller's model of the muscles (default: the plant's, i.e. no mismatch)."""
-    geometry = geometry if geometry is not None else plant_params.geometry
+def run_closed_loop(plant_params: PlantParameters, controller: dict, generator: SetpointGenerator,
+                    duration_s: float) -> BatchResult:
+    """``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map, valve
+    timing and the controller's model of the muscles, which the allocator shares."""
+    geometry = geometry_from(controller)
+    supply_pa = controller["supply_pressure_pa"]
     plant = JointPlant(plant_params)
-    loops = [MuscleForceLoop(gains, geometry, duty_map, valves) for _ in range(2)]
+    loops = [force_loop_from(controller) for _ in range(2)]
     steps = int(round(duration_s / plant_params.control_period_s))
     names = ("torque_ref", "true_torque_nm", "measured_torque_nm", "stiffness_ref", "true_stiffness_nm_per_rad", "measured_stiffness_nm_per_rad",
              "p1", "p2", "p1_ref", "p2_ref", "f1", "f2", "f1_ref", "f2_ref", "angle",
@@ -51,8 +51,7 @@ def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, gene
         sensors = plant.read_sensors()
         truth = plant.true_state()
         setpoint = generator.at(sensors.time_s)
-        target_1, target_2, projected = targets_for_setpoint(setpoint, sensors.angle_rad,
-                                                             gains.supply_pressure_pa, geometry)
+        target_1, target_2, projected = targets_for_setpoint(setpoint, sensors.angle_rad, supply_pa, geometry)
         projected_steps += projected
         commands = [loop.update(dt if k else 0.0, target, sensors.pressures_pa[i], sensors.forces_n[i])
                     for i, (loop, target) in enumerate(zip(loops, (target_1, target_2)))]
@@ -85,16 +84,15 @@ def run_closed_loop(plant_params: PlantParameters, gains: SlidingModeGains, gene
 def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
     """The closed loop on the values the nodes would read from ``config_path`` (+ {node: {param: value}})."""
     from pam_joint_control.config_file import parameters_for
-    from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC, gains_from, geometry_from, valve_timing_from
+    from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC
     from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
     overrides = overrides or {}
     reference = parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
                                overrides.get("reference_generator"))
     controller = parameters_for("smc_1", SMC, config_path, overrides.get("smc_1"))
     plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator"))
-    return run_closed_loop(plant_parameters_from(plant), gains_from(controller),
-                           SetpointGenerator(reference["mode"], reference), duration_s, controller["duty_map"],
-                           valve_timing_from(controller), geometry_from(controller))
+    return run_closed_loop(plant_parameters_from(plant), controller, SetpointGenerator(reference["mode"], reference),
+                           duration_s)
 
 
 def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> dict:

@@ -175,10 +175,12 @@ class PlantSimulator(Node):
         """Before step 0: every duty topic has a publisher, every sensor topic its subscribers."""
         deadline = time.monotonic() + self.params["startup_timeout_s"]
         needed = self.params["min_subscribers"]
-        sensor_publishers = [self.joint_publisher, *self.pressure_publishers, *self.force_publishers]
+        joint_needed = self.params["min_joint_states_subscribers"]
+        required = [(self.joint_publisher, needed if joint_needed < 0 else joint_needed)]
+        required += [(p, needed) for p in (*self.pressure_publishers, *self.force_publishers)]
         def ready() -> bool:
             return (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
-                    and all(p.get_subscription_count() >= needed for p in sensor_publishers))
+                    and all(p.get_subscription_count() >= count for p, count in required))
         return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:

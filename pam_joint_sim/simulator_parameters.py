@@ -27,6 +27,8 @@ PLANT_SIMULATOR = ParameterSchema((
       0.1, 3600.0, read_only=True),
     P("min_subscribers", 1, "-", "subscribers each sensor topic must have before the first step", 0, 100,
       read_only=True),
+    P("min_joint_states_subscribers", -1, "-", "subscribers joint_states must have before the first step "
+      "(-1: min_subscribers; fewer in open loop, where no allocator listens)", -1, 100, read_only=True),
     P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
     P("summary_path", "", "", "if set, write a JSON summary (steps, stepping wall time, counters) here on exit",
       read_only=True),
