@@ -25,6 +25,20 @@ def _pct(value: float) -> str:
     return f"{value:.2f} %"
 
 
+def _verdict(rows: list, plants: list) -> str:
+    """Which law wins on which plant (averaging map, torque + stiffness error), in words."""
+    total = {(r["controller"], r["plant"]): r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"]
+             for r in rows if r["duty_map"] == "averaging"}
+    wins = [p for p in plants if total[("sliding mode", p)] < total[("PID", p)]]
+    losses = [p for p in plants if p not in wins]
+    text = ("With the averaging map, the sliding-mode law has the lower torque + stiffness error on: "
+            + (", ".join(f"{p} ({total[('sliding mode', p)]:.2f} vs {total[('PID', p)]:.2f} %)" for p in wins) or "none"))
+    if losses:
+        text += ("; PID has it on: " + ", ".join(f"{p} ({total[('PID', p)]:.2f} vs {total[('sliding mode', p)]:.2f} %)"
+                                                 for p in losses))
+    return text + "."
+
+
 def write_report(out: Path, results: dict, identified, profile: dict, geometry, model: dict) -> Path:
     """Draw the report's own figures into ``out`` and write ``out/REPORT.md``; return its path."""
     import numpy as np
@@ -135,6 +149,7 @@ def write_report(out: Path, results: dict, identified, profile: dict, geometry, 
         (controller, duty_map, *(f"{cells[(controller, duty_map, p)]['torque_rms_error_pct']:.2f} / "
                                  f"{cells[(controller, duty_map, p)]['stiffness_rms_error_pct']:.2f}" for p in plants))
         for controller, duty_map in combos]))
+    lines += ["", _verdict(results["baselines"], plants)]
     lines += [
         "",
         "Mean of torque + stiffness error over the five mismatched plants:",

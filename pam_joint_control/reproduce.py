@@ -243,6 +243,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/reproduce"))
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
     parser.add_argument("--quick", action="store_true", help="shortened experiments (tests); not the report's numbers")
+    parser.add_argument("--publish", type=Path, help="also copy REPORT.md, results.json and the figures it shows "
+                        "here (the README links the committed copy in docs/reproduce)")
     arguments = parser.parse_args(argv)
     from pam_joint_control.report import write_report
     plan = QUICK if arguments.quick else FULL
@@ -284,9 +286,24 @@ def main(argv=None) -> int:
     results["timings_s"] = timings
     results["total_wall_s"] = time.monotonic() - started
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    write_report(out, results, identified, profile, geometry, model)
-    print(f"reproduce: wrote {out / 'REPORT.md'} and {out / 'results.json'} in {results['total_wall_s']:.0f} s")
+    report = write_report(out, results, identified, profile, geometry, model)
+    print(f"reproduce: wrote {report} and {out / 'results.json'} in {results['total_wall_s']:.0f} s")
+    if arguments.publish:
+        publish(report, arguments.publish)
+        print(f"reproduce: copied the report and its figures to {arguments.publish}")
     return 0
+
+
+def publish(report: Path, destination: Path) -> None:
+    """Copy a report with results.json and every image it links, keeping their relative paths."""
+    import re
+    import shutil
+    source = report.parent
+    for relative in ["REPORT.md", "results.json",
+                     *re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report.read_text())]:
+        target = destination / relative
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source / relative, target)
 
 
 if __name__ == "__main__":
