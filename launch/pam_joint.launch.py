@@ -1,7 +1,9 @@
 """Launch one pam_joint graph with a full ROS 2 install: `ros2 launch pam_joint pam_joint.launch.py`.
 
 Arguments: namespace (one joint per namespace), clock_mode (lockstep | realtime),
-duration_s (0: run until stopped), duty_map (averaging | paper), params_file.
+duration_s (0: run until stopped), duty_map (averaging | paper), control_law (sliding_mode | pid),
+params_file. The identification run (open loop, no allocator) is `python -m pam_joint_control.bringup
+--scenario fig5_identification`.
 Without ROS's launch (as on the project's own machines) use
 `python -m pam_joint_control.bringup`, which starts the same processes.
 """
@@ -22,6 +24,7 @@ def generate_launch_description():
     clock_mode = LaunchConfiguration("clock_mode")
     use_sim_time = PythonExpression(["'", clock_mode, "' == 'lockstep'"])
     duty_map = LaunchConfiguration("duty_map")
+    control_law = LaunchConfiguration("control_law")
     record = LaunchConfiguration("record")
 
     def controller(executable, name, extra=None):
@@ -37,11 +40,12 @@ def generate_launch_description():
         DeclareLaunchArgument("clock_mode", default_value="lockstep"),
         DeclareLaunchArgument("duration_s", default_value="0.0"),
         DeclareLaunchArgument("duty_map", default_value="averaging"),
+        DeclareLaunchArgument("control_law", default_value="sliding_mode", choices=["sliding_mode", "pid"]),
         DeclareLaunchArgument("record", default_value="", description="bag folder; empty: no recording"),
         controller("reference_generator", "reference_generator"),
         controller("allocator", "allocator"),
-        controller("smc", "smc_1", {"muscle_index": 1, "duty_map": duty_map}),
-        controller("smc", "smc_2", {"muscle_index": 2, "duty_map": duty_map}),
+        controller("smc", "smc_1", {"muscle_index": 1, "duty_map": duty_map, "control_law": control_law}),
+        controller("smc", "smc_2", {"muscle_index": 2, "duty_map": duty_map, "control_law": control_law}),
         Node(package="pam_joint", executable="recorder", name="recorder", namespace=namespace,
              parameters=[params_file, {"bag_path": record}], output="screen",
              condition=IfCondition(PythonExpression(["'", record, "' != ''"]))),

@@ -56,8 +56,8 @@ SCENARIOS = {
     # (muscle 2 vented); no allocator. pam_joint_inspect identify fits the response from the bag.
     "fig5_identification": {
         "reference_generator": {"mode": "open_loop"},
-        "smc_1": {"control_law": "open_loop"},
-        "smc_2": {"control_law": "open_loop"},
+        "smc_1": {"control_law": "open_loop", "duty_map": "averaging"},   # eq 12 realised exactly
+        "smc_2": {"control_law": "open_loop", "duty_map": "averaging"},
         "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
     },
 }

@@ -7,12 +7,14 @@ duty, measures pressure and force, and identifies
 
 over 0.1-5 Hz. Here each frequency's samples (the excitation says which
 frequency a sample measures) give the complex amplitudes of input and output
-by least squares on [sin, cos, 1]; their ratio is G(j omega). The fit needs
-no optimiser: |G|^-2 = (1 + omega^2 tau^2)/K^2 is linear in (1/K^2, tau^2/K^2),
-and once tau is known the phase left after the lag, arg G + atan(omega tau),
-is -omega theta, linear in theta (least squares through the origin).
+by least squares on [sin, cos, 1]; their ratio is G(j omega). The fit starts
+from closed forms: |G|^-2 = (1 + omega^2 tau^2)/K^2 is linear in
+(1/K^2, tau^2/K^2), and once tau is known the phase left after the lag,
+arg G + atan(omega tau), is -omega theta, linear in theta. Gauss-Newton on the
+complex relative error then refines K, tau and theta together, so an error in
+tau from the magnitudes is not passed on to the delay.
 
-Pure numpy; the bag side is in inspect_bag.py.
+Pure numpy; reading a bag is in identify_bag.py.
 """
 from __future__ import annotations
 
@@ -110,6 +112,71 @@ def fit_first_order_plus_delay(measured: FrequencyResponse) -> FirstOrderPlusDel
     time_constant = math.sqrt(lag_term) * gain
     excess_phase = np.unwrap(np.angle(measured.response)) + np.arctan(omega * time_constant)
     delay = float(-np.sum(excess_phase * omega) / np.sum(omega * omega))
+    gain, time_constant, delay = _refine(measured, gain, time_constant, delay)
+    if delay < 0.0:
+        raise ValueError(f"the fitted delay is negative ({delay * 1e3:.3f} ms): the response leads, which no "
+                         "first-order-plus-delay system does (was u realised by the averaging duty map?)")
     model = FirstOrderPlusDelay(gain, time_constant, delay, 0.0)
     error = np.abs(model.response(measured.frequencies_hz) - measured.response) / magnitude
     return FirstOrderPlusDelay(gain, time_constant, delay, float(np.sqrt(np.mean(error ** 2))))
+
+
+def _refine(measured: FrequencyResponse, gain: float, time_constant: float, delay: float, iterations: int = 20):
+    """Gauss-Newton on the relative complex error (G_model - G)/|G| over (K, tau, theta)."""
+    omega = 2.0 * np.pi * measured.frequencies_hz
+    scale = np.abs(measured.response)
+    for _ in range(iterations):
+        model = gain * np.exp(-1j * omega * delay) / (1j * omega * time_constant + 1.0)
+        residual = (model - measured.response) / scale
+        jacobian = np.column_stack([model / gain, -1j * omega * model / (1j * omega * time_constant + 1.0),
+                                    -1j * omega * model]) / scale[:, None]
+        real_jacobian = np.vstack([jacobian.real, jacobian.imag])
+        step = np.linalg.lstsq(real_jacobian, -np.concatenate([residual.real, residual.imag]), rcond=None)[0]
+        gain, time_constant, delay = gain + step[0], time_constant + step[1], delay + step[2]
+        if abs(step[1]) < 1e-12 * max(time_constant, 1e-9) and abs(step[2]) < 1e-12:
+            break
+    return float(gain), float(time_constant), float(delay)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Pressure [Pa per unit u] and force [N per unit u] responses of one muscle and their fits."""
+
+    muscle: int
+    control_period_s: float
+    pressure: FrequencyResponse
+    force: FrequencyResponse
+    pressure_fit: FirstOrderPlusDelay
+    force_fit: FirstOrderPlusDelay
+
+    def summary(self) -> dict:
+        """Every number, SI units, for JSON and tables."""
+        result = {"muscle": self.muscle, "control_period_s": self.control_period_s,
+                  "frequencies_hz": self.pressure.frequencies_hz.tolist()}
+        for name, fit in (("pressure", self.pressure_fit), ("force", self.force_fit)):
+            result[f"{name}_gain"] = fit.gain
+            result[f"{name}_time_constant_s"] = fit.time_constant_s
+            result[f"{name}_delay_s"] = fit.delay_s
+            result[f"{name}_fit_rms_relative_error"] = fit.rms_relative_error
+        return result
+
+
+def identify_signals(time_s, control_input, measured_frequency_hz, pressure_pa, force_n,
+                     muscle: int = 1) -> Identification:
+    """Responses of pressure and force to u (eq 12's input, in [0, 1]) and their first-order-plus-delay fits.
+
+    Per-sample arrays on one time base [s]; ``measured_frequency_hz`` as the excitation publishes it (0 while
+    settling). Raises ValueError if u leaves [0, 1] (the drive clipped it, so the recorded u is not the
+    applied one) or no fit is possible.
+    """
+    control_input = np.asarray(control_input, dtype=float)
+    if control_input.min() < 0.0 or control_input.max() > 1.0:
+        raise ValueError(f"the excitation u spans [{control_input.min():.3f}, {control_input.max():.3f}], outside "
+                         "[0, 1]: the drive clipped it; lower its offset or amplitude")
+    time_s = np.asarray(time_s, dtype=float)
+    period_s = float(np.median(np.diff(time_s)))
+    responses = [frequency_response(time_s, control_input, output, measured_frequency_hz)
+                 for output in (pressure_pa, force_n)]
+    fits = [fit_first_order_plus_delay(response) for response in responses]
+    return Identification(muscle, period_s, responses[0], responses[1], fits[0], fits[1])
+

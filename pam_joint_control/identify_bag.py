@@ -3,51 +3,19 @@
 Input: ``muscle_<i>/excitation`` (u and the frequency each sample measures);
 outputs: the measured ``muscle_<i>/pressure`` and ``muscle_<i>/force``, all on
 the excitation's stamps. What works on the simulator works on hardware: the
-bag is all it reads.
+bag is all it reads. The fit itself is identification.identify_signals.
 
-The fitted delay is what the control loop sees. Part of it is the loop's own:
-a command computed from a sample at t_k acts from t_k until the next one, a
-zero-order hold of one control period, whose delay is half a period (read
-from the stamps). The rest, ``plant_delay_s``, is the valves' and tubing's
-(with the controller's dead-time compensation on, a pulse is shifted by the
-valve's opening delay).
+The fitted delay is what the control loop sees: the valves' and tubing's plus
+the loop's own share (a command computed at t_k waits for the next PWM period
+start and acts through the pulse's trailing edge). ``make reproduce`` measures
+that share on the simulator with delay-free valves and subtracts it.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from pam_joint_control.bag_reader import BagContents, BagError
-from pam_joint_control.identification import (FirstOrderPlusDelay, FrequencyResponse, fit_first_order_plus_delay,
-                                              frequency_response)
-
-
-@dataclass(frozen=True)
-class Identification:
-    muscle: int
-    control_period_s: float
-    pressure: FrequencyResponse      # Pa per unit u
-    force: FrequencyResponse         # N per unit u
-    pressure_fit: FirstOrderPlusDelay
-    force_fit: FirstOrderPlusDelay
-
-    @property
-    def hold_delay_s(self) -> float:
-        """Half a control period: the delay of the loop's own zero-order hold [s]."""
-        return 0.5 * self.control_period_s
-
-    def summary(self) -> dict:
-        """Every number, SI units, for JSON and tables."""
-        result = {"muscle": self.muscle, "control_period_s": self.control_period_s,
-                  "hold_delay_s": self.hold_delay_s, "frequencies_hz": self.pressure.frequencies_hz.tolist()}
-        for name, fit in (("pressure", self.pressure_fit), ("force", self.force_fit)):
-            result[f"{name}_gain"] = fit.gain
-            result[f"{name}_time_constant_s"] = fit.time_constant_s
-            result[f"{name}_delay_s"] = fit.delay_s
-            result[f"{name}_plant_delay_s"] = fit.delay_s - self.hold_delay_s
-            result[f"{name}_fit_rms_relative_error"] = fit.rms_relative_error
-        return result
+from pam_joint_control.identification import Identification, identify_signals
 
 
 def _on_stamps(series, column: str, stamps_ns: np.ndarray) -> np.ndarray:
@@ -72,11 +40,8 @@ def identify_run(bag: BagContents, muscle: int = 1) -> Identification:
     if not usable.any():
         raise BagError(f"{bag.path}: no stamp of muscle_{muscle}/excitation has its pressure and force")
     time_s = (stamps - stamps[0]) * 1e-9
-    period_s = float(np.median(np.diff(stamps))) * 1e-9
     try:
-        responses = [frequency_response(time_s[usable], control_input[usable], output[usable],
-                                        measured_frequency[usable]) for output in (pressure, force)]
-        fits = [fit_first_order_plus_delay(response) for response in responses]
+        return identify_signals(time_s[usable], control_input[usable], measured_frequency[usable],
+                                pressure[usable], force[usable], muscle)
     except ValueError as error:
         raise BagError(f"{bag.path}: {error}") from error
-    return Identification(muscle, period_s, responses[0], responses[1], fits[0], fits[1])

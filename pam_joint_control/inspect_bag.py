@@ -121,12 +121,12 @@ def command_identify(arguments) -> int:
     rows = []
     for name, unit in (("pressure", "Pa/u"), ("force", "N/u")):
         rows.append((name, f"{summary[f'{name}_gain']:.5g} {unit}", f"{summary[f'{name}_time_constant_s'] * 1e3:.2f}",
-                     f"{summary[f'{name}_delay_s'] * 1e3:.3f}", f"{summary[f'{name}_plant_delay_s'] * 1e3:.3f}",
-                     f"{100 * summary[f'{name}_fit_rms_relative_error']:.2f} %"))
+                     f"{summary[f'{name}_delay_s'] * 1e3:.3f}", f"{100 * summary[f'{name}_fit_rms_relative_error']:.2f} %"))
     print(f"muscle {result.muscle}: {len(summary['frequencies_hz'])} frequencies "
           f"{min(summary['frequencies_hz']):.3g}-{max(summary['frequencies_hz']):.3g} Hz, "
-          f"control period {result.control_period_s * 1e3:.3g} ms (hold delay {result.hold_delay_s * 1e3:.3g} ms)")
-    print(format_table(rows, ("output", "gain K", "tau [ms]", "delay [ms]", "delay - hold [ms]", "fit error")))
+          f"control period {result.control_period_s * 1e3:.3g} ms")
+    print(format_table(rows, ("output", "gain K", "tau [ms]", "delay [ms]", "fit error")))
+    print("the delay includes the loop's own share (PWM latching), about 0.6 ms at 1 kHz control and 400 Hz PWM")
     out = Path(arguments.out) if arguments.out else Path(arguments.bag).resolve().parent
     out.mkdir(parents=True, exist_ok=True)
     (out / "identification.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pam_joint_control.identification import sine_component
+
 
 def evaluation_window(time_s, settle_s: float, pwm_period_s: float):
     """Boolean mask of samples in [settle_s, settle_s + N pwm periods), N as large as the data allows."""
@@ -55,3 +57,14 @@ def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s:
         metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"measured_{name}_{unit}"], settle_s,
                                         pwm_period_s, "_measured"))
     return metrics
+
+
+def tracking_phase_lag(time_s, reference, actual, frequency_hz: float, settle_s: float, pwm_period_s: float):
+    """(phase lag [deg], gain) of ``actual`` behind ``reference`` at ``frequency_hz``, over the metrics window
+    (positive lag: actual comes later)."""
+    mask = evaluation_window(time_s, settle_s, pwm_period_s)
+    t = np.asarray(time_s)[mask]
+    response = (sine_component(t, np.asarray(actual)[mask], frequency_hz)
+                / sine_component(t, np.asarray(reference)[mask], frequency_hz))
+    return -float(np.degrees(np.angle(response))), float(abs(response))
+

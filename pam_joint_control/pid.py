@@ -61,6 +61,8 @@ class PidForceController:
             self.filtered_error_pa += (error - previous) * (dt / (filter_time_s + dt) if dt > 0.0 else 0.0)
             derivative = (self.filtered_error_pa - previous) / dt if dt > 0.0 else 0.0
         feedforward = pressure_target_pa / g.supply_pressure_pa
+        if g.integral_time_s <= 0.0:
+            self.integral_pa = 0.0   # "no integral" also drops what a previous T_i accumulated
         feedback = g.proportional_gain_per_pa * (error + self.integral_pa + g.derivative_time_s * derivative)
         raw = feedforward + feedback
         control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)

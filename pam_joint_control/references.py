@@ -109,9 +109,9 @@ MIN_SWEEP_FREQUENCY_HZ = 1e-3
 class SteppedSine:
     """offset + amplitude sin(2 pi f_k (t - t_k)) for log-spaced f_k, one after the other (Fig. 5).
 
-    Each frequency starts at phase zero (the value is continuous at the switch), is left
-    ``settle_s`` for the transient to die out, then measured over a whole number of periods, at
-    least ``min_measure_s`` long. Before ``start_s`` and after the last step: offset.
+    Each frequency starts at phase zero, so u jumps back to the offset at a switch (by up to the
+    amplitude); it is left ``settle_s`` for that transient to die out, then measured over a whole
+    number of periods, at least ``min_measure_s`` long. Before ``start_s`` and after the last step: offset.
     ``measurement_frequency_hz`` says which frequency a sample measures (0: settling), so an
     identification tool needs only the recorded signal. Frequencies below MIN_SWEEP_FREQUENCY_HZ
     are raised to it (a zero from the parameters must not stall the generator).

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 
 from pam_joint_control.feasibility import joint_range, muscle_torque_and_stiffness, pair_region_corners  # noqa: E402
-from pam_joint_control.identify_bag import Identification  # noqa: E402
+from pam_joint_control.identification import Identification  # noqa: E402
 
 DPI = 100
 

@@ -21,6 +21,7 @@ import argparse
 import itertools
 import json
 import math
+import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -33,11 +34,11 @@ from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_graph
 from pam_joint_control.config_file import parameters_for
 from pam_joint_control.demo import run_and_score
 from pam_joint_control.feasibility import check_profile
-from pam_joint_control.identification import sine_component
+from pam_joint_control.identification import identify_signals
 from pam_joint_control.identify_bag import identify_run
-from pam_joint_control.metrics import evaluation_window
+from pam_joint_control.metrics import tracking_phase_lag
 from pam_joint_control.node_parameters import ALLOCATOR, REFERENCE_GENERATOR, SMC, geometry_from
-from pam_joint_control.references import make_reference
+from pam_joint_control.setpoints import SetpointGenerator
 from pam_joint_control.run_metrics import PWM_PERIOD_S, SETTLE_S, run_signals
 from pam_joint_sim.batch import joint_metrics, run_from_config
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
@@ -97,13 +98,10 @@ def batch_run(config: Path, duration_s: float, controller: dict, plant: dict | N
     overrides = {"smc_1": controller, "plant_simulator": plant or {}, "reference_generator": reference or {}}
     result = run_from_config(config, duration_s, overrides)
     metrics = joint_metrics(result, SETTLE_S, PWM_PERIOD_S)
-    window = evaluation_window(result.time_s, SETTLE_S, PWM_PERIOD_S)
     frequency = parameters_for("reference_generator", REFERENCE_GENERATOR, config, reference)["torque_frequency_hz"]
-    columns = result.columns
-    response = (sine_component(result.time_s[window], columns["true_torque_nm"][window], frequency)
-                / sine_component(result.time_s[window], columns["torque_ref"][window], frequency))
-    metrics["torque_phase_lag_deg"] = -math.degrees(np.angle(response))
-    metrics["torque_gain"] = abs(response)
+    metrics["torque_phase_lag_deg"], metrics["torque_gain"] = tracking_phase_lag(
+        result.time_s, result.columns["torque_ref"], result.columns["true_torque_nm"], frequency, SETTLE_S,
+        PWM_PERIOD_S)
     metrics["wall_s"] = result.wall_s
     return metrics
 
@@ -187,47 +185,79 @@ def feasibility(config: Path, fig7_run) -> dict:
                                 float(np.max(s["true_angle_rad"][fig7_run.time_s >= SETTLE_S]))]}, profile, geometry, model
 
 
+# The identification runs with the sweep of the plan; the controllers in open loop through the averaging map,
+# as the fig5_identification scenario pins them.
+IDENTIFICATION_CONTROLLER = {"control_law": "open_loop", "duty_map": "averaging"}
+DELAY_FREE_VALVES = {"plant_simulator": {"plant_valve_open_delay_s": 0.0, "plant_valve_close_delay_s": 0.0},
+                     "smc_1": {"valve_open_delay_s": 0.0, "valve_close_delay_s": 0.0}}
+
+
+def _batch_identification(config: Path, plan: Plan, duration_s: float, extra: dict | None = None):
+    """The fig5_identification drive in the batch loop (the same core objects as the graph), identified."""
+    overrides = {"reference_generator": {"mode": "open_loop", **plan.sweep},
+                 "smc_1": dict(IDENTIFICATION_CONTROLLER),
+                 "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0}}
+    for node, values in (extra or {}).items():
+        overrides[node].update(values)
+    result = run_from_config(config, duration_s, overrides)
+    c = result.columns
+    return identify_signals(result.time_s, c["u_1"], c["frequency_1"], c["pressure_1"], c["force_1"])
+
+
+def configured_valve_delay_s(plant: dict, controller: dict) -> float:
+    """The delay with which a duty change reaches the muscle through the valves [s].
+
+    A duty change moves a pulse's closing edge, which the valve delays by its closing delay; the
+    dead-time compensation lengthens every pulse by the controller's belief of (opening - closing)
+    delay, which moves that edge as much. With matching beliefs: the opening delay.
+    """
+    compensation = (controller["valve_open_delay_s"] - controller["valve_close_delay_s"]
+                    if controller["compensate_valve_delays"] else 0.0)
+    return plant["plant_valve_close_delay_s"] + compensation
+
+
 def identification(config: Path, out: Path, plan: Plan) -> tuple[dict, object]:
+    """Fig. 5: the graph run identified from its bag, against the plant's configured tau and valve delay.
+
+    The fitted delay also holds the loop's own share (PWM latching and the pulse's trailing edge), which
+    depends on the control period, the PWM frequency and the excitation amplitude; a batch run of the same
+    drive with delay-free valves measures it, and the valve delay is the difference.
+    """
     reference = parameters_for("reference_generator", REFERENCE_GENERATOR, config, plan.sweep)
-    sweep = make_reference("stepped_sine", reference["excitation_1_offset"], reference["excitation_1_amplitude"],
-                           reference["excitation_1_frequency_hz"], reference["end_frequency_hz"],
-                           reference["start_s"], 0.0, reference["sweep_steps"], reference["sweep_settle_s"],
-                           reference["sweep_min_measure_s"])
+    sweep = SetpointGenerator("open_loop", reference).references[0]
     duration = math.ceil(sweep.end_s * 10.0) / 10.0
     run_dir = out / "fig5_identification"
     spec = GraphSpec(config=config, duration_s=duration, scenario="fig5_identification", record=run_dir / "bag",
                      log_dir=run_dir / "logs", overrides={"reference_generator": dict(plan.sweep)})
-    _clear(run_dir)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
     started = time.monotonic()
     reason, codes = run_graph(spec)
     if reason != "finished" or any(code not in (0, None) for code in codes.values()):
         raise RuntimeError(f"identification graph did not finish cleanly: {reason}; {codes}")
     result = identify_run(read_bag(spec.record), muscle=1)
+    graph_wall_s = time.monotonic() - started
+    batch = _batch_identification(config, plan, duration)
+    loop_only = _batch_identification(config, plan, duration, DELAY_FREE_VALVES)
     plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config)
-    controller = parameters_for("smc_1", SMC, config)
+    controller = parameters_for("smc_1", SMC, config, IDENTIFICATION_CONTROLLER)
     summary = result.summary()
-    summary["graph_wall_s"] = time.monotonic() - started
-    summary["duration_s"] = duration
-    configured_tau = plant["plant_fill_time_constant_s"]
-    # With dead-time compensation on, each pulse is shifted by the valve's opening delay; without it, by the
-    # mean of opening and closing delays. The loop adds its own hold of half a control period.
-    configured_delay = (plant["plant_valve_open_delay_s"] if controller["compensate_valve_delays"]
-                        else 0.5 * (plant["plant_valve_open_delay_s"] + plant["plant_valve_close_delay_s"]))
-    summary["configured_time_constant_s"] = configured_tau
-    summary["configured_plant_delay_s"] = configured_delay
-    summary["configured_loop_delay_s"] = configured_delay + result.hold_delay_s
+    summary.update(graph_wall_s=graph_wall_s, duration_s=duration,
+                   excitation_offset=reference["excitation_1_offset"],
+                   excitation_amplitude=reference["excitation_1_amplitude"],
+                   batch_equals_graph=batch.summary() == result.summary())
+    fill, vent = plant["plant_fill_time_constant_s"], plant["plant_vent_time_constant_s"]
+    summary["configured_time_constant_s"] = 0.5 * (fill + vent)   # the same when fill and vent are (default)
+    summary["configured_valve_delay_s"] = configured_valve_delay_s(plant, controller)
+    loop_fits = {"pressure": loop_only.pressure_fit, "force": loop_only.force_fit}
     for name in ("pressure", "force"):
-        summary[f"{name}_time_constant_error_pct"] = 100.0 * (summary[f"{name}_time_constant_s"] / configured_tau - 1)
-        summary[f"{name}_delay_error_pct"] = 100.0 * (summary[f"{name}_delay_s"] / summary["configured_loop_delay_s"]
-                                                      - 1)
-        summary[f"{name}_plant_delay_error_pct"] = 100.0 * (summary[f"{name}_plant_delay_s"] / configured_delay - 1)
+        summary[f"{name}_loop_delay_s"] = loop_fits[name].delay_s
+        summary[f"{name}_valve_delay_s"] = summary[f"{name}_delay_s"] - loop_fits[name].delay_s
+        summary[f"{name}_time_constant_error_pct"] = 100.0 * (
+            summary[f"{name}_time_constant_s"] / summary["configured_time_constant_s"] - 1)
+        summary[f"{name}_valve_delay_error_pct"] = 100.0 * (
+            summary[f"{name}_valve_delay_s"] / summary["configured_valve_delay_s"] - 1)
     return summary, result
-
-
-def _clear(path: Path) -> None:
-    import shutil
-    if path.exists():
-        shutil.rmtree(path)
 
 
 def graph_experiment(config: Path, out: Path, scenario: str, duration_s: float) -> tuple[dict, object]:
@@ -283,6 +313,10 @@ def main(argv=None) -> int:
         print(f"reproduce: {error}", file=sys.stderr)
         return 1
     results["batch_duration_s"] = plan.batch_s
+    results["settle_s"] = SETTLE_S
+    results["plant"] = parameters_for("plant_simulator", PLANT_SIMULATOR, config)
+    results["controller"] = parameters_for("smc_1", SMC, config)
+    results["reference"] = parameters_for("reference_generator", REFERENCE_GENERATOR, config)
     results["timings_s"] = timings
     results["total_wall_s"] = time.monotonic() - started
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -297,7 +331,6 @@ def main(argv=None) -> int:
 def publish(report: Path, destination: Path) -> None:
     """Copy a report with results.json and every image it links, keeping their relative paths."""
     import re
-    import shutil
     source = report.parent
     for relative in ["REPORT.md", "results.json",
                      *re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report.read_text())]:

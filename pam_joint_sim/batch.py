@@ -34,6 +34,8 @@ def run_closed_loop(plant_params: PlantParameters, controller: dict, generator: 
                     duration_s: float) -> BatchResult:
     """``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map, valve
     timing and the controller's model of the muscles, which the allocator shares."""
+    if controller["control_law"] == "open_loop" or generator.mode == "open_loop":
+        raise ValueError("open loop is run_open_loop's; run_closed_loop needs a control law and setpoints")
     geometry = geometry_from(controller)
     supply_pa = controller["supply_pressure_pa"]
     plant = JointPlant(plant_params)
@@ -81,16 +83,56 @@ def run_closed_loop(plant_params: PlantParameters, controller: dict, generator: 
     return BatchResult(time_s, columns, time.perf_counter() - start, projected_steps)
 
 
-def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
-    """The closed loop on the values the nodes would read from ``config_path`` (+ {node: {param: value}})."""
+def run_open_loop(plant_params: PlantParameters, controller: dict, generator: SetpointGenerator,
+                  duration_s: float) -> BatchResult:
+    """The identification drive without ROS: each muscle's excitation u through its loop's open_loop (the
+    smc nodes in control_law open_loop). Columns per muscle i: u_i, frequency_i (what the sample measures),
+    pressure_i, force_i (sensors)."""
+    if generator.mode != "open_loop":
+        raise ValueError("run_open_loop needs the reference generator's open_loop mode")
+    plant = JointPlant(plant_params)
+    loops = [force_loop_from(controller) for _ in range(2)]
+    steps = int(round(duration_s / plant_params.control_period_s))
+    columns = {f"{name}_{i}": np.zeros(steps + 1) for name in ("u", "frequency", "pressure", "force") for i in (1, 2)}
+    time_s = np.zeros(steps + 1)
+    start = time.perf_counter()
+    for k in range(steps + 1):
+        sensors = plant.read_sensors()
+        excitation = generator.at(sensors.time_s)
+        time_s[k] = sensors.time_s
+        for i, loop in enumerate(loops):
+            command = loop.open_loop(excitation.control_inputs[i], sensors.pressures_pa[i])
+            plant.set_duties(i, command.inlet_duty, command.exhaust_duty)
+            columns[f"u_{i + 1}"][k] = excitation.control_inputs[i]
+            columns[f"frequency_{i + 1}"][k] = excitation.frequencies_hz[i]
+            columns[f"pressure_{i + 1}"][k] = sensors.pressures_pa[i]
+            columns[f"force_{i + 1}"][k] = sensors.forces_n[i]
+        if k < steps:
+            plant.step()
+    return BatchResult(time_s, columns, time.perf_counter() - start, 0)
+
+
+def resolved_parameters(config_path, overrides: dict | None = None) -> tuple[dict, dict, dict]:
+    """(reference_generator, smc_1, plant_simulator) values the nodes would read from ``config_path``,
+    updated by {node: {param: value}}."""
     from pam_joint_control.config_file import parameters_for
     from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC
-    from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
+    from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
     overrides = overrides or {}
-    reference = parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
-                               overrides.get("reference_generator"))
-    controller = parameters_for("smc_1", SMC, config_path, overrides.get("smc_1"))
-    plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator"))
+    return (parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
+                           overrides.get("reference_generator")),
+            parameters_for("smc_1", SMC, config_path, overrides.get("smc_1")),
+            parameters_for("plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator")))
+
+
+def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
+    """The closed loop (or, for reference mode open_loop, the open-loop drive) on the values the nodes
+    would read from ``config_path`` (+ {node: {param: value}})."""
+    from pam_joint_sim.simulator_parameters import plant_parameters_from
+    reference, controller, plant = resolved_parameters(config_path, overrides)
+    if reference["mode"] == "open_loop":
+        return run_open_loop(plant_parameters_from(plant), controller, SetpointGenerator("open_loop", reference),
+                             duration_s)
     return run_closed_loop(plant_parameters_from(plant), controller, SetpointGenerator(reference["mode"], reference),
                            duration_s)
 

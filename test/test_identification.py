@@ -52,7 +52,7 @@ def test_fit_refuses_what_is_not_a_lag():
         frequency_response(np.arange(10.0), np.zeros(10), np.zeros(10), np.zeros(10))
 
 
-def test_stepped_sine_steps_are_whole_periods_continuous_and_flagged():
+def test_stepped_sine_steps_are_whole_periods_start_at_phase_zero_and_are_flagged():
     sweep = make_reference("stepped_sine", 0.75, 0.1, 0.1, 5.0, 0.5, 0.0, 9, 0.5, 2.0)
     assert isinstance(sweep, SteppedSine)
     assert sweep.steps[0].frequency_hz == pytest.approx(0.1) and sweep.steps[-1].frequency_hz == pytest.approx(5.0)
@@ -61,6 +61,7 @@ def test_stepped_sine_steps_are_whole_periods_continuous_and_flagged():
         assert periods == pytest.approx(round(periods)) and round(periods) >= 1
         assert step.end_s - step.measure_start_s >= 2.0 - 1e-9 or round(periods) == 1
         assert sweep.value(step.start_s) == pytest.approx(0.75)          # phase zero at every switch
+        assert sweep.value(step.end_s - 1e-9) == pytest.approx(sweep.value(step.measure_start_s), abs=1e-6)
         assert measurement_frequency_hz(sweep, step.start_s + 0.25) == 0.0   # settling
         assert measurement_frequency_hz(sweep, step.measure_start_s + 1e-6) == step.frequency_hz
     assert sweep.value(0.2) == sweep.value(sweep.end_s + 1.0) == 0.75

@@ -28,6 +28,15 @@ def test_proportional_and_integral_act_on_the_force_error_as_pressure():
     assert pid.integral_pa == pytest.approx(1e4 * 1e-3 / 0.02)
 
 
+def test_switching_the_integral_off_drops_it():
+    pid = PidForceController(PidGains(proportional_gain_per_pa=1e-5, integral_time_s=0.02))
+    pid.update(1e-3, 1100.0, 1e5, 0.0, PHI, 1e5, 1000.0)
+    assert pid.integral_pa > 0.0
+    pid.gains = PidGains(proportional_gain_per_pa=1e-5, integral_time_s=0.0)
+    out = pid.update(1e-3, 1000.0, 1e5, 0.0, PHI, 1e5, 1000.0)
+    assert pid.integral_pa == 0.0 and out.control_input == pytest.approx(0.25)
+
+
 def test_integral_does_not_wind_up_in_saturation():
     pid = PidForceController(PidGains(proportional_gain_per_pa=1e-3, integral_time_s=0.02))
     for _ in range(100):

@@ -35,8 +35,9 @@ def test_identification_from_the_bag_matches_the_plant(quick_run):
     identified = results["identification"]
     for name in ("pressure", "force"):
         assert abs(identified[f"{name}_time_constant_error_pct"]) < 10.0
-        assert abs(identified[f"{name}_delay_error_pct"]) < 10.0
+        assert abs(identified[f"{name}_valve_delay_error_pct"]) < 10.0
     assert identified["pressure_gain"] == pytest.approx(400e3, rel=0.05)
+    assert identified["batch_equals_graph"]   # the lockstep graph is the batch loop, also open loop
 
 
 def test_report_shows_every_figure_and_they_exist(quick_run):
