@@ -7,11 +7,12 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip --disable-pip-version-check --quiet
 RUNTIME_STAMP := $(VENV)/.runtime-installed
 DEV_STAMP     := $(VENV)/.dev-installed
+BENCH_STAMP   := $(VENV)/.bench-installed
 # DDS stays on this machine unless you chose otherwise; a fixed domain keeps the demo apart from other graphs.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 DEMO_DOMAIN_ID ?= 37
 
-.PHONY: setup demo test reproduce clean
+.PHONY: setup demo test reproduce bench clean
 
 $(RUNTIME_STAMP): requirements.txt setup.py
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if (3, 11) <= v <= (3, 13) else \
@@ -25,6 +26,10 @@ $(DEV_STAMP): $(RUNTIME_STAMP) requirements-dev.txt
 	$(PIP) install --no-compile -r requirements-dev.txt
 	touch $@
 
+$(BENCH_STAMP): $(RUNTIME_STAMP) requirements-bench.txt
+	$(PIP) install --no-compile -r requirements-bench.txt
+	touch $@
+
 setup: $(DEV_STAMP)
 
 demo: $(RUNTIME_STAMP)
@@ -33,6 +38,10 @@ demo: $(RUNTIME_STAMP)
 # The paper's experiments into runs/reproduce/ (REPORT.md, results.json, figures); about 5 min here.
 reproduce: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.reproduce $(ARGS)
+
+# Performance figures against their baselines, one invocation, into runs/bench/bench.json (about 2 min).
+bench: $(BENCH_STAMP)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.benchmarks all $(ARGS)
 
 test: $(DEV_STAMP)
 	$(PY) -m pytest -q test $(ARGS)

@@ -1,9 +1,17 @@
 """Benchmarks that print figures (ratios against a baseline run in the same command); they assert nothing.
 
     python -m pam_joint_control.benchmarks recording [--duration 5] [--repeats 2]
+    python -m pam_joint_control.benchmarks all [--out runs/bench]          (make bench)
 
 recording: lockstep real-time factor of the real graph (separate processes) with the
 recorder on, against the same run with it off, alternated so drift hits both alike.
+all: every figure below in one invocation, a table, and <out>/bench.json:
+  floor_laps_per_s       the bare ring (floor_ring.py) with the loop's hops, processes, loop and QoS
+  lockstep_steps_per_s   the real graph in lockstep, separate processes, no recorder
+  lockstep_vs_floor      their ratio (1: the graph costs no more than the ring)
+  recording_ratio        lockstep RTF with the recorder over without
+  batch_rtf              the same core closed loop without ROS, simulated over wall seconds
+  plant_speedup_vs_solve_ivp, plant_max_rel_error   exact pneumatics against solve_ivp (needs scipy)
 """
 from __future__ import annotations
 
@@ -13,7 +21,14 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from pam_joint_control.bringup import GraphSpec, run_graph
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_graph
+from pam_joint_control.node_runtime import default_loopback_environment
 
 
 def lockstep_rtf(duration_s: float, record: bool, folder: Path) -> float:
@@ -39,13 +54,154 @@ def bench_recording(duration_s: float, repeats: int) -> dict:
     return result
 
 
+def floor_laps_per_s(duration_s: float, folder: Path) -> float:
+    """Laps per second of the bare ring head -> relay -> relay -> head, each in its own process."""
+    default_loopback_environment()
+    folder.mkdir(parents=True, exist_ok=True)
+    summary = folder / "floor.json"
+    hops = [("head", "ring_c", "ring_a"), ("relay", "ring_a", "ring_b"), ("relay", "ring_b", "ring_c")]
+    processes = []
+    try:
+        for index, (role, source, sink) in enumerate(hops):
+            command = [sys.executable, "-m", "pam_joint_control.floor_ring", "--ros-args", "-r",
+                       f"__node:=floor_ring_{index}", "-p", f"role:={role}", "-p", f"input:={source}", "-p",
+                       f"output:={sink}", "-p", f"duration_s:={float(duration_s)}", "-p",
+                       f"summary_path:={summary}"]
+            log = open(folder / f"floor_{index}.log", "w")
+            processes.append(subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ)))
+            log.close()
+        head = processes[0]
+        head.wait(timeout=duration_s + 90.0)
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in processes:
+            try:
+                process.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+    result = json.loads(summary.read_text())
+    return result["laps"] / result["wall_s"]
+
+
+def realtime_run(duration_s: float, folder: Path, joints: int = 1) -> list:
+    """The graph on the wall clock at 1 kHz, separate processes, no recorder: each simulator's timing."""
+    folder.mkdir(parents=True, exist_ok=True)
+    spec = GraphSpec(clock_mode="realtime", duration_s=duration_s, joints=joints, log_dir=folder / "logs",
+                     overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}})
+    reason, codes = run_graph(spec)
+    if reason != "finished" or any(code not in (0, None) for code in codes.values()):
+        raise RuntimeError(f"real-time run failed: {reason} {codes}")
+    return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
+
+
+def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01) -> dict:
+    """The most joints (each a full graph, namespaced) that run side by side with < 1 % late periods."""
+    passed, tried = 0, {}
+    for joints in range(1, max_joints + 1):
+        timings = realtime_run(duration_s, folder / f"joints_{joints}", joints)
+        worst = max(t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings)
+        tried[joints] = worst
+        if worst >= late_limit:
+            break
+        passed = joints
+    return {"joints_realtime_1khz": passed, "worst_late_fraction_by_joints": tried}
+
+
+def batch_rtf(duration_s: float) -> float:
+    from pam_joint_sim.batch import run_from_config
+    result = run_from_config(DEFAULT_CONFIG, duration_s)
+    return duration_s / result.wall_s
+
+
+def plant_comparison() -> dict:
+    try:
+        from pam_joint_sim.plant_reference import compare_with_solve_ivp
+        comparison = compare_with_solve_ivp(1.0)
+    except ImportError as error:
+        return {"plant_speedup_vs_solve_ivp": None, "plant_max_rel_error": None, "why": str(error)}
+    return {"plant_speedup_vs_solve_ivp": comparison.speedup,
+            "plant_max_rel_error": comparison.max_relative_difference}
+
+
+def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
+    """Every figure, each machine-dependent one beside its baseline from this same invocation."""
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="pam_joint_bench_") as scratch:
+        scratch = Path(scratch)
+        floor = [floor_laps_per_s(duration_s, scratch / f"floor_{k}") for k in range(repeats)]
+        recording = bench_recording(duration_s, repeats)
+        realtime = realtime_run(duration_s, scratch / "realtime")[0]
+        joints = joints_in_real_time(duration_s, scratch)
+    steps_per_s = [rtf / 1e-3 for rtf in recording["rtf_recorder_off"]]   # 1 kHz: one step per simulated ms
+    figures = {
+        "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": sys.platform,
+                    "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")},
+        "duration_s": duration_s, "repeats": repeats,
+        "floor_laps_per_s": statistics.median(floor), "floor_runs": floor,
+        "lockstep_steps_per_s": statistics.median(steps_per_s), "lockstep_runs": steps_per_s,
+        "recording_rtf_off": recording["rtf_recorder_off"], "recording_rtf_on": recording["rtf_recorder_on"],
+        "recording_ratio": recording["ratio_on_over_off"],
+        "realtime_achieved_rate_hz": realtime["achieved_rate_hz"],
+        "realtime_late_fraction": realtime["late_fraction"],
+        "realtime_latency_p50_ms": realtime["latency_p50_ms"], "realtime_latency_p99_ms": realtime["latency_p99_ms"],
+        **joints,
+        "lockstep_rtf_composed": None,
+        "lockstep_rtf_composed_why": "not built yet: the bringup has no single-process composition",
+        "batch_rtf": batch_rtf(duration_s),
+        **plant_comparison(),
+    }
+    figures["lockstep_vs_floor"] = figures["lockstep_steps_per_s"] / figures["floor_laps_per_s"]
+    figures["lockstep_rtf"] = figures["lockstep_steps_per_s"] * 1e-3
+    (out / "bench.json").write_text(json.dumps(figures, indent=2) + "\n")
+    return figures
+
+
+BENCH_ROWS = (
+    ("floor_laps_per_s", "bare ring, 3 processes, laps/s", "baseline", ""),
+    ("lockstep_steps_per_s", "real graph, lockstep, steps/s", "", ""),
+    ("lockstep_vs_floor", "graph / ring", ">= 0.67", "lockstep_steps_per_s / floor_laps_per_s"),
+    ("lockstep_rtf", "lockstep real-time factor (1 kHz steps)", ">= 1.0", ""),
+    ("recording_ratio", "lockstep RTF, recorder on / off", ">= 0.8", "same invocation, alternated"),
+    ("lockstep_rtf_composed", "lockstep, one process (not built yet)", ">= 10", ""),
+    ("realtime_achieved_rate_hz", "real time, control periods per second", "1000", ""),
+    ("realtime_late_fraction", "real time, periods whose duty came > 1 ms late", "< 0.01", ""),
+    ("realtime_latency_p50_ms", "real time, sensor-to-duty latency p50 [ms]", "", ""),
+    ("realtime_latency_p99_ms", "real time, sensor-to-duty latency p99 [ms]", "< 2", ""),
+    ("joints_realtime_1khz", "joints side by side at 1 kHz with < 1 % late", "", ""),
+    ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
+    ("plant_speedup_vs_solve_ivp", "exact pneumatics vs solve_ivp DOP853", ">= 20", "same process"),
+    ("plant_max_rel_error", "largest relative difference to solve_ivp", "<= 1e-6", ""),
+)
+
+
+def format_bench(figures: dict) -> str:
+    lines = [f"{'figure':<28} {'value':>12}  {'target':<9} what"]
+    for key, what, target, _ in BENCH_ROWS:
+        value = figures.get(key)
+        shown = "-" if value is None else (f"{value:.3g}" if abs(value) < 1e-3 else f"{value:.3f}")
+        lines.append(f"{key:<28} {shown:>12}  {target:<9} {what}")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     recording = commands.add_parser("recording", help="lockstep RTF with the recorder on vs off")
     recording.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run")
     recording.add_argument("--repeats", type=int, default=2)
+    everything = commands.add_parser("all", help="every figure, a table and bench.json (make bench)")
+    everything.add_argument("--duration", type=float, default=5.0, help="seconds per run")
+    everything.add_argument("--repeats", type=int, default=2)
+    everything.add_argument("--out", type=Path, default=Path("runs/bench"))
     arguments = parser.parse_args(argv)
+    if arguments.command == "all":
+        figures = bench_all(arguments.duration, arguments.repeats, arguments.out)
+        print(format_bench(figures))
+        print(f"wrote {arguments.out / 'bench.json'}")
+        return 0
     result = bench_recording(arguments.duration, arguments.repeats)
     print(f"lockstep RTF, recorder off: {', '.join(f'{x:.3f}' for x in result['rtf_recorder_off'])}")
     print(f"lockstep RTF, recorder on:  {', '.join(f'{x:.3f}' for x in result['rtf_recorder_on'])}")

@@ -194,6 +194,8 @@ class Bringup:
         values = self._parameters(name)
         values.update(extra or {})
         label = namespace.strip("/").replace("/", "_") or "root"
+        if isinstance(values.get("summary_path"), str):   # one summary file per joint
+            values["summary_path"] = values["summary_path"].replace("{namespace}", label)
         # Overrides go in a node-specific file after the package YAML: rcl ranks a `-p` override like a
         # `/**` entry, below the YAML's `/**/<node>` sections, so `-p` would silently lose to them.
         overrides = self.spec.log_dir / f"{label}_{name}.params.yaml"

@@ -70,6 +70,7 @@ class PlantSimulator(Node):
         self.stepping_started = None
         self.stepping_ended = None
         self.sent_step = None   # (stamp_ns, [(publisher, bytes)]) of the last step published
+        self.timing = CommandTiming(self.params["control_period_s"])   # real time: sensor-to-duty latency
         self.commanding = [True, True]      # False: that muscle's valves are in the safe state
         self.last_duty_wall = [None, None]
         self.command_watchdog_trips = 0
@@ -94,6 +95,8 @@ class PlantSimulator(Node):
             # A re-send of a step already applied (identical), or a controller's own watchdog output
             # for it: the command that stands is the newest by stamp; this driver has its own watchdog.
             return
+        if not self.lockstep:
+            self.timing.duty_arrived(stamp_ns, index, time.monotonic())
         check = self.plant.set_duties(index, inlet, exhaust)
         if check.rejected_reason:
             self.rejections.reject(topic.name, check.rejected_reason)
@@ -255,6 +258,7 @@ class PlantSimulator(Node):
                 self._go_safe(i, f"no duty command for {timeout_s:g} s")
         self._advance(now_ns)
         self._publish_step(now_ns)
+        self.timing.sensors_sent(now_ns, time.monotonic(), [i for i in (0, 1) if self.commanding[i]])
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         if duration_ns and self.plant.time_ns >= duration_ns:
             self.finished = True
@@ -280,12 +284,64 @@ class PlantSimulator(Node):
                        "lockstep_timeouts": self.lockstep_timeouts,
                        "rejected_duty_commands": self.rejected_duty_commands,
                        "max_pressure_pa": self.plant.max_pressure_pa, "clock_mode": self.params["clock_mode"]}
+            if not self.lockstep:
+                summary["realtime"] = self.timing.summary(time.monotonic(), wall_s)
             with open(self.params["summary_path"], "w") as handle:
                 json.dump(summary, handle, indent=2)
         self.get_logger().info(
             f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
             f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "
             f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa")
+
+
+class CommandTiming:
+    """Real time: for each published sensor stamp, when each commanding muscle's duty for it arrived.
+
+    A period is late when a duty came more than one control period after its measurement, or never.
+    Periods are scored once they are older than ``horizon_s`` (a duty after that counts as never).
+    """
+
+    def __init__(self, control_period_s: float, horizon_s: float = 0.1):
+        self.period_s = control_period_s
+        self.horizon_s = horizon_s
+        self.pending = {}        # stamp_ns -> [sent monotonic s, {muscle index: latency s}, awaited indices]
+        self.latencies_s = []
+        self.periods = 0
+        self.late_periods = 0
+        self.first_sent_s = None
+
+    def sensors_sent(self, stamp_ns: int, now_s: float, awaited) -> None:
+        if self.first_sent_s is None:
+            self.first_sent_s = now_s
+        self.pending[stamp_ns] = [now_s, {}, tuple(awaited)]
+        self._score(now_s - self.horizon_s)
+
+    def duty_arrived(self, stamp_ns: int, index: int, now_s: float) -> None:
+        entry = self.pending.get(stamp_ns)
+        if entry is not None and index not in entry[1]:
+            entry[1][index] = now_s - entry[0]
+            self.latencies_s.append(now_s - entry[0])
+
+    def _score(self, older_than_s: float) -> None:
+        for stamp in [s for s, entry in self.pending.items() if entry[0] < older_than_s]:
+            sent_s, latencies, awaited = self.pending.pop(stamp)
+            if not awaited:
+                continue
+            self.periods += 1
+            if any(latencies.get(i, float("inf")) > self.period_s for i in awaited):
+                self.late_periods += 1
+
+    def summary(self, now_s: float, wall_s: float) -> dict:
+        self._score(now_s - self.period_s)
+        latencies = sorted(self.latencies_s)
+
+        def percentile(q: float) -> float | None:
+            return latencies[min(int(q * len(latencies)), len(latencies) - 1)] * 1e3 if latencies else None
+        return {"periods": self.periods, "late_periods": self.late_periods,
+                "late_fraction": self.late_periods / self.periods if self.periods else None,
+                "latency_p50_ms": percentile(0.5), "latency_p99_ms": percentile(0.99),
+                "latency_max_ms": latencies[-1] * 1e3 if latencies else None,
+                "achieved_rate_hz": self.periods / wall_s if wall_s > 0 else None}
 
 
 def main(args=None) -> int:

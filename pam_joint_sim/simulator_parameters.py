@@ -30,7 +30,8 @@ PLANT_SIMULATOR = ParameterSchema((
     P("min_joint_states_subscribers", -1, "-", "subscribers joint_states must have before the first step "
       "(-1: min_subscribers; fewer in open loop, where no allocator listens)", -1, 100, read_only=True),
     P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
-    P("summary_path", "", "", "if set, write a JSON summary (steps, stepping wall time, counters) here on exit",
+    P("summary_path", "", "", "if set, write a JSON summary (steps, stepping wall time, counters; in real time "
+      "also sensor-to-duty latency and late periods) here on exit ({namespace} is replaced by the bringup)",
       read_only=True),
     P("plant_braid_length_m", 0.24, "m", "braid strand length b", 0.01, 2.0, read_only=True),
     P("plant_braid_turns", 1.4, "-", "braid turns n", 0.1, 20.0, read_only=True),
