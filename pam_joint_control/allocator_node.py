@@ -7,15 +7,15 @@ measurement's time with its own rates.
 """
 from __future__ import annotations
 
+import math
 import time
 
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 
 from pam_joint_control.allocator import targets_for_setpoint
 from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import ERROR, STALE, WARN, Health
-from pam_joint_control.input_checks import RejectionLog, all_finite
+from pam_joint_control.input_checks import RejectionLog
 from pam_joint_control.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
 from pam_joint_control.node_parameters import ALLOCATOR, geometry_from
 from pam_joint_control.node_runtime import run_node
@@ -24,7 +24,8 @@ from pam_joint_control.setpoints import JointSetpoint, MuscleForceSetpoint
 from pam_joint_control.supervision import FRESH, HOLDING, RECOVERING, SetpointSupervisor, Watchdog
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
+from pam_joint_msgs_py.cdr import JointStateCodec
+from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics
 
 # Longest gap over which a wall-clock setpoint is carried forward by its rates.
 _MAX_EXTRAPOLATION_S = 0.01
@@ -48,8 +49,8 @@ def setpoint_at(setpoint, age_s: float):
 
 
 class Allocator(Node):
-    def __init__(self):
-        super().__init__("allocator")
+    def __init__(self, cli_args=None):
+        super().__init__("allocator", cli_args=cli_args)
         self.params = DeclaredParameters(self, ALLOCATOR, on_change=self._configure)
         self.supervisor = None
         self._configure(())
@@ -66,7 +67,8 @@ class Allocator(Node):
         self.target_layout = muscle_topics(1)["target"].layout
         self.cached_targets = None
         self.hot = HotLoop(self)
-        self.hot.subscribe(JOINT_STATES, self._on_joint_states)
+        self.joint_state_codec = JointStateCodec("", "joint")   # the simulator's; any other still parses
+        self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
             self.hot.subscribe(JOINT_SETPOINT, self._on_joint_setpoint, raw=True)
@@ -96,13 +98,17 @@ class Allocator(Node):
             self.supervisor.stale_from, self.supervisor.recover_from = state.stale_from, state.recover_from
             self.supervisor.recover_start_s = state.recover_start_s
 
-    def _on_joint_states(self, message: JointState) -> None:
-        if len(message.position) < 1 or not all_finite(message.position[:1]) or abs(message.position[0]) > 10.0:
+    def _on_joint_states(self, data: bytes) -> None:
+        try:
+            stamp_ns, position, _velocity, _effort = self.joint_state_codec.parse(data)
+        except Exception as error:   # not a JointState after all: count it, keep the loop running
+            self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
+            return
+        if not math.isfinite(position) or abs(position) > 10.0:
             self.rejections.reject(JOINT_STATES.name, "missing, non-finite or implausible (> 10 rad) position")
             return
         self.measurement_watchdog.feed(time.monotonic())
-        stamp_ns = stamp_to_ns(message.header.stamp)
-        self._offer("measurement", stamp_ns, message.position[0])
+        self._offer("measurement", stamp_ns, position)
         if self.exact and not self.setpoint_live and self.inputs.pending() is not None:
             self._step_without_fresh_setpoint()
 

@@ -70,6 +70,7 @@ CONTROLLER_NODES = (
 )
 SIMULATOR = ("plant_simulator", "pam_joint_sim.plant_simulator_node")
 RECORDER = ("recorder", "pam_joint_control.recorder_node")
+COMPOSED = "composed"
 
 
 def _format_value(value) -> str:
@@ -128,6 +129,7 @@ class GraphSpec:
     namespace: str = ""
     log_dir: Path = Path("runs/latest/logs")
     overrides: dict = field(default_factory=dict)
+    composed: bool = False   # every node of a joint in one process (composed.py); the recorder stays apart
 
     def namespaces(self) -> list:
         if self.joints == 1:
@@ -203,9 +205,20 @@ class Bringup:
         lines = [f"/**/{name}:", "  ros__parameters:"]
         lines += [f"    {key}: {_format_value(value)}" for key, value in values.items()]
         overrides.write_text("\n".join(lines) + "\n")
-        command = [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
-                   "--params-file", str(self.spec.config), "--params-file", str(overrides)]
-        return NodeProcess(name, namespace, command, self.spec.log_dir / f"{label}_{name}.log")
+        ros_args = ["--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
+                    "--params-file", str(self.spec.config), "--params-file", str(overrides)]
+        return NodeProcess(name, namespace, [sys.executable, "-m", module, *ros_args],
+                           self.spec.log_dir / f"{label}_{name}.log")
+
+    def _composed(self, namespace: str) -> NodeProcess:
+        """One process holding the joint's controllers and simulator (composed.py)."""
+        label = namespace.strip("/").replace("/", "_") or "root"
+        entries = [{"module": module, "ros_args": self._node(name, module, namespace).command[3:]}
+                   for name, module in (*self._controller_nodes(), SIMULATOR)]
+        nodes_file = self.spec.log_dir / f"{label}_composed.json"
+        nodes_file.write_text(json.dumps(entries, indent=2))
+        return NodeProcess(COMPOSED, namespace, [sys.executable, "-m", "pam_joint_control.composed", str(nodes_file)],
+                           self.spec.log_dir / f"{label}_composed.log")
 
     def _launch(self, node: NodeProcess) -> None:
         node.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -230,13 +243,17 @@ class Bringup:
                     "bag_path": str(bag), "run_description": json.dumps(description),
                     "wait_for_publishers": ",".join(self._controller_topics())})
                 self._launch(recorders[namespace])
+            if spec.composed:
+                continue
             for name, module in self._controller_nodes():
                 self._launch(self._node(name, module, namespace))
         for namespace in spec.namespaces():
-            if namespace in recorders:
+            if namespace in recorders and not spec.composed:
                 # Volatile topics: a message sent before the recorder matched its publisher is lost.
                 self._wait_for_line(recorders[namespace], "publishers matched", 60.0)
-            self._launch(self._node(*SIMULATOR, namespace))
+            # Composed, the recorder cannot see the controllers before their process starts; the simulator
+            # waits for its subscribers (min_subscribers) instead.
+            self._launch(self._composed(namespace) if spec.composed else self._node(*SIMULATOR, namespace))
 
     def _wait_for_line(self, node: NodeProcess, text: str, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -259,7 +276,7 @@ class Bringup:
         return " | ".join(content[-lines:])
 
     def simulators(self):
-        return [p for p in self.processes if p.name == SIMULATOR[0]]
+        return [p for p in self.processes if p.name in (SIMULATOR[0], COMPOSED)]
 
     def wait(self, stop_requested=lambda: False, poll_s: float = 0.1) -> str:
         """Block until every simulator ended, a node died, or ``stop_requested()``; say which."""
@@ -268,7 +285,7 @@ class Bringup:
                 return "stop requested"
             for node in self.processes:
                 code = node.process.poll()
-                if code is not None and (node.name != SIMULATOR[0] or code != 0):
+                if code is not None and (node.name not in (SIMULATOR[0], COMPOSED) or code != 0):
                     return f"{node.label} exited with {code}: {self.tail(node)}"
             if self.simulators() and all(p.process.poll() == 0 for p in self.simulators()):
                 return "finished"
@@ -317,6 +334,8 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
     parser.add_argument("--namespace", default="", help="namespace of the joint (or prefix of joint_<k>)")
     parser.add_argument("--log-dir", type=Path, default=Path("runs/latest/logs"))
     parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
+    parser.add_argument("--composed", action="store_true", help="each joint's nodes in one process (the "
+                        "recorder apart)")
     return parser
 
 
@@ -325,7 +344,7 @@ def spec_from_arguments(arguments) -> GraphSpec:
                      scenario=arguments.scenario, duty_map=arguments.duty_map,
                      record=getattr(arguments, "record", None), joints=arguments.joints,
                      namespace=arguments.namespace, log_dir=arguments.log_dir,
-                     overrides=parse_overrides(arguments.set))
+                     overrides=parse_overrides(arguments.set), composed=arguments.composed)
 
 
 class SignalFlag:

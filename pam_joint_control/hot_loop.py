@@ -59,6 +59,15 @@ class HotLoop:
         self._wait_set = None
         return subscription
 
+    def adopt(self, other: "HotLoop") -> None:
+        """Serve ``other``'s subscriptions and periodic callbacks in this loop too (nodes composed in one
+        process and one thread: one wait set for all, no thread hand-offs)."""
+        self.subscriptions += other.subscriptions
+        self.with_info += other.with_info
+        self.periodic += other.periodic
+        other.subscriptions, other.with_info, other.periodic = [], [], []
+        self._wait_set = None
+
     def every(self, period_s: float, callback) -> None:
         """Call ``callback()`` every ``period_s`` of monotonic time, without drift."""
         period_ns = int(round(period_s * 1e9))

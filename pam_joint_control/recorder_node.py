@@ -49,8 +49,8 @@ class Recorder(Node):
     """Every topic is served by a HotLoop (no executor task per message) and written
     with the middleware's receive time as the bag timestamp."""
 
-    def __init__(self):
-        super().__init__("recorder")
+    def __init__(self, cli_args=None):
+        super().__init__("recorder", cli_args=cli_args)
         self.params = DeclaredParameters(self, RECORDER)
         path = Path(self.params["bag_path"])
         if not self.params["bag_path"]:

@@ -23,8 +23,8 @@ from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOIN
 
 
 class ReferenceGenerator(Node):
-    def __init__(self):
-        super().__init__("reference_generator")
+    def __init__(self, cli_args=None):
+        super().__init__("reference_generator", cli_args=cli_args)
         self.params = DeclaredParameters(self, REFERENCE_GENERATOR, on_change=self._rebuild)
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)
         mode = self.params["mode"]

@@ -14,7 +14,6 @@ import math
 import time
 
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure
 
 from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import ERROR, STALE, WARN, Health
@@ -27,12 +26,13 @@ from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.supervision import Watchdog, safe_duties
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import muscle_topics, stamp_to_ns
+from pam_joint_msgs_py.cdr import FluidPressureCodec
+from pam_joint_msgs_py.topics import muscle_topics
 
 
 class SlidingModeController(Node):
-    def __init__(self):
-        super().__init__("smc")
+    def __init__(self, cli_args=None):
+        super().__init__("smc", cli_args=cli_args)
         self.params = DeclaredParameters(self, SMC, on_change=self._configure)
         self.loop = None
         self._configure(())
@@ -54,7 +54,8 @@ class SlidingModeController(Node):
             self.hot.subscribe(self.topics["excitation"], self._on_excitation, raw=True)
         else:
             self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
-        self.hot.subscribe(self.topics["pressure"], self._on_pressure)
+        self.pressure_codec = FluidPressureCodec("")
+        self.hot.subscribe(self.topics["pressure"], self._on_pressure, raw=True)
         self.hot.subscribe(self.topics["force"], self._on_force, raw=True)
         self.sensor_watchdog = Watchdog(self.params["sensor_timeout_s"])
         self.health = Health()
@@ -84,16 +85,21 @@ class SlidingModeController(Node):
             stamp_ns, (control_input, _frequency) = unpacked
             self._offer("excitation", stamp_ns, control_input)
 
-    def _on_pressure(self, message: FluidPressure) -> None:
+    def _on_pressure(self, data: bytes) -> None:
+        try:
+            stamp_ns, pressure = self.pressure_codec.parse(data)
+        except Exception as error:   # not a FluidPressure after all: count it, keep the loop running
+            self.rejections.reject(self.topics["pressure"].name, f"unreadable FluidPressure: {error}")
+            return
         supply = self.params["supply_pressure_pa"]
-        if not math.isfinite(message.fluid_pressure) or not (-0.5 * supply <= message.fluid_pressure <= 2.0 * supply):
+        if not math.isfinite(pressure) or not (-0.5 * supply <= pressure <= 2.0 * supply):
             self.rejections.reject(self.topics["pressure"].name, "pressure not finite or far outside [0, supply]")
             return
         if self.sensor_watchdog.feed(time.monotonic()):
             self.get_logger().info("sensor data back: control resumed")
             self.health.clear("sensor_watchdog")
             self.diagnostics.publish_if_changed()
-        self._offer("pressure", stamp_to_ns(message.header.stamp), message.fluid_pressure)
+        self._offer("pressure", stamp_ns, pressure)
 
     def _on_force(self, data: bytes) -> None:
         unpacked = self.rejections.decode(self.topics["force"], data)

@@ -17,9 +17,6 @@ import json
 import time
 
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
 
 from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import ERROR, WARN, Health
@@ -29,8 +26,8 @@ from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, PLANT_STATUS, TRUE_STATE, LayoutError, muscle_topics,
-                                      ns_to_stamp)
+from pam_joint_msgs_py.cdr import FluidPressureCodec, JointStateCodec, serialize_clock
+from pam_joint_msgs_py.topics import CLOCK, JOINT_STATES, PLANT_STATUS, TRUE_STATE, LayoutError, muscle_topics
 from pam_joint_sim.plant import JointPlant
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
@@ -39,8 +36,8 @@ _STARTUP_RESEND_S = 0.2
 
 
 class PlantSimulator(Node):
-    def __init__(self):
-        super().__init__("plant_simulator")
+    def __init__(self, cli_args=None):
+        super().__init__("plant_simulator", cli_args=cli_args)
         self.params = DeclaredParameters(self, PLANT_SIMULATOR)
         self.plant = JointPlant(plant_parameters_from(self.params.values))
         self.lockstep = self.params["clock_mode"] == "lockstep"
@@ -62,9 +59,8 @@ class PlantSimulator(Node):
         self.duty_subscriptions = [
             self.hot.subscribe(t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True)
             for i, t in enumerate(self.muscle_topics)]
-        self.joint_state = JointState()
-        self.joint_state.name = [self.params["joint_name"]]
-        self.pressure_messages = [FluidPressure(), FluidPressure()]
+        self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
+        self.pressure_codec = FluidPressureCodec("")
         self.wall_origin_ns = None
         self.finished = False
         self.stepping_started = None
@@ -135,22 +131,15 @@ class PlantSimulator(Node):
             return
         outgoing = []
         if self.clock_publisher is not None:
-            clock = Clock()
-            ns_to_stamp(stamp_ns, clock.clock)
-            outgoing.append((self.clock_publisher, serialize_message(clock)))
+            outgoing.append((self.clock_publisher, serialize_clock(stamp_ns)))
         readings = self.plant.read_sensors()
         truth = self.plant.true_state()
-        joint_state = self.joint_state
-        ns_to_stamp(stamp_ns, joint_state.header.stamp)
-        joint_state.position = [readings.angle_rad]
-        joint_state.velocity = [readings.velocity_rad_per_s]
-        joint_state.effort = [self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])]
-        outgoing.append((self.joint_publisher, serialize_message(joint_state)))
+        effort = self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])
+        outgoing.append((self.joint_publisher, self.joint_state_codec.serialize(
+            stamp_ns, readings.angle_rad, readings.velocity_rad_per_s, effort)))
         for i in range(2):
-            pressure = self.pressure_messages[i]
-            ns_to_stamp(stamp_ns, pressure.header.stamp)
-            pressure.fluid_pressure = readings.pressures_pa[i]
-            outgoing.append((self.pressure_publishers[i], serialize_message(pressure)))
+            outgoing.append((self.pressure_publishers[i],
+                             self.pressure_codec.serialize(stamp_ns, readings.pressures_pa[i])))
             outgoing.append((self.force_publishers[i],
                              self.muscle_topics[i]["force"].layout.serialize(stamp_ns, (readings.forces_n[i],))))
         outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
@@ -283,7 +272,9 @@ class PlantSimulator(Node):
             summary = {"steps": self.steps, "simulated_s": self.plant.time_s, "stepping_wall_s": wall_s,
                        "lockstep_timeouts": self.lockstep_timeouts,
                        "rejected_duty_commands": self.rejected_duty_commands,
-                       "max_pressure_pa": self.plant.max_pressure_pa, "clock_mode": self.params["clock_mode"]}
+                       "max_pressure_pa": self.plant.max_pressure_pa, "clock_mode": self.params["clock_mode"],
+                       "final_pressures_pa": [m.pressure_pa for m in self.plant.muscles],
+                       "final_angle_rad": self.plant.angle_rad}
             if not self.lockstep:
                 summary["realtime"] = self.timing.summary(time.monotonic(), wall_s)
             with open(self.params["summary_path"], "w") as handle:

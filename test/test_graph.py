@@ -104,3 +104,16 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
         duties = bag.series(f"muscle_{index}/valve_duty").values
         assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()
     assert "switching_gain: 0.2" in (tmp_path / "logs" / "root_smc_1.params.yaml").read_text()
+
+
+def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path):
+    """bringup --composed: every node in one process and one loop, the same steps as the batch loop."""
+    import json
+    summary = tmp_path / "summary.json"
+    _run(GraphSpec(duration_s=2.0, composed=True, log_dir=tmp_path / "logs",
+                   overrides={"plant_simulator": {"summary_path": str(summary)}}))
+    result = json.loads(summary.read_text())
+    batch = run_from_config(DEFAULT_CONFIG, 2.0)
+    assert result["steps"] == 2000 and result["lockstep_timeouts"] == 0
+    assert result["final_pressures_pa"] == [batch.columns["p1"][-1], batch.columns["p2"][-1]]
+    assert result["final_angle_rad"] == batch.columns["angle"][-1]

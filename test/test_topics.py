@@ -1,4 +1,5 @@
 """Array layouts: stamp and values survive a round trip; another layout is refused."""
+import math
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
@@ -44,3 +45,31 @@ def test_direct_serialization_equals_rclpy_serialization():
         assert len(ours) == len(reference)
         assert deserialize_message(ours, Float64MultiArray) == layout.pack(98_765_432_101, values)
         assert layout.unpack(deserialize_message(ours, Float64MultiArray)) == (98_765_432_101, values)
+
+
+def test_direct_cdr_equals_rclpy_for_the_standard_messages():
+    """The simulator's bytes decode as rclpy would, and parse reads any valid message, ours or not."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import FluidPressure, JointState
+
+    from pam_joint_msgs_py.cdr import FluidPressureCodec, JointStateCodec, serialize_clock
+
+    stamp_ns = 12 * 1_000_000_000 + 345
+    assert deserialize_message(serialize_clock(stamp_ns), Clock).clock.nanosec == 345
+    pressure = FluidPressureCodec("")
+    message = deserialize_message(pressure.serialize(stamp_ns, 1.5e5, 2.0), FluidPressure)
+    assert (message.header.stamp.sec, message.header.stamp.nanosec, message.fluid_pressure, message.variance) == (
+        12, 345, 1.5e5, 2.0)
+    foreign = FluidPressure()
+    foreign.header.stamp.sec, foreign.header.frame_id, foreign.fluid_pressure = 7, "muscle_1_sensor", -3.5
+    assert pressure.parse(serialize_message(foreign)) == (7_000_000_000, -3.5)
+    joint = JointStateCodec("", "joint")
+    message = deserialize_message(joint.serialize(stamp_ns, 0.1, -0.2, 6.8), JointState)
+    assert (list(message.name), list(message.position), list(message.velocity), list(message.effort)) == (
+        ["joint"], [0.1], [-0.2], [6.8])
+    assert joint.parse(joint.serialize(stamp_ns, 0.1, -0.2, 6.8)) == (stamp_ns, 0.1, -0.2, 6.8)
+    several = JointState()
+    several.name, several.position, several.velocity = ["elbow", "wrist"], [0.3, 0.4], []
+    stamp, position, velocity, effort = joint.parse(serialize_message(several))
+    assert (stamp, position) == (0, 0.3) and math.isnan(velocity) and math.isnan(effort)

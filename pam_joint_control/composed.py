@@ -1,0 +1,77 @@
+"""All nodes of a joint in one process (``bringup --composed``): the same node classes, served by one loop
+in one thread, talking through the middleware's intra-process path instead of shared memory between
+processes.
+
+The simulator's HotLoop adopts every other node's hot-path subscriptions and periodic callbacks, and one
+executor holds all nodes for their services and clocks; the simulator's own run (lockstep or real time)
+then drives the whole graph: a message published by one node is taken by the next in the same wait
+loop, with no process or thread hand-off. (Measured here against a thread per node: see README,
+Performance.)
+
+    python -m pam_joint_control.composed NODES.json
+
+NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps and
+parameter files it gives separate processes). The process ends when the simulator's run ends (a
+lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the nodes
+are destroyed and the context shut down.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import signal
+import sys
+import traceback
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from pam_joint_control.node_runtime import StopFlag, default_loopback_environment
+
+NODE_CLASSES = {
+    "pam_joint_control.reference_generator_node": "ReferenceGenerator",
+    "pam_joint_control.allocator_node": "Allocator",
+    "pam_joint_control.smc_node": "SlidingModeController",
+    "pam_joint_sim.plant_simulator_node": "PlantSimulator",
+}
+SIMULATOR_MODULE = "pam_joint_sim.plant_simulator_node"
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    entries = json.loads(open(argv[0]).read())
+    default_loopback_environment()
+    stop = StopFlag()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    nodes, code = [], 1
+    try:
+        for entry in entries:
+            node_class = getattr(importlib.import_module(entry["module"]), NODE_CLASSES[entry["module"]])
+            nodes.append(node_class(cli_args=entry["ros_args"]))
+        simulators = [node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE]
+        if len(simulators) != 1:
+            raise ValueError("a composed graph needs exactly one simulator")
+        simulator = simulators[0]
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+            if node is not simulator:
+                simulator.hot.adopt(node.hot)
+        code = simulator.run(executor, stop) or 0
+    except Exception:
+        traceback.print_exc()
+        code = 1
+    finally:
+        for node in nodes:
+            if hasattr(node, "shutdown"):
+                node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
