@@ -10,6 +10,9 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   lockstep_steps_per_s   the real graph in lockstep, separate processes, no recorder
   lockstep_vs_floor      their ratio (1: the graph costs no more than the ring)
   recording_ratio        lockstep RTF with the recorder over without
+  lockstep_rtf_composed  the same graph composed in one process (bringup --composed)
+  realtime_*             wall clock at 1 kHz, separate processes: achieved rate, late periods, latency
+  joints_realtime_1khz   most namespaced joints side by side in real time with < 1 % late periods
   batch_rtf              the same core closed loop without ROS, simulated over wall seconds
   plant_speedup_vs_solve_ivp, plant_max_rel_error   exact pneumatics against solve_ivp (needs scipy)
 """
@@ -31,11 +34,12 @@ from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_graph
 from pam_joint_control.node_runtime import default_loopback_environment
 
 
-def lockstep_rtf(duration_s: float, record: bool, folder: Path) -> float:
+def lockstep_rtf(duration_s: float, record: bool, folder: Path, composed: bool = False) -> float:
+    """Simulated seconds per stepping wall second of the real graph in lockstep (from the simulator)."""
     folder.mkdir(parents=True, exist_ok=True)
     summary = folder / "summary.json"
     spec = GraphSpec(duration_s=duration_s, record=folder / "bag" if record else None, log_dir=folder / "logs",
-                     overrides={"plant_simulator": {"summary_path": str(summary)}})
+                     overrides={"plant_simulator": {"summary_path": str(summary)}}, composed=composed)
     reason, codes = run_graph(spec)
     if reason != "finished" or any(code not in (0, None) for code in codes.values()):
         raise RuntimeError(f"benchmark run failed: {reason} {codes}")
@@ -133,6 +137,8 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         scratch = Path(scratch)
         floor = [floor_laps_per_s(duration_s, scratch / f"floor_{k}") for k in range(repeats)]
         recording = bench_recording(duration_s, repeats)
+        composed = [lockstep_rtf(duration_s, False, scratch / f"composed_{k}", composed=True)
+                    for k in range(repeats)]
         realtime = realtime_run(duration_s, scratch / "realtime")[0]
         joints = joints_in_real_time(duration_s, scratch)
     steps_per_s = [rtf / 1e-3 for rtf in recording["rtf_recorder_off"]]   # 1 kHz: one step per simulated ms
@@ -148,8 +154,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "realtime_late_fraction": realtime["late_fraction"],
         "realtime_latency_p50_ms": realtime["latency_p50_ms"], "realtime_latency_p99_ms": realtime["latency_p99_ms"],
         **joints,
-        "lockstep_rtf_composed": None,
-        "lockstep_rtf_composed_why": "not built yet: the bringup has no single-process composition",
+        "lockstep_rtf_composed": statistics.median(composed), "composed_runs": composed,
         "batch_rtf": batch_rtf(duration_s),
         **plant_comparison(),
     }
@@ -165,7 +170,7 @@ BENCH_ROWS = (
     ("lockstep_vs_floor", "graph / ring", ">= 0.67", "lockstep_steps_per_s / floor_laps_per_s"),
     ("lockstep_rtf", "lockstep real-time factor (1 kHz steps)", ">= 1.0", ""),
     ("recording_ratio", "lockstep RTF, recorder on / off", ">= 0.8", "same invocation, alternated"),
-    ("lockstep_rtf_composed", "lockstep, one process (not built yet)", ">= 10", ""),
+    ("lockstep_rtf_composed", "lockstep, all nodes in one process and loop", ">= 10", ""),
     ("realtime_achieved_rate_hz", "real time, control periods per second", "1000", ""),
     ("realtime_late_fraction", "real time, periods whose duty came > 1 ms late", "< 0.01", ""),
     ("realtime_latency_p50_ms", "real time, sensor-to-duty latency p50 [ms]", "", ""),

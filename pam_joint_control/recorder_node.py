@@ -21,7 +21,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from pam_joint_control.diagnostics import DiagnosticsReporter
-from pam_joint_control.health import Health
+from pam_joint_control.health import WARN, Health
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_control.node_parameters import MODEL
 from pam_joint_control.node_runtime import run_node
@@ -72,6 +72,9 @@ class Recorder(Node):
         typestore = get_typestore(Stores.ROS2_JAZZY)
         self.hot = HotLoop(self)
         self.counts = {}
+        self.gaps = {}              # resolved name -> messages missing between sequence numbers
+        self.last_sequence = {}
+        self.subscriptions_by_name = {}
         self.recorded = {}
         for topic in topics:
             resolved = self.resolve_topic_name(topic.name)
@@ -79,7 +82,9 @@ class Recorder(Node):
             subscription = self.hot.subscribe(topic, self._writer_for(resolved, connection), qos.RECORDING,
                                               raw=True, with_info=True)
             self.counts[resolved] = 0
+            self.gaps[resolved] = 0
             self.recorded[topic.name] = subscription
+            self.subscriptions_by_name[resolved] = subscription
         awaited = [name.strip() for name in self.params["wait_for_publishers"].split(",") if name.strip()]
         unknown = [name for name in awaited if name not in self.recorded]
         if unknown:
@@ -91,7 +96,11 @@ class Recorder(Node):
         self.get_logger().info(f"recording {len(topics)} topics to {path} ({self.params['storage']})")
 
     def _refresh_health(self) -> None:
-        self.health.counters.update(messages=sum(self.counts.values()), bag=self.params["bag_path"])
+        lost = sum(self.gaps.values())
+        self.health.counters.update(messages=sum(self.counts.values()), sequence_gaps=lost,
+                                    bag=self.params["bag_path"])
+        if lost:
+            self.health.set("gaps", WARN, f"{lost} messages missing between sequence numbers")
 
     def _report_when_matched(self) -> None:
         if self.awaited and all(self.recorded[name].get_publisher_count() > 0 for name in self.awaited):
@@ -99,11 +108,19 @@ class Recorder(Node):
             self.awaited = []
 
     def _writer_for(self, topic_name: str, connection):
-        write, counts = self.writer.write, self.counts
+        write, counts, gaps, last_sequence = self.writer.write, self.counts, self.gaps, self.last_sequence
+        subscriptions = self.subscriptions_by_name
 
         def record(data: bytes, info: dict) -> None:
             write(connection, info.get("received_timestamp") or time.time_ns(), data)
             counts[topic_name] += 1
+            # A publisher's sequence numbers count up by one: with a single publisher (asked only when
+            # the count jumps, which is rare), a jump is a message lost.
+            sequence, last = info.get("publication_sequence_number"), last_sequence.get(topic_name)
+            if sequence is not None:
+                if last is not None and sequence > last + 1 and subscriptions[topic_name].get_publisher_count() == 1:
+                    gaps[topic_name] += sequence - last - 1
+                last_sequence[topic_name] = sequence
         return record
 
     def run(self, executor, stop) -> int:
@@ -125,8 +142,8 @@ class Recorder(Node):
             self.writer.close()
             self.closed = True
             summary = ", ".join(f"{name}: {count}" for name, count in self.counts.items())
-            print(f"recorder: closed {self.params['bag_path']} ({sum(self.counts.values())} messages; {summary})",
-                  flush=True)
+            print(f"recorder: closed {self.params['bag_path']} ({sum(self.counts.values())} messages, "
+                  f"{sum(self.gaps.values())} sequence gaps; {summary})", flush=True)
 
 
 def main(args=None) -> int:

@@ -182,13 +182,6 @@ class JointPlant:
                        + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0))
         return torque
 
-    def _acceleration(self, time_s: float, angle: float, velocity: float) -> float:
-        length_1, length_2 = muscle_lengths(angle, self.geometry)
-        torque = joint_torque(muscle_force(self.muscles[0].pressure_at(time_s), length_1, self.geometry),
-                              muscle_force(self.muscles[1].pressure_at(time_s), length_2, self.geometry),
-                              self.geometry)
-        return (torque + self._external_torque(angle, velocity)) / self.params.load.inertia_kg_m2
-
     def step(self) -> None:
         """Advance one control period with the duties held."""
         start_ns, end_ns = self.time_ns, self.time_ns + self.step_ns
@@ -215,16 +208,33 @@ class JointPlant:
         substeps = self.params.joint_substeps
         h = (end_s - start_s) / substeps
         angle, velocity = self.angle_rad, self.velocity_rad_per_s
-        acceleration = self._acceleration
+        # J theta'' from eq 1 and 5 and the load, with each stage time's pressures looked up once (RK4 asks
+        # for t + h/2 twice) and the muscle model inlined: muscle.py's arithmetic in its order.
+        geometry, external, inertia = self.geometry, self._external_torque, self.params.load.inertia_kg_m2
+        r, working_length, b = geometry.pulley_radius_m, geometry.working_length_m, geometry.braid_length_m
+        n = geometry.braid_turns
+        per_pressure = 4.0 * math.pi * n * n
+        flexor, extensor = self.muscles
+
+        def acceleration(p1: float, p2: float, angle: float, velocity: float) -> float:
+            offset = r * angle
+            length_1, length_2 = working_length - offset, working_length + offset
+            force_1 = max((3.0 * length_1 * length_1 - b * b) / per_pressure, 0.0) * p1
+            force_2 = max((3.0 * length_2 * length_2 - b * b) / per_pressure, 0.0) * p2
+            return (r * (force_1 - force_2) + external(angle, velocity)) / inertia
+
         for i in range(substeps):
             t = start_s + i * h
-            k1v, k1a = velocity, acceleration(t, angle, velocity)
+            p1_start, p2_start = flexor.pressure_at(t), extensor.pressure_at(t)
+            p1_mid, p2_mid = flexor.pressure_at(t + 0.5 * h), extensor.pressure_at(t + 0.5 * h)
+            p1_end, p2_end = flexor.pressure_at(t + h), extensor.pressure_at(t + h)
+            k1v, k1a = velocity, acceleration(p1_start, p2_start, angle, velocity)
             k2v = velocity + 0.5 * h * k1a
-            k2a = acceleration(t + 0.5 * h, angle + 0.5 * h * k1v, k2v)
+            k2a = acceleration(p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v)
             k3v = velocity + 0.5 * h * k2a
-            k3a = acceleration(t + 0.5 * h, angle + 0.5 * h * k2v, k3v)
+            k3a = acceleration(p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v)
             k4v = velocity + h * k3a
-            k4a = acceleration(t + h, angle + h * k3v, k4v)
+            k4a = acceleration(p1_end, p2_end, angle + h * k3v, k4v)
             angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
             velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
         self.angle_rad, self.velocity_rad_per_s = angle, velocity

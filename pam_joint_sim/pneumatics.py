@@ -9,7 +9,6 @@ the net delay never opens the valve, as on the bench.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 
 class DelayedValve:
@@ -50,17 +49,19 @@ class DelayedValve:
         return due
 
 
-@dataclass(frozen=True)
 class PressureSegment:
-    """Pressure over [start_s, end_s]: p(t) = final + (start - final) exp(-rate (t - start_s))."""
+    """Pressure over [start_s, end_s]: p(t) = final + (start - final) exp(-rate (t - start_s)).
 
-    start_s: float
-    end_s: float
-    start_pa: float
-    final_pa: float
-    rate_per_s: float
-    inlet_open: bool
-    exhaust_open: bool
+    A plain slotted class: a few are made every control step, and a frozen dataclass costs several
+    times more to build.
+    """
+
+    __slots__ = ("start_s", "end_s", "start_pa", "final_pa", "rate_per_s", "inlet_open", "exhaust_open")
+
+    def __init__(self, start_s: float, end_s: float, start_pa: float, final_pa: float, rate_per_s: float,
+                 inlet_open: bool, exhaust_open: bool):
+        self.start_s, self.end_s, self.start_pa, self.final_pa = start_s, end_s, start_pa, final_pa
+        self.rate_per_s, self.inlet_open, self.exhaust_open = rate_per_s, inlet_open, exhaust_open
 
     def pressure_at(self, time_s: float) -> float:
         if self.rate_per_s == 0.0:
@@ -95,6 +96,9 @@ class MusclePneumatics:
         self.exhaust = DelayedValve(open_delay_s, close_delay_s)
         self.pressure_pa = initial_pressure_pa
         self.segments: list = []
+        # (final pressure, rate) of eq 4 for each (inlet open, exhaust open): the constants of a segment.
+        self._dynamics = {(i, e): segment_dynamics(i, e, supply_pa, fill_time_constant_s, vent_time_constant_s)
+                          for i in (False, True) for e in (False, True)}
 
     def latch_pwm_period(self, start_s: float, period_s: float, inlet_duty: float, exhaust_duty: float) -> None:
         """Command both valves for one PWM period starting at ``start_s`` (duties in [0, 1])."""
@@ -108,31 +112,30 @@ class MusclePneumatics:
 
     def advance(self, start_s: float, end_s: float) -> list:
         """Integrate the pressure exactly from ``start_s`` to ``end_s``; return the segments."""
-        events = [(t, 0, state) for t, state in self.inlet.pop_transitions_until(end_s)]
-        events += [(t, 1, state) for t, state in self.exhaust.pop_transitions_until(end_s)]
-        events.sort()
+        inlet, exhaust, dynamics = self.inlet, self.exhaust, self._dynamics
+        events = [(t, 0, state) for t, state in inlet.pop_transitions_until(end_s)] if inlet.queue else []
+        if exhaust.queue:
+            events += [(t, 1, state) for t, state in exhaust.pop_transitions_until(end_s)]
+            events.sort()
+        events.append((end_s, -1, None))
         segments = []
         time_s, pressure = start_s, self.pressure_pa
-        for event_time, which, state in events + [(end_s, -1, None)]:
-            event_time = max(event_time, time_s)
+        for event_time, which, state in events:
             if event_time > time_s:
-                final, rate = segment_dynamics(self.inlet.physically_open, self.exhaust.physically_open,
-                                               self.supply_pa, self.fill_time_constant_s,
-                                               self.vent_time_constant_s)
-                segment = PressureSegment(time_s, event_time, pressure, final, rate,
-                                          self.inlet.physically_open, self.exhaust.physically_open)
+                inlet_open, exhaust_open = inlet.physically_open, exhaust.physically_open
+                final, rate = dynamics[inlet_open, exhaust_open]
+                segment = PressureSegment(time_s, event_time, pressure, final, rate, inlet_open, exhaust_open)
                 segments.append(segment)
                 pressure = segment.pressure_at(event_time)
                 time_s = event_time
             if which == 0:
-                self.inlet.physically_open = state
+                inlet.physically_open = state
             elif which == 1:
-                self.exhaust.physically_open = state
+                exhaust.physically_open = state
         if not segments:
-            final, rate = segment_dynamics(self.inlet.physically_open, self.exhaust.physically_open,
-                                           self.supply_pa, self.fill_time_constant_s, self.vent_time_constant_s)
+            final, rate = dynamics[inlet.physically_open, exhaust.physically_open]
             segments.append(PressureSegment(start_s, end_s, pressure, final, rate,
-                                            self.inlet.physically_open, self.exhaust.physically_open))
+                                            inlet.physically_open, exhaust.physically_open))
         self.pressure_pa = pressure
         self.segments = segments
         return segments

@@ -121,3 +121,35 @@ def test_end_stop_holds_the_joint_near_its_limit():
     for _ in range(2000):
         plant.step()
     assert load.upper_limit_rad < plant.angle_rad < load.upper_limit_rad + 0.02
+
+
+def test_joint_integration_matches_the_muscle_model_exactly():
+    """The plant inlines eq 1 and 5 for speed; one RK4 step written with muscle.py gives the same numbers."""
+    from pam_joint_control.muscle import joint_torque, muscle_force, muscle_lengths
+    from pam_joint_sim.plant import JointPlant, PlantParameters
+    plant = JointPlant(PlantParameters(initial_pressures_pa=(150e3, 40e3)))
+    plant.set_duties(0, 0.3, 0.0)
+    plant.set_duties(1, 0.0, 0.2)
+    for _ in range(7):
+        plant.step()
+    angle, velocity, start_ns = plant.angle_rad, plant.velocity_rad_per_s, plant.time_ns
+    plant.step()
+    g, h = plant.geometry, 1e-3 / plant.params.joint_substeps
+
+    def acceleration(t, a, v):
+        l1, l2 = muscle_lengths(a, g)
+        torque = joint_torque(muscle_force(plant.muscles[0].pressure_at(t), l1, g),
+                              muscle_force(plant.muscles[1].pressure_at(t), l2, g), g)
+        return (torque + plant._external_torque(a, v)) / plant.params.load.inertia_kg_m2
+    for i in range(plant.params.joint_substeps):
+        t = start_ns * 1e-9 + i * h
+        k1v, k1a = velocity, acceleration(t, angle, velocity)
+        k2v = velocity + 0.5 * h * k1a
+        k2a = acceleration(t + 0.5 * h, angle + 0.5 * h * k1v, k2v)
+        k3v = velocity + 0.5 * h * k2a
+        k3a = acceleration(t + 0.5 * h, angle + 0.5 * h * k2v, k3v)
+        k4v = velocity + h * k3a
+        k4a = acceleration(t + h, angle + h * k3v, k4v)
+        angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+    assert (plant.angle_rad, plant.velocity_rad_per_s) == (angle, velocity)
