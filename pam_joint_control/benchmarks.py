@@ -12,6 +12,7 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   recording_ratio        lockstep RTF with the recorder over without
   lockstep_rtf_composed  the same graph composed in one process (bringup --composed)
   realtime_*             wall clock at 1 kHz, separate processes: achieved rate, late periods, latency
+  realtime_composed_*    the same with each joint composed in one process
   joints_realtime_1khz   most namespaced joints side by side in real time with < 1 % late periods
   batch_rtf              the same core closed loop without ROS, simulated over wall seconds
   plant_speedup_vs_solve_ivp, plant_max_rel_error   exact pneumatics against solve_ivp (needs scipy)
@@ -90,28 +91,32 @@ def floor_laps_per_s(duration_s: float, folder: Path) -> float:
     return result["laps"] / result["wall_s"]
 
 
-def realtime_run(duration_s: float, folder: Path, joints: int = 1) -> list:
-    """The graph on the wall clock at 1 kHz, separate processes, no recorder: each simulator's timing."""
+def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: bool = False) -> list:
+    """The graph on the wall clock at 1 kHz, no recorder, separate processes (or composed): each simulator's
+    timing."""
     folder.mkdir(parents=True, exist_ok=True)
     spec = GraphSpec(clock_mode="realtime", duration_s=duration_s, joints=joints, log_dir=folder / "logs",
-                     overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}})
+                     overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}},
+                     composed=composed)
     reason, codes = run_graph(spec)
     if reason != "finished" or any(code not in (0, None) for code in codes.values()):
         raise RuntimeError(f"real-time run failed: {reason} {codes}")
     return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
 
 
-def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01) -> dict:
+def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01,
+                        composed: bool = False) -> dict:
     """The most joints (each a full graph, namespaced) that run side by side with < 1 % late periods."""
     passed, tried = 0, {}
+    suffix = "_composed" if composed else ""
     for joints in range(1, max_joints + 1):
-        timings = realtime_run(duration_s, folder / f"joints_{joints}", joints)
+        timings = realtime_run(duration_s, folder / f"joints{suffix}_{joints}", joints, composed)
         worst = max(t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings)
         tried[joints] = worst
         if worst >= late_limit:
             break
         passed = joints
-    return {"joints_realtime_1khz": passed, "worst_late_fraction_by_joints": tried}
+    return {f"joints_realtime_1khz{suffix}": passed, f"worst_late_fraction_by_joints{suffix}": tried}
 
 
 def batch_rtf(duration_s: float) -> float:
@@ -140,7 +145,9 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         composed = [lockstep_rtf(duration_s, False, scratch / f"composed_{k}", composed=True)
                     for k in range(repeats)]
         realtime = realtime_run(duration_s, scratch / "realtime")[0]
+        realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[0]
         joints = joints_in_real_time(duration_s, scratch)
+        joints.update(joints_in_real_time(duration_s, scratch, composed=True))
     steps_per_s = [rtf / 1e-3 for rtf in recording["rtf_recorder_off"]]   # 1 kHz: one step per simulated ms
     figures = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": sys.platform,
@@ -153,6 +160,10 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "realtime_achieved_rate_hz": realtime["achieved_rate_hz"],
         "realtime_late_fraction": realtime["late_fraction"],
         "realtime_latency_p50_ms": realtime["latency_p50_ms"], "realtime_latency_p99_ms": realtime["latency_p99_ms"],
+        "realtime_composed_achieved_rate_hz": realtime_composed["achieved_rate_hz"],
+        "realtime_composed_late_fraction": realtime_composed["late_fraction"],
+        "realtime_composed_latency_p50_ms": realtime_composed["latency_p50_ms"],
+        "realtime_composed_latency_p99_ms": realtime_composed["latency_p99_ms"],
         **joints,
         "lockstep_rtf_composed": statistics.median(composed), "composed_runs": composed,
         "batch_rtf": batch_rtf(duration_s),
@@ -176,6 +187,10 @@ BENCH_ROWS = (
     ("realtime_latency_p50_ms", "real time, sensor-to-duty latency p50 [ms]", "", ""),
     ("realtime_latency_p99_ms", "real time, sensor-to-duty latency p99 [ms]", "< 2", ""),
     ("joints_realtime_1khz", "joints side by side at 1 kHz with < 1 % late", "", ""),
+    ("realtime_composed_achieved_rate_hz", "real time composed: control periods per second", "1000", ""),
+    ("realtime_composed_late_fraction", "real time composed: periods with a late duty", "< 0.01", ""),
+    ("realtime_composed_latency_p99_ms", "real time composed: latency p99 [ms]", "< 2", ""),
+    ("joints_realtime_1khz_composed", "composed joints side by side at 1 kHz with < 1 % late", "", ""),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
     ("plant_speedup_vs_solve_ivp", "exact pneumatics vs solve_ivp DOP853", ">= 20", "same process"),
     ("plant_max_rel_error", "largest relative difference to solve_ivp", "<= 1e-6", ""),

@@ -36,6 +36,7 @@ NODE_CLASSES = {
     "pam_joint_sim.plant_simulator_node": "PlantSimulator",
 }
 SIMULATOR_MODULE = "pam_joint_sim.plant_simulator_node"
+REALTIME_SERVICE_PERIOD_S = 0.1
 
 
 def main(argv=None) -> int:
@@ -56,6 +57,12 @@ def main(argv=None) -> int:
             raise ValueError("a composed graph needs exactly one simulator")
         simulator = simulators[0]
         executor = SingleThreadedExecutor()
+        # One executor over five nodes' services costs about a millisecond a spin here: spun every 10 ms it
+        # made the 1 kHz real-time tick miss periods, so in real time parameters wait up to 100 ms. Not in
+        # lockstep: there the executor also brings each node's /clock, and a clock 100 ms of wall time
+        # behind (several hundred ms of simulated time) would take fresh stamps for future ones.
+        if not simulator.lockstep:
+            simulator.hot.service_period_ns = int(REALTIME_SERVICE_PERIOD_S * 1e9)
         for node in nodes:
             executor.add_node(node)
             if node is not simulator:

@@ -64,7 +64,7 @@ ALLOCATOR = ParameterSchema(MODEL, (
     P("safe_ramp_s", 2.0, "s", "duration of the ramp to the safe setpoint, and back to fresh ones", 1e-3, 60.0),
     P("safe_torque_nm", 0.0, "N m", "safe joint torque when setpoints stop", -200.0, 200.0),
     P("safe_stiffness_nm_per_rad", 2.0, "N m/rad", "safe joint stiffness when setpoints stop", 0.0, 1e3),
-    P("setpoint_wait_s", 0.2, "s", "lockstep: wall time to wait for a step's setpoint before going on with the "
+    P("setpoint_wait_s", 0.1, "s", "lockstep: wall time to wait for a step's setpoint before going on with the "
       "held one; keep it below the controllers' sensor_timeout_s and the simulator's lockstep_timeout_s, "
       "or a lost setpoint trips their watchdogs",
       1e-3, 10.0),

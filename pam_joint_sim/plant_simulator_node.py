@@ -207,11 +207,17 @@ class PlantSimulator(Node):
             stamp_ns = self.plant.time_ns
             self._publish_step(stamp_ns)
             if duration_ns and stamp_ns >= duration_ns:
+                # The last sensors out: stay until their duties come back (the step closes as every other
+                # does), so no controller is stopped with them unread and no reader loses them to this
+                # process ending while the middleware still delivers.
+                self._wait_for_duties(executor, stop, stamp_ns, timeout_s)
                 break
             if self.steps == 0:
                 # Discovery between the other nodes may still be under way: re-send step 0 until it closes.
                 while not self._wait_for_duties(executor, stop, stamp_ns, _STARTUP_RESEND_S):
-                    if stop.requested or time.monotonic() > startup_deadline:
+                    if stop.requested:
+                        return 0   # asked to stop while the graph was still connecting: a clean stop
+                    if time.monotonic() > startup_deadline:
                         self.get_logger().error("first lockstep step never closed within startup_timeout_s")
                         return 2
                     self._publish_step(stamp_ns)
