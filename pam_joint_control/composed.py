@@ -5,8 +5,8 @@ processes.
 The simulator's HotLoop adopts every other node's hot-path subscriptions and periodic callbacks, and one
 executor holds all nodes for their services and clocks; the simulator's own run (lockstep or real time)
 then drives the whole graph: a message published by one node is taken by the next in the same wait
-loop, with no process or thread hand-off. (Measured here against a thread per node: see README,
-Performance.)
+loop, with no process or thread hand-off: 3.1 x real time in lockstep here against 0.66 in separate
+processes, and 2.5 times that of the first try, a thread per node (README, Performance).
 
     python -m pam_joint_control.composed NODES.json
 
@@ -22,6 +22,7 @@ import json
 import signal
 import sys
 import traceback
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -41,7 +42,7 @@ REALTIME_SERVICE_PERIOD_S = 0.1
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    entries = json.loads(open(argv[0]).read())
+    entries = json.loads(Path(argv[0]).read_text())
     default_loopback_environment()
     stop = StopFlag()
     signal.signal(signal.SIGINT, stop)
