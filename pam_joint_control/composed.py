@@ -6,7 +6,7 @@ The simulator's HotLoop adopts every other node's hot-path subscriptions and per
 executor holds all nodes for their services and clocks; the simulator's own run (lockstep or real time)
 then drives the whole graph: a message published by one node is taken by the next in the same wait
 loop, with no process or thread hand-off: 3.1 x real time in lockstep here against 0.66 in separate
-processes, and 2.5 times that of the first try, a thread per node (README, Performance).
+processes, and 2.8 times the first try, a thread per node (2.1 against 0.74 in one loaded run).
 
     python -m pam_joint_control.composed NODES.json
 
