@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 
-from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_graph
+from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_to_end
 from pam_joint_control.node_runtime import default_loopback_environment
 
 
@@ -41,9 +41,7 @@ def lockstep_rtf(duration_s: float, record: bool, folder: Path, composed: bool =
     summary = folder / "summary.json"
     spec = GraphSpec(duration_s=duration_s, record=folder / "bag" if record else None, log_dir=folder / "logs",
                      overrides={"plant_simulator": {"summary_path": str(summary)}}, composed=composed)
-    reason, codes = run_graph(spec)
-    if reason != "finished" or any(code not in (0, None) for code in codes.values()):
-        raise RuntimeError(f"benchmark run failed: {reason} {codes}")
+    run_to_end(spec)
     result = json.loads(summary.read_text())
     return result["simulated_s"] / result["stepping_wall_s"]
 
@@ -98,9 +96,7 @@ def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: boo
     spec = GraphSpec(clock_mode="realtime", duration_s=duration_s, joints=joints, log_dir=folder / "logs",
                      overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}},
                      composed=composed)
-    reason, codes = run_graph(spec)
-    if reason != "finished" or any(code not in (0, None) for code in codes.values()):
-        raise RuntimeError(f"real-time run failed: {reason} {codes}")
+    run_to_end(spec)
     return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
 
 

@@ -116,6 +116,7 @@ class NodeProcess:
     command: list
     log_path: Path
     process: subprocess.Popen | None = None
+    ros_args: list = field(default_factory=list)   # what follows the module in ``command``
 
     @property
     def label(self) -> str:
@@ -215,12 +216,12 @@ class Bringup:
         ros_args = ["--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
                     "--params-file", str(self.spec.config), "--params-file", str(overrides)]
         return NodeProcess(name, namespace, [sys.executable, "-m", module, *ros_args],
-                           self.spec.log_dir / f"{label}_{name}.log")
+                           self.spec.log_dir / f"{label}_{name}.log", ros_args=ros_args)
 
     def _composed(self, namespace: str) -> NodeProcess:
         """One process holding the joint's controllers and simulator (composed.py)."""
         label = namespace.strip("/").replace("/", "_") or "root"
-        entries = [{"module": module, "ros_args": self._node(name, module, namespace).command[3:]}
+        entries = [{"module": module, "ros_args": self._node(name, module, namespace).ros_args}
                    for name, module in (*self._controller_nodes(), SIMULATOR)]
         nodes_file = self.spec.log_dir / f"{label}_composed.json"
         nodes_file.write_text(json.dumps(entries, indent=2))
@@ -386,6 +387,14 @@ def run_graph(spec: GraphSpec) -> tuple[str, dict]:
         finally:
             codes = bringup.stop()
     return reason, codes
+
+
+def run_to_end(spec: GraphSpec) -> None:
+    """Run a graph of fixed duration to its end; RuntimeError naming the reason unless every node exited 0."""
+    reason, codes = run_graph(spec)
+    if reason != "finished" or any(code not in (0, None) for code in codes.values()):
+        raise RuntimeError(f"the graph ({spec.scenario}, {spec.clock_mode}) did not finish cleanly: {reason}; "
+                           f"exit codes {codes}")
 
 
 def main(argv=None) -> int:

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from pam_joint_control.bag_reader import BagError, read_bag
-from pam_joint_control.bringup import argument_parser, run_graph, spec_from_arguments
+from pam_joint_control.bringup import argument_parser, run_to_end, spec_from_arguments
 from pam_joint_control.plots import write_figures
 from pam_joint_control.run_metrics import run_metrics, run_signals
 
@@ -40,11 +40,8 @@ def run_and_score(spec, out: Path, progress: bool = True):
     out.mkdir(parents=True)
     spec.log_dir, spec.record = out / "logs", out / "bag"
     started = time.monotonic()
-    reason, codes = run_graph(spec)
+    run_to_end(spec)
     graph_s = time.monotonic() - started
-    failed = {label: code for label, code in codes.items() if code not in (0, None)}
-    if reason != "finished" or failed:
-        raise RuntimeError(f"the graph did not finish cleanly: {reason}; exit codes {codes}")
     bag = read_bag(spec.record, progress=progress)
     metrics = run_metrics(bag)
     figures = write_figures(run_signals(bag), out)

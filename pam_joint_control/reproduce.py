@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from pam_joint_control.bag_reader import read_bag
-from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_graph
+from pam_joint_control.bringup import DEFAULT_CONFIG, SCENARIOS, GraphSpec, run_to_end
 from pam_joint_control.config_file import parameters_for
 from pam_joint_control.demo import run_and_score
 from pam_joint_control.feasibility import check_profile
@@ -185,20 +185,17 @@ def feasibility(config: Path, fig7_run) -> dict:
                                 float(np.max(s["true_angle_rad"][fig7_run.time_s >= SETTLE_S]))]}, profile, geometry, model
 
 
-# The identification runs with the sweep of the plan; the controllers in open loop through the averaging map,
-# as the fig5_identification scenario pins them.
-IDENTIFICATION_CONTROLLER = {"control_law": "open_loop", "duty_map": "averaging"}
 DELAY_FREE_VALVES = {"plant_simulator": {"plant_valve_open_delay_s": 0.0, "plant_valve_close_delay_s": 0.0},
                      "smc_1": {"valve_open_delay_s": 0.0, "valve_close_delay_s": 0.0}}
 
 
 def _batch_identification(config: Path, plan: Plan, duration_s: float, extra: dict | None = None):
-    """The fig5_identification drive in the batch loop (the same core objects as the graph), identified."""
-    overrides = {"reference_generator": {"mode": "open_loop", **plan.sweep},
-                 "smc_1": dict(IDENTIFICATION_CONTROLLER),
-                 "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0}}
-    for node, values in (extra or {}).items():
-        overrides[node].update(values)
+    """The fig5_identification scenario's drive in the batch loop (the same core objects as the graph),
+    with the plan's sweep and ``extra`` ({node: {param: value}}) on top, identified."""
+    overrides = {node: dict(values) for node, values in SCENARIOS["fig5_identification"].items()}
+    for layer in ({"reference_generator": plan.sweep}, extra or {}):
+        for node, values in layer.items():
+            overrides.setdefault(node, {}).update(values)
     result = run_from_config(config, duration_s, overrides)
     c = result.columns
     return identify_signals(result.time_s, c["u_1"], c["frequency_1"], c["pressure_1"], c["force_1"])
@@ -232,15 +229,13 @@ def identification(config: Path, out: Path, plan: Plan) -> tuple[dict, object]:
     if run_dir.exists():
         shutil.rmtree(run_dir)
     started = time.monotonic()
-    reason, codes = run_graph(spec)
-    if reason != "finished" or any(code not in (0, None) for code in codes.values()):
-        raise RuntimeError(f"identification graph did not finish cleanly: {reason}; {codes}")
+    run_to_end(spec)
     result = identify_run(read_bag(spec.record), muscle=1)
     graph_wall_s = time.monotonic() - started
     batch = _batch_identification(config, plan, duration)
     loop_only = _batch_identification(config, plan, duration, DELAY_FREE_VALVES)
     plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config)
-    controller = parameters_for("smc_1", SMC, config, IDENTIFICATION_CONTROLLER)
+    controller = parameters_for("smc_1", SMC, config, SCENARIOS["fig5_identification"]["smc_1"])
     summary = result.summary()
     summary.update(graph_wall_s=graph_wall_s, duration_s=duration,
                    excitation_offset=reference["excitation_1_offset"],
