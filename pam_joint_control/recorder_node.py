@@ -74,17 +74,15 @@ class Recorder(Node):
         self.counts = {}
         self.gaps = {}              # resolved name -> messages missing between sequence numbers
         self.last_sequence = {}
-        self.subscriptions_by_name = {}
-        self.recorded = {}
+        self.recorded = {}          # relative name -> subscription
         for topic in topics:
             resolved = self.resolve_topic_name(topic.name)
             connection = self.writer.add_connection(resolved, topic.type_name, typestore=typestore)
-            subscription = self.hot.subscribe(topic, self._writer_for(resolved, connection), qos.RECORDING,
+            subscription = self.hot.subscribe(topic, self._writer_for(resolved, topic.name, connection), qos.RECORDING,
                                               raw=True, with_info=True)
             self.counts[resolved] = 0
             self.gaps[resolved] = 0
             self.recorded[topic.name] = subscription
-            self.subscriptions_by_name[resolved] = subscription
         awaited = [name.strip() for name in self.params["wait_for_publishers"].split(",") if name.strip()]
         unknown = [name for name in awaited if name not in self.recorded]
         if unknown:
@@ -107,9 +105,9 @@ class Recorder(Node):
             self.get_logger().info(f"publishers matched on {len(self.awaited)} awaited topics")
             self.awaited = []
 
-    def _writer_for(self, topic_name: str, connection):
+    def _writer_for(self, topic_name: str, relative_name: str, connection):
         write, counts, gaps, last_sequence = self.writer.write, self.counts, self.gaps, self.last_sequence
-        subscriptions = self.subscriptions_by_name
+        recorded = self.recorded
 
         def record(data: bytes, info: dict) -> None:
             write(connection, info.get("received_timestamp") or time.time_ns(), data)
@@ -118,7 +116,7 @@ class Recorder(Node):
             # the count jumps, which is rare), a jump is a message lost.
             sequence, last = info.get("publication_sequence_number"), last_sequence.get(topic_name)
             if sequence is not None:
-                if last is not None and sequence > last + 1 and subscriptions[topic_name].get_publisher_count() == 1:
+                if last is not None and sequence > last + 1 and recorded[relative_name].get_publisher_count() == 1:
                     gaps[topic_name] += sequence - last - 1
                 last_sequence[topic_name] = sequence
         return record

@@ -5,6 +5,7 @@ import platform
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 from pam_joint_control.report_figures import DPI, figure_bandwidth, figure_bode, figure_feasibility
 
@@ -41,7 +42,6 @@ def _verdict(rows: list, plants: list) -> str:
 
 def write_report(out: Path, results: dict, identified, profile: dict, geometry, model: dict) -> Path:
     """Draw the report's own figures into ``out`` and write ``out/REPORT.md``; return its path."""
-    import numpy as np
     feasibility_png = _save(figure_feasibility(geometry, model["supply_pressure_pa"], np.linspace(-0.6, 0.6, 121),
                                                profile), out / "feasibility.png")
     ident = results["identification"]

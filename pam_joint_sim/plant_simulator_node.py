@@ -28,6 +28,7 @@ from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.cdr import FluidPressureCodec, JointStateCodec, serialize_clock
 from pam_joint_msgs_py.topics import CLOCK, JOINT_STATES, PLANT_STATUS, TRUE_STATE, LayoutError, muscle_topics
+from pam_joint_sim.command_timing import CommandTiming
 from pam_joint_sim.plant import JointPlant
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
@@ -289,56 +290,6 @@ class PlantSimulator(Node):
             f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
             f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "
             f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa")
-
-
-class CommandTiming:
-    """Real time: for each published sensor stamp, when each commanding muscle's duty for it arrived.
-
-    A period is late when a duty came more than one control period after its measurement, or never.
-    Periods are scored once they are older than ``horizon_s`` (a duty after that counts as never).
-    """
-
-    def __init__(self, control_period_s: float, horizon_s: float = 0.1):
-        self.period_s = control_period_s
-        self.horizon_s = horizon_s
-        self.pending = {}        # stamp_ns -> [sent monotonic s, {muscle index: latency s}, awaited indices]
-        self.latencies_s = []
-        self.periods = 0
-        self.late_periods = 0
-        self.first_sent_s = None
-
-    def sensors_sent(self, stamp_ns: int, now_s: float, awaited) -> None:
-        if self.first_sent_s is None:
-            self.first_sent_s = now_s
-        self.pending[stamp_ns] = [now_s, {}, tuple(awaited)]
-        self._score(now_s - self.horizon_s)
-
-    def duty_arrived(self, stamp_ns: int, index: int, now_s: float) -> None:
-        entry = self.pending.get(stamp_ns)
-        if entry is not None and index not in entry[1]:
-            entry[1][index] = now_s - entry[0]
-            self.latencies_s.append(now_s - entry[0])
-
-    def _score(self, older_than_s: float) -> None:
-        for stamp in [s for s, entry in self.pending.items() if entry[0] < older_than_s]:
-            sent_s, latencies, awaited = self.pending.pop(stamp)
-            if not awaited:
-                continue
-            self.periods += 1
-            if any(latencies.get(i, float("inf")) > self.period_s for i in awaited):
-                self.late_periods += 1
-
-    def summary(self, now_s: float, wall_s: float) -> dict:
-        self._score(now_s - self.period_s)
-        latencies = sorted(self.latencies_s)
-
-        def percentile(q: float) -> float | None:
-            return latencies[min(int(q * len(latencies)), len(latencies) - 1)] * 1e3 if latencies else None
-        return {"periods": self.periods, "late_periods": self.late_periods,
-                "late_fraction": self.late_periods / self.periods if self.periods else None,
-                "latency_p50_ms": percentile(0.5), "latency_p99_ms": percentile(0.99),
-                "latency_max_ms": latencies[-1] * 1e3 if latencies else None,
-                "achieved_rate_hz": self.periods / wall_s if wall_s > 0 else None}
 
 
 def main(args=None) -> int:

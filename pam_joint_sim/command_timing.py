@@ -1,0 +1,58 @@
+"""Real time: how late each control period's duties came back, as the simulator (the valve driver) sees it.
+
+No rclpy: the simulator calls it with stamps and monotonic times; benchmarks read its summary.
+"""
+from __future__ import annotations
+
+
+class CommandTiming:
+    """For each published sensor stamp, when each commanding muscle's duty for it arrived.
+
+    A period is late when a duty came more than one control period after its measurement, or never.
+    Periods are scored once they are older than ``horizon_s`` (a duty after that counts as never).
+    """
+
+    def __init__(self, control_period_s: float, horizon_s: float = 0.1):
+        self.period_s = control_period_s
+        self.horizon_s = horizon_s
+        self.pending = {}        # stamp_ns -> [sent monotonic s, {muscle index: latency s}, awaited indices]
+        self.latencies_s = []
+        self.periods = 0
+        self.late_periods = 0
+
+    def sensors_sent(self, stamp_ns: int, now_s: float, awaited) -> None:
+        """Sensors for ``stamp_ns`` went out at ``now_s`` [s]; ``awaited``: the muscles (0, 1) that must answer."""
+        self.pending[stamp_ns] = [now_s, {}, tuple(awaited)]
+        self._score(now_s - self.horizon_s)
+
+    def duty_arrived(self, stamp_ns: int, index: int, now_s: float) -> None:
+        entry = self.pending.get(stamp_ns)
+        if entry is not None and index not in entry[1]:
+            entry[1][index] = now_s - entry[0]
+            self.latencies_s.append(now_s - entry[0])
+
+    def _score(self, older_than_s: float) -> None:
+        # Stamps go out in time order and dicts keep insertion order: the old ones are at the front.
+        while self.pending:
+            stamp, (sent_s, latencies, awaited) = next(iter(self.pending.items()))
+            if sent_s >= older_than_s:
+                break
+            del self.pending[stamp]
+            if not awaited:
+                continue
+            self.periods += 1
+            if any(latencies.get(i, float("inf")) > self.period_s for i in awaited):
+                self.late_periods += 1
+
+    def summary(self, now_s: float, wall_s: float) -> dict:
+        """Periods, late periods and their fraction, latency p50/p99/max [ms], periods per wall second."""
+        self._score(now_s - self.period_s)
+        latencies = sorted(self.latencies_s)
+
+        def percentile(q: float) -> float | None:
+            return latencies[min(int(q * len(latencies)), len(latencies) - 1)] * 1e3 if latencies else None
+        return {"periods": self.periods, "late_periods": self.late_periods,
+                "late_fraction": self.late_periods / self.periods if self.periods else None,
+                "latency_p50_ms": percentile(0.5), "latency_p99_ms": percentile(0.99),
+                "latency_max_ms": latencies[-1] * 1e3 if latencies else None,
+                "achieved_rate_hz": self.periods / wall_s if wall_s > 0 else None}
