@@ -90,23 +90,19 @@ def _die_with_parent() -> None:
         pass
 
 
-# The recorder runs under SCHED_IDLE (Linux; elsewhere at nice 10), set before it starts so its DDS
-# threads inherit it: it gets a CPU only when the control loop leaves one idle, so it never preempts a
-# control step (the loop is latency-bound, a chain of hops, and leaves a core mostly free). The writers'
-# history (1000 samples, 1 s at 1 kHz; pam_joint_msgs_py/qos.py) bounds how far behind it may fall
-# without losing a message; it counts sequence-number gaps, and the tests count every message of every
-# step.
+# The recorder runs at a lower CPU priority (set before it starts, so its DDS threads inherit it):
+# on a saturated machine the control loop goes first and the recorder catches up in the gaps.
+# The writers' history (1000 samples, 1 s at 1 kHz; pam_joint_msgs_py/qos.py) bounds how far
+# behind it may fall without losing a message; it counts sequence-number gaps, and the tests count
+# every message of every step. (SCHED_IDLE was tried and measured a better recording ratio, but it
+# also starves the recorder's discovery threads: in a fresh-clone test run a writer had not yet
+# matched it when the simulator started, and the first setpoints were missing from the bag.)
 RECORDER_NICENESS = 10
 
 
 def _recorder_preexec() -> None:
     _die_with_parent()
     os.nice(RECORDER_NICENESS)
-    if hasattr(os, "SCHED_IDLE"):
-        try:
-            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-        except OSError:
-            pass   # not permitted here: nice 10 stays
 
 
 @dataclass
