@@ -155,10 +155,6 @@ def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> Top
         values = [tuple(float(a[0]) if len(a) else float("nan") for a in (m.position, m.velocity, m.effort))
                   for m in messages]
         fields = ("position", "velocity", "effort")
-    elif msgtype == "sensor_msgs/msg/FluidPressure":
-        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
-        values = [(m.fluid_pressure,) for m in messages]
-        fields = ("fluid_pressure",)
     elif msgtype == "rosgraph_msgs/msg/Clock":
         stamps = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in messages]
         values = [() for _ in messages]

@@ -1,7 +1,7 @@
 """Identify a muscle's valve-pressure-force dynamics from a recorded open-loop run (Fig. 5), bag alone.
 
 Input: ``muscle_<i>/excitation`` (u and the frequency each sample measures);
-outputs: the measured ``muscle_<i>/pressure`` and ``muscle_<i>/force``, all on
+outputs: the measured pressure and force of ``muscle_<i>/sensors``, all on
 the excitation's stamps. What works on the simulator works on hardware: the
 bag is all it reads. The fit itself is identification.identify_signals.
 
@@ -34,8 +34,9 @@ def identify_run(bag: BagContents, muscle: int = 1) -> Identification:
         raise BagError(f"{bag.path}: muscle_{muscle}/excitation has {stamps.size} messages")
     control_input = excitation.column("control_input")[order]
     measured_frequency = excitation.column("frequency_hz")[order]
-    pressure = _on_stamps(bag.series(f"muscle_{muscle}/pressure"), "fluid_pressure", stamps)
-    force = _on_stamps(bag.series(f"muscle_{muscle}/force"), "force_n", stamps)
+    sensors = bag.series(f"muscle_{muscle}/sensors")
+    pressure = _on_stamps(sensors, "pressure_pa", stamps)
+    force = _on_stamps(sensors, "force_n", stamps)
     usable = np.isfinite(pressure) & np.isfinite(force) & np.isfinite(control_input)
     if not usable.any():
         raise BagError(f"{bag.path}: no stamp of muscle_{muscle}/excitation has its pressure and force")

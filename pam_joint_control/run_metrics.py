@@ -68,8 +68,9 @@ def run_signals(bag: BagContents) -> RunSignals:
     s["measured_angle_rad"] = _on_stamps(joint_states, "position", stamps)
     s["measured_torque_nm"] = _on_stamps(joint_states, "effort", stamps)
     for i in (1, 2):
-        s[f"measured_pressure_{i}_pa"] = _on_stamps(bag.series(f"muscle_{i}/pressure"), "fluid_pressure", stamps)
-        s[f"measured_force_{i}_n"] = _on_stamps(bag.series(f"muscle_{i}/force"), "force_n", stamps)
+        sensors = bag.series(f"muscle_{i}/sensors")
+        s[f"measured_pressure_{i}_pa"] = _on_stamps(sensors, "pressure_pa", stamps)
+        s[f"measured_force_{i}_n"] = _on_stamps(sensors, "force_n", stamps)
         target = bag.series(f"muscle_{i}/target")
         for column in ("force_n", "pressure_pa", "length_m"):
             s[f"target_{column.split('_')[0]}_{i}"] = _on_stamps(target, column, stamps)

@@ -3,7 +3,8 @@
 Which muscle is the read-only parameter ``muscle_index`` (1 or 2); run one
 process per muscle, e.g. ``ros2 run pam_joint smc --ros-args -r __node:=smc_2
 -p muscle_index:=2``. One step per target; the target, pressure and force
-must carry the same stamp in lockstep (input_sync). ``control_law`` pid runs
+and the muscle's sensors (pressure and force, one message) must carry the
+same stamp in lockstep (input_sync). ``control_law`` pid runs
 the PID baseline in its place; open_loop steps on ``muscle_<i>/excitation``
 instead of the target and applies its u through the same duty map
 (identification).
@@ -26,7 +27,6 @@ from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.supervision import Watchdog, safe_duties
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.cdr import FluidPressureCodec
 from pam_joint_msgs_py.topics import muscle_topics
 
 
@@ -44,7 +44,7 @@ class SlidingModeController(Node):
         exact = bool(self.get_parameter("use_sim_time").value)
         self.open_loop = self.params["control_law"] == "open_loop"
         command_input = "excitation" if self.open_loop else "target"
-        self.inputs = StampedInputs((command_input, "pressure", "force"), trigger=command_input, exact=exact)
+        self.inputs = StampedInputs((command_input, "sensors"), trigger=command_input, exact=exact)
         self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
         self.state_publisher = (create_publisher(self, self.topics["controller_state"])
                                 if self.params["publish_controller_state"] else None)
@@ -54,9 +54,7 @@ class SlidingModeController(Node):
             self.hot.subscribe(self.topics["excitation"], self._on_excitation, raw=True)
         else:
             self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
-        self.pressure_codec = FluidPressureCodec("")
-        self.hot.subscribe(self.topics["pressure"], self._on_pressure, raw=True)
-        self.hot.subscribe(self.topics["force"], self._on_force, raw=True)
+        self.hot.subscribe(self.topics["sensors"], self._on_sensors, raw=True)
         self.sensor_watchdog = Watchdog(self.params["sensor_timeout_s"])
         self.health = Health()
         self.saturated_at_last_report = 0
@@ -85,26 +83,21 @@ class SlidingModeController(Node):
             stamp_ns, (control_input, _frequency) = unpacked
             self._offer("excitation", stamp_ns, control_input)
 
-    def _on_pressure(self, data: bytes) -> None:
-        try:
-            stamp_ns, pressure = self.pressure_codec.parse(data)
-        except Exception as error:   # not a FluidPressure after all: count it, keep the loop running
-            self.rejections.reject(self.topics["pressure"].name, f"unreadable FluidPressure: {error}")
+    def _on_sensors(self, data: bytes) -> None:
+        topic = self.topics["sensors"].name
+        unpacked = self.rejections.decode(self.topics["sensors"], data)
+        if unpacked is None:
             return
+        stamp_ns, (pressure, force) = unpacked
         supply = self.params["supply_pressure_pa"]
         if not math.isfinite(pressure) or not (-0.5 * supply <= pressure <= 2.0 * supply):
-            self.rejections.reject(self.topics["pressure"].name, "pressure not finite or far outside [0, supply]")
+            self.rejections.reject(topic, "pressure not finite or far outside [0, supply]")
             return
         if self.sensor_watchdog.feed(time.monotonic()):
             self.get_logger().info("sensor data back: control resumed")
             self.health.clear("sensor_watchdog")
             self.diagnostics.publish_if_changed()
-        self._offer("pressure", stamp_ns, pressure)
-
-    def _on_force(self, data: bytes) -> None:
-        unpacked = self.rejections.decode(self.topics["force"], data)
-        if unpacked is not None:
-            self._offer("force", unpacked[0], unpacked[1][0])
+        self._offer("sensors", stamp_ns, (pressure, force))
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
         if self.rejections.from_the_future(name, stamp_ns, self.get_clock().now().nanoseconds):
@@ -125,15 +118,16 @@ class SlidingModeController(Node):
             return
         dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
         self.previous_stamp_ns = stamp_ns
+        pressure, force = values["sensors"]
         if self.open_loop:
-            command = self.loop.open_loop(values["excitation"], values["pressure"])
+            command = self.loop.open_loop(values["excitation"], pressure)
         else:
-            command = self.loop.update(dt_s, values["target"], values["pressure"], values["force"])
+            command = self.loop.update(dt_s, values["target"], pressure, force)   # a non-finite force: hold
         duty = self.topics["valve_duty"].layout.serialize(stamp_ns, (command.inlet_duty, command.exhaust_duty))
         self.duty_publisher.publish(duty)
         self.cached_duty = duty
         law = command.law
-        if self.state_publisher is not None:
+        if self.state_publisher is not None and self.state_publisher.get_subscription_count():   # analysis only
             self.state_publisher.publish(self.topics["controller_state"].layout.serialize(
                 stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
                            self.loop.law.integral_pa)))

@@ -3,7 +3,7 @@
 rclpy turns a message object into C before the middleware serializes it, and a
 taken message back into a Python object: tens of microseconds a message here,
 several times a control step. For the fixed shapes we send (one clock stamp,
-one muscle's pressure, one joint's state) the bytes are a constant frame with
+one joint's state) the bytes are a constant frame with
 the stamp and the numbers in known places. ``serialize`` fills the frame;
 ``parse`` reads a message in that frame directly and any other one (another
 frame_id, more joints, big endian) through rclpy, so every valid message is
@@ -38,29 +38,6 @@ def _stamp_fields(stamp_ns: int):
 def serialize_clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
     return ENCAPSULATION + _STAMP.pack(*_stamp_fields(stamp_ns))
-
-
-class FluidPressureCodec:
-    """sensor_msgs/FluidPressure with one frame_id: (stamp_ns, fluid_pressure [Pa], variance [Pa^2])."""
-
-    def __init__(self, frame_id: str):
-        self.frame = _pad(_string(b"\0" * 8, frame_id), 8)[8:]   # frame_id, padded so the doubles align
-        self.size = len(ENCAPSULATION) + 8 + len(self.frame) + 16
-        self._values = struct.Struct("<dd")
-
-    def serialize(self, stamp_ns: int, pressure_pa: float, variance: float = 0.0) -> bytes:
-        return (ENCAPSULATION + _STAMP.pack(*_stamp_fields(stamp_ns)) + self.frame
-                + self._values.pack(pressure_pa, variance))
-
-    def parse(self, data: bytes):
-        """(stamp_ns, fluid_pressure) of any serialized FluidPressure."""
-        if len(data) == self.size and data[:4] == ENCAPSULATION and data[12:12 + len(self.frame)] == self.frame:
-            seconds, nanoseconds = _STAMP.unpack_from(data, 4)
-            return _stamp_ns(seconds, nanoseconds), self._values.unpack_from(data, 12 + len(self.frame))[0]
-        from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import FluidPressure
-        message = deserialize_message(data, FluidPressure)
-        return _stamp_ns(message.header.stamp.sec, message.header.stamp.nanosec), message.fluid_pressure
 
 
 class JointStateCodec:

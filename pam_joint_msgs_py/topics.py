@@ -16,7 +16,7 @@ from functools import cached_property
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 STAMP_FIELDS = ("stamp_sec", "stamp_nanosec")
@@ -120,7 +120,7 @@ MUSCLE_FORCE_SETPOINT_LAYOUT = _layout(("force_1_n", "N"), ("force_1_rate_n_per_
                                        ("force_2_n", "N"), ("force_2_rate_n_per_s", "N/s"))
 MUSCLE_TARGET_LAYOUT = _layout(("force_n", "N"), ("pressure_pa", "Pa"), ("pressure_rate_pa_per_s", "Pa/s"),
                                ("length_m", "m"), ("projected", "0/1"))
-MUSCLE_FORCE_LAYOUT = _layout(("force_n", "N"))
+MUSCLE_SENSORS_LAYOUT = _layout(("pressure_pa", "Pa"), ("force_n", "N"))
 EXCITATION_LAYOUT = _layout(("control_input", "0..1"), ("frequency_hz", "Hz"))
 VALVE_DUTY_LAYOUT = _layout(("inlet_duty", "0..1"), ("exhaust_duty", "0..1"))
 CONTROLLER_STATE_LAYOUT = _layout(("control_input", "0..1"), ("equivalent_input", "0..1"),
@@ -150,7 +150,7 @@ class Topic:
 
 
 def muscle_topic(muscle_index: int, leaf: str) -> str:
-    """Relative per-muscle topic name, e.g. muscle_topic(1, 'pressure') -> 'muscle_1/pressure'."""
+    """Relative per-muscle topic name, e.g. muscle_topic(1, 'sensors') -> 'muscle_1/sensors'."""
     return f"muscle_{muscle_index}/{leaf}"
 
 
@@ -165,7 +165,8 @@ MUSCLE_FORCE_SETPOINT = Topic("muscle_force_setpoint", Float64MultiArray, "std_m
                               "reference_generator", "allocator", "per-muscle force setpoint with rates (Fig. 6)",
                               MUSCLE_FORCE_SETPOINT_LAYOUT)
 TRUE_STATE = Topic("plant/true_state", Float64MultiArray, "std_msgs/msg/Float64MultiArray", "plant_simulator",
-                   "analysis only", "noise-free plant state; valve fractions over the last period",
+                   "analysis only",
+                   "noise-free plant state; valve fractions over the last period; sent only while subscribed",
                    TRUE_STATE_LAYOUT)
 
 DIAGNOSTICS = Topic("/diagnostics", DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", "every node",
@@ -178,10 +179,9 @@ PLANT_STATUS = Topic("plant/status", Float64MultiArray, "std_msgs/msg/Float64Mul
 def muscle_topics(muscle_index: int) -> dict:
     """The per-muscle topics of muscle 1 or 2, keyed by leaf name."""
     return {
-        "pressure": Topic(muscle_topic(muscle_index, "pressure"), FluidPressure, "sensor_msgs/msg/FluidPressure",
-                          "plant_simulator", f"smc_{muscle_index}", "muscle gauge pressure [Pa]"),
-        "force": Topic(muscle_topic(muscle_index, "force"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
-                       "plant_simulator", f"smc_{muscle_index}", "load cell force", MUSCLE_FORCE_LAYOUT),
+        "sensors": Topic(muscle_topic(muscle_index, "sensors"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
+                         "plant_simulator", f"smc_{muscle_index}",
+                         "the muscle's gauge pressure sensor and load cell, sampled together", MUSCLE_SENSORS_LAYOUT),
         "target": Topic(muscle_topic(muscle_index, "target"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
                         "allocator", f"smc_{muscle_index}", "force and pressure target (eq 11), pressure rate",
                         MUSCLE_TARGET_LAYOUT),
@@ -195,7 +195,7 @@ def muscle_topics(muscle_index: int) -> dict:
                             "inlet and exhaust valve duty cycles, never both > 0", VALVE_DUTY_LAYOUT),
         "controller_state": Topic(muscle_topic(muscle_index, "controller_state"), Float64MultiArray,
                                   "std_msgs/msg/Float64MultiArray", f"smc_{muscle_index}", "analysis only",
-                                  "sliding-mode law internals (eq 14'-19)", CONTROLLER_STATE_LAYOUT),
+                                  "sliding-mode law internals (eq 14'-19); sent only while subscribed", CONTROLLER_STATE_LAYOUT),
     }
 
 

@@ -8,8 +8,10 @@ from __future__ import annotations
 class CommandTiming:
     """For each published sensor stamp, when each commanding muscle's duty for it arrived.
 
-    A period is late when a duty came more than one control period after its measurement, or never.
-    Periods are scored once they are older than ``horizon_s`` (a duty after that counts as never).
+    A period is late when a duty came more than one control period after its measurement, or never,
+    or when it had no measurement at all (the simulator itself fell behind and stepped it with the
+    held duties, :meth:`skipped`). Periods are scored once they are older than ``horizon_s`` (a duty
+    after that counts as never).
     """
 
     def __init__(self, control_period_s: float, horizon_s: float = 0.1):
@@ -19,11 +21,18 @@ class CommandTiming:
         self.latencies_s = []
         self.periods = 0
         self.late_periods = 0
+        self.skipped_periods = 0
 
     def sensors_sent(self, stamp_ns: int, now_s: float, awaited) -> None:
         """Sensors for ``stamp_ns`` went out at ``now_s`` [s]; ``awaited``: the muscles (0, 1) that must answer."""
         self.pending[stamp_ns] = [now_s, {}, tuple(awaited)]
         self._score(now_s - self.horizon_s)
+
+    def skipped(self, count: int) -> None:
+        """``count`` control periods passed without a measurement (each is late: nothing could answer it)."""
+        self.skipped_periods += count
+        self.periods += count
+        self.late_periods += count
 
     def duty_arrived(self, stamp_ns: int, index: int, now_s: float) -> None:
         entry = self.pending.get(stamp_ns)
@@ -45,14 +54,15 @@ class CommandTiming:
                 self.late_periods += 1
 
     def summary(self, now_s: float, wall_s: float) -> dict:
-        """Periods, late periods and their fraction, latency p50/p99/max [ms], periods per wall second."""
+        """Periods (skipped ones included), late periods and their fraction, latency p50/p99/max [ms],
+        measured periods per wall second."""
         self._score(now_s - self.period_s)
         latencies = sorted(self.latencies_s)
 
         def percentile(q: float) -> float | None:
             return latencies[min(int(q * len(latencies)), len(latencies) - 1)] * 1e3 if latencies else None
-        return {"periods": self.periods, "late_periods": self.late_periods,
+        return {"periods": self.periods, "late_periods": self.late_periods, "skipped_periods": self.skipped_periods,
                 "late_fraction": self.late_periods / self.periods if self.periods else None,
                 "latency_p50_ms": percentile(0.5), "latency_p99_ms": percentile(0.99),
                 "latency_max_ms": latencies[-1] * 1e3 if latencies else None,
-                "achieved_rate_hz": self.periods / wall_s if wall_s > 0 else None}
+                "achieved_rate_hz": (self.periods - self.skipped_periods) / wall_s if wall_s > 0 else None}

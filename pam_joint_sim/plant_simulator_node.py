@@ -1,8 +1,8 @@
 """plant_simulator: valves, muscles, joint, encoder and sensors; the node a hardware driver replaces.
 
 It consumes what a valve driver would (per-muscle inlet/exhaust duty) and
-publishes what real sensors would (encoder JointState, FluidPressure, load
-cell force), plus its true state and counters on topics of their own.
+publishes what real sensors would (encoder JointState; each muscle's pressure
+and load cell force, sampled together), plus its true state and counters on topics of their own.
 
 clock_mode lockstep: it owns /clock and advances one control period only
 when both muscles' duties for the current step have arrived. A step whose
@@ -26,8 +26,9 @@ from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.node_runtime import run_node
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.cdr import FluidPressureCodec, JointStateCodec, serialize_clock
-from pam_joint_msgs_py.topics import CLOCK, JOINT_STATES, PLANT_STATUS, TRUE_STATE, LayoutError, muscle_topics
+from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
+from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, MUSCLE_SENSORS_LAYOUT, PLANT_STATUS, TRUE_STATE, LayoutError,
+                                      muscle_topics)
 from pam_joint_sim.command_timing import CommandTiming
 from pam_joint_sim.plant import JointPlant
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
@@ -52,8 +53,7 @@ class PlantSimulator(Node):
         self.latest_duty_stamp_ns = [-1, -1]
         self.clock_publisher = create_publisher(self, CLOCK) if self.lockstep else None
         self.joint_publisher = create_publisher(self, JOINT_STATES)
-        self.pressure_publishers = [create_publisher(self, t["pressure"]) for t in self.muscle_topics]
-        self.force_publishers = [create_publisher(self, t["force"]) for t in self.muscle_topics]
+        self.sensor_publishers = [create_publisher(self, t["sensors"]) for t in self.muscle_topics]
         self.truth_publisher = create_publisher(self, TRUE_STATE)
         self.status_publisher = create_publisher(self, PLANT_STATUS)
         self.hot = HotLoop(self)
@@ -61,8 +61,8 @@ class PlantSimulator(Node):
             self.hot.subscribe(t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True)
             for i, t in enumerate(self.muscle_topics)]
         self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
-        self.pressure_codec = FluidPressureCodec("")
         self.wall_origin_ns = None
+        self.realtime_origin_s = 0.0   # monotonic time of the first real-time sample
         self.finished = False
         self.stepping_started = None
         self.stepping_ended = None
@@ -134,18 +134,17 @@ class PlantSimulator(Node):
         if self.clock_publisher is not None:
             outgoing.append((self.clock_publisher, serialize_clock(stamp_ns)))
         readings = self.plant.read_sensors()
-        truth = self.plant.true_state()
         effort = self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])
         outgoing.append((self.joint_publisher, self.joint_state_codec.serialize(
             stamp_ns, readings.angle_rad, readings.velocity_rad_per_s, effort)))
         for i in range(2):
-            outgoing.append((self.pressure_publishers[i],
-                             self.pressure_codec.serialize(stamp_ns, readings.pressures_pa[i])))
-            outgoing.append((self.force_publishers[i],
-                             self.muscle_topics[i]["force"].layout.serialize(stamp_ns, (readings.forces_n[i],))))
-        outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
-            truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
-            truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions))))
+            outgoing.append((self.sensor_publishers[i], MUSCLE_SENSORS_LAYOUT.serialize(
+                stamp_ns, (readings.pressures_pa[i], readings.forces_n[i]))))
+        if self.truth_publisher.get_subscription_count():   # analysis only: nothing built for no reader
+            truth = self.plant.true_state()
+            outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
+                truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
+                truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions))))
         for publisher, data in outgoing:
             publisher.publish(data)
         self.sent_step = (stamp_ns, outgoing)
@@ -170,7 +169,7 @@ class PlantSimulator(Node):
         needed = self.params["min_subscribers"]
         joint_needed = self.params["min_joint_states_subscribers"]
         required = [(self.joint_publisher, needed if joint_needed < 0 else joint_needed)]
-        required += [(p, needed) for p in (*self.pressure_publishers, *self.force_publishers)]
+        required += [(p, needed) for p in self.sensor_publishers]
         def ready() -> bool:
             return (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
                     and all(p.get_subscription_count() >= count for p, count in required))
@@ -241,25 +240,37 @@ class PlantSimulator(Node):
 
     # -- real time -------------------------------------------------------------------------
     def _on_realtime_tick(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        """Keep the plant on the wall clock: step every control period that has passed (a late tick catches
+        up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid."""
         now = time.monotonic()
         if self.wall_origin_ns is None:
-            self.wall_origin_ns = now_ns
+            self.wall_origin_ns = self.get_clock().now().nanoseconds
+            self.realtime_origin_s = now
             self.last_duty_wall = [now, now]   # arm the command watchdogs
-            self._publish_step(now_ns)
+            self._publish_step(self.wall_origin_ns)
             return
+        due_steps = int(round((now - self.realtime_origin_s) / self.params["control_period_s"]))
+        if due_steps <= self.steps:
+            return   # an early tick: this period's sensors are already out
         timeout_s = self.params["command_timeout_s"]
         for i in (0, 1):
             if self.commanding[i] and now - self.last_duty_wall[i] > timeout_s:
                 self._go_safe(i, f"no duty command for {timeout_s:g} s")
-        self._advance(now_ns)
-        self._publish_step(now_ns)
-        self.timing.sensors_sent(now_ns, time.monotonic(), [i for i in (0, 1) if self.commanding[i]])
+        awaited = [i for i in (0, 1) if self.commanding[i]]
         duration_ns = int(round(self.params["duration_s"] * 1e9))
+        missed = 0
+        while self.steps < due_steps and not (duration_ns and self.plant.time_ns >= duration_ns):
+            self._advance(self.wall_origin_ns + self.plant.time_ns)
+            missed += 1
+        if awaited and missed > 1:
+            self.timing.skipped(missed - 1)
+        stamp_ns = self.wall_origin_ns + self.plant.time_ns
+        self._publish_step(stamp_ns)
+        self.timing.sensors_sent(stamp_ns, time.monotonic(), awaited)
         if duration_ns and self.plant.time_ns >= duration_ns:
             self.finished = True
             self.stepping_ended = time.monotonic()
-            self._publish_status(now_ns)
+            self._publish_status(stamp_ns)
 
     def _refresh_health(self) -> None:
         h = self.health

@@ -22,3 +22,17 @@ def test_late_missing_and_unawaited_periods_are_scored_once_old_enough():
     assert (summary["periods"], summary["late_periods"]) == (4, 3)   # stamp 4 unanswered
     assert summary["late_fraction"] == pytest.approx(0.75)
     assert summary["latency_max_ms"] == pytest.approx(2.0)
+
+
+def test_skipped_periods_are_late_and_not_measured():
+    timing = CommandTiming(control_period_s=1e-3, horizon_s=0.01)
+    timing.sensors_sent(0, 0.000, (0, 1))
+    timing.duty_arrived(0, 0, 0.0002)
+    timing.duty_arrived(0, 1, 0.0003)
+    timing.skipped(2)                            # the simulator stepped two periods it never sampled
+    timing.sensors_sent(3, 0.003, (0, 1))
+    timing.duty_arrived(3, 0, 0.0032)
+    timing.duty_arrived(3, 1, 0.0034)
+    summary = timing.summary(now_s=0.1, wall_s=0.004)
+    assert (summary["periods"], summary["late_periods"], summary["skipped_periods"]) == (4, 2, 2)
+    assert summary["achieved_rate_hz"] == pytest.approx(2 / 0.004)

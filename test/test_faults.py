@@ -146,7 +146,7 @@ INJECTOR = r'''
 import math, sys, time
 import rclpy
 from rclpy.node import Node
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, muscle_topics
@@ -155,8 +155,7 @@ node = Node("injector")
 topics = muscle_topics(1)
 setpoint = create_publisher(node, JOINT_SETPOINT)
 states = create_publisher(node, JOINT_STATES)
-pressure = create_publisher(node, topics["pressure"])
-force = create_publisher(node, topics["force"])
+sensors = create_publisher(node, topics["sensors"])
 target = create_publisher(node, topics["target"])
 duty = create_publisher(node, topics["valve_duty"])
 time.sleep(2.0)
@@ -169,9 +168,9 @@ kinds = {   # topic -> the bad variants sent on it, in turn
     "joint_states": [(states, JointState(name=["joint"], position=[math.nan], velocity=[0.0], effort=[0.0])),
                      (states, JointState(name=["joint"], position=[100.0], velocity=[0.0], effort=[0.0])),
                      (states, JointState())],
-    "muscle_1/pressure": [(pressure, FluidPressure(fluid_pressure=math.inf)),
-                          (pressure, FluidPressure(fluid_pressure=1e9))],
-    "muscle_1/force": [(force, bad_layout), (force, topics["force"].layout.serialize(future, (1.0,)))],
+    "muscle_1/sensors": [(sensors, topics["sensors"].layout.serialize(0, (math.inf, 100.0))),
+                         (sensors, topics["sensors"].layout.serialize(0, (1e9, 100.0))),
+                         (sensors, bad_layout), (sensors, topics["sensors"].layout.serialize(future, (1e5, 1.0)))],
     "muscle_1/target": [(target, topics["target"].layout.serialize(0, (math.nan, 1.0, 0.0, 0.2, 0.0))),
                         (target, bad_layout)],
     "muscle_1/valve_duty": [(duty, topics["valve_duty"].layout.serialize(future, (1.0, 0.0))),
@@ -197,7 +196,7 @@ def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
     injector = subprocess.run([sys.executable, "-c", INJECTOR], capture_output=True, text=True, timeout=60)
     assert injector.returncode == 0, injector.stderr
     rates = {line.split()[0]: float(line.split()[1]) for line in injector.stdout.splitlines()}
-    assert len(rates) == 6 and min(rates.values()) > 800, rates      # about 1 kHz on each topic
+    assert len(rates) == 5 and min(rates.values()) > 800, rates      # about 1 kHz on each topic
     codes = graph.finish()
     assert all(code == 0 for code in codes.values()), codes
     bag = read_bag(graph.bag)

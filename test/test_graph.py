@@ -55,8 +55,8 @@ def test_lockstep_graph_equals_the_batch_loop_bit_for_bit(lockstep_bag):
 def test_bag_holds_every_step_of_every_topic(lockstep_bag):
     bag = read_bag(lockstep_bag)
     steps = int(DURATION_S * 1000) + 1
-    for name in ("/clock", "/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/pressure",
-                 "/muscle_2/force", "/muscle_1/target"):
+    for name in ("/clock", "/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/sensors",
+                 "/muscle_2/sensors", "/muscle_1/target"):
         # A step may be re-sent (byte for byte: step 0 while discovery connects the graph, any step
         # whose duties were late), so count distinct stamps.
         assert np.unique(bag.topics[name].stamp_ns).size == steps, name
@@ -66,7 +66,7 @@ def test_bag_holds_every_step_of_every_topic(lockstep_bag):
         assert tuple(duty.values[np.argmax(duty.receive_ns)]) == (0.0, 0.0)
     duties = bag.series("muscle_1/valve_duty").values
     assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()
-    assert bag.types["/muscle_1/pressure"] == "sensor_msgs/msg/FluidPressure"
+    assert bag.types["/muscle_1/sensors"] == "std_msgs/msg/Float64MultiArray"
 
 
 def test_bringup_stops_every_node_on_sigint(tmp_path):
@@ -93,11 +93,22 @@ def test_bringup_stops_every_node_on_sigint(tmp_path):
 
 def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     """Real time: the simulator steps on the wall clock (stamps are wall time) and stays safe."""
+    import json
+    summary_path = tmp_path / "summary.json"
     _run(GraphSpec(clock_mode="realtime", duration_s=2.0, record=tmp_path / "bag", log_dir=tmp_path / "logs",
-                   overrides={"smc_1": {"switching_gain": 0.2}}))
+                   overrides={"smc_1": {"switching_gain": 0.2},
+                              "plant_simulator": {"summary_path": str(summary_path)}}))
     bag = read_bag(tmp_path / "bag")
     truth = bag.series("plant/true_state")
     assert truth.stamp_ns.min() > 1_600_000_000 * 10**9          # wall-clock stamps, not simulated time
+    assert (np.diff(np.unique(truth.stamp_ns)) % 1_000_000 == 0).all()   # samples on the 1 ms grid
+    summary = json.loads(summary_path.read_text())
+    # The plant keeps wall time even when a tick comes late (it steps the missed periods): 2 s simulated
+    # in about 2 s of wall time, not in 2 s / (achieved rate / 1 kHz).
+    assert summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
+    assert summary["stepping_wall_s"] == pytest.approx(2.0, abs=0.05)
+    timing = summary["realtime"]
+    assert timing["periods"] >= 1990 and timing["skipped_periods"] <= timing["late_periods"]
     assert "/clock" not in bag.topics or bag.topics["/clock"].stamp_ns.size == 0
     assert truth.column("pressure_1_pa").max() <= 400e3
     for index in (1, 2):

@@ -115,7 +115,8 @@ def test_independent_mcap_reader_decodes_the_demo_bag(demo_run):
             first.setdefault(channel.topic, decoded)
     assert counts["/plant/true_state"] >= 3001 and counts["/muscle_2/valve_duty"] >= 3001
     assert counts["/diagnostics"] > 0
-    assert types["/muscle_1/pressure"] == "sensor_msgs/msg/FluidPressure"
+    assert types["/muscle_1/sensors"] == "std_msgs/msg/Float64MultiArray"
+    assert first["/muscle_1/sensors"].layout.dim[0].label == "stamp_sec,stamp_nanosec,pressure_pa,force_n"
     assert types["/joint_states"] == "sensor_msgs/msg/JointState"
     assert first["/joint_states"].position[0] == pytest.approx(-0.34, abs=1e-3)
     truth = first["/plant/true_state"]

@@ -51,19 +51,12 @@ def test_direct_cdr_equals_rclpy_for_the_standard_messages():
     """The simulator's bytes decode as rclpy would, and parse reads any valid message, ours or not."""
     from rclpy.serialization import deserialize_message, serialize_message
     from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import FluidPressure, JointState
+    from sensor_msgs.msg import JointState
 
-    from pam_joint_msgs_py.cdr import FluidPressureCodec, JointStateCodec, serialize_clock
+    from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
 
     stamp_ns = 12 * 1_000_000_000 + 345
     assert deserialize_message(serialize_clock(stamp_ns), Clock).clock.nanosec == 345
-    pressure = FluidPressureCodec("")
-    message = deserialize_message(pressure.serialize(stamp_ns, 1.5e5, 2.0), FluidPressure)
-    assert (message.header.stamp.sec, message.header.stamp.nanosec, message.fluid_pressure, message.variance) == (
-        12, 345, 1.5e5, 2.0)
-    foreign = FluidPressure()
-    foreign.header.stamp.sec, foreign.header.frame_id, foreign.fluid_pressure = 7, "muscle_1_sensor", -3.5
-    assert pressure.parse(serialize_message(foreign)) == (7_000_000_000, -3.5)
     joint = JointStateCodec("", "joint")
     message = deserialize_message(joint.serialize(stamp_ns, 0.1, -0.2, 6.8), JointState)
     assert (list(message.name), list(message.position), list(message.velocity), list(message.effort)) == (
