@@ -40,6 +40,9 @@ RECORDER = ParameterSchema(MODEL, (
     P("run_description", "{}", "", "JSON object stored in the bag's custom data", read_only=True),
     P("wait_for_publishers", "", "", "comma-separated topics whose publishers must be matched before "
       "the recorder reports ready (the bringup starts the simulator after that)", read_only=True),
+    P("poll_period_s", 0.01, "s", "take and write what arrived this often instead of waking on every message "
+      "(the reader queues up to its depth, 5000 per topic, meanwhile; 0: wake on every message)", 0.0, 0.5,
+      read_only=True),
     P("drain_idle_s", 0.3, "s", "on stop, close after this long without a message", 0.01, 10.0, read_only=True),
     P("drain_max_s", 1.5, "s", "on stop, close after at most this long", 0.01, 60.0, read_only=True),
 ))
@@ -70,7 +73,7 @@ class Recorder(Node):
         self.writer.open()
         self.closed = False
         typestore = get_typestore(Stores.ROS2_JAZZY)
-        self.hot = HotLoop(self)
+        self.hot = HotLoop(self, poll_period_s=self.params["poll_period_s"])
         self.counts = {}
         self.gaps = {}              # resolved name -> messages missing between sequence numbers
         self.last_sequence = {}
