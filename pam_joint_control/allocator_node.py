@@ -138,7 +138,7 @@ class Allocator(Node):
         self._offer("setpoint", stamp_ns, (stamp_ns, setpoint))
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
-        if self.rejections.from_the_future(name, stamp_ns, self.get_clock().now().nanoseconds):
+        if self.rejections.from_the_future_of(name, stamp_ns, self.get_clock()):
             return
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:

@@ -68,6 +68,7 @@ def main(argv=None) -> int:
             executor.add_node(node)
             if node is not simulator:
                 simulator.hot.adopt(node.hot)
+        simulator.hot.connect_in_process(nodes)
         code = simulator.run(executor, stop) or 0
     except Exception:
         traceback.print_exc()

@@ -14,14 +14,16 @@ against 250 us through SingleThreadedExecutor (see README, Performance).
 """
 from __future__ import annotations
 
+import collections
 import contextlib
+import functools
 import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from pam_joint_msgs_py import qos
-from pam_joint_msgs_py.endpoints import create_subscription
+from pam_joint_msgs_py.endpoints import contract_publishers, create_subscription
 
 
 class HotPath(CallbackGroup):
@@ -38,15 +40,21 @@ class HotPath(CallbackGroup):
 
 
 class HotLoop:
-    def __init__(self, node, service_period_s: float = 0.01):
+    def __init__(self, node, service_period_s: float = 0.01, poll_period_s: float | None = None):
+        """``poll_period_s``: instead of waking on every message, sleep this long between takes (for a
+        node with no deadline, like the recorder: one wake-up per period instead of one per message,
+        which on a 2-core machine leaves the CPU to the control chain; the middleware queues meanwhile)."""
         self.node = node
         self.group = HotPath()
         self.subscriptions = []
         self.with_info = []
         self.periodic = []          # [period_ns, next_due_ns, callback]
         self.service_period_ns = int(service_period_s * 1e9)
+        self.poll_period_ns = int(poll_period_s * 1e9) if poll_period_s else 0
         self.next_service_ns = 0    # kept across run() calls: the lockstep simulator calls run() every step
         self._wait_set = None
+        self._in_process = collections.deque()   # (subscription, with_info, message) routed in this process
+        self._ready = None   # indices of the subscriptions the last wait found ready; None: not known, take all
 
     def subscribe(self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False):
         """Subscribe to a contract Topic; ``callback(message)`` (or ``(message, info)``) runs in this loop.
@@ -57,6 +65,7 @@ class HotLoop:
         self.subscriptions.append(subscription)
         self.with_info.append(with_info)
         self._wait_set = None
+        self._ready = None
         return subscription
 
     def adopt(self, other: "HotLoop") -> None:
@@ -67,6 +76,49 @@ class HotLoop:
         self.periodic += other.periodic
         other.subscriptions, other.with_info, other.periodic = [], [], []
         self._wait_set = None
+        self._ready = None
+
+    def connect_in_process(self, nodes) -> int:
+        """Route the contract publishers of ``nodes`` straight to this loop's subscriptions of the same
+        topic (see ContractPublisher: only while no other reader is matched). Returns how many were routed.
+
+        A composed graph calls this once its loop has adopted every node's subscriptions: a message then
+        costs a queue entry instead of a trip through the middleware, and lockstep runs at nearly the
+        batch loop's speed.
+        """
+        readers = {}
+        for subscription, with_info in zip(self.subscriptions, self.with_info):
+            readers.setdefault(subscription.topic_name, []).append((subscription, with_info))
+        routed = 0
+        for node in nodes:
+            for publisher in contract_publishers(node):
+                local = readers.get(publisher.topic_name)
+                if local:
+                    publisher.route_in_process(len(local), functools.partial(self._queue_in_process, local))
+                    routed += 1
+        return routed
+
+    def _queue_in_process(self, readers, message) -> None:
+        for subscription, with_info in readers:
+            self._in_process.append((subscription, with_info, message))
+
+    def _take_in_process(self) -> int:
+        """Call the callbacks of the messages routed in this process, in order (they may route more)."""
+        from rclpy.serialization import deserialize_message, serialize_message
+        queue, taken = self._in_process, 0
+        while queue:
+            subscription, with_info, message = queue.popleft()
+            if subscription.raw and not isinstance(message, bytes):
+                message = serialize_message(message)
+            elif not subscription.raw and isinstance(message, bytes):
+                message = deserialize_message(message, subscription.msg_type)
+            if with_info:
+                subscription.callback(message, {"received_timestamp": time.time_ns(),
+                                                "publication_sequence_number": None})
+            else:
+                subscription.callback(message)
+            taken += 1
+        return taken
 
     def every(self, period_s: float, callback) -> None:
         """Call ``callback()`` every ``period_s`` of monotonic time, without drift."""
@@ -75,15 +127,21 @@ class HotLoop:
 
     def take_all(self) -> int:
         """Call the callback of every waiting message; return how many."""
-        taken = 0
-        for subscription, with_info in zip(self.subscriptions, self.with_info):
+        return self._take(range(len(self.subscriptions)))
+
+    def _take(self, indices) -> int:
+        """The in-process queue, then every waiting message of the subscriptions at ``indices``."""
+        taken = self._take_in_process() if self._in_process else 0
+        subscriptions, with_info = self.subscriptions, self.with_info
+        for index in indices:
+            subscription = subscriptions[index]
             handle, msg_type, raw, callback = (subscription.handle, subscription.msg_type, subscription.raw,
                                                subscription.callback)
             while True:
                 result = handle.take_message(msg_type, raw)
                 if result is None:
                     break
-                if with_info:
+                if with_info[index]:
                     callback(*result)
                 else:
                     callback(result[0])
@@ -91,8 +149,10 @@ class HotLoop:
         return taken
 
     def _wait(self, timeout_ns: int) -> None:
-        if not self.subscriptions:
-            time.sleep(max(timeout_ns, 0) * 1e-9)
+        """Block until a subscription has a message or the timeout; note which ones have (``_ready``)."""
+        if not self.subscriptions or self.poll_period_ns:
+            time.sleep(max(min(timeout_ns, self.poll_period_ns or timeout_ns), 0) * 1e-9)
+            self._ready = None
             return
         if self._wait_set is None:
             self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, self.node.context.handle)
@@ -101,6 +161,7 @@ class HotLoop:
         for subscription in self.subscriptions:
             wait_set.add_subscription(subscription.handle)
         wait_set.wait(max(timeout_ns, 0))
+        self._ready = [i for i in range(len(self.subscriptions)) if wait_set.is_ready("subscription", i)]
 
     def run(self, executor, stop, until=None, timeout_s: float | None = None) -> bool:
         """Serve messages, periodic callbacks and the executor until ``stop``, ``until()`` or the timeout.
@@ -127,7 +188,11 @@ class HotLoop:
                         if entry[1] <= now_ns:   # fell behind by whole periods: skip them
                             entry[1] = now_ns + entry[0]
                         entry[2]()
-                if self.take_all():
+                # Only what the last wait found ready (a Python take per idle subscription is not free);
+                # anything that arrived since makes the next wait return at once.
+                taken = self._take(range(len(self.subscriptions)) if self._ready is None else self._ready)
+                self._ready = ()
+                if taken:
                     continue
                 wake_ns = self.next_service_ns
                 for entry in self.periodic:

@@ -24,6 +24,8 @@ class RejectionLog:
         self.counts = Counter()
         self._last_logged = {}
         self.last_rejection = -math.inf   # time.monotonic() of the newest rejection
+        self._future_horizon_ns = -math.inf   # clock reading + allowance, reused for a few checks
+        self._horizon_uses_left = 0
 
     def reject(self, topic: str, reason: str) -> None:
         key = f"{topic}: {reason}"
@@ -54,6 +56,17 @@ class RejectionLog:
             self.reject(topic_name, "stamp too far in the future")
             return True
         return False
+
+    def from_the_future_of(self, topic_name: str, stamp_ns: int, clock, reuse: int = 100) -> bool:
+        """from_the_future against ``clock`` (the node's rclpy Clock), read again only when ``stamp_ns``
+        passes the last reading's horizon or after ``reuse`` checks: a reading costs more than the
+        control step's own arithmetic, and genuine stamps nearly always fall inside the horizon."""
+        self._horizon_uses_left -= 1
+        if stamp_ns <= self._future_horizon_ns and self._horizon_uses_left > 0:
+            return False
+        now_ns = clock.now().nanoseconds
+        self._future_horizon_ns, self._horizon_uses_left = now_ns + FUTURE_ALLOWANCE_NS, reuse
+        return self.from_the_future(topic_name, stamp_ns, now_ns)
 
     def decode(self, topic, data: bytes):
         """(stamp_ns, values) of a serialized array message of ``topic``, or None once rejected and counted.

@@ -100,7 +100,7 @@ class SlidingModeController(Node):
         self._offer("sensors", stamp_ns, (pressure, force))
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
-        if self.rejections.from_the_future(name, stamp_ns, self.get_clock().now().nanoseconds):
+        if self.rejections.from_the_future_of(name, stamp_ns, self.get_clock()):
             return
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:

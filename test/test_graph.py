@@ -117,6 +117,16 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     assert "switching_gain: 0.2" in (tmp_path / "logs" / "root_smc_1.params.yaml").read_text()
 
 
+def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
+    """Composed, messages take the in-process route; a recorder outside matches every topic, so they go
+    through the middleware instead and the bag still has every step."""
+    _run(GraphSpec(duration_s=1.0, composed=True, record=tmp_path / "bag", log_dir=tmp_path / "logs"))
+    bag = read_bag(tmp_path / "bag")
+    for name in ("/joint_states", "/joint_setpoint", "/muscle_1/sensors", "/muscle_2/target",
+                 "/muscle_1/valve_duty", "/plant/true_state"):
+        assert np.unique(bag.topics[name].stamp_ns).size == 1001, name
+
+
 def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path):
     """bringup --composed: every node in one process and one loop, the same steps as the batch loop."""
     import json
