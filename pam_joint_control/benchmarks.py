@@ -11,6 +11,7 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   lockstep_vs_floor      their ratio (1: the graph costs no more than the ring)
   recording_ratio        lockstep RTF with the recorder over without
   lockstep_rtf_composed  the same graph composed in one process (bringup --composed)
+  timer_floor_*          a bare 1 kHz sleep loop: how often the machine itself wakes it too late
   realtime_*             wall clock at 1 kHz, separate processes: achieved rate, late periods, latency
   realtime_composed_*    the same with each joint composed in one process
   joints_realtime_1khz   most namespaced joints side by side in real time with < 1 % late periods
@@ -100,6 +101,28 @@ def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: boo
     return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
 
 
+def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
+    """The machine's own floor under the real-time figures: a bare loop that sleeps to each 1 kHz deadline
+    and does nothing else. A period is missed when the loop woke so late that the simulator's rule (step
+    every period that passed, sample once) would give it no sample of its own; on a virtual machine
+    whose host takes the CPU away for milliseconds at a time no program on it can do better."""
+    origin = time.monotonic()
+    done = skipped = 0
+    latenesses = []
+    while done < duration_s / period_s:
+        due_s = origin + (done + 1) * period_s
+        time.sleep(max(due_s - time.monotonic(), 0.0))
+        now = time.monotonic()
+        latenesses.append(now - due_s)
+        due = int(round((now - origin) / period_s))
+        if due > done + 1:
+            skipped += due - done - 1
+        done = max(due, done + 1)
+    latenesses.sort()
+    return {"timer_floor_missed_fraction": skipped / done,
+            "timer_floor_wake_late_p99_ms": latenesses[int(0.99 * len(latenesses))] * 1e3}
+
+
 def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01,
                         composed: bool = False) -> dict:
     """The most joints (each a full graph, namespaced) that run side by side with < 1 % late periods."""
@@ -140,6 +163,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         recording = bench_recording(duration_s, repeats)
         composed = [lockstep_rtf(duration_s, False, scratch / f"composed_{k}", composed=True)
                     for k in range(repeats)]
+        floor_timer = timer_floor(duration_s)
         realtime = realtime_run(duration_s, scratch / "realtime")[0]
         realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[0]
         joints = joints_in_real_time(duration_s, scratch)
@@ -153,11 +177,14 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "lockstep_steps_per_s": statistics.median(steps_per_s), "lockstep_runs": steps_per_s,
         "recording_rtf_off": recording["rtf_recorder_off"], "recording_rtf_on": recording["rtf_recorder_on"],
         "recording_ratio": recording["ratio_on_over_off"],
+        **floor_timer,
         "realtime_achieved_rate_hz": realtime["achieved_rate_hz"],
+        "realtime_skipped_fraction": realtime["skipped_periods"] / realtime["periods"],
         "realtime_late_fraction": realtime["late_fraction"],
         "realtime_latency_p50_ms": realtime["latency_p50_ms"], "realtime_latency_p99_ms": realtime["latency_p99_ms"],
         "realtime_composed_achieved_rate_hz": realtime_composed["achieved_rate_hz"],
         "realtime_composed_late_fraction": realtime_composed["late_fraction"],
+        "realtime_composed_skipped_fraction": realtime_composed["skipped_periods"] / realtime_composed["periods"],
         "realtime_composed_latency_p50_ms": realtime_composed["latency_p50_ms"],
         "realtime_composed_latency_p99_ms": realtime_composed["latency_p99_ms"],
         **joints,
@@ -178,13 +205,17 @@ BENCH_ROWS = (
     ("lockstep_rtf", "lockstep real-time factor (1 kHz steps)", ">= 1.0", ""),
     ("recording_ratio", "lockstep RTF, recorder on / off", ">= 0.8", "same invocation, alternated"),
     ("lockstep_rtf_composed", "lockstep, all nodes in one process and loop", ">= 10", ""),
-    ("realtime_achieved_rate_hz", "real time, control periods per second", "1000", ""),
-    ("realtime_late_fraction", "real time, periods whose duty came > 1 ms late", "< 0.01", ""),
+    ("timer_floor_missed_fraction", "bare 1 kHz sleep loop: periods it woke too late for", "baseline", ""),
+    ("timer_floor_wake_late_p99_ms", "bare 1 kHz sleep loop: wake-up lateness p99 [ms]", "baseline", ""),
+    ("realtime_achieved_rate_hz", "real time, sampled control periods per second", "1000", ""),
+    ("realtime_late_fraction", "real time, periods whose duty came > 1 ms late or never", "< 0.01", ""),
+    ("realtime_skipped_fraction", "real time, periods the simulator stepped unsampled", "", ""),
     ("realtime_latency_p50_ms", "real time, sensor-to-duty latency p50 [ms]", "", ""),
     ("realtime_latency_p99_ms", "real time, sensor-to-duty latency p99 [ms]", "< 2", ""),
     ("joints_realtime_1khz", "joints side by side at 1 kHz with < 1 % late", "", ""),
     ("realtime_composed_achieved_rate_hz", "real time composed: control periods per second", "1000", ""),
     ("realtime_composed_late_fraction", "real time composed: periods with a late duty", "< 0.01", ""),
+    ("realtime_composed_skipped_fraction", "real time composed: periods stepped unsampled", "", ""),
     ("realtime_composed_latency_p99_ms", "real time composed: latency p99 [ms]", "< 2", ""),
     ("joints_realtime_1khz_composed", "composed joints side by side at 1 kHz with < 1 % late", "", ""),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
