@@ -101,6 +101,9 @@ def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: boo
     return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
 
 
+NEAR_FLOOR_MARGIN = 0.02   # late-period fraction allowed above the bare loop's for the "near floor" joint count
+
+
 def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
     """The machine's own floor under the real-time figures: a bare loop that sleeps to each 1 kHz deadline
     and does nothing else. A period is missed when the loop woke so late that the simulator's rule (step
@@ -124,10 +127,11 @@ def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
 
 
 def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01,
-                        composed: bool = False) -> dict:
-    """The most joints (each a full graph, namespaced) that run side by side with < 1 % late periods."""
+                        composed: bool = False, label: str = "") -> dict:
+    """The most joints (each a full graph, namespaced) that run side by side with fewer than ``late_limit``
+    late periods (in the worst joint)."""
     passed, tried = 0, {}
-    suffix = "_composed" if composed else ""
+    suffix = ("_composed" if composed else "") + label
     for joints in range(1, max_joints + 1):
         timings = realtime_run(duration_s, folder / f"joints{suffix}_{joints}", joints, composed)
         worst = max(t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings)
@@ -168,6 +172,12 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[0]
         joints = joints_in_real_time(duration_s, scratch)
         joints.update(joints_in_real_time(duration_s, scratch, composed=True))
+        # Below the machine's own floor no count can pass 1 %: how many composed joints stay within two
+        # points of what a bare sleep loop achieves.
+        near_floor = floor_timer["timer_floor_missed_fraction"] + NEAR_FLOOR_MARGIN
+        joints.update(joints_in_real_time(duration_s, scratch, composed=True, late_limit=near_floor,
+                                          label="_near_floor"))
+        joints["near_floor_late_limit"] = near_floor
     steps_per_s = [rtf / 1e-3 for rtf in recording["rtf_recorder_off"]]   # 1 kHz: one step per simulated ms
     figures = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": sys.platform,
@@ -218,6 +228,7 @@ BENCH_ROWS = (
     ("realtime_composed_skipped_fraction", "real time composed: periods stepped unsampled", "", ""),
     ("realtime_composed_latency_p99_ms", "real time composed: latency p99 [ms]", "< 2", ""),
     ("joints_realtime_1khz_composed", "composed joints side by side at 1 kHz with < 1 % late", "", ""),
+    ("joints_realtime_1khz_composed_near_floor", "composed joints with late periods < floor + 2 points", "", ""),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
     ("plant_speedup_vs_solve_ivp", "exact pneumatics vs solve_ivp DOP853", ">= 20", "same process"),
     ("plant_max_rel_error", "largest relative difference to solve_ivp", "<= 1e-6", ""),

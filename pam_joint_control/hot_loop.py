@@ -7,7 +7,9 @@ callback group that the executor never runs (:class:`HotPath`); HotLoop
 waits on just those, takes every waiting message and calls its callback
 directly. The executor still serves parameter services, rosout and the
 use_sim_time clock every ``service_period_s``. Remapping, namespaces and
-introspection see ordinary subscriptions on the node.
+introspection see ordinary subscriptions on the node. In a composed graph
+(all nodes in one process) :meth:`HotLoop.connect_in_process` also routes
+messages between those nodes without the middleware.
 
 Measured in a two-process ping-pong on this machine: 104 us of CPU per hop
 against 250 us through SingleThreadedExecutor (see README, Performance).
@@ -21,6 +23,7 @@ import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.serialization import deserialize_message, serialize_message
 
 from pam_joint_msgs_py import qos
 from pam_joint_msgs_py.endpoints import contract_publishers, create_subscription
@@ -104,7 +107,6 @@ class HotLoop:
 
     def _take_in_process(self) -> int:
         """Call the callbacks of the messages routed in this process, in order (they may route more)."""
-        from rclpy.serialization import deserialize_message, serialize_message
         queue, taken = self._in_process, 0
         while queue:
             subscription, with_info, message = queue.popleft()
