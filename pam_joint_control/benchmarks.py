@@ -14,6 +14,7 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   timer_floor_*          a bare 1 kHz sleep loop: how often the machine itself wakes it too late
   realtime_*             wall clock at 1 kHz, separate processes: achieved rate, late periods, latency
   realtime_composed_*    the same with each joint composed in one process
+  realtime_controllers_composed_*   the controllers in one process, the simulator in another
   joints_realtime_1khz   most namespaced joints side by side in real time with < 1 % late periods
   batch_rtf              the same core closed loop without ROS, simulated over wall seconds
   plant_speedup_vs_solve_ivp, plant_max_rel_error   exact pneumatics against solve_ivp (needs scipy)
@@ -90,13 +91,14 @@ def floor_laps_per_s(duration_s: float, folder: Path) -> float:
     return result["laps"] / result["wall_s"]
 
 
-def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: bool = False) -> list:
-    """The graph on the wall clock at 1 kHz, no recorder, separate processes (or composed): each simulator's
-    timing."""
+def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: bool = False,
+                 controllers_composed: bool = False) -> list:
+    """The graph on the wall clock at 1 kHz, no recorder, separate processes (or composed, or the controllers
+    composed beside the simulator): each simulator's timing."""
     folder.mkdir(parents=True, exist_ok=True)
     spec = GraphSpec(clock_mode="realtime", duration_s=duration_s, joints=joints, log_dir=folder / "logs",
                      overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}},
-                     composed=composed)
+                     composed=composed, controllers_composed=controllers_composed)
     run_to_end(spec)
     return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
 
@@ -170,6 +172,8 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         floor_timer = timer_floor(duration_s)
         realtime = realtime_run(duration_s, scratch / "realtime")[0]
         realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[0]
+        realtime_controllers = realtime_run(duration_s, scratch / "realtime_controllers",
+                                            controllers_composed=True)[0]
         joints = joints_in_real_time(duration_s, scratch)
         joints.update(joints_in_real_time(duration_s, scratch, composed=True))
         # Below the machine's own floor no count can pass 1 %: how many composed joints stay within two
@@ -197,6 +201,11 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "realtime_composed_skipped_fraction": realtime_composed["skipped_periods"] / realtime_composed["periods"],
         "realtime_composed_latency_p50_ms": realtime_composed["latency_p50_ms"],
         "realtime_composed_latency_p99_ms": realtime_composed["latency_p99_ms"],
+        "realtime_controllers_composed_late_fraction": realtime_controllers["late_fraction"],
+        "realtime_controllers_composed_skipped_fraction": (realtime_controllers["skipped_periods"]
+                                                           / realtime_controllers["periods"]),
+        "realtime_controllers_composed_latency_p50_ms": realtime_controllers["latency_p50_ms"],
+        "realtime_controllers_composed_latency_p99_ms": realtime_controllers["latency_p99_ms"],
         **joints,
         "lockstep_rtf_composed": statistics.median(composed), "composed_runs": composed,
         "batch_rtf": batch_rtf(duration_s),
@@ -227,6 +236,10 @@ BENCH_ROWS = (
     ("realtime_composed_late_fraction", "real time composed: periods with a late duty", "< 0.01", ""),
     ("realtime_composed_skipped_fraction", "real time composed: periods stepped unsampled", "", ""),
     ("realtime_composed_latency_p99_ms", "real time composed: latency p99 [ms]", "< 2", ""),
+    ("realtime_controllers_composed_late_fraction", "real time, controllers in one process, simulator apart: "
+     "late periods", "< 0.01", ""),
+    ("realtime_controllers_composed_latency_p99_ms", "real time, controllers in one process: latency p99 [ms]",
+     "< 2", ""),
     ("joints_realtime_1khz_composed", "composed joints side by side at 1 kHz with < 1 % late", "", ""),
     ("joints_realtime_1khz_composed_near_floor", "composed joints with late periods < floor + 2 points", "", ""),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),

@@ -71,6 +71,7 @@ CONTROLLER_NODES = (
 SIMULATOR = ("plant_simulator", "pam_joint_sim.plant_simulator_node")
 RECORDER = ("recorder", "pam_joint_control.recorder_node")
 COMPOSED = "composed"
+CONTROLLERS = "controllers"
 
 
 def _format_value(value) -> str:
@@ -134,6 +135,9 @@ class GraphSpec:
     log_dir: Path = Path("runs/latest/logs")
     overrides: dict = field(default_factory=dict)
     composed: bool = False   # every node of a joint in one process (composed.py); the recorder stays apart
+    # The controller stack (reference generator, allocator, both smc) in one process, the simulator in its
+    # own: the layout of a real robot, a hardware driver beside one controller process.
+    controllers_composed: bool = False
 
     def namespaces(self) -> list:
         if self.joints == 1:
@@ -147,6 +151,8 @@ class Bringup:
     def __init__(self, spec: GraphSpec, env: dict | None = None):
         if spec.scenario not in SCENARIOS:
             raise ValueError(f"unknown scenario {spec.scenario!r}; choose from {sorted(SCENARIOS)}")
+        if spec.composed and spec.controllers_composed:
+            raise ValueError("composed (every node in one process) or controllers_composed, not both")
         if spec.clock_mode == "lockstep" and spec.joints != 1:
             raise ValueError("lockstep owns /clock: run one joint per ROS_DOMAIN_ID, or use --clock-mode realtime")
         self.spec = spec
@@ -214,15 +220,18 @@ class Bringup:
         return NodeProcess(name, namespace, [sys.executable, "-m", module, *ros_args],
                            self.spec.log_dir / f"{label}_{name}.log", ros_args=ros_args)
 
-    def _composed(self, namespace: str) -> NodeProcess:
-        """One process holding the joint's controllers and simulator (composed.py)."""
+    def _composed(self, namespace: str, with_simulator: bool = True) -> NodeProcess:
+        """One process holding the joint's controllers, and the simulator unless not ``with_simulator``
+        (composed.py)."""
         label = namespace.strip("/").replace("/", "_") or "root"
-        entries = [{"module": module, "ros_args": self._node(name, module, namespace).ros_args}
-                   for name, module in (*self._controller_nodes(), SIMULATOR)]
-        nodes_file = self.spec.log_dir / f"{label}_composed.json"
+        name = COMPOSED if with_simulator else CONTROLLERS
+        nodes = (*self._controller_nodes(), SIMULATOR) if with_simulator else self._controller_nodes()
+        entries = [{"module": module, "ros_args": self._node(node, module, namespace).ros_args}
+                   for node, module in nodes]
+        nodes_file = self.spec.log_dir / f"{label}_{name}.json"
         nodes_file.write_text(json.dumps(entries, indent=2))
-        return NodeProcess(COMPOSED, namespace, [sys.executable, "-m", "pam_joint_control.composed", str(nodes_file)],
-                           self.spec.log_dir / f"{label}_composed.log")
+        return NodeProcess(name, namespace, [sys.executable, "-m", "pam_joint_control.composed", str(nodes_file)],
+                           self.spec.log_dir / f"{label}_{name}.log")
 
     def _launch(self, node: NodeProcess) -> None:
         node.log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -248,6 +257,9 @@ class Bringup:
                     "wait_for_publishers": ",".join(self._controller_topics())})
                 self._launch(recorders[namespace])
             if spec.composed:
+                continue
+            if spec.controllers_composed:
+                self._launch(self._composed(namespace, with_simulator=False))
                 continue
             for name, module in self._controller_nodes():
                 self._launch(self._node(name, module, namespace))
@@ -338,8 +350,11 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
     parser.add_argument("--namespace", default="", help="namespace of the joint (or prefix of joint_<k>)")
     parser.add_argument("--log-dir", type=Path, default=Path("runs/latest/logs"))
     parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
-    parser.add_argument("--composed", action="store_true", help="each joint's nodes in one process (the "
+    layout = parser.add_mutually_exclusive_group()
+    layout.add_argument("--composed", action="store_true", help="each joint's nodes in one process (the "
                         "recorder apart)")
+    layout.add_argument("--composed-controllers", action="store_true", help="each joint's controller nodes in "
+                        "one process, the simulator in its own (as a hardware driver would be)")
     return parser
 
 
@@ -348,7 +363,8 @@ def spec_from_arguments(arguments) -> GraphSpec:
                      scenario=arguments.scenario, duty_map=arguments.duty_map,
                      record=getattr(arguments, "record", None), joints=arguments.joints,
                      namespace=arguments.namespace, log_dir=arguments.log_dir,
-                     overrides=parse_overrides(arguments.set), composed=arguments.composed)
+                     overrides=parse_overrides(arguments.set), composed=arguments.composed,
+                     controllers_composed=arguments.composed_controllers)
 
 
 class SignalFlag:

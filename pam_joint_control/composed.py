@@ -10,6 +10,9 @@ processes, and 2.8 times the first try, a thread per node (2.1 against 0.74 in o
 
     python -m pam_joint_control.composed NODES.json
 
+Without a simulator among them (``bringup --composed-controllers``: the controller stack in one process,
+the simulator or a hardware driver in another) the first node's loop serves the others until stopped.
+
 NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps and
 parameter files it gives separate processes). The process ends when the simulator's run ends (a
 lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the nodes
@@ -54,22 +57,30 @@ def main(argv=None) -> int:
             node_class = getattr(importlib.import_module(entry["module"]), NODE_CLASSES[entry["module"]])
             nodes.append(node_class(cli_args=entry["ros_args"]))
         simulators = [node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE]
-        if len(simulators) != 1:
-            raise ValueError("a composed graph needs exactly one simulator")
-        simulator = simulators[0]
+        if len(simulators) > 1:
+            raise ValueError("a composed graph holds at most one simulator")
+        # The simulator's loop drives the graph; without one (the controllers apart from their hardware
+        # driver) the first node's loop serves them all until stopped.
+        simulator = simulators[0] if simulators else None
+        owner = simulator or nodes[0]
         executor = SingleThreadedExecutor()
         # One executor over five nodes' services costs about a millisecond a spin here: spun every 10 ms it
         # made the 1 kHz real-time tick miss periods, so in real time parameters wait up to 100 ms. Not in
         # lockstep: there the executor also brings each node's /clock, and a clock 100 ms of wall time
         # behind (several hundred ms of simulated time) would take fresh stamps for future ones.
-        if not simulator.lockstep:
-            simulator.hot.service_period_ns = int(REALTIME_SERVICE_PERIOD_S * 1e9)
+        realtime = not simulator.lockstep if simulator else not owner.get_parameter("use_sim_time").value
+        if realtime:
+            owner.hot.service_period_ns = int(REALTIME_SERVICE_PERIOD_S * 1e9)
         for node in nodes:
             executor.add_node(node)
-            if node is not simulator:
-                simulator.hot.adopt(node.hot)
-        simulator.hot.connect_in_process(nodes)
-        code = simulator.run(executor, stop) or 0
+            if node is not owner:
+                owner.hot.adopt(node.hot)
+        owner.hot.connect_in_process(nodes)
+        if simulator:
+            code = simulator.run(executor, stop) or 0
+        else:
+            owner.hot.run(executor, stop)
+            code = 0
     except Exception:
         traceback.print_exc()
         code = 1

@@ -105,10 +105,11 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     summary = json.loads(summary_path.read_text())
     # The plant keeps wall time even when a tick comes late (it steps the missed periods): 2 s simulated
     # in about 2 s of wall time, not in 2 s / (achieved rate / 1 kHz).
-    assert summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
+    assert summary["steps"] == 2000 and summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
     assert summary["stepping_wall_s"] == pytest.approx(2.0, abs=0.05)
-    timing = summary["realtime"]
-    assert timing["periods"] >= 1990 and timing["skipped_periods"] <= timing["late_periods"]
+    timing = summary["realtime"]   # periods: those with a commanding muscle (a watchdog trip leaves some out)
+    assert 0 < timing["periods"] <= 2000
+    assert timing["skipped_periods"] <= timing["late_periods"] <= timing["periods"]
     assert "/clock" not in bag.topics or bag.topics["/clock"].stamp_ns.size == 0
     assert truth.column("pressure_1_pa").max() <= 400e3
     for index in (1, 2):
@@ -127,11 +128,13 @@ def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
         assert np.unique(bag.topics[name].stamp_ns).size == 1001, name
 
 
-def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path):
-    """bringup --composed: every node in one process and one loop, the same steps as the batch loop."""
+@pytest.mark.parametrize("layout", ["composed", "controllers_composed"])
+def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout):
+    """bringup --composed (every node in one process and one loop) and --composed-controllers (the
+    controllers in one, the simulator in another): the same steps as the batch loop."""
     import json
     summary = tmp_path / "summary.json"
-    _run(GraphSpec(duration_s=2.0, composed=True, log_dir=tmp_path / "logs",
+    _run(GraphSpec(duration_s=2.0, log_dir=tmp_path / "logs", **{layout: True},
                    overrides={"plant_simulator": {"summary_path": str(summary)}}))
     result = json.loads(summary.read_text())
     batch = run_from_config(DEFAULT_CONFIG, 2.0)
