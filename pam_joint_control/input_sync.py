@@ -9,7 +9,12 @@ Two rules, chosen by the clock, not by the node:
   re-sends a step whose duties it never got), the step is *repeated*: the
   node re-publishes its cached output without integrating twice.
 * latest (wall clock): a step runs whenever the trigger input arrives,
-  with the newest message of every other input, as on hardware.
+  with the newest message of every other input, as on hardware. Inputs
+  named ``same_instant`` come from the same sample as the trigger (the
+  muscle's sensors beside the target the allocator made from that
+  sample): if the trigger overtakes theirs, the step waits for it, but
+  never past the next trigger (then it runs on what it has, and stops
+  waiting until that input catches up).
 
 A message older than the one already held is refused (counted by caller).
 """
@@ -28,14 +33,19 @@ class SyncResult:
 
 
 class StampedInputs:
-    def __init__(self, names, trigger: str, exact: bool):
+    def __init__(self, names, trigger: str, exact: bool, same_instant=()):
         if trigger not in names:
             raise ValueError(f"trigger {trigger!r} not among inputs {names}")
+        if trigger in same_instant or not set(same_instant) <= set(names):
+            raise ValueError(f"same_instant {same_instant} must name other inputs of {names}")
         self.names = tuple(names)
         self.trigger = trigger
         self.exact = exact
+        self.same_instant = tuple(same_instant)
         self.latest = {name: None for name in self.names}
         self.last_step_ns = -1
+        self.waiting_ns = None     # wall clock: the trigger stamp a step waits on for its same-instant inputs
+        self.lagging = False       # a same-instant input fell a trigger behind: do not wait for it
 
     def mark_done(self, stamp_ns: int) -> None:
         """A step for ``stamp_ns`` ran without this rule (a watchdog went on without an input)."""
@@ -63,8 +73,20 @@ class StampedInputs:
             if step_ns < self.last_step_ns:
                 return SyncResult(OUT_OF_ORDER, step_ns)
         else:
-            if name != self.trigger:
-                return SyncResult(WAIT)
-            step_ns = stamp_ns
+            behind = [n for n in self.same_instant if self.latest[n][0] < self.latest[self.trigger][0]]
+            if name == self.trigger:
+                if behind and not self.lagging and self.waiting_ns is None:
+                    self.waiting_ns = stamp_ns
+                    return SyncResult(WAIT)
+                if behind and self.waiting_ns is not None:
+                    self.lagging = True    # what it waited for never came before this trigger
+                self.waiting_ns = None
+                step_ns = stamp_ns
+            else:
+                if not behind:
+                    self.lagging = False
+                if self.waiting_ns is None or behind:
+                    return SyncResult(WAIT)
+                step_ns, self.waiting_ns = self.waiting_ns, None
         self.last_step_ns = step_ns
         return SyncResult(NEW, step_ns, {key: entry[1] for key, entry in self.latest.items()})

@@ -44,7 +44,10 @@ class SlidingModeController(Node):
         exact = bool(self.get_parameter("use_sim_time").value)
         self.open_loop = self.params["control_law"] == "open_loop"
         command_input = "excitation" if self.open_loop else "target"
-        self.inputs = StampedInputs((command_input, "sensors"), trigger=command_input, exact=exact)
+        # The target comes from the same sample as the sensors (one allocator hop later): on the wall clock a
+        # step waits for that sample's sensors if the target overtook them. The excitation has its own clock.
+        self.inputs = StampedInputs((command_input, "sensors"), trigger=command_input, exact=exact,
+                                    same_instant=() if self.open_loop else ("sensors",))
         self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
         self.state_publisher = (create_publisher(self, self.topics["controller_state"])
                                 if self.params["publish_controller_state"] else None)

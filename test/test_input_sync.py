@@ -18,3 +18,26 @@ def test_latest_runs_on_every_trigger():
     assert inputs.offer("pressure", 7, "p").verdict == WAIT             # not the trigger
     result = inputs.offer("target", 12, "t2")
     assert result.verdict == NEW and result.values == {"target": "t2", "pressure": "p"}
+
+
+def test_latest_waits_for_a_same_instant_input_the_trigger_overtook():
+    inputs = StampedInputs(("target", "sensors"), trigger="target", exact=False, same_instant=("sensors",))
+    assert inputs.offer("sensors", 10, "s10").verdict == WAIT
+    assert inputs.offer("target", 10, "t10").verdict == NEW           # sensors already there
+    assert inputs.offer("target", 11, "t11").verdict == WAIT          # sensors of 11 still on their way
+    result = inputs.offer("sensors", 11, "s11")
+    assert result.verdict == NEW and result.stamp_ns == 11 and result.values == {"target": "t11", "sensors": "s11"}
+
+
+def test_latest_never_waits_past_the_next_trigger_nor_while_the_input_lags():
+    inputs = StampedInputs(("target", "sensors"), trigger="target", exact=False, same_instant=("sensors",))
+    inputs.offer("sensors", 10, "s10")
+    inputs.offer("target", 10, "t10")
+    assert inputs.offer("target", 11, "t11").verdict == WAIT
+    result = inputs.offer("target", 12, "t12")                          # sensors of 11 never came
+    assert result.verdict == NEW and result.values == {"target": "t12", "sensors": "s10"}
+    assert inputs.offer("target", 13, "t13").verdict == NEW            # lagging: no more waiting
+    assert inputs.offer("sensors", 12, "s12").verdict == WAIT          # still behind the trigger
+    assert inputs.offer("sensors", 13, "s13").verdict == WAIT          # caught up: waiting is back on
+    assert inputs.offer("target", 14, "t14").verdict == WAIT
+    assert inputs.offer("sensors", 14, "s14").verdict == NEW
