@@ -35,6 +35,7 @@ import time
 
 from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_to_end
 from pam_joint_control.node_runtime import default_loopback_environment
+from pam_joint_sim.command_timing import periods_elapsed
 
 
 def lockstep_rtf(duration_s: float, record: bool, folder: Path, composed: bool = False) -> float:
@@ -108,24 +109,24 @@ NEAR_FLOOR_MARGIN = 0.02   # late-period fraction allowed above the bare loop's 
 
 def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
     """The machine's own floor under the real-time figures: a bare loop that sleeps to each 1 kHz deadline
-    and does nothing else. A period is missed when the loop woke so late that the simulator's rule (step
-    every period that passed, sample once) would give it no sample of its own; on a virtual machine
-    whose host takes the CPU away for milliseconds at a time no program on it can do better."""
-    origin = time.monotonic()
-    done = skipped = 0
-    latenesses = []
-    while done < duration_s / period_s:
-        due_s = origin + (done + 1) * period_s
-        time.sleep(max(due_s - time.monotonic(), 0.0))
-        now = time.monotonic()
-        latenesses.append(now - due_s)
-        due = int(round((now - origin) / period_s))
-        if due > done + 1:
-            skipped += due - done - 1
-        done = max(due, done + 1)
+    and does nothing else, scored by the simulator's rule (periods_elapsed: a wake-up a whole period late
+    leaves a period without a sample). On a virtual machine whose host takes the CPU away for
+    milliseconds at a time, no program on it can do better."""
+    period_ns = int(round(period_s * 1e9))
+    periods = max(int(duration_s / period_s), 1)
+    origin_ns = time.monotonic_ns() + period_ns
+    sampled, latenesses = 0, []
+    done = -1
+    while done < periods - 1:
+        due_ns = origin_ns + (done + 1) * period_ns
+        time.sleep(max(due_ns - time.monotonic_ns(), 0) * 1e-9)
+        now_ns = time.monotonic_ns()
+        latenesses.append(now_ns - due_ns)
+        done = min(max(periods_elapsed(now_ns, origin_ns, period_ns), done + 1), periods - 1)
+        sampled += 1
     latenesses.sort()
-    return {"timer_floor_missed_fraction": skipped / done,
-            "timer_floor_wake_late_p99_ms": latenesses[int(0.99 * len(latenesses))] * 1e3}
+    return {"timer_floor_missed_fraction": (periods - sampled) / periods,
+            "timer_floor_wake_late_p99_ms": latenesses[int(0.99 * (len(latenesses) - 1))] * 1e-6}
 
 
 def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01,
@@ -142,6 +143,10 @@ def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, la
             break
         passed = joints
     return {f"joints_realtime_1khz{suffix}": passed, f"worst_late_fraction_by_joints{suffix}": tried}
+
+
+def _fraction(part: int, whole: int) -> float | None:
+    return part / whole if whole else None
 
 
 def batch_rtf(duration_s: float) -> float:
@@ -193,17 +198,18 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "recording_ratio": recording["ratio_on_over_off"],
         **floor_timer,
         "realtime_achieved_rate_hz": realtime["achieved_rate_hz"],
-        "realtime_skipped_fraction": realtime["skipped_periods"] / realtime["periods"],
+        "realtime_skipped_fraction": _fraction(realtime["skipped_periods"], realtime["periods"]),
         "realtime_late_fraction": realtime["late_fraction"],
         "realtime_latency_p50_ms": realtime["latency_p50_ms"], "realtime_latency_p99_ms": realtime["latency_p99_ms"],
         "realtime_composed_achieved_rate_hz": realtime_composed["achieved_rate_hz"],
         "realtime_composed_late_fraction": realtime_composed["late_fraction"],
-        "realtime_composed_skipped_fraction": realtime_composed["skipped_periods"] / realtime_composed["periods"],
+        "realtime_composed_skipped_fraction": _fraction(realtime_composed["skipped_periods"],
+                                                        realtime_composed["periods"]),
         "realtime_composed_latency_p50_ms": realtime_composed["latency_p50_ms"],
         "realtime_composed_latency_p99_ms": realtime_composed["latency_p99_ms"],
         "realtime_controllers_composed_late_fraction": realtime_controllers["late_fraction"],
-        "realtime_controllers_composed_skipped_fraction": (realtime_controllers["skipped_periods"]
-                                                           / realtime_controllers["periods"]),
+        "realtime_controllers_composed_skipped_fraction": _fraction(realtime_controllers["skipped_periods"],
+                                                                    realtime_controllers["periods"]),
         "realtime_controllers_composed_latency_p50_ms": realtime_controllers["latency_p50_ms"],
         "realtime_controllers_composed_latency_p99_ms": realtime_controllers["latency_p99_ms"],
         **joints,
@@ -238,6 +244,8 @@ BENCH_ROWS = (
     ("realtime_composed_latency_p99_ms", "real time composed: latency p99 [ms]", "< 2", ""),
     ("realtime_controllers_composed_late_fraction", "real time, controllers in one process, simulator apart: "
      "late periods", "< 0.01", ""),
+    ("realtime_controllers_composed_skipped_fraction", "real time, controllers in one process: periods stepped "
+     "unsampled", "", ""),
     ("realtime_controllers_composed_latency_p99_ms", "real time, controllers in one process: latency p99 [ms]",
      "< 2", ""),
     ("joints_realtime_1khz_composed", "composed joints side by side at 1 kHz with < 1 % late", "", ""),

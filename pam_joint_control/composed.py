@@ -1,6 +1,6 @@
 """All nodes of a joint in one process (``bringup --composed``): the same node classes, served by one loop
-in one thread, talking through the middleware's intra-process path instead of shared memory between
-processes.
+in one thread, handing messages to each other in process (HotLoop.connect_in_process) instead of
+through shared memory between processes.
 
 The simulator's HotLoop adopts every other node's hot-path subscriptions and periodic callbacks, and one
 executor holds all nodes for their services and clocks; the simulator's own run (lockstep or real time)

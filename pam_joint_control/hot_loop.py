@@ -122,10 +122,13 @@ class HotLoop:
             taken += 1
         return taken
 
-    def every(self, period_s: float, callback) -> None:
-        """Call ``callback()`` every ``period_s`` of monotonic time, without drift."""
+    def every(self, period_s: float, callback) -> int:
+        """Call ``callback()`` every ``period_s`` of monotonic time, on a fixed grid (no drift; a call late by
+        whole periods skips them and keeps the grid). Returns the first due time (time.monotonic_ns())."""
         period_ns = int(round(period_s * 1e9))
-        self.periodic.append([period_ns, time.monotonic_ns() + period_ns, callback])
+        first_due_ns = time.monotonic_ns() + period_ns
+        self.periodic.append([period_ns, first_due_ns, callback])
+        return first_due_ns
 
     def take_all(self) -> int:
         """Call the callback of every waiting message; return how many."""
@@ -186,9 +189,8 @@ class HotLoop:
                     self.next_service_ns = now_ns + self.service_period_ns
                 for entry in self.periodic:
                     if now_ns >= entry[1]:
-                        entry[1] += entry[0]
-                        if entry[1] <= now_ns:   # fell behind by whole periods: skip them
-                            entry[1] = now_ns + entry[0]
+                        # The next grid point after now: periods fallen behind are skipped, the grid kept.
+                        entry[1] += ((now_ns - entry[1]) // entry[0] + 1) * entry[0]
                         entry[2]()
                 # Only what the last wait found ready (a Python take per idle subscription is not free);
                 # anything that arrived since makes the next wait return at once.

@@ -12,9 +12,10 @@ Two rules, chosen by the clock, not by the node:
   with the newest message of every other input, as on hardware. Inputs
   named ``same_instant`` come from the same sample as the trigger (the
   muscle's sensors beside the target the allocator made from that
-  sample): if the trigger overtakes theirs, the step waits for it, but
-  never past the next trigger (then it runs on what it has, and stops
-  waiting until that input catches up).
+  sample, stamped within ``same_instant_tolerance_ns`` of it): if the
+  trigger overtakes theirs, the step waits for it, but never past the
+  next trigger (that one then runs on what it has, the waiting one is
+  dropped, and waiting stops until that input catches up).
 
 A message older than the one already held is refused (counted by caller).
 """
@@ -33,7 +34,7 @@ class SyncResult:
 
 
 class StampedInputs:
-    def __init__(self, names, trigger: str, exact: bool, same_instant=()):
+    def __init__(self, names, trigger: str, exact: bool, same_instant=(), same_instant_tolerance_ns: int = 0):
         if trigger not in names:
             raise ValueError(f"trigger {trigger!r} not among inputs {names}")
         if trigger in same_instant or not set(same_instant) <= set(names):
@@ -42,6 +43,7 @@ class StampedInputs:
         self.trigger = trigger
         self.exact = exact
         self.same_instant = tuple(same_instant)
+        self.same_instant_tolerance_ns = same_instant_tolerance_ns
         self.latest = {name: None for name in self.names}
         self.last_step_ns = -1
         self.waiting_ns = None     # wall clock: the trigger stamp a step waits on for its same-instant inputs
@@ -73,7 +75,8 @@ class StampedInputs:
             if step_ns < self.last_step_ns:
                 return SyncResult(OUT_OF_ORDER, step_ns)
         else:
-            behind = [n for n in self.same_instant if self.latest[n][0] < self.latest[self.trigger][0]]
+            oldest_ok_ns = self.latest[self.trigger][0] - self.same_instant_tolerance_ns
+            behind = [n for n in self.same_instant if self.latest[n][0] < oldest_ok_ns]
             if name == self.trigger:
                 if behind and not self.lagging and self.waiting_ns is None:
                     self.waiting_ns = stamp_ns

@@ -2,9 +2,10 @@
 
 Which muscle is the read-only parameter ``muscle_index`` (1 or 2); run one
 process per muscle, e.g. ``ros2 run pam_joint smc --ros-args -r __node:=smc_2
--p muscle_index:=2``. One step per target; the target, pressure and force
-and the muscle's sensors (pressure and force, one message) must carry the
-same stamp in lockstep (input_sync). ``control_law`` pid runs
+-p muscle_index:=2``. One step per target; the target and the muscle's
+sensors (pressure and force, one message) must carry the same stamp in
+lockstep, and on the wall clock a step waits for its target's sample
+(input_sync). ``control_law`` pid runs
 the PID baseline in its place; open_loop steps on ``muscle_<i>/excitation``
 instead of the target and applies its u through the same duty map
 (identification).
@@ -30,6 +31,11 @@ from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import muscle_topics
 
 
+# A hardware driver may stamp the pressure sensors and the encoder a little apart: within half of the
+# paper's 1 ms control period they count as one sample.
+SAME_SAMPLE_TOLERANCE_NS = 500_000
+
+
 class SlidingModeController(Node):
     def __init__(self, cli_args=None):
         super().__init__("smc", cli_args=cli_args)
@@ -47,7 +53,8 @@ class SlidingModeController(Node):
         # The target comes from the same sample as the sensors (one allocator hop later): on the wall clock a
         # step waits for that sample's sensors if the target overtook them. The excitation has its own clock.
         self.inputs = StampedInputs((command_input, "sensors"), trigger=command_input, exact=exact,
-                                    same_instant=() if self.open_loop else ("sensors",))
+                                    same_instant=() if self.open_loop else ("sensors",),
+                                    same_instant_tolerance_ns=SAME_SAMPLE_TOLERANCE_NS)
         self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
         self.state_publisher = (create_publisher(self, self.topics["controller_state"])
                                 if self.params["publish_controller_state"] else None)
@@ -125,7 +132,7 @@ class SlidingModeController(Node):
         if self.open_loop:
             command = self.loop.open_loop(values["excitation"], pressure)
         else:
-            command = self.loop.update(dt_s, values["target"], pressure, force)   # a non-finite force: hold
+            command = self.loop.update(dt_s, values["target"], pressure, force)
         duty = self.topics["valve_duty"].layout.serialize(stamp_ns, (command.inlet_duty, command.exhaust_duty))
         self.duty_publisher.publish(duty)
         self.cached_duty = duty

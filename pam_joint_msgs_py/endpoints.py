@@ -20,10 +20,11 @@ class ContractPublisher:
 
     While the readers the middleware has matched are exactly this process' own subscriptions of the
     topic, a message goes straight to them, and serializing, the middleware and the wake-up are
-    skipped; as soon as any other reader is matched (a recorder, ``ros2 topic echo``, another
+    skipped. As soon as any other reader is matched (a recorder, ``ros2 topic echo``, another
     process) every message goes through the middleware as usual, and the local subscriptions get it
-    from there, so no reader ever misses one or sees one twice. Everything else is the rclpy
-    publisher's.
+    from there, so no reader ever misses one or sees one twice; the topic then stays on the
+    middleware for good (going back could hand a local subscription a newer message before an older
+    one still queued in the middleware). Everything else is the rclpy publisher's.
     """
 
     __slots__ = ("publisher", "_local_readers", "_deliver")
@@ -43,10 +44,12 @@ class ContractPublisher:
 
     def publish(self, message) -> None:
         """Publish a message (or its serialized bytes)."""
-        if self._deliver is not None and self.publisher.get_subscription_count() <= self._local_readers:
-            self._deliver(message)
-        else:
-            self.publisher.publish(message)
+        if self._deliver is not None:
+            if self.publisher.get_subscription_count() <= self._local_readers:
+                self._deliver(message)
+                return
+            self._deliver = None   # a reader outside: the middleware from now on
+        self.publisher.publish(message)
 
     def __getattr__(self, name):
         return getattr(self.publisher, name)

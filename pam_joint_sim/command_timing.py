@@ -5,6 +5,13 @@ No rclpy: the simulator calls it with stamps and monotonic times; benchmarks rea
 from __future__ import annotations
 
 
+def periods_elapsed(now_ns: int, origin_ns: int, period_ns: int) -> int:
+    """Whole control periods from the grid's origin (a sample due at ``origin_ns``) to ``now_ns``: the
+    number of the latest period that has begun. A tick that wakes late still counts the period it
+    belongs to; only a wake-up a whole period late reveals a period without a sample."""
+    return (now_ns - origin_ns) // period_ns
+
+
 class CommandTiming:
     """For each published sensor stamp, when each commanding muscle's duty for it arrived.
 

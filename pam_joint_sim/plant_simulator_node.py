@@ -29,7 +29,7 @@ from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
 from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, MUSCLE_SENSORS_LAYOUT, PLANT_STATUS, TRUE_STATE, LayoutError,
                                       muscle_topics)
-from pam_joint_sim.command_timing import CommandTiming
+from pam_joint_sim.command_timing import CommandTiming, periods_elapsed
 from pam_joint_sim.plant import JointPlant
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
@@ -62,7 +62,7 @@ class PlantSimulator(Node):
             for i, t in enumerate(self.muscle_topics)]
         self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
         self.wall_origin_ns = None
-        self.realtime_origin_s = 0.0   # monotonic time of the first real-time sample
+        self.realtime_origin_ns = 0   # time.monotonic_ns() at which the first real-time sample is due
         self.finished = False
         self.stepping_started = None
         self.stepping_ended = None
@@ -195,7 +195,7 @@ class PlantSimulator(Node):
         if not self.lockstep:
             self.stepping_started = time.monotonic()
             self.get_logger().info("graph connected: real-time stepping started")
-            self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
+            self.realtime_origin_ns = self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
             self.hot.run(executor, stop, until=lambda: self.finished)
             return 0
         duration_ns = int(round(self.params["duration_s"] * 1e9))
@@ -243,15 +243,14 @@ class PlantSimulator(Node):
         """Keep the plant on the wall clock: step every control period that has passed (a late tick catches
         up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid."""
         now = time.monotonic()
+        due_steps = periods_elapsed(time.monotonic_ns(), self.realtime_origin_ns, self.plant.step_ns)
         if self.wall_origin_ns is None:
-            self.wall_origin_ns = self.get_clock().now().nanoseconds
-            self.realtime_origin_s = now
+            # Wall time of the grid's origin: the samples' stamps are origin + plant time, on the 1 ms grid.
+            self.wall_origin_ns = self.get_clock().now().nanoseconds - due_steps * self.plant.step_ns
             self.last_duty_wall = [now, now]   # arm the command watchdogs
-            self._publish_step(self.wall_origin_ns)
-            return
-        due_steps = int(round((now - self.realtime_origin_s) / self.params["control_period_s"]))
-        if due_steps <= self.steps:
-            return   # an early tick: this period's sensors are already out
+        first_sample = self.sent_step is None
+        if not first_sample and due_steps <= self.steps:
+            return   # this period's sensors are already out
         timeout_s = self.params["command_timeout_s"]
         for i in (0, 1):
             if self.commanding[i] and now - self.last_duty_wall[i] > timeout_s:
@@ -262,8 +261,9 @@ class PlantSimulator(Node):
         while self.steps < due_steps and not (duration_ns and self.plant.time_ns >= duration_ns):
             self._advance(self.wall_origin_ns + self.plant.time_ns)
             missed += 1
-        if awaited and missed > 1:
-            self.timing.skipped(missed - 1)
+        unsampled = missed if first_sample else missed - 1   # the periods passed without a sample of their own
+        if awaited and unsampled > 0:
+            self.timing.skipped(unsampled)
         stamp_ns = self.wall_origin_ns + self.plant.time_ns
         self._publish_step(stamp_ns)
         self.timing.sensors_sent(stamp_ns, time.monotonic(), awaited)

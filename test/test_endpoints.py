@@ -26,7 +26,7 @@ def test_without_a_route_every_message_goes_through_the_middleware():
     assert publisher.topic_name == "/joint_states"   # the rest is the rclpy publisher's
 
 
-def test_routed_messages_stay_local_until_a_reader_outside_matches():
+def test_routed_messages_stay_local_until_a_reader_outside_matches_then_stay_on_the_middleware():
     stub = StubPublisher(matched=2)
     delivered = []
     publisher = ContractPublisher(stub)
@@ -36,6 +36,7 @@ def test_routed_messages_stay_local_until_a_reader_outside_matches():
     stub.matched = 3                       # a recorder (or ros2 topic echo) matched
     publisher.publish(b"2")
     assert delivered == [b"1"] and stub.sent == [b"2"]   # once, through the middleware, to all readers
-    stub.matched = 2                       # it left again
+    stub.matched = 2                       # it left again; "2" may still wait in a local reader's queue
     publisher.publish(b"3")
-    assert delivered == [b"1", b"3"] and stub.sent == [b"2"]
+    assert delivered == [b"1"] and stub.sent == [b"2", b"3"]   # so "3" cannot overtake it
+    assert not publisher.routed_in_process

@@ -41,3 +41,11 @@ def test_latest_never_waits_past_the_next_trigger_nor_while_the_input_lags():
     assert inputs.offer("sensors", 13, "s13").verdict == WAIT          # caught up: waiting is back on
     assert inputs.offer("target", 14, "t14").verdict == WAIT
     assert inputs.offer("sensors", 14, "s14").verdict == NEW
+
+
+def test_same_instant_allows_a_driver_that_stamps_the_sensors_a_little_earlier():
+    inputs = StampedInputs(("target", "sensors"), trigger="target", exact=False, same_instant=("sensors",),
+                           same_instant_tolerance_ns=500)
+    inputs.offer("sensors", 990, "s")                                   # 10 ns before the encoder's stamp
+    assert inputs.offer("target", 1000, "t").verdict == NEW
+    assert inputs.offer("target", 2000, "t2").verdict == WAIT           # a whole sample behind: wait
