@@ -121,9 +121,11 @@ class SlidingModeController(Node):
             self.rejections.reject(name, "stamp older than the last one")
 
     def _step(self, stamp_ns: int, values: dict) -> None:
-        if self.sensor_watchdog.tripped:
+        if self.sensor_watchdog.tripped and not self.inputs.exact:
             # Pressure readings stopped (another input may still arrive): no step on stale data; the
-            # integral stays frozen until fresh pressure readings return.
+            # integral stays frozen until fresh pressure readings return. In lockstep a step only runs
+            # on the sensors of its own stamp, never stale: there the watchdog trips when the simulator
+            # waits for this very step (a slow allocator), and refusing it would lose the step.
             self._publish_safe()
             return
         dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
