@@ -104,6 +104,7 @@ def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: boo
     return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
 
 
+REALTIME_LATE_LIMIT = 0.01   # the issue's bound on late periods at 1 kHz
 NEAR_FLOOR_MARGIN = 0.02   # late-period fraction allowed above the bare loop's for the "near floor" joint count
 
 
@@ -129,20 +130,28 @@ def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
             "timer_floor_wake_late_p99_ms": latenesses[int(0.99 * (len(latenesses) - 1))] * 1e-6}
 
 
-def joints_in_real_time(duration_s: float, folder: Path, max_joints: int = 4, late_limit: float = 0.01,
-                        composed: bool = False, label: str = "") -> dict:
-    """The most joints (each a full graph, namespaced) that run side by side with fewer than ``late_limit``
-    late periods (in the worst joint)."""
-    passed, tried = 0, {}
-    suffix = ("_composed" if composed else "") + label
+def worst_late_fraction_by_joints(duration_s: float, folder: Path, stop_at: float, max_joints: int = 4,
+                                  composed: bool = False) -> dict:
+    """{joints: late fraction of the worst joint} for 1, 2, ... joints side by side (each a full graph,
+    namespaced), up to the first count whose worst joint reaches ``stop_at``."""
+    tried = {}
+    suffix = "_composed" if composed else ""
     for joints in range(1, max_joints + 1):
         timings = realtime_run(duration_s, folder / f"joints{suffix}_{joints}", joints, composed)
-        worst = max(t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings)
-        tried[joints] = worst
-        if worst >= late_limit:
+        tried[joints] = max(t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings)
+        if tried[joints] >= stop_at:
+            break
+    return tried
+
+
+def most_joints_under(tried: dict, late_limit: float) -> int:
+    """The most joints whose run, and every smaller one's, stayed under ``late_limit`` late periods."""
+    passed = 0
+    for joints in sorted(tried):
+        if tried[joints] >= late_limit:
             break
         passed = joints
-    return {f"joints_realtime_1khz{suffix}": passed, f"worst_late_fraction_by_joints{suffix}": tried}
+    return passed
 
 
 def _fraction(part: int, whole: int) -> float | None:
@@ -179,14 +188,17 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[0]
         realtime_controllers = realtime_run(duration_s, scratch / "realtime_controllers",
                                             controllers_composed=True)[0]
-        joints = joints_in_real_time(duration_s, scratch)
-        joints.update(joints_in_real_time(duration_s, scratch, composed=True))
-        # Below the machine's own floor no count can pass 1 %: how many composed joints stay within two
-        # points of what a bare sleep loop achieves.
-        near_floor = floor_timer["timer_floor_missed_fraction"] + NEAR_FLOOR_MARGIN
-        joints.update(joints_in_real_time(duration_s, scratch, composed=True, late_limit=near_floor,
-                                          label="_near_floor"))
-        joints["near_floor_late_limit"] = near_floor
+        separate = worst_late_fraction_by_joints(duration_s, scratch, stop_at=REALTIME_LATE_LIMIT)
+        # Below the machine's own floor no count can pass 1 %: also how many composed joints stay within two
+        # points of what a bare sleep loop achieves. One sweep to the wider limit answers both.
+        near_floor = max(floor_timer["timer_floor_missed_fraction"] + NEAR_FLOOR_MARGIN, REALTIME_LATE_LIMIT)
+        composed_joints = worst_late_fraction_by_joints(duration_s, scratch, stop_at=near_floor, composed=True)
+        joints = {"joints_realtime_1khz": most_joints_under(separate, REALTIME_LATE_LIMIT),
+                  "worst_late_fraction_by_joints": separate,
+                  "joints_realtime_1khz_composed": most_joints_under(composed_joints, REALTIME_LATE_LIMIT),
+                  "joints_realtime_1khz_composed_near_floor": most_joints_under(composed_joints, near_floor),
+                  "worst_late_fraction_by_joints_composed": composed_joints,
+                  "near_floor_late_limit": near_floor}
     steps_per_s = [rtf / 1e-3 for rtf in recording["rtf_recorder_off"]]   # 1 kHz: one step per simulated ms
     figures = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": sys.platform,

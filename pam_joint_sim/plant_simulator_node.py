@@ -242,8 +242,9 @@ class PlantSimulator(Node):
     def _on_realtime_tick(self) -> None:
         """Keep the plant on the wall clock: step every control period that has passed (a late tick catches
         up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid."""
-        now = time.monotonic()
-        due_steps = periods_elapsed(time.monotonic_ns(), self.realtime_origin_ns, self.plant.step_ns)
+        now_ns = time.monotonic_ns()
+        now = now_ns * 1e-9
+        due_steps = periods_elapsed(now_ns, self.realtime_origin_ns, self.plant.step_ns)
         if self.wall_origin_ns is None:
             # Wall time of the grid's origin: the samples' stamps are origin + plant time, on the 1 ms grid.
             self.wall_origin_ns = self.get_clock().now().nanoseconds - due_steps * self.plant.step_ns
