@@ -103,10 +103,15 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     assert truth.stamp_ns.min() > 1_600_000_000 * 10**9          # wall-clock stamps, not simulated time
     assert (np.diff(np.unique(truth.stamp_ns)) % 1_000_000 == 0).all()   # samples on the 1 ms grid
     summary = json.loads(summary_path.read_text())
-    # The plant keeps wall time even when a tick comes late (it steps the missed periods): 2 s simulated
-    # in about 2 s of wall time, not in 2 s / (achieved rate / 1 kHz).
+    # The plant keeps wall time even when a tick comes late (it steps the missed periods). Its samples are
+    # stamped grid origin + plant time, so a plant falling behind (2 s simulated in 2 s / (achieved rate /
+    # 1 kHz), 0.3 s behind by the end before this was fixed) would show as a growing gap between when the
+    # recorder got a sample and its stamp. One late tick at the very end, which a whole-run wall time
+    # counts, does not.
     assert summary["steps"] == 2000 and summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
-    assert summary["stepping_wall_s"] == pytest.approx(2.0, abs=0.05)
+    stamps, first = np.unique(truth.stamp_ns, return_index=True)
+    gap_s = (truth.receive_ns[first] - stamps) * 1e-9
+    assert np.median(gap_s[-400:]) - np.median(gap_s[:400]) == pytest.approx(0.0, abs=0.05)
     timing = summary["realtime"]   # periods: those with a commanding muscle (a watchdog trip leaves some out)
     assert 0 < timing["periods"] <= 2000
     assert timing["skipped_periods"] <= timing["late_periods"] <= timing["periods"]
