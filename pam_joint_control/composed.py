@@ -31,7 +31,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from pam_joint_control.node_runtime import StopFlag, default_loopback_environment
+from pam_joint_control.node_runtime import StopFlag, close_nodes, default_loopback_environment
 
 NODE_CLASSES = {
     "pam_joint_control.reference_generator_node": "ReferenceGenerator",
@@ -85,11 +85,7 @@ def main(argv=None) -> int:
         traceback.print_exc()
         code = 1
     finally:
-        for node in nodes:
-            if hasattr(node, "shutdown"):
-                node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        close_nodes(nodes)
     return code
 
 

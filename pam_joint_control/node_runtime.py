@@ -10,11 +10,15 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 import traceback
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+
+from pam_joint_msgs_py.endpoints import contract_publishers
 
 
 class StopFlag:
@@ -69,9 +73,21 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
             print(message, file=sys.stderr)
         code = 1
     finally:
-        if node is not None:
-            if hasattr(node, "shutdown"):
-                node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        close_nodes([node] if node is not None else [])
     return code
+
+
+def close_nodes(nodes, ack_budget_s: float = 0.5) -> None:
+    """Each node's ``shutdown()``, then up to ``ack_budget_s`` in all for the readers to acknowledge what was
+    published (a process that ends while the middleware still delivers loses its last messages to a
+    slower reader, say a recorder), then destroy the nodes and shut the context down."""
+    for node in nodes:
+        if hasattr(node, "shutdown"):
+            node.shutdown()
+    deadline = time.monotonic() + ack_budget_s
+    for node in nodes:
+        for publisher in contract_publishers(node):
+            publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown()
