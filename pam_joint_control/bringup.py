@@ -172,8 +172,10 @@ class Bringup:
             values.setdefault("clock_mode", spec.clock_mode)
             values.setdefault("duration_s", float(spec.duration_s))
             values.setdefault("min_subscribers", 2 if spec.record else 1)
-            if self._open_loop():
-                values.setdefault("min_joint_states_subscribers", 1 if spec.record else 0)
+            # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep the
+            # reference generator, which publishes one setpoint per sample.
+            values.setdefault("min_joint_states_subscribers",
+                              (not self._open_loop()) + bool(spec.record) + sim_time)
         else:
             values.setdefault("use_sim_time", sim_time)
         if node.startswith("smc_"):

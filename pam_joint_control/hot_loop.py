@@ -58,6 +58,7 @@ class HotLoop:
         self._wait_set = None
         self._in_process = collections.deque()   # (subscription, with_info, message) routed in this process
         self._ready = None   # indices of the subscriptions the last wait found ready; None: not known, take all
+        self._holding_handles = False
 
     def subscribe(self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False):
         """Subscribe to a contract Topic; ``callback(message)`` (or ``(message, info)``) runs in this loop.
@@ -168,17 +169,38 @@ class HotLoop:
         wait_set.wait(max(timeout_ns, 0))
         self._ready = [i for i in range(len(self.subscriptions)) if wait_set.is_ready("subscription", i)]
 
+    @contextlib.contextmanager
+    def holding_handles(self):
+        """Keep the context and the subscriptions from being destroyed while this loop uses them.
+
+        run() holds them for its own duration; a caller that runs the loop in short pieces (the lockstep
+        simulator, once per step) holds them across all of them instead: taking eleven handles costs
+        about as much as a control law. Re-entrant.
+        """
+        if self._holding_handles:
+            yield
+            return
+        with contextlib.ExitStack() as handles:
+            handles.enter_context(self.node.context.handle)
+            for subscription in self.subscriptions:
+                handles.enter_context(subscription.handle)
+            self._holding_handles = True
+            try:
+                yield
+            finally:
+                self._holding_handles = False
+
     def run(self, executor, stop, until=None, timeout_s: float | None = None) -> bool:
         """Serve messages, periodic callbacks and the executor until ``stop``, ``until()`` or the timeout.
 
         Returns True when ``until()`` became true, False otherwise.
         """
         deadline_ns = None if timeout_s is None else time.monotonic_ns() + int(timeout_s * 1e9)
-        with contextlib.ExitStack() as handles:
-            handles.enter_context(self.node.context.handle)
-            for subscription in self.subscriptions:
-                handles.enter_context(subscription.handle)
-            while not stop.requested and self.node.context.ok():
+        context = self.node.context
+        with self.holding_handles():
+            if not context.ok():
+                return False
+            while not stop.requested:
                 if until is not None and until():
                     return True
                 now_ns = time.monotonic_ns()
@@ -198,6 +220,8 @@ class HotLoop:
                 self._ready = ()
                 if taken:
                     continue
+                if not context.ok():   # before each wait, not each message: a wait lasts at most service_period_s
+                    return False
                 wake_ns = self.next_service_ns
                 for entry in self.periodic:
                     wake_ns = min(wake_ns, entry[1])

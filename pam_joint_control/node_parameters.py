@@ -44,7 +44,8 @@ REFERENCE_GENERATOR = ParameterSchema((
     P("mode", "torque_stiffness", "", "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6) or "
       "open_loop: valve excitation u per muscle for identification (Fig. 5; the smc nodes in open_loop)",
       choices=SETPOINT_MODES, read_only=True),
-    P("rate_hz", 1000.0, "Hz", "publish rate on the wall clock (with use_sim_time: every /clock tick)",
+    P("rate_hz", 1000.0, "Hz",
+      "publish rate on the wall clock (with use_sim_time: one setpoint per joint_states sample)",
       1.0, 10000.0, read_only=True),
     P("end_frequency_hz", 5.0, "Hz", "chirp and stepped_sine end frequency", 0.0, 100.0),
     P("sweep_steps", 9, "-", "stepped_sine: number of log-spaced frequencies", 1, 200),

@@ -1,15 +1,16 @@
 """reference_generator: publishes the torque/stiffness (or per-muscle force) setpoint with its rates,
 or in mode open_loop each muscle's valve excitation (identification, Fig. 5).
 
-With use_sim_time it publishes once per /clock tick, stamped with that tick,
-so the allocator in lockstep always has the setpoint of the step it runs;
-on the wall clock it publishes at ``rate_hz``, reference time counted from
-its start.
+With use_sim_time (lockstep) it publishes once per sample on joint_states,
+stamped with that sample, so the allocator always has the setpoint of the step
+it runs (/clock ticks less often than the steps: clock_period_s); on the wall
+clock it publishes at ``rate_hz``, reference time counted from its start.
 """
 from __future__ import annotations
 
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 
 from pam_joint_control.node_parameters import REFERENCE_GENERATOR
 from pam_joint_control.node_runtime import run_node
@@ -17,9 +18,11 @@ from pam_joint_control.ros_parameters import DeclaredParameters
 from pam_joint_control.setpoints import Excitation, JointSetpoint, SetpointGenerator
 from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import Health
+from pam_joint_control.input_checks import RejectionLog
 from pam_joint_control.hot_loop import HotLoop
+from pam_joint_msgs_py.cdr import header_stamp_ns
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import CLOCK, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
+from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
 
 
 class ReferenceGenerator(Node):
@@ -36,10 +39,11 @@ class ReferenceGenerator(Node):
         self.setpoint_publishers = [create_publisher(self, topic) for topic in topics]
         self.published = 0
         self.origin_ns = None
+        self.rejections = RejectionLog(self.get_logger())
         self.hot = HotLoop(self)
         if self.get_parameter("use_sim_time").value:
             self.origin_ns = 0   # simulated time starts at zero
-            self.hot.subscribe(CLOCK, self._on_clock)
+            self.hot.subscribe(JOINT_STATES, self._on_sample, raw=True)
         else:
             self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
         self.health = Health()
@@ -47,12 +51,20 @@ class ReferenceGenerator(Node):
 
     def _refresh_health(self) -> None:
         self.health.counters.update(published=self.published, mode=self.params["mode"])
+        self.rejections.report(self.health)
 
     def _rebuild(self, _changed) -> None:
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)
 
-    def _on_clock(self, message: Clock) -> None:
-        self.publish_at(stamp_to_ns(message.clock))
+    def _on_sample(self, data: bytes) -> None:
+        stamp_ns = header_stamp_ns(data)
+        if stamp_ns is None:   # not the little-endian frame our simulator sends: let rclpy read it
+            try:
+                stamp_ns = stamp_to_ns(deserialize_message(data, JointState).header.stamp)
+            except Exception as error:   # rclpy raises several types for bytes that are no JointState
+                self.rejections.reject(JOINT_STATES.name, f"unreadable JointState ({error})")
+                return
+        self.publish_at(stamp_ns)
 
     def _on_timer(self) -> None:
         self.publish_at(self.get_clock().now().nanoseconds)

@@ -155,8 +155,9 @@ def muscle_topic(muscle_index: int, leaf: str) -> str:
 
 
 CLOCK = Topic("/clock", Clock, "rosgraph_msgs/msg/Clock", "plant_simulator (lockstep)", "all (use_sim_time)",
-              "simulated time, one tick per control period")
-JOINT_STATES = Topic("joint_states", JointState, "sensor_msgs/msg/JointState", "plant_simulator", "allocator",
+              "simulated time, one tick per clock_period_s (10 ms; the steps go by stamps)")
+JOINT_STATES = Topic("joint_states", JointState, "sensor_msgs/msg/JointState", "plant_simulator",
+                     "allocator, reference_generator (lockstep)",
                      "encoder angle [rad], its difference quotient [rad/s], torque from the load cells [N m]")
 JOINT_SETPOINT = Topic("joint_setpoint", Float64MultiArray, "std_msgs/msg/Float64MultiArray",
                        "reference_generator", "allocator", "torque and stiffness setpoint with rates",

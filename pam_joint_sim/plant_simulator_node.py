@@ -4,8 +4,9 @@ It consumes what a valve driver would (per-muscle inlet/exhaust duty) and
 publishes what real sensors would (encoder JointState; each muscle's pressure
 and load cell force, sampled together), plus its true state and counters on topics of their own.
 
-clock_mode lockstep: it owns /clock and advances one control period only
-when both muscles' duties for the current step have arrived. A step whose
+clock_mode lockstep: it owns /clock (a tick every clock_period_s of simulated
+time) and advances one control period only when both muscles' duties for the
+current step have arrived. A step whose
 duties do not come within lockstep_timeout_s is re-sent once (a lost
 message), then counted as a timeout; the silent muscle's valves go to the safe
 state and lockstep goes on without it until its controller sends again.
@@ -52,6 +53,7 @@ class PlantSimulator(Node):
         self.muscle_topics = [muscle_topics(i) for i in (1, 2)]
         self.latest_duty_stamp_ns = [-1, -1]
         self.clock_publisher = create_publisher(self, CLOCK) if self.lockstep else None
+        self.clock_period_ns = int(round(self.params["clock_period_s"] * 1e9))
         self.joint_publisher = create_publisher(self, JOINT_STATES)
         self.sensor_publishers = [create_publisher(self, t["sensors"]) for t in self.muscle_topics]
         self.truth_publisher = create_publisher(self, TRUE_STATE)
@@ -131,7 +133,7 @@ class PlantSimulator(Node):
                 publisher.publish(data)
             return
         outgoing = []
-        if self.clock_publisher is not None:
+        if self.clock_publisher is not None and stamp_ns % self.clock_period_ns < self.plant.step_ns:
             outgoing.append((self.clock_publisher, serialize_clock(stamp_ns)))
         readings = self.plant.read_sensors()
         effort = self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])
@@ -198,10 +200,21 @@ class PlantSimulator(Node):
             self.realtime_origin_ns = self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
             self.hot.run(executor, stop, until=lambda: self.finished)
             return 0
-        duration_ns = int(round(self.params["duration_s"] * 1e9))
-        timeout_s = self.params["lockstep_timeout_s"]
         self.stepping_started = time.monotonic()
         self.get_logger().info("graph connected: lockstep stepping started")
+        with self.hot.holding_handles():   # the loop runs in one piece per step: hold its handles throughout
+            early_exit = self._run_lockstep(executor, stop)
+        if early_exit is not None:
+            return early_exit
+        self.finished = True
+        self.stepping_ended = time.monotonic()
+        self._publish_status(self.plant.time_ns)
+        return 0
+
+    def _run_lockstep(self, executor, stop) -> int | None:
+        """Step until the duration or a stop; an exit code if the first step never closed (None: it ran)."""
+        duration_ns = int(round(self.params["duration_s"] * 1e9))
+        timeout_s = self.params["lockstep_timeout_s"]
         startup_deadline = time.monotonic() + self.params["startup_timeout_s"]
         while not stop.requested:
             stamp_ns = self.plant.time_ns
@@ -233,10 +246,7 @@ class PlantSimulator(Node):
                             self._go_safe(i, f"no duties for t={stamp_ns * 1e-9:.3f} s within "
                                              f"{2 * timeout_s:g} s (lockstep goes on without it)")
             self._advance(stamp_ns)
-        self.finished = True
-        self.stepping_ended = time.monotonic()
-        self._publish_status(self.plant.time_ns)
-        return 0
+        return None
 
     # -- real time -------------------------------------------------------------------------
     def _on_realtime_tick(self) -> None:

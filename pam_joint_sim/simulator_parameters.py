@@ -19,6 +19,10 @@ PLANT_SIMULATOR = ParameterSchema((
       0.0, 1e7, read_only=True),
     P("lockstep_timeout_s", 0.5, "s", "wall time to wait for a step's duties (re-sent once) before that "
       "muscle's valves go to the safe state and the simulator goes on without it", 0.001, 60.0, read_only=True),
+    P("clock_period_s", 0.01, "s", "lockstep: simulated time between /clock messages (every node reads each "
+      "one; the steps go by their messages' stamps, so only watchdogs and parameters look at this clock); "
+      "at most 0.1 s, well inside the nodes' 0.5 s allowance for stamps ahead of their clock",
+      1e-4, 0.1, read_only=True),
     P("command_timeout_s", 0.05, "s", "real time: a muscle without a duty command for this long goes safe",
       0.001, 60.0, read_only=True),
     P("safe_valve_state", "hold", "", "what the valve driver does without commands: hold (both closed) or vent",

@@ -55,11 +55,13 @@ def test_lockstep_graph_equals_the_batch_loop_bit_for_bit(lockstep_bag):
 def test_bag_holds_every_step_of_every_topic(lockstep_bag):
     bag = read_bag(lockstep_bag)
     steps = int(DURATION_S * 1000) + 1
-    for name in ("/clock", "/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/sensors",
+    for name in ("/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/sensors",
                  "/muscle_2/sensors", "/muscle_1/target"):
         # A step may be re-sent (byte for byte: step 0 while discovery connects the graph, any step
         # whose duties were late), so count distinct stamps.
         assert np.unique(bag.topics[name].stamp_ns).size == steps, name
+    clock_ticks = np.unique(bag.topics["/clock"].stamp_ns)   # every clock_period_s (0.01 s) of simulated time
+    assert np.array_equal(clock_ticks, np.arange(0, steps, 10) * 1_000_000)
     for index in (1, 2):   # every step; after the last, the hold command of the watchdog and of shutdown
         duty = bag.series(f"muscle_{index}/valve_duty")
         assert np.unique(duty.stamp_ns).size == steps
