@@ -7,7 +7,10 @@ Two rules, chosen by the clock, not by the node:
   step's duties arrive, so waiting costs nothing and the run is
   deterministic. If the same complete set shows up again (the simulator
   re-sends a step whose duties it never got), the step is *repeated*: the
-  node re-publishes its cached output without integrating twice.
+  node re-publishes its cached output without integrating twice. Each
+  input keeps its last ``BACKLOG`` stamps, so a node that stalled while
+  the simulator went on without it (lockstep timeouts) catches up on
+  every step it missed, in order, instead of only the newest one.
 * latest (wall clock): a step runs whenever the trigger input arrives,
   with the newest message of every other input, as on hardware. Inputs
   named ``same_instant`` come from the same sample as the trigger (the
@@ -24,6 +27,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 NEW, REPEAT, WAIT, OUT_OF_ORDER = "new", "repeat", "wait", "out_of_order"
+
+# Stamps kept per input in exact mode. A stalled node falls about one step behind per second of stall
+# (the simulator waits lockstep_timeout_s twice per step), so 16 steps cover a stall of many seconds.
+BACKLOG = 16
 
 
 @dataclass
@@ -45,6 +52,7 @@ class StampedInputs:
         self.same_instant = tuple(same_instant)
         self.same_instant_tolerance_ns = same_instant_tolerance_ns
         self.latest = {name: None for name in self.names}
+        self.recent = {name: {} for name in self.names}   # exact: stamp -> value, oldest first, at most BACKLOG
         self.last_step_ns = -1
         self.waiting_ns = None     # wall clock: the trigger stamp a step waits on for its same-instant inputs
         self.lagging = False       # a same-instant input fell a trigger behind: do not wait for it
@@ -63,33 +71,49 @@ class StampedInputs:
         if held is not None and stamp_ns < held[0]:
             return SyncResult(OUT_OF_ORDER, stamp_ns)
         self.latest[name] = (stamp_ns, value)
+        if self.exact:
+            return self._offer_exact(name, stamp_ns, value)
+        return self._offer_latest(name, stamp_ns)
+
+    def _offer_latest(self, name: str, stamp_ns: int) -> SyncResult:
+        """The step of the trigger's stamp on the newest of every input (waiting for same-instant ones)."""
         if any(entry is None for entry in self.latest.values()):
             return SyncResult(WAIT)
-        if self.exact:
-            stamps = {entry[0] for entry in self.latest.values()}
-            if len(stamps) != 1:
+        oldest_ok_ns = self.latest[self.trigger][0] - self.same_instant_tolerance_ns
+        behind = [n for n in self.same_instant if self.latest[n][0] < oldest_ok_ns]
+        if name == self.trigger:
+            if behind and not self.lagging and self.waiting_ns is None:
+                self.waiting_ns = stamp_ns
                 return SyncResult(WAIT)
-            step_ns = stamps.pop()
-            if step_ns == self.last_step_ns:
-                return SyncResult(REPEAT, step_ns)
-            if step_ns < self.last_step_ns:
-                return SyncResult(OUT_OF_ORDER, step_ns)
+            if behind and self.waiting_ns is not None:
+                self.lagging = True    # what it waited for never came before this trigger
+            self.waiting_ns = None
+            step_ns = stamp_ns
         else:
-            oldest_ok_ns = self.latest[self.trigger][0] - self.same_instant_tolerance_ns
-            behind = [n for n in self.same_instant if self.latest[n][0] < oldest_ok_ns]
-            if name == self.trigger:
-                if behind and not self.lagging and self.waiting_ns is None:
-                    self.waiting_ns = stamp_ns
-                    return SyncResult(WAIT)
-                if behind and self.waiting_ns is not None:
-                    self.lagging = True    # what it waited for never came before this trigger
-                self.waiting_ns = None
-                step_ns = stamp_ns
-            else:
-                if not behind:
-                    self.lagging = False
-                if self.waiting_ns is None or behind:
-                    return SyncResult(WAIT)
-                step_ns, self.waiting_ns = self.waiting_ns, None
+            if not behind:
+                self.lagging = False
+            if self.waiting_ns is None or behind:
+                return SyncResult(WAIT)
+            step_ns, self.waiting_ns = self.waiting_ns, None
         self.last_step_ns = step_ns
         return SyncResult(NEW, step_ns, {key: entry[1] for key, entry in self.latest.items()})
+
+    def _offer_exact(self, name: str, stamp_ns: int, value) -> SyncResult:
+        """The step of ``stamp_ns`` once every input holds that stamp (among its recent ones)."""
+        recent = self.recent[name]
+        recent[stamp_ns] = value   # a re-send replaces its own entry
+        if len(recent) > BACKLOG:
+            del recent[next(iter(recent))]
+        values = {}
+        for other, held in self.recent.items():
+            if stamp_ns not in held:
+                return SyncResult(WAIT)
+            values[other] = held[stamp_ns]
+        if stamp_ns == self.last_step_ns:
+            return SyncResult(REPEAT, stamp_ns)
+        if stamp_ns < self.last_step_ns:
+            # A step already run: the node went on without this late input (and counted that); a later
+            # step must not run twice, nor an earlier one after it.
+            return SyncResult(WAIT)
+        self.last_step_ns = stamp_ns
+        return SyncResult(NEW, stamp_ns, values)

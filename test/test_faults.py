@@ -87,13 +87,10 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     assert safe_2.max() == 1.0 and safe_2[-1] == 0.0          # went safe, then rejoined
     assert status.column("muscle_1_safe").max() == 0.0        # the other muscle never did
     assert status.column("command_watchdog_trips")[-1] >= 1
-    # Muscle 1 commanded every step from muscle 2's trip (within one 100 ms status period before the first
-    # status that shows it) to the end. Not from the start: a fresh-clone run once saw the allocator stall
-    # for 1.5 s at t = 0.23 s, before the kill, and the lockstep go on without two of its steps.
+    # Muscle 1 commanded every step, through muscle 2's trip and rejoin (a stall of another node on the way,
+    # as a fresh-clone run once saw of the allocator, is caught up on: test_stalled_allocator_...).
     steps = np.unique(bag.series("muscle_1/valve_duty").stamp_ns)
-    went_safe_ns = status.stamp_ns[safe_2 == 1.0].min()
-    window = np.arange(max(went_safe_ns - 100_000_000, 0), 14_000_000_001, 1_000_000)
-    missing = np.setdiff1d(window, steps)
+    missing = np.setdiff1d(np.arange(0, 14_000_000_001, 1_000_000), steps)
     assert missing.size == 0, missing[:5]
     run = run_signals(bag)
     tail = run.time_s > run.time_s[-1] - 1.0                     # tracking again in the last second
@@ -101,6 +98,27 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     assert error < 0.1, error
     assert any(r.node == "/plant_simulator" and r.level == ERROR and "muscle 2" in r.message
                for r in read_diagnostics(graph.bag))
+
+
+def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
+    """SIGSTOP the allocator for 1.5 s: the simulator goes on without its steps (lockstep timeouts, valves
+    held); once resumed, the allocator works through the queued steps in order, so every step still gets
+    its targets and duties (input_sync's backlog), not only the newest."""
+    graph = Graph(tmp_path, duration_s=5.0)
+    time.sleep(2.0)
+    allocator = graph.node("allocator").process
+    allocator.send_signal(signal.SIGSTOP)
+    time.sleep(1.5)
+    allocator.send_signal(signal.SIGCONT)
+    graph.finish()
+    bag = read_bag(graph.bag)
+    _assert_invariants(bag)
+    assert bag.series("plant/status").column("lockstep_timeouts")[-1] >= 1   # the stall did hold up steps
+    every_step = np.arange(0, 5_000_000_001, 1_000_000)
+    for index in (1, 2):
+        for topic in (f"muscle_{index}/target", f"muscle_{index}/valve_duty"):
+            missing = np.setdiff1d(every_step, bag.series(topic).stamp_ns)
+            assert missing.size == 0, (topic, missing[:5])
 
 
 def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path):

@@ -49,3 +49,29 @@ def test_same_instant_allows_a_driver_that_stamps_the_sensors_a_little_earlier()
     inputs.offer("sensors", 990, "s")                                   # 10 ns before the encoder's stamp
     assert inputs.offer("target", 1000, "t").verdict == NEW
     assert inputs.offer("target", 2000, "t2").verdict == WAIT           # a whole sample behind: wait
+
+
+def test_exact_catches_up_on_every_step_a_stall_left_queued():
+    """A node that stalled takes the queued messages input by input (all measurements, then all setpoints):
+    each step still runs, in order, not only the newest."""
+    inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=True)
+    for stamp in (230, 230, 231, 232):                                  # 230 re-sent once
+        assert inputs.offer("measurement", stamp, f"m{stamp}").verdict == WAIT
+    steps = [inputs.offer("setpoint", stamp, f"s{stamp}") for stamp in (230, 231, 232)]
+    assert [(r.verdict, r.stamp_ns) for r in steps] == [(NEW, 230), (NEW, 231), (NEW, 232)]
+    assert steps[1].values == {"measurement": "m231", "setpoint": "s231"}
+    assert inputs.offer("measurement", 232, "m232").verdict == REPEAT
+
+
+def test_exact_keeps_a_bounded_backlog_and_never_steps_back():
+    from pam_joint_control.input_sync import BACKLOG
+
+    inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=True)
+    for stamp in range(BACKLOG + 5):
+        inputs.offer("measurement", stamp, stamp)
+    assert len(inputs.recent["measurement"]) == BACKLOG
+    assert inputs.offer("setpoint", 0, "lost").verdict == WAIT          # fell out of the backlog
+    assert inputs.offer("setpoint", 10, "s10").verdict == NEW
+    inputs.mark_done(12)                                                # a watchdog went on without it
+    assert inputs.offer("setpoint", 11, "s11").verdict == WAIT           # a step already passed: ignored
+    assert inputs.offer("setpoint", 12, "s12").verdict == REPEAT
