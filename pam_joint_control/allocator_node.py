@@ -90,13 +90,12 @@ class Allocator(Node):
         values = self.params.values
         self.geometry = geometry_from(values)
         self.supply_pa = values["supply_pressure_pa"]
-        state = self.supervisor
-        self.supervisor = SetpointSupervisor(values["setpoint_timeout_s"], values["setpoint_hold_s"],
-                                             values["safe_ramp_s"], self._safe_setpoint())
-        if state is not None:   # keep where it was, so a live change does not jump
-            self.supervisor.state, self.supervisor.last_output = state.state, state.last_output
-            self.supervisor.stale_from, self.supervisor.recover_from = state.stale_from, state.recover_from
-            self.supervisor.recover_start_s = state.recover_start_s
+        limits = (values["setpoint_timeout_s"], values["setpoint_hold_s"], values["safe_ramp_s"],
+                  self._safe_setpoint())
+        if self.supervisor is None:
+            self.supervisor = SetpointSupervisor(*limits)
+        else:   # keep where it was, so a live change does not jump
+            self.supervisor.configure(*limits)
 
     def _on_joint_states(self, data: bytes) -> None:
         try:

@@ -62,7 +62,8 @@ ALLOCATOR = ParameterSchema(MODEL, (
       read_only=True),
     P("setpoint_timeout_s", 0.05, "s", "a setpoint older than this (in stamp time) is stale", 1e-3, 10.0),
     P("setpoint_hold_s", 0.5, "s", "a stale setpoint is held this long, then ramped to the safe one", 0.0, 60.0),
-    P("safe_ramp_s", 2.0, "s", "duration of the ramp to the safe setpoint, and back to fresh ones", 1e-3, 60.0),
+    P("safe_ramp_s", 2.0, "s", "duration of the ramp to the safe setpoint, and the longest blend back to "
+      "fresh ones (after a shorter outage: as long as it lasted)", 1e-3, 60.0),
     P("safe_torque_nm", 0.0, "N m", "safe joint torque when setpoints stop", -200.0, 200.0),
     P("safe_stiffness_nm_per_rad", 2.0, "N m/rad", "safe joint stiffness when setpoints stop", 0.0, 1e3),
     P("setpoint_wait_s", 0.1, "s", "lockstep: wall time to wait for a step's setpoint before going on with the "

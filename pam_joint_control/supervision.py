@@ -82,20 +82,28 @@ class SetpointSupervisor:
 
     A setpoint up to ``timeout_s`` old is fresh. Older, the last output is held (rates zero) for
     ``hold_s``, then blends over ``ramp_s`` to ``safe`` (ramping_to_safe). When setpoints come
-    back, the output blends from wherever it was to the fresh setpoint over ``ramp_s``
-    (recovering), so no target jumps.
+    back, the output blends from wherever it was to the fresh setpoint (recovering), so no target
+    jumps, over as long as the setpoints were missing, at most ``ramp_s``: after a hiccup of 60 ms
+    (a loaded machine) the output is back on the setpoint at about the setpoint's own pace, instead
+    of tracking a two-second blend.
     """
 
     def __init__(self, timeout_s: float, hold_s: float, ramp_s: float, safe):
+        self.configure(timeout_s, hold_s, ramp_s, safe)
+        self.state = FRESH
+        self.last_output = None
+        self.stale_from = None
+        self.stale_since_s = 0.0   # when the setpoint was last found stale
+        self.recover_from = None
+        self.recover_start_s = 0.0
+        self.recover_s = self.ramp_s
+
+    def configure(self, timeout_s: float, hold_s: float, ramp_s: float, safe) -> None:
+        """New limits and safe setpoint; the state (and a hold or blend under way) carries on."""
         self.timeout_s = timeout_s
         self.hold_s = hold_s
         self.ramp_s = max(ramp_s, 1e-9)
         self.safe = safe
-        self.state = FRESH
-        self.last_output = None
-        self.stale_from = None
-        self.recover_from = None
-        self.recover_start_s = 0.0
 
     def effective(self, now_s: float, setpoint, setpoint_time_s: float):
         """The setpoint to allocate at ``now_s`` given the newest one, stamped ``setpoint_time_s``."""
@@ -103,11 +111,13 @@ class SetpointSupervisor:
         if age <= self.timeout_s:
             if self.state in (HOLDING, RAMPING_TO_SAFE):
                 self.recover_from, self.recover_start_s = self.last_output, now_s
+                missing_s = now_s - self.stale_since_s + self.timeout_s
+                self.recover_s = min(self.ramp_s, max(missing_s, 1e-3))
             output, self.state = setpoint, FRESH
             if self.recover_from is not None:
-                weight, weight_rate = quintic_blend((now_s - self.recover_start_s) / self.ramp_s)
+                weight, weight_rate = quintic_blend((now_s - self.recover_start_s) / self.recover_s)
                 if weight < 1.0:
-                    output = blend(self.recover_from, setpoint, weight, weight_rate / self.ramp_s)
+                    output = blend(self.recover_from, setpoint, weight, weight_rate / self.recover_s)
                     self.state = RECOVERING
                 else:
                     self.recover_from = None
@@ -115,6 +125,7 @@ class SetpointSupervisor:
             if self.state not in (HOLDING, RAMPING_TO_SAFE):
                 self.stale_from = still(self.last_output if self.last_output is not None else setpoint)
                 self.recover_from = None
+                self.stale_since_s = now_s
             weight, weight_rate = quintic_blend((age - self.timeout_s - self.hold_s) / self.ramp_s)
             output = blend(self.stale_from, self.safe, weight, weight_rate / self.ramp_s)
             self.state = HOLDING if weight == 0.0 else RAMPING_TO_SAFE

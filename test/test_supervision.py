@@ -81,3 +81,26 @@ def test_force_loop_for_any_input_at_all(dt, force_target, pressure_target, rate
         assert 0.0 <= command.inlet_duty <= 1.0 and 0.0 <= command.exhaust_duty <= 1.0
         assert command.inlet_duty == 0.0 or command.exhaust_duty == 0.0
         assert math.isfinite(loop.law.integral_pa)
+
+
+def test_supervisor_returns_from_a_brief_hold_in_about_the_time_it_lasted():
+    """A 60 ms gap (a loaded machine's hiccup) holds the output; fresh setpoints are tracked again within
+    about that time, not after the whole safe_ramp_s."""
+    supervisor = SetpointSupervisor(timeout_s=0.05, hold_s=0.5, ramp_s=2.0, safe=SAFE)
+
+    def sine(t):
+        return JointSetpoint(6.8 + math.sin(3.0 * t), 3.0 * math.cos(3.0 * t), 5.0, 0.0)
+
+    for k in range(1000):                           # fresh, 1 ms steps
+        supervisor.effective(k * 1e-3, sine(k * 1e-3), k * 1e-3)
+    outputs = []
+    for k in range(1000, 1060):                     # setpoints stop for 60 ms
+        outputs.append(supervisor.effective(k * 1e-3, sine(0.999), 0.999).torque_nm)
+    assert supervisor.state == HOLDING
+    previous = outputs[-1]
+    for k in range(1060, 1400):                     # back
+        output = supervisor.effective(k * 1e-3, sine(k * 1e-3), k * 1e-3)
+        assert abs(output.torque_nm - previous) < 0.02   # no jump
+        previous = output.torque_nm
+        if k * 1e-3 >= 1.060 + 0.12:
+            assert supervisor.state == FRESH and output == sine(k * 1e-3), k
