@@ -327,17 +327,39 @@ class Bringup:
         return {node.label: node.process.returncode for node in self.processes}
 
 
+def node_schema(node: str):
+    """The declared parameters of one of the graph's nodes by its name (smc_1, plant_simulator, recorder,
+    ...), or None for a name the bringup does not start."""
+    from pam_joint_control.node_parameters import ALLOCATOR, REFERENCE_GENERATOR, SMC
+    from pam_joint_control.recorder_node import RECORDER
+    from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
+    schemas = {"reference_generator": REFERENCE_GENERATOR, "allocator": ALLOCATOR, "smc_1": SMC, "smc_2": SMC,
+               SIMULATOR[0]: PLANT_SIMULATOR, "recorder": RECORDER}
+    return schemas.get(node)
+
+
 def parse_overrides(items) -> dict:
-    """'node:param=value' strings into {node: {param: value}}, values as YAML scalars."""
+    """'node:param=value' strings into {node: {param: value}}, values as YAML scalars, checked against the
+    node's declared parameters before anything starts (a node would only log the rejection and run on
+    its default). A whole number for a float parameter (rate_hz=200) becomes that float, as rcl would
+    not convert it."""
     from ruamel.yaml import YAML
     overrides: dict = {}
     for item in items or []:
         try:
-            target, value = item.split("=", 1)
+            target, text = item.split("=", 1)
             node, parameter = target.split(":", 1)
         except ValueError:
             raise SystemExit(f"--set {item!r}: expected node:parameter=value")
-        overrides.setdefault(node, {})[parameter] = YAML(typ="safe").load(value)
+        value = YAML(typ="safe").load(text)
+        schema = node_schema(node)
+        if schema is not None and parameter != "use_sim_time":
+            problem = schema.check(parameter, value)
+            if problem:
+                raise SystemExit(f"--set {item!r}: {problem}")
+            if schema.specs[parameter].value_type is float:
+                value = float(value)
+        overrides.setdefault(node, {})[parameter] = value
     return overrides
 
 

@@ -55,3 +55,17 @@ def test_config_gives_nodes_the_table_i_values():
 
 def test_model_parameters_are_read_only():
     assert all(spec.read_only for spec in MODEL)
+
+
+def test_bringup_overrides_are_checked_before_anything_starts():
+    from pam_joint_control.bringup import parse_overrides
+
+    overrides = parse_overrides(["reference_generator:rate_hz=200", "smc_2:duty_map=paper", "other_node:anything=1"])
+    assert overrides["reference_generator"]["rate_hz"] == 200.0
+    assert isinstance(overrides["reference_generator"]["rate_hz"], float)   # rcl refuses an int for a double
+    assert overrides["smc_2"] == {"duty_map": "paper"} and overrides["other_node"] == {"anything": 1}
+    for bad, reason in (("allocator:setpoint_timeout_s=-1", "outside"), ("smc_1:no_such=1", "unknown parameter"),
+                        ("plant_simulator:clock_period_s=fast", "expected float"),
+                        ("recorder:storage=zip", "is not one of")):
+        with pytest.raises(SystemExit, match=reason):
+            parse_overrides([bad])
