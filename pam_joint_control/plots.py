@@ -36,10 +36,17 @@ def _new(rows: int, run: RunSignals, what: str):
 
 def _focus_after_settling(axis, time_s, *series) -> None:
     """Shade the settling time and scale the axis to the settled part (the start-up transient is far larger)."""
-    axis.axvspan(time_s[0], SETTLE_S, color="0.93", zorder=0, label=f"settling ({SETTLE_S:g} s, not scored)")
-    settled = time_s >= SETTLE_S
-    if settled.any():
-        values = np.concatenate([np.asarray(v)[settled] for v in series])
+    _focus_lines_after_settling(axis, [(time_s, values) for values in series])
+
+
+def _focus_lines_after_settling(axis, lines) -> None:
+    """_focus_after_settling for lines of (time_s, values) that need not share their time axis (runs on the
+    wall clock have as many samples as their simulator took)."""
+    start = min(float(np.asarray(t)[0]) for t, _ in lines)
+    axis.axvspan(start, SETTLE_S, color="0.93", zorder=0, label=f"settling ({SETTLE_S:g} s, not scored)")
+    settled = [np.asarray(v)[np.asarray(t) >= SETTLE_S] for t, v in lines]
+    if any(part.size for part in settled):
+        values = np.concatenate(settled)
         low, high = float(values.min()), float(values.max())
         margin = 0.1 * (high - low) or 1e-3
         axis.set_ylim(low - margin, high + margin)
@@ -153,7 +160,7 @@ def figure_comparison(runs: dict):
             reference = s.get("force_1_ref", s["target_force_1"])
             axes[0].plot(t, s["true_force_1_n"] - reference, **style)
     for axis in axes:
-        _focus_after_settling(axis, first.time_s, *[line.get_ydata() for line in axis.get_lines()])
+        _focus_lines_after_settling(axis, [(line.get_xdata(), line.get_ydata()) for line in axis.get_lines()])
     if joint:
         axes[0].set_ylabel("torque error [N m]")
         axes[1].set_ylabel("stiffness error [N m/rad]")

@@ -74,6 +74,22 @@ def test_compare_prints_side_by_side_and_plots(demo_run, tmp_path):
     assert result.stdout.count("fig7_torque_stiffness") == 2
 
 
+def test_compare_overlays_runs_of_different_lengths():
+    """Runs on the wall clock have as many samples as their simulator took (skipped periods)."""
+    from pam_joint_control.node_parameters import MODEL
+    from pam_joint_control.run_metrics import RunSignals
+
+    def run(samples):
+        t = np.linspace(0.0, 3.0, samples)
+        description = {"scenario": "fig7_torque_stiffness", "model": {p.name: p.default for p in MODEL}}
+        return RunSignals(t, description, {"torque_ref": np.sin(t), "true_torque_nm": np.sin(t) + 0.01,
+                                           "stiffness_ref": 5.0 + 0 * t, "true_stiffness_nm_per_rad": 5.0 + 0 * t})
+    figure = plots.figure_comparison({"a": run(3001), "b": run(2870)})
+    low, high = figure.axes[0].get_ylim()
+    assert low < 0.01 < high and high - low < 0.1                  # scaled to the settled errors of both
+    plots.plt.close(figure)
+
+
 def _bag_with_only_clock(path):
     typestore = get_typestore(Stores.ROS2_JAZZY)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
