@@ -167,11 +167,12 @@ class Allocator(Node):
             self._step_without_fresh_setpoint()
 
     def _step_without_fresh_setpoint(self) -> None:
-        stamp_ns, angle = self.inputs.pending()
+        """Every waiting step, oldest first, on the held setpoint (the supervisor ages it)."""
         held = self.inputs.latest["setpoint"]
         setpoint_stamp_ns, setpoint = held[1] if held is not None else (-(10 ** 18), self._safe_setpoint())
-        self.inputs.mark_done(stamp_ns)
-        self._step(stamp_ns, angle, setpoint_stamp_ns, setpoint)
+        for stamp_ns, angle in self.inputs.all_pending():
+            self.inputs.mark_done(stamp_ns)
+            self._step(stamp_ns, angle, setpoint_stamp_ns, setpoint)
 
     def _step(self, stamp_ns: int, joint_angle_rad: float, setpoint_stamp_ns: int, setpoint) -> None:
         age_s = (stamp_ns - setpoint_stamp_ns) * 1e-9

@@ -327,6 +327,10 @@ class Bringup:
         return {node.label: node.process.returncode for node in self.processes}
 
 
+# Parameters rclpy declares on every node itself (not in our schemas).
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
 def node_schema(node: str):
     """The declared parameters of one of the graph's nodes by its name (smc_1, plant_simulator, recorder,
     ...), or None for a name the bringup does not start."""
@@ -353,7 +357,7 @@ def parse_overrides(items) -> dict:
             raise SystemExit(f"--set {item!r}: expected node:parameter=value")
         value = YAML(typ="safe").load(text)
         schema = node_schema(node)
-        if schema is not None and parameter != "use_sim_time":
+        if schema is not None and parameter not in RCLPY_PARAMETERS and not parameter.startswith("qos_overrides."):
             problem = schema.check(parameter, value)
             if problem:
                 raise SystemExit(f"--set {item!r}: {problem}")

@@ -28,8 +28,10 @@ from dataclasses import dataclass
 
 NEW, REPEAT, WAIT, OUT_OF_ORDER = "new", "repeat", "wait", "out_of_order"
 
-# Stamps kept per input in exact mode. A stalled node falls about one step behind per second of stall
-# (the simulator waits lockstep_timeout_s twice per step), so 16 steps cover a stall of many seconds.
+# Stamps kept per input in exact mode. While a node every muscle waits on (the allocator) stalls, the
+# simulator goes on by about one step a second (it waits lockstep_timeout_s twice per step), so 16 steps
+# cover a stall of many seconds. A stalled smc holds up only its own muscle: the other keeps lockstep at
+# full speed, and after the stall that smc catches up on the last 16 steps only (its valves were safe).
 BACKLOG = 16
 
 
@@ -65,6 +67,14 @@ class StampedInputs:
         """(stamp_ns, value) of the trigger input if it is newer than the last step, else None."""
         held = self.latest[self.trigger]
         return held if held is not None and held[0] > self.last_step_ns else None
+
+    def all_pending(self) -> list:
+        """Every (stamp_ns, value) of the trigger input newer than the last step, oldest first (exact mode:
+        the backlog; on the wall clock only the newest counts)."""
+        if not self.exact:
+            held = self.pending()
+            return [] if held is None else [held]
+        return [(stamp, value) for stamp, value in self.recent[self.trigger].items() if stamp > self.last_step_ns]
 
     def offer(self, name: str, stamp_ns: int, value) -> SyncResult:
         held = self.latest[name]

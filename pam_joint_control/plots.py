@@ -42,6 +42,9 @@ def _focus_after_settling(axis, time_s, *series) -> None:
 def _focus_lines_after_settling(axis, lines) -> None:
     """_focus_after_settling for lines of (time_s, values) that need not share their time axis (runs on the
     wall clock have as many samples as their simulator took)."""
+    lines = [(t, v) for t, v in lines if len(t)]
+    if not lines:
+        return
     start = min(float(np.asarray(t)[0]) for t, _ in lines)
     axis.axvspan(start, SETTLE_S, color="0.93", zorder=0, label=f"settling ({SETTLE_S:g} s, not scored)")
     settled = [np.asarray(v)[np.asarray(t) >= SETTLE_S] for t, v in lines]

@@ -40,6 +40,7 @@ class ReferenceGenerator(Node):
         self.published = 0
         self.origin_ns = None
         self.rejections = RejectionLog(self.get_logger())
+        self.last_sample_ns = -1
         self.hot = HotLoop(self)
         if self.get_parameter("use_sim_time").value:
             self.origin_ns = 0   # simulated time starts at zero
@@ -64,6 +65,14 @@ class ReferenceGenerator(Node):
             except Exception as error:   # rclpy raises several types for bytes that are no JointState
                 self.rejections.reject(JOINT_STATES.name, f"unreadable JointState ({error})")
                 return
+        # Only samples that move on (or repeat, a re-sent step): a foreign or stale one must not make a
+        # setpoint stamped where the allocator would then refuse the genuine ones behind it.
+        if stamp_ns < self.last_sample_ns:
+            self.rejections.reject(JOINT_STATES.name, "stamp older than the last one")
+            return
+        if self.rejections.from_the_future_of(JOINT_STATES.name, stamp_ns, self.get_clock()):
+            return
+        self.last_sample_ns = stamp_ns
         self.publish_at(stamp_ns)
 
     def _on_timer(self) -> None:

@@ -93,7 +93,7 @@ class SetpointSupervisor:
         self.state = FRESH
         self.last_output = None
         self.stale_from = None
-        self.stale_since_s = 0.0   # when the setpoint was last found stale
+        self.stale_stamp_s = 0.0   # stamp of the setpoint that went stale: the outage began there
         self.recover_from = None
         self.recover_start_s = 0.0
         self.recover_s = self.ramp_s
@@ -111,8 +111,7 @@ class SetpointSupervisor:
         if age <= self.timeout_s:
             if self.state in (HOLDING, RAMPING_TO_SAFE):
                 self.recover_from, self.recover_start_s = self.last_output, now_s
-                missing_s = now_s - self.stale_since_s + self.timeout_s
-                self.recover_s = min(self.ramp_s, max(missing_s, 1e-3))
+                self.recover_s = min(self.ramp_s, max(now_s - self.stale_stamp_s, 1e-3))
             output, self.state = setpoint, FRESH
             if self.recover_from is not None:
                 weight, weight_rate = quintic_blend((now_s - self.recover_start_s) / self.recover_s)
@@ -125,7 +124,7 @@ class SetpointSupervisor:
             if self.state not in (HOLDING, RAMPING_TO_SAFE):
                 self.stale_from = still(self.last_output if self.last_output is not None else setpoint)
                 self.recover_from = None
-                self.stale_since_s = now_s
+                self.stale_stamp_s = setpoint_time_s
             weight, weight_rate = quintic_blend((age - self.timeout_s - self.hold_s) / self.ramp_s)
             output = blend(self.stale_from, self.safe, weight, weight_rate / self.ramp_s)
             self.state = HOLDING if weight == 0.0 else RAMPING_TO_SAFE

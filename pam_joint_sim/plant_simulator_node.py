@@ -212,7 +212,8 @@ class PlantSimulator(Node):
         return 0
 
     def _run_lockstep(self, executor, stop) -> int | None:
-        """Step until the duration or a stop; an exit code if the first step never closed (None: it ran)."""
+        """Step until the duration or a stop (None); before the first step closed, the exit code instead:
+        2 if it never did within startup_timeout_s, 0 if stopped meanwhile."""
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         timeout_s = self.params["lockstep_timeout_s"]
         startup_deadline = time.monotonic() + self.params["startup_timeout_s"]

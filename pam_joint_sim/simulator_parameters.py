@@ -21,7 +21,8 @@ PLANT_SIMULATOR = ParameterSchema((
       "muscle's valves go to the safe state and the simulator goes on without it", 0.001, 60.0, read_only=True),
     P("clock_period_s", 0.01, "s", "lockstep: simulated time between /clock messages (every node reads each "
       "one; the steps go by their messages' stamps, so only watchdogs and parameters look at this clock); "
-      "at most 0.1 s, well inside the nodes' 0.5 s allowance for stamps ahead of their clock",
+      "at most 0.1 s: a node refuses stamps more than 0.5 s ahead of its clock, which lags by this "
+      "plus however long its executor takes to bring a tick",
       1e-4, 0.1, read_only=True),
     P("command_timeout_s", 0.05, "s", "real time: a muscle without a duty command for this long goes safe",
       0.001, 60.0, read_only=True),
@@ -32,7 +33,8 @@ PLANT_SIMULATOR = ParameterSchema((
     P("min_subscribers", 1, "-", "subscribers each sensor topic must have before the first step", 0, 100,
       read_only=True),
     P("min_joint_states_subscribers", -1, "-", "subscribers joint_states must have before the first step "
-      "(-1: min_subscribers; fewer in open loop, where no allocator listens)", -1, 100, read_only=True),
+      "(-1: min_subscribers; the bringup counts its readers: the allocator unless in open loop, a recorder, "
+      "and in lockstep the reference generator)", -1, 100, read_only=True),
     P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
     P("summary_path", "", "", "if set, write a JSON summary (steps, stepping wall time, counters; in real time "
       "also sensor-to-duty latency and late periods) here on exit ({namespace} is replaced by the bringup)",

@@ -226,7 +226,7 @@ def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
     bag = read_bag(graph.bag)
     _assert_invariants(bag, injected=True)
     records = read_diagnostics(graph.bag)
-    for node in ("/allocator", "/smc_1", "/plant_simulator"):
+    for node in ("/allocator", "/smc_1", "/plant_simulator", "/reference_generator"):
         rejected = [int(r.values.get("rejected_messages", r.values.get("rejected_duty_commands", "0")))
                     for r in records if r.node == node]
         assert max(rejected) > 100, (node, rejected[-3:])

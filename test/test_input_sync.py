@@ -75,3 +75,19 @@ def test_exact_keeps_a_bounded_backlog_and_never_steps_back():
     inputs.mark_done(12)                                                # a watchdog went on without it
     assert inputs.offer("setpoint", 11, "s11").verdict == WAIT           # a step already passed: ignored
     assert inputs.offer("setpoint", 12, "s12").verdict == REPEAT
+
+
+def test_all_pending_lists_every_waiting_trigger_oldest_first():
+    exact = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=True)
+    exact.offer("measurement", 1, "m1")
+    exact.offer("setpoint", 1, "s1")                                    # step 1 ran
+    for stamp in (2, 3, 4):
+        exact.offer("measurement", stamp, f"m{stamp}")
+    assert exact.all_pending() == [(2, "m2"), (3, "m3"), (4, "m4")]
+    exact.mark_done(3)
+    assert exact.all_pending() == [(4, "m4")]
+    latest = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=False)
+    assert latest.all_pending() == []
+    latest.offer("measurement", 5, "m5")
+    latest.offer("measurement", 6, "m6")
+    assert latest.all_pending() == [(6, "m6")]
