@@ -58,6 +58,8 @@ class StampedInputs:
         self.last_step_ns = -1
         self.waiting_ns = None     # wall clock: the trigger stamp a step waits on for its same-instant inputs
         self.lagging = False       # a same-instant input fell a trigger behind: do not wait for it
+        self.same_instant_waits = 0       # steps that waited for a same-instant input (diagnostics)
+        self.same_instant_given_up = 0    # waits that the next trigger ended: that step ran without it
 
     def mark_done(self, stamp_ns: int) -> None:
         """A step for ``stamp_ns`` ran without this rule (a watchdog went on without an input)."""
@@ -94,9 +96,11 @@ class StampedInputs:
         if name == self.trigger:
             if behind and not self.lagging and self.waiting_ns is None:
                 self.waiting_ns = stamp_ns
+                self.same_instant_waits += 1
                 return SyncResult(WAIT)
             if behind and self.waiting_ns is not None:
                 self.lagging = True    # what it waited for never came before this trigger
+                self.same_instant_given_up += 1
             self.waiting_ns = None
             step_ns = stamp_ns
         else:

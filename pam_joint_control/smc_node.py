@@ -162,7 +162,9 @@ class SlidingModeController(Node):
     def _refresh_health(self) -> None:
         h = self.health
         h.counters.update(steps=self.steps, saturated_steps=self.saturated_steps,
-                          watchdog_trips=self.sensor_watchdog.trips, integral_pa=round(self.loop.law.integral_pa, 3))
+                          watchdog_trips=self.sensor_watchdog.trips, integral_pa=round(self.loop.law.integral_pa, 3),
+                          waits_for_own_sensors=self.inputs.same_instant_waits,
+                          ran_without_own_sensors=self.inputs.same_instant_given_up)
         self.rejections.report(h)
         steps = self.steps - self.steps_at_last_report
         saturated = self.saturated_steps - self.saturated_at_last_report

@@ -41,6 +41,7 @@ def test_latest_never_waits_past_the_next_trigger_nor_while_the_input_lags():
     assert inputs.offer("sensors", 13, "s13").verdict == WAIT          # caught up: waiting is back on
     assert inputs.offer("target", 14, "t14").verdict == WAIT
     assert inputs.offer("sensors", 14, "s14").verdict == NEW
+    assert (inputs.same_instant_waits, inputs.same_instant_given_up) == (2, 1)   # counted for diagnostics
 
 
 def test_same_instant_allows_a_driver_that_stamps_the_sensors_a_little_earlier():
