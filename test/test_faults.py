@@ -40,6 +40,13 @@ class Graph:
             time.sleep(0.05)
         raise AssertionError(f"{name} never logged {text!r}: {self.bringup.tail(self.node(name))}")
 
+    def pause(self, name: str, seconds: float) -> None:
+        """Stop a node's process (SIGSTOP) for ``seconds``, then let it go on (SIGCONT)."""
+        process = self.node(name).process
+        process.send_signal(signal.SIGSTOP)
+        time.sleep(seconds)
+        process.send_signal(signal.SIGCONT)
+
     def restart(self, name: str) -> None:
         module = dict(CONTROLLER_NODES)[name]
         self.bringup._launch(self.bringup._node(name, module, "/"))
@@ -106,10 +113,7 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
     its targets and duties (input_sync's backlog), not only the newest."""
     graph = Graph(tmp_path, duration_s=5.0)
     time.sleep(2.0)
-    allocator = graph.node("allocator").process
-    allocator.send_signal(signal.SIGSTOP)
-    time.sleep(1.5)
-    allocator.send_signal(signal.SIGCONT)
+    graph.pause("allocator", 1.5)
     graph.finish()
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
@@ -145,10 +149,7 @@ def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path):
 def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_path):
     graph = Graph(tmp_path, duration_s=6.0)
     time.sleep(2.0)
-    simulator = graph.node("plant_simulator").process
-    simulator.send_signal(signal.SIGSTOP)
-    time.sleep(1.0)
-    simulator.send_signal(signal.SIGCONT)
+    graph.pause("plant_simulator", 1.0)
     graph.wait_for_log("smc_1", "sensor data back", 30.0)
     graph.finish()
     bag = read_bag(graph.bag)
