@@ -9,8 +9,9 @@ Two rules, chosen by the clock, not by the node:
   re-sends a step whose duties it never got), the step is *repeated*: the
   node re-publishes its cached output without integrating twice. Each
   input keeps its last ``BACKLOG`` stamps, so a node that stalled while
-  the simulator went on without it (lockstep timeouts) catches up on
-  every step it missed, in order, instead of only the newest one.
+  the simulator went on without it (lockstep timeouts) catches up on the
+  steps it missed (up to ``BACKLOG`` of them), in order, instead of only
+  the newest one.
 * latest (wall clock): a step runs whenever the trigger input arrives,
   with the newest message of every other input, as on hardware. Inputs
   named ``same_instant`` come from the same sample as the trigger (the
