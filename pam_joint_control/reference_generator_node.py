@@ -9,8 +9,6 @@ clock it publishes at ``rate_hz``, reference time counted from its start.
 from __future__ import annotations
 
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
 
 from pam_joint_control.node_parameters import REFERENCE_GENERATOR
 from pam_joint_control.node_runtime import run_node
@@ -20,9 +18,9 @@ from pam_joint_control.diagnostics import DiagnosticsReporter
 from pam_joint_control.health import Health
 from pam_joint_control.input_checks import RejectionLog
 from pam_joint_control.hot_loop import HotLoop
-from pam_joint_msgs_py.cdr import header_stamp_ns
+from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics, stamp_to_ns
+from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics
 
 
 class ReferenceGenerator(Node):
@@ -44,6 +42,7 @@ class ReferenceGenerator(Node):
         self.hot = HotLoop(self)
         if self.get_parameter("use_sim_time").value:
             self.origin_ns = 0   # simulated time starts at zero
+            self.joint_state_codec = JointStateCodec("", "joint")   # the simulator's; any other still parses
             self.hot.subscribe(JOINT_STATES, self._on_sample, raw=True)
         else:
             self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
@@ -58,13 +57,11 @@ class ReferenceGenerator(Node):
         self.generator = SetpointGenerator(self.params["mode"], self.params.values)
 
     def _on_sample(self, data: bytes) -> None:
-        stamp_ns = header_stamp_ns(data)
-        if stamp_ns is None:   # not the little-endian frame our simulator sends: let rclpy read it
-            try:
-                stamp_ns = stamp_to_ns(deserialize_message(data, JointState).header.stamp)
-            except Exception as error:   # rclpy raises several types for bytes that are no JointState
-                self.rejections.reject(JOINT_STATES.name, f"unreadable JointState ({error})")
-                return
+        try:
+            stamp_ns = self.joint_state_codec.parse(data)[0]
+        except Exception as error:   # not a JointState after all: count it, keep the loop running
+            self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
+            return
         # Only samples that move on (or repeat, a re-sent step): a foreign or stale one must not make a
         # setpoint stamped where the allocator would then refuse the genuine ones behind it.
         if stamp_ns < self.last_sample_ns:

@@ -35,14 +35,6 @@ def _stamp_fields(stamp_ns: int):
     return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
 
 
-def header_stamp_ns(data: bytes) -> int | None:
-    """The header stamp of a serialized message whose first field is a std_msgs/Header (JointState, ...), or
-    None if ``data`` is not little-endian CDR long enough to hold one."""
-    if len(data) < 12 or data[:4] != ENCAPSULATION:
-        return None
-    return _stamp_ns(*_STAMP.unpack_from(data, 4))
-
-
 def serialize_clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
     return ENCAPSULATION + _STAMP.pack(*_stamp_fields(stamp_ns))

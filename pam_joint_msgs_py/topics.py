@@ -208,17 +208,6 @@ def all_topics() -> list:
     return topics
 
 
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time to integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def ns_to_stamp(stamp_ns: int, stamp) -> None:
-    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
-    stamp.sec = stamp_ns // 1_000_000_000
-    stamp.nanosec = stamp_ns % 1_000_000_000
-
-
 def markdown_table() -> str:
     lines = ["| topic | type | from | to | content |", "|---|---|---|---|---|"]
     for topic in all_topics():

@@ -67,19 +67,3 @@ def test_direct_cdr_equals_rclpy_for_the_standard_messages():
     stamp, position, velocity, effort = joint.parse(serialize_message(several))
     assert (stamp, position) == (0, 0.3) and math.isnan(velocity) and math.isnan(effort)
 
-
-def test_header_stamp_is_read_from_any_little_endian_message_with_a_header():
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
-
-    from pam_joint_msgs_py.cdr import JointStateCodec, header_stamp_ns
-
-    stamp_ns = 7 * 1_000_000_000 + 123_456
-    assert header_stamp_ns(JointStateCodec("base", "knee").serialize(stamp_ns, 0.0, 0.0, 0.0)) == stamp_ns
-    message = JointState()
-    message.header.stamp.sec, message.header.stamp.nanosec = 7, 123_456
-    message.name = ["elbow", "wrist"]
-    data = serialize_message(message)
-    assert header_stamp_ns(data) == stamp_ns
-    assert header_stamp_ns(b"\x00\x00\x00\x00" + data[4:]) is None   # big endian: left to rclpy
-    assert header_stamp_ns(data[:8]) is None
