@@ -160,11 +160,6 @@ class Allocator(Node):
         if self.pending_since is None or self.pending_since[0] != pending[0]:
             self.pending_since = (pending[0], now)
         elif now - self.pending_since[1] > self.params["setpoint_wait_s"]:
-            # Not missing if it waits in the queue: after a stall of this whole machine the setpoint can
-            # have come while this process did not run (a fresh clone's demo went on without one so).
-            self.hot.take_all()
-            if self.inputs.pending() is None or self.inputs.pending()[0] != pending[0]:
-                return
             if self.setpoint_live:
                 self.get_logger().warning("no setpoint for this step: going on with the held one")
                 self.setpoint_live = False

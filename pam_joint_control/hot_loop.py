@@ -210,16 +210,17 @@ class HotLoop:
                     executor.spin_once(timeout_sec=0.0)
                     self.next_service_ns = now_ns + self.service_period_ns
                 # Only what the last wait found ready (a Python take per idle subscription is not free);
-                # anything that arrived since makes the next wait return at once. Taken before the periodic
-                # callbacks, so a watchdog never calls missing what waits in the queue (after this whole
-                # machine stalled, say) and a real-time tick steps with the newest duties.
-                taken = self._take(range(len(self.subscriptions)) if self._ready is None else self._ready)
+                # anything that arrived since makes the next wait return at once. Before periodic callbacks
+                # everything waiting is taken, so a watchdog never calls missing what sits in the queue
+                # (after this whole machine stalled, say) and a real-time tick steps with the newest duties.
+                due = [entry for entry in self.periodic if now_ns >= entry[1]]
+                everything = self._ready is None or due
+                taken = self._take(range(len(self.subscriptions)) if everything else self._ready)
                 self._ready = ()
-                for entry in self.periodic:
-                    if now_ns >= entry[1]:
-                        # The next grid point after now: periods fallen behind are skipped, the grid kept.
-                        entry[1] += ((now_ns - entry[1]) // entry[0] + 1) * entry[0]
-                        entry[2]()
+                for entry in due:
+                    # The next grid point after now: periods fallen behind are skipped, the grid kept.
+                    entry[1] += ((now_ns - entry[1]) // entry[0] + 1) * entry[0]
+                    entry[2]()
                 if taken:
                     continue
                 if not context.ok():   # before each wait, not each message: a wait lasts at most service_period_s

@@ -36,6 +36,16 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken():
         loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
         assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
         assert seen_by_watchdog[0] == 1
+        # Also what came after the loop's last wait (which found nothing ready): the message a process
+        # stalled on, say, between its wait and its watchdog.
+        seen_by_watchdog.clear()
+        loop.periodic.clear()
+        loop.run(executor, _Stop(), timeout_s=0.05)
+        publisher.publish(VALVE_DUTY_LAYOUT.serialize(2, (0.5, 0.0)))
+        time.sleep(0.3)
+        loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
+        assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
+        assert seen_by_watchdog[0] == 2
     finally:
         executor.shutdown()
         node.destroy_node()
