@@ -20,6 +20,7 @@ $(RUNTIME_STAMP): requirements.txt setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --no-compile -r requirements.txt
 	$(PIP) install --no-deps -e .
+	$(PY) -m pam_joint_control.compiled
 	touch $(VENV)/COLCON_IGNORE $@
 
 $(DEV_STAMP): $(RUNTIME_STAMP) requirements-dev.txt

@@ -15,7 +15,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "rosbags", "matplotlib", "tqdm"],
+    install_requires=["setuptools", "numpy", "numba", "rosbags", "matplotlib", "tqdm"],
     extras_require={"test": ["pytest", "hypothesis", "mcap", "mcap-ros2-support"]},
     zip_safe=True,
     maintainer="pam_joint maintainers",

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pam_joint_control.compiled import kernel
 from pam_joint_control.muscle import MuscleGeometry, force_per_pressure, muscle_lengths
 
 _EPS = 1e-12
@@ -53,12 +54,22 @@ class Allocation:
         return self.torque_clamped or self.stiffness_clamped
 
 
+@kernel
 def _stiffness_coefficient(geometry: MuscleGeometry) -> float:
     r = geometry.pulley_radius_m
     n = geometry.braid_turns
     return 3.0 * r * r / (2.0 * math.pi * n * n)
 
 
+@kernel
+def _all_finite(values) -> bool:
+    for value in values:
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+@kernel
 def allocate_pressures(torque_nm: float, stiffness_nm_per_rad: float, lengths_m,
                        supply_pa: float, geometry: MuscleGeometry):
     """Solve eq 9 for (P1d, P2d) in [0, supply]^2, torque first.
@@ -92,27 +103,31 @@ def allocate_pressures(torque_nm: float, stiffness_nm_per_rad: float, lengths_m,
 
     # Torque line: base + t * (phi2, phi1); base on a box edge.
     if phi_1 >= phi_2:
-        base = (per_radius / phi_1, 0.0)
+        base_1, base_2 = per_radius / phi_1, 0.0
     else:
-        base = (0.0, -per_radius / phi_2)
-    direction = (phi_2, phi_1)
+        base_1, base_2 = 0.0, -per_radius / phi_2
+    direction_1, direction_2 = phi_2, phi_1
     t_low, t_high = -math.inf, math.inf
-    for start, step in zip(base, direction):
-        if step > _EPS:
-            t_low = max(t_low, (0.0 - start) / step)
-            t_high = min(t_high, (supply_pa - start) / step)
+    if direction_1 > _EPS:
+        t_low = max(t_low, (0.0 - base_1) / direction_1)
+        t_high = min(t_high, (supply_pa - base_1) / direction_1)
+    if direction_2 > _EPS:
+        t_low = max(t_low, (0.0 - base_2) / direction_2)
+        t_high = min(t_high, (supply_pa - base_2) / direction_2)
     if t_low > t_high:   # only by rounding, torque_reachable lies on the box
         t_low = t_high = 0.5 * (t_low + t_high)
 
-    stiffness_at_base = c * (length_1 * base[0] + length_2 * base[1])
-    stiffness_per_t = c * (length_1 * direction[0] + length_2 * direction[1])
+    stiffness_at_base = c * (length_1 * base_1 + length_2 * base_2)
+    stiffness_per_t = c * (length_1 * direction_1 + length_2 * direction_2)
     t_wanted = (stiffness_nm_per_rad - stiffness_at_base) / stiffness_per_t
     t_chosen = min(max(t_wanted, t_low), t_high)
     stiffness_clamped = abs(t_chosen - t_wanted) * stiffness_per_t > 1e-9 * max(1.0, abs(stiffness_nm_per_rad))
-    pressures = tuple(min(max(s + t_chosen * d, 0.0), supply_pa) for s, d in zip(base, direction))
+    pressures = (min(max(base_1 + t_chosen * direction_1, 0.0), supply_pa),
+                 min(max(base_2 + t_chosen * direction_2, 0.0), supply_pa))
     return pressures, torque_clamped, stiffness_clamped
 
 
+@kernel
 def pressure_rates_for_setpoint_rates(torque_rate_nm_per_s: float, stiffness_rate_nm_per_rad_s: float,
                                       lengths_m, geometry: MuscleGeometry):
     """dPd/dt from the setpoint rates at fixed lengths, eq 9 differentiated [Pa/s].
@@ -135,6 +150,42 @@ def pressure_rates_for_setpoint_rates(torque_rate_nm_per_s: float, stiffness_rat
             (phi_1 * stiffness_term - length_1 * torque_term) / determinant)
 
 
+@kernel
+def _limited_rate(rate: float, rate_limit: float) -> float:
+    if math.isfinite(rate):
+        return min(max(rate, -rate_limit), rate_limit)
+    return math.copysign(rate_limit, rate)
+
+
+@kernel
+def allocation_values(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad: float,
+                      stiffness_rate_nm_per_rad_s: float, joint_angle_rad: float, supply_pa: float,
+                      geometry: MuscleGeometry):
+    """:func:`allocate` as plain numbers (what the compiled batch loop calls): ((P1d, P2d), (dP1d/dt,
+    dP2d/dt), (F1d, F2d), (L1, L2), torque_nm, stiffness_nm_per_rad, torque_clamped, stiffness_clamped)."""
+    if not _all_finite((torque_nm, torque_rate_nm_per_s, stiffness_nm_per_rad, stiffness_rate_nm_per_rad_s,
+                        joint_angle_rad, supply_pa)):
+        raise ValueError("allocate: non-finite setpoint, angle or supply")
+    lengths = muscle_lengths(joint_angle_rad, geometry)
+    pressures, torque_clamped, stiffness_clamped = allocate_pressures(
+        torque_nm, stiffness_nm_per_rad, lengths, supply_pa, geometry)
+    rate_1, rate_2 = pressure_rates_for_setpoint_rates(torque_rate_nm_per_s, stiffness_rate_nm_per_rad_s,
+                                                       lengths, geometry)
+    if torque_clamped or stiffness_clamped:
+        if pressures[0] <= 0.0 or pressures[0] >= supply_pa:
+            rate_1 = 0.0
+        if pressures[1] <= 0.0 or pressures[1] >= supply_pa:
+            rate_2 = 0.0
+    rate_limit = MAX_RATE_SUPPLIES_PER_S * supply_pa
+    rates = (_limited_rate(rate_1, rate_limit), _limited_rate(rate_2, rate_limit))
+    forces = (max(force_per_pressure(lengths[0], geometry), 0.0) * pressures[0],
+              max(force_per_pressure(lengths[1], geometry), 0.0) * pressures[1])
+    r = geometry.pulley_radius_m
+    c = _stiffness_coefficient(geometry)
+    return (pressures, rates, forces, lengths, r * (forces[0] - forces[1]),
+            c * (lengths[0] * pressures[0] + lengths[1] * pressures[1]), torque_clamped, stiffness_clamped)
+
+
 def allocate(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad: float,
              stiffness_rate_nm_per_rad_s: float, joint_angle_rad: float, supply_pa: float,
              geometry: MuscleGeometry) -> Allocation:
@@ -150,35 +201,12 @@ def allocate(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad
     Raises:
         ValueError: if any argument is not finite (the nodes reject such input before this).
     """
-    if not all(math.isfinite(v) for v in (torque_nm, torque_rate_nm_per_s, stiffness_nm_per_rad,
-                                          stiffness_rate_nm_per_rad_s, joint_angle_rad, supply_pa)):
-        raise ValueError("allocate: non-finite setpoint, angle or supply")
-    lengths = muscle_lengths(joint_angle_rad, geometry)
-    pressures, torque_clamped, stiffness_clamped = allocate_pressures(
-        torque_nm, stiffness_nm_per_rad, lengths, supply_pa, geometry)
-    rates = pressure_rates_for_setpoint_rates(torque_rate_nm_per_s, stiffness_rate_nm_per_rad_s,
-                                              lengths, geometry)
-    if torque_clamped or stiffness_clamped:
-        rates = tuple(0.0 if (p <= 0.0 or p >= supply_pa) else rate for p, rate in zip(pressures, rates))
-    rate_limit = MAX_RATE_SUPPLIES_PER_S * supply_pa
-    rates = tuple(min(max(rate, -rate_limit), rate_limit) if math.isfinite(rate) else math.copysign(rate_limit, rate)
-                  for rate in rates)
-    phis = [max(force_per_pressure(length, geometry), 0.0) for length in lengths]
-    forces = (phis[0] * pressures[0], phis[1] * pressures[1])
-    r = geometry.pulley_radius_m
-    c = _stiffness_coefficient(geometry)
-    return Allocation(
-        pressures_pa=pressures,
-        pressure_rates_pa_per_s=rates,
-        forces_n=forces,
-        lengths_m=lengths,
-        torque_nm=r * (forces[0] - forces[1]),
-        stiffness_nm_per_rad=c * (lengths[0] * pressures[0] + lengths[1] * pressures[1]),
-        torque_clamped=torque_clamped,
-        stiffness_clamped=stiffness_clamped,
-    )
+    return Allocation(*allocation_values(float(torque_nm), float(torque_rate_nm_per_s), float(stiffness_nm_per_rad),
+                                         float(stiffness_rate_nm_per_rad_s), float(joint_angle_rad), float(supply_pa),
+                                         geometry))
 
 
+@kernel
 def muscle_force_targets(force_n: float, force_rate_n_per_s: float, length_m: float,
                          supply_pa: float, geometry: MuscleGeometry):
     """Pressure target and its rate for a direct force setpoint (Fig. 6 mode).
@@ -187,7 +215,7 @@ def muscle_force_targets(force_n: float, force_rate_n_per_s: float, length_m: fl
     is clamped to [0, phi(L) Ps], what the muscle can pull at this length.
     Raises ValueError on a non-finite argument.
     """
-    if not all(math.isfinite(v) for v in (force_n, force_rate_n_per_s, length_m, supply_pa)):
+    if not _all_finite((force_n, force_rate_n_per_s, length_m, supply_pa)):
         raise ValueError("muscle_force_targets: non-finite force, rate, length or supply")
     phi = max(force_per_pressure(length_m, geometry), 0.0)
     if phi <= _EPS:
@@ -197,6 +225,29 @@ def muscle_force_targets(force_n: float, force_rate_n_per_s: float, length_m: fl
     rate_limit = MAX_RATE_SUPPLIES_PER_S * supply_pa
     rate = 0.0 if clamped else min(max(force_rate_n_per_s / phi, -rate_limit), rate_limit)
     return reachable, reachable / phi, rate, clamped
+
+
+@kernel
+def target_values(joint_setpoint: bool, first: float, second: float, third: float, fourth: float,
+                  joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry):
+    """Both muscles' targets as plain numbers, for either kind of setpoint.
+
+    Args:
+        joint_setpoint: True for (T_d, dT_d/dt, S_d, dS_d/dt) = (first, second, third, fourth), eq 7-11;
+            False for muscle forces (F1d, F2d, dF1d/dt, dF2d/dt), passed per muscle.
+    Returns:
+        ((F1d, P1d, dP1d/dt, L1), (F2d, P2d, dP2d/dt, L2), projected)
+    """
+    if joint_setpoint:
+        pressures, rates, forces, lengths, _, _, torque_clamped, stiffness_clamped = allocation_values(
+            first, second, third, fourth, joint_angle_rad, supply_pa, geometry)
+        return ((forces[0], pressures[0], rates[0], lengths[0]), (forces[1], pressures[1], rates[1], lengths[1]),
+                torque_clamped or stiffness_clamped)
+    length_1, length_2 = muscle_lengths(joint_angle_rad, geometry)
+    force_1, pressure_1, rate_1, clamped_1 = muscle_force_targets(first, third, length_1, supply_pa, geometry)
+    force_2, pressure_2, rate_2, clamped_2 = muscle_force_targets(second, fourth, length_2, supply_pa, geometry)
+    return ((force_1, pressure_1, rate_1, length_1), (force_2, pressure_2, rate_2, length_2),
+            clamped_1 or clamped_2)
 
 
 def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry):
@@ -212,16 +263,11 @@ def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geo
     from pam_joint_control.setpoints import JointSetpoint
 
     if isinstance(setpoint, JointSetpoint):
-        allocation = allocate(setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
-                              setpoint.stiffness_rate_nm_per_rad_s, joint_angle_rad, supply_pa, geometry)
-        targets = tuple(MuscleTarget(allocation.forces_n[i], allocation.pressures_pa[i],
-                                     allocation.pressure_rates_pa_per_s[i], allocation.lengths_m[i])
-                        for i in range(2))
-        return targets[0], targets[1], allocation.projected
-    lengths = muscle_lengths(joint_angle_rad, geometry)
-    targets, projected = [], False
-    for force, rate, length in zip(setpoint.forces_n, setpoint.force_rates_n_per_s, lengths):
-        force_n, pressure, pressure_rate, clamped = muscle_force_targets(force, rate, length, supply_pa, geometry)
-        targets.append(MuscleTarget(force_n, pressure, pressure_rate, length))
-        projected = projected or clamped
-    return targets[0], targets[1], projected
+        values = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
+                  setpoint.stiffness_rate_nm_per_rad_s)
+    else:
+        values = (setpoint.forces_n[0], setpoint.forces_n[1], setpoint.force_rates_n_per_s[0],
+                  setpoint.force_rates_n_per_s[1])
+    first, second, projected = target_values(isinstance(setpoint, JointSetpoint), *(float(v) for v in values),
+                                             float(joint_angle_rad), float(supply_pa), geometry)
+    return MuscleTarget(*first), MuscleTarget(*second), projected

@@ -160,6 +160,7 @@ def _fraction(part: int, whole: int) -> float | None:
 
 def batch_rtf(duration_s: float) -> float:
     from pam_joint_sim.batch import run_from_config
+    run_from_config(DEFAULT_CONFIG, 0.01)   # compile the kernels or load them from the cache: not the loop's cost
     result = run_from_config(DEFAULT_CONFIG, duration_s)
     return duration_s / result.wall_s
 

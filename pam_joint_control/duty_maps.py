@@ -8,17 +8,22 @@ from __future__ import annotations
 
 import math
 
+from pam_joint_control.compiled import kernel
 
+
+@kernel
 def average_pressure_rate(pressure_pa: float, control_input: float, supply_pa: float,
                           time_constant_s: float) -> float:
     """dP/dt of the average valve-muscle model, eq 12 [Pa/s]."""
     return (supply_pa * control_input - pressure_pa) / time_constant_s
 
 
+@kernel
 def _clamp_unit(value: float) -> float:
     return 0.0 if value < 0.0 else (1.0 if value > 1.0 else value)
 
 
+@kernel
 def paper_duty_map(control_input: float, pressure_pa: float, supply_pa: float):
     """The paper's map, eq 13: fill at duty u below u Ps, vent at 1 - u above.
 
@@ -35,6 +40,7 @@ def paper_duty_map(control_input: float, pressure_pa: float, supply_pa: float):
     return 0.0, 0.0
 
 
+@kernel
 def averaging_duty_map(control_input: float, pressure_pa: float, supply_pa: float):
     """The map whose PWM average equals eq 12 exactly (DESIGN.md 2.3).
 
@@ -53,8 +59,19 @@ def averaging_duty_map(control_input: float, pressure_pa: float, supply_pa: floa
 
 
 DUTY_MAPS = {"paper": paper_duty_map, "averaging": averaging_duty_map}
+# Compiled code picks a map by its number, its place in DUTY_MAPS (the order duty_map_by_code follows).
+DUTY_MAP_CODES = {name: code for code, name in enumerate(DUTY_MAPS)}
 
 
+@kernel
+def duty_map_by_code(duty_map_code: int, control_input: float, pressure_pa: float, supply_pa: float):
+    """(inlet, exhaust) duty of the map numbered ``duty_map_code`` (DUTY_MAP_CODES: 0 paper, 1 averaging)."""
+    if duty_map_code == 0:
+        return paper_duty_map(control_input, pressure_pa, supply_pa)
+    return averaging_duty_map(control_input, pressure_pa, supply_pa)
+
+
+@kernel
 def compensate_valve_delays(duty: float, open_delay_s: float, close_delay_s: float,
                             pwm_period_s: float) -> float:
     """Lengthen a non-zero duty by the valve's net dead time.

@@ -6,16 +6,18 @@ Sign convention: muscle 1 (flexor) shortens as the joint angle grows,
 
 The functions are plain arithmetic so they accept floats or numpy arrays,
 except where they clamp (documented), which uses builtin ``max`` for speed
-on the scalar hot path.
+on the scalar hot path. They are kernels (compiled.py): the compiled batch
+loop, the allocator and the plant call them from machine code.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
+
+from pam_joint_control.compiled import kernel
 
 
-@dataclass(frozen=True)
-class MuscleGeometry:
+class MuscleGeometry(NamedTuple):
     """Geometry shared by both muscles and the pulley.
 
     Attributes:
@@ -38,6 +40,7 @@ class MuscleGeometry:
         return self.braid_length_m / math.sqrt(3.0)
 
 
+@kernel
 def force_per_pressure(length_m, geometry: MuscleGeometry):
     """phi(L) = (3 L^2 - b^2) / (4 pi n^2), eq 18 [m^2 = N/Pa].
 
@@ -49,6 +52,7 @@ def force_per_pressure(length_m, geometry: MuscleGeometry):
     return (3.0 * length_m * length_m - b * b) / (4.0 * math.pi * n * n)
 
 
+@kernel
 def muscle_force(pressure_pa: float, length_m: float, geometry: MuscleGeometry) -> float:
     """Pulling force F = phi(L) P of one muscle, eq 1 [N].
 
@@ -60,34 +64,40 @@ def muscle_force(pressure_pa: float, length_m: float, geometry: MuscleGeometry) 
     return max(force_per_pressure(length_m, geometry), 0.0) * pressure_pa
 
 
+@kernel
 def stiffness_per_pressure(length_m, geometry: MuscleGeometry):
     """k / P = 3 L / (2 pi n^2), eq 3 with dP/dL neglected [N/(m Pa)]."""
     n = geometry.braid_turns
     return 3.0 * length_m / (2.0 * math.pi * n * n)
 
 
+@kernel
 def muscle_stiffness(pressure_pa, length_m, geometry: MuscleGeometry):
     """Axial stiffness k = 3 P L / (2 pi n^2) of one muscle, eq 3 [N/m]."""
     return stiffness_per_pressure(length_m, geometry) * pressure_pa
 
 
+@kernel
 def muscle_lengths(joint_angle_rad, geometry: MuscleGeometry):
     """(L1, L2) = (L0 - r theta, L0 + r theta) [m] for a joint angle [rad]."""
     offset = geometry.pulley_radius_m * joint_angle_rad
     return geometry.working_length_m - offset, geometry.working_length_m + offset
 
 
+@kernel
 def joint_torque(flexor_force_n, extensor_force_n, geometry: MuscleGeometry):
     """T = r (F1 - F2), eq 5 [N m]."""
     return geometry.pulley_radius_m * (flexor_force_n - extensor_force_n)
 
 
+@kernel
 def joint_stiffness(flexor_stiffness_n_per_m, extensor_stiffness_n_per_m, geometry: MuscleGeometry):
     """S = r^2 (k1 + k2), eq 6 [N m/rad]."""
     r = geometry.pulley_radius_m
     return r * r * (flexor_stiffness_n_per_m + extensor_stiffness_n_per_m)
 
 
+@kernel
 def joint_torque_and_stiffness(pressures_pa, joint_angle_rad, geometry: MuscleGeometry):
     """Joint torque [N m] and stiffness [N m/rad] from both pressures [Pa] and the angle [rad]."""
     length_1, length_2 = muscle_lengths(joint_angle_rad, geometry)

@@ -16,15 +16,16 @@ holds the feed-forward, switching_input the PID term, surface_pa the error).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from typing import NamedTuple
 
-from pam_joint_control.sliding_mode import SlidingModeOutput
+from pam_joint_control.compiled import kernel
+from pam_joint_control.sliding_mode import FILTERED_ERROR, INTEGRAL, SlidingModeOutput, new_law_state
 
 DERIVATIVE_FILTER_RATIO = 10.0
 
 
-@dataclass(frozen=True)
-class PidGains:
+class PidGains(NamedTuple):
     """Attributes: supply_pressure_pa Ps [Pa]; proportional_gain_per_pa Kp [duty/Pa];
     integral_time_s T_i [s] (0: no integral); derivative_time_s T_d [s] (0: no derivative);
     max_step_s: longest dt integrated in one step [s]."""
@@ -36,38 +37,62 @@ class PidGains:
     max_step_s: float = 0.01
 
 
+@kernel
+def pid_update(gains: PidGains, state, dt_s: float, force_target_n: float, pressure_target_pa: float,
+               pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
+               pressure_pa: float, force_n: float) -> SlidingModeOutput:
+    """u from the force error; ``state`` (sliding_mode.new_law_state) holds integral e/T_i dt [Pa] and the
+    filtered error [Pa], updated in place. Same arguments as sliding_mode_update; the rate is unused."""
+    g = gains
+    dt = min(max(dt_s, 0.0), g.max_step_s)
+    error = (force_target_n - force_n) / force_per_pressure_m2
+    derivative = 0.0
+    if g.derivative_time_s > 0.0:
+        if math.isnan(state[FILTERED_ERROR]):
+            state[FILTERED_ERROR] = error
+        filter_time_s = g.derivative_time_s / DERIVATIVE_FILTER_RATIO
+        previous = state[FILTERED_ERROR]
+        state[FILTERED_ERROR] += (error - previous) * (dt / (filter_time_s + dt) if dt > 0.0 else 0.0)
+        derivative = (state[FILTERED_ERROR] - previous) / dt if dt > 0.0 else 0.0
+    feedforward = pressure_target_pa / g.supply_pressure_pa
+    if g.integral_time_s <= 0.0:
+        state[INTEGRAL] = 0.0   # "no integral" also drops what a previous T_i accumulated
+    feedback = g.proportional_gain_per_pa * (error + state[INTEGRAL] + g.derivative_time_s * derivative)
+    raw = feedforward + feedback
+    control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
+    saturated = control != raw
+    if g.integral_time_s > 0.0 and not (saturated and (raw - control) * error > 0.0):
+        limit = g.supply_pressure_pa
+        state[INTEGRAL] = min(max(state[INTEGRAL] + error * dt / g.integral_time_s, -limit), limit)
+    return SlidingModeOutput(control, feedforward, feedback, error, saturated)
+
+
 class PidForceController:
     """u from the force error; holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the
     filtered error [Pa]."""
 
     def __init__(self, gains: PidGains):
         self.gains = gains
-        self.integral_pa = 0.0
-        self.filtered_error_pa = None
+        self.state = new_law_state()
+
+    @property
+    def integral_pa(self) -> float:
+        return float(self.state[INTEGRAL])
+
+    @integral_pa.setter
+    def integral_pa(self, value: float) -> None:
+        self.state[INTEGRAL] = value
+
+    @property
+    def filtered_error_pa(self):
+        """The derivative filter's state [Pa], None before the first sample."""
+        value = float(self.state[FILTERED_ERROR])
+        return None if math.isnan(value) else value
 
     def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
                pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
                pressure_pa: float, force_n: float) -> SlidingModeOutput:
         """Same arguments as SlidingModeForceController.update (units there); the rate is unused."""
-        g = self.gains
-        dt = min(max(dt_s, 0.0), g.max_step_s)
-        error = (force_target_n - force_n) / force_per_pressure_m2
-        derivative = 0.0
-        if g.derivative_time_s > 0.0:
-            if self.filtered_error_pa is None:
-                self.filtered_error_pa = error
-            filter_time_s = g.derivative_time_s / DERIVATIVE_FILTER_RATIO
-            previous = self.filtered_error_pa
-            self.filtered_error_pa += (error - previous) * (dt / (filter_time_s + dt) if dt > 0.0 else 0.0)
-            derivative = (self.filtered_error_pa - previous) / dt if dt > 0.0 else 0.0
-        feedforward = pressure_target_pa / g.supply_pressure_pa
-        if g.integral_time_s <= 0.0:
-            self.integral_pa = 0.0   # "no integral" also drops what a previous T_i accumulated
-        feedback = g.proportional_gain_per_pa * (error + self.integral_pa + g.derivative_time_s * derivative)
-        raw = feedforward + feedback
-        control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
-        saturated = control != raw
-        if g.integral_time_s > 0.0 and not (saturated and (raw - control) * error > 0.0):
-            limit = g.supply_pressure_pa
-            self.integral_pa = min(max(self.integral_pa + error * dt / g.integral_time_s, -limit), limit)
-        return SlidingModeOutput(control, feedforward, feedback, error, saturated)
+        return pid_update(self.gains, self.state, float(dt_s), float(force_target_n), float(pressure_target_pa),
+                          float(pressure_target_rate_pa_per_s), float(force_per_pressure_m2), float(pressure_pa),
+                          float(force_n))

@@ -24,12 +24,22 @@ surface would not pass that test.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from pam_joint_control.compiled import kernel
+
+# A force law's state is a float64[2] array, so that the compiled loop and the nodes share it: the
+# integral [Pa] (both laws), and the PID's filtered error [Pa] (nan until its first sample).
+INTEGRAL, FILTERED_ERROR = 0, 1
 
 
+def new_law_state() -> np.ndarray:
+    return np.array([0.0, math.nan])
 
-@dataclass(frozen=True)
-class SlidingModeGains:
+
+class SlidingModeGains(NamedTuple):
     """Parameters of eq 14'-19 in SI units.
 
     Attributes:
@@ -49,8 +59,7 @@ class SlidingModeGains:
     max_step_s: float = 0.01
 
 
-@dataclass(frozen=True)
-class SlidingModeOutput:
+class SlidingModeOutput(NamedTuple):
     """One step of the law: u in [0, 1], its parts and the surface s [Pa]."""
 
     control_input: float
@@ -60,40 +69,57 @@ class SlidingModeOutput:
     saturated: bool
 
 
+@kernel
+def sliding_mode_update(gains: SlidingModeGains, state, dt_s: float, force_target_n: float,
+                        pressure_target_pa: float, pressure_target_rate_pa_per_s: float,
+                        force_per_pressure_m2: float, pressure_pa: float, force_n: float) -> SlidingModeOutput:
+    """Eq 14'-19: advance the integral (``state[INTEGRAL]``, in place) by dt and return the control input u.
+
+    Args:
+        dt_s: time since the previous step [s] (clamped to [0, max_step_s]).
+        force_target_n: Fd [N]; pressure_target_pa: Pd [Pa];
+        pressure_target_rate_pa_per_s: dPd/dt [Pa/s];
+        force_per_pressure_m2: phi(L) at the muscle's length, eq 18 [N/Pa],
+            floored by the caller away from zero;
+        pressure_pa: measured P [Pa]; force_n: measured F [N].
+    """
+    g = gains
+    dt = min(max(dt_s, 0.0), g.max_step_s)
+    force_error_as_pressure = (force_target_n - force_n) / (force_per_pressure_m2 * g.integral_time_s)
+
+    surface = (pressure_target_pa - pressure_pa) + state[INTEGRAL]
+    equivalent = (g.time_constant_s / g.supply_pressure_pa) * (
+        pressure_target_rate_pa_per_s + pressure_pa / g.time_constant_s + force_error_as_pressure)
+    switching = g.switching_gain * math.tanh(g.smoothing_factor_per_pa * surface)
+    raw = equivalent + switching
+    control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
+    saturated = control != raw
+    # Conditional integration (anti-windup): do not integrate further into saturation.
+    if not (saturated and (raw - control) * force_error_as_pressure > 0.0):
+        limit = g.supply_pressure_pa
+        state[INTEGRAL] = min(max(state[INTEGRAL] + force_error_as_pressure * dt, -limit), limit)
+    return SlidingModeOutput(control, equivalent, switching, surface, saturated)
+
+
 class SlidingModeForceController:
     """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
 
     def __init__(self, gains: SlidingModeGains):
         self.gains = gains
-        self.integral_pa = 0.0
+        self.state = new_law_state()
+
+    @property
+    def integral_pa(self) -> float:
+        return float(self.state[INTEGRAL])
+
+    @integral_pa.setter
+    def integral_pa(self, value: float) -> None:
+        self.state[INTEGRAL] = value
 
     def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
                pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
                pressure_pa: float, force_n: float) -> SlidingModeOutput:
-        """Advance the integral by dt and return the control input u.
-
-        Args:
-            dt_s: time since the previous step [s] (clamped to [0, max_step_s]).
-            force_target_n: Fd [N]; pressure_target_pa: Pd [Pa];
-            pressure_target_rate_pa_per_s: dPd/dt [Pa/s];
-            force_per_pressure_m2: phi(L) at the muscle's length, eq 18 [N/Pa],
-                floored by the caller away from zero;
-            pressure_pa: measured P [Pa]; force_n: measured F [N].
-        """
-        g = self.gains
-        dt = min(max(dt_s, 0.0), g.max_step_s)
-        force_error_as_pressure = (force_target_n - force_n) / (force_per_pressure_m2 * g.integral_time_s)
-
-        surface = (pressure_target_pa - pressure_pa) + self.integral_pa
-        equivalent = (g.time_constant_s / g.supply_pressure_pa) * (
-            pressure_target_rate_pa_per_s + pressure_pa / g.time_constant_s + force_error_as_pressure)
-        switching = g.switching_gain * math.tanh(g.smoothing_factor_per_pa * surface)
-        raw = equivalent + switching
-        control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
-        saturated = control != raw
-        # Conditional integration (anti-windup): do not integrate further into saturation.
-        if not (saturated and (raw - control) * force_error_as_pressure > 0.0):
-            self.integral_pa += force_error_as_pressure * dt
-            limit = g.supply_pressure_pa
-            self.integral_pa = min(max(self.integral_pa, -limit), limit)
-        return SlidingModeOutput(control, equivalent, switching, surface, saturated)
+        """Advance the integral by dt and return the control input u (arguments: sliding_mode_update)."""
+        return sliding_mode_update(self.gains, self.state, float(dt_s), float(force_target_n),
+                                   float(pressure_target_pa), float(pressure_target_rate_pa_per_s),
+                                   float(force_per_pressure_m2), float(pressure_pa), float(force_n))

@@ -1,8 +1,12 @@
-"""Closed loop without ROS: the same core objects the nodes use, chained in one process.
+"""Closed loop without ROS: the same core kernels the nodes use, chained in one compiled loop.
 
 For fast studies, tuning and tests. Each step: sample the sensors at t_k,
 evaluate the setpoint at t_k, allocate, run both force loops, hold the duties
-for one control period.
+for one control period. The setpoints are evaluated ahead (they depend on time
+only) and the sensor noise drawn ahead in one block from the plant's stream
+(the same numbers the plant node draws four at a time); the loop itself is one
+kernel (pam_joint_control.compiled) calling the plant, allocator and force-loop
+kernels, so with numba it runs in machine code, without it in Python.
 """
 from __future__ import annotations
 
@@ -14,12 +18,19 @@ from pathlib import Path
 
 import numpy as np
 
-from pam_joint_control.allocator import targets_for_setpoint
+from pam_joint_control.allocator import target_values
+from pam_joint_control.compiled import kernel
 from pam_joint_control.metrics import joint_tracking_metrics
 from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
+from pam_joint_control.muscle_controller import MuscleTarget, force_loop_update
 from pam_joint_control.node_parameters import force_loop_from, geometry_from
 from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
-from pam_joint_sim.plant import JointPlant, PlantParameters
+from pam_joint_sim.plant import JointPlant, PlantParameters, plant_step, read_sensors, sanitized_duties, true_state
+
+# The closed loop's columns, in the order closed_loop_steps records them.
+CLOSED_LOOP_COLUMNS = ("torque_ref", "true_torque_nm", "measured_torque_nm", "stiffness_ref",
+                       "true_stiffness_nm_per_rad", "measured_stiffness_nm_per_rad", "p1", "p2", "p1_ref", "p2_ref",
+                       "f1", "f2", "f1_ref", "f2_ref", "angle", "inlet_1", "exhaust_1", "inlet_2", "exhaust_2")
 
 
 @dataclass
@@ -30,57 +41,92 @@ class BatchResult:
     projected_steps: int
 
 
+@kernel
+def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: bool, noise, supply_pa: float,
+                      geometry, law_code: int, sliding_mode_gains, pid_gains, law_states, duty_map_code: int,
+                      valves, time_s, columns) -> int:
+    """Run the closed loop for len(time_s) samples, recording each into ``time_s`` and ``columns``
+    (CLOSED_LOOP_COLUMNS by row); return how many steps the allocator projected.
+
+    setpoints[k]: the four setpoint values at sample k (allocator.target_values; ``joint_setpoint`` says
+    which kind); noise[k]: the sensors' four standard normal draws; law_states[i]: muscle i's law state.
+    The duties of sample k are held over the period that follows it, then the plant steps.
+    """
+    samples = time_s.shape[0]
+    dt = plant_constants.control_period_s
+    projected_steps = 0
+    for k in range(samples):
+        sensors = read_sensors(plant_state, plant_constants, noise[k])
+        truth = true_state(plant_state, plant_constants)
+        target_1, target_2, projected = target_values(joint_setpoint, setpoints[k, 0], setpoints[k, 1],
+                                                      setpoints[k, 2], setpoints[k, 3], sensors.angle_rad,
+                                                      supply_pa, geometry)
+        projected_steps += projected
+        commands = (force_loop_update(law_code, sliding_mode_gains, pid_gains, law_states[0], duty_map_code,
+                                      valves, geometry, dt if k else 0.0, MuscleTarget(*target_1),
+                                      sensors.pressures_pa[0], sensors.forces_n[0]),
+                    force_loop_update(law_code, sliding_mode_gains, pid_gains, law_states[1], duty_map_code,
+                                      valves, geometry, dt if k else 0.0, MuscleTarget(*target_2),
+                                      sensors.pressures_pa[1], sensors.forces_n[1]))
+        for i in range(2):
+            inlet, exhaust, _ = sanitized_duties(commands[i].inlet_duty, commands[i].exhaust_duty)
+            plant_state.duties[i, 0], plant_state.duties[i, 1] = inlet, exhaust
+        lengths = muscle_lengths(sensors.angle_rad, geometry)
+        time_s[k] = sensors.time_s
+        row = (setpoints[k, 0] if joint_setpoint else 0.0, truth.torque_nm,
+               joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry),
+               setpoints[k, 2] if joint_setpoint else 0.0, truth.stiffness_nm_per_rad,
+               joint_stiffness(muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
+                               muscle_stiffness(sensors.pressures_pa[1], lengths[1], geometry), geometry),
+               truth.pressures_pa[0], truth.pressures_pa[1], target_1[1], target_2[1],
+               truth.forces_n[0], truth.forces_n[1], target_1[0], target_2[0], truth.angle_rad,
+               commands[0].inlet_duty, commands[0].exhaust_duty, commands[1].inlet_duty, commands[1].exhaust_duty)
+        for j in range(len(row)):
+            columns[j, k] = row[j]
+        if k < samples - 1:
+            plant_step(plant_state, plant_constants)
+    return projected_steps
+
+
+def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, bool]:
+    """(float64[len(times_s), 4] of the setpoints at those times as allocator.target_values takes them,
+    whether they are joint setpoints)."""
+    values = np.zeros((len(times_s), 4))
+    joint = generator.mode == "torque_stiffness"
+    for k, t in enumerate(times_s):
+        setpoint = generator.at(t)
+        if isinstance(setpoint, JointSetpoint):
+            values[k] = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
+                         setpoint.stiffness_rate_nm_per_rad_s)
+        else:
+            values[k] = (*setpoint.forces_n, *setpoint.force_rates_n_per_s)
+    return values, joint
+
+
 def run_closed_loop(plant_params: PlantParameters, controller: dict, generator: SetpointGenerator,
                     duration_s: float) -> BatchResult:
     """``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map, valve
-    timing and the controller's model of the muscles, which the allocator shares."""
+    timing and the controller's model of the muscles, which the allocator shares. ``wall_s`` is the loop's
+    own time, setpoints and noise included."""
     if controller["control_law"] == "open_loop" or generator.mode == "open_loop":
         raise ValueError("open loop is run_open_loop's; run_closed_loop needs a control law and setpoints")
     geometry = geometry_from(controller)
-    supply_pa = controller["supply_pressure_pa"]
     plant = JointPlant(plant_params)
-    loops = [force_loop_from(controller) for _ in range(2)]
+    loop = force_loop_from(controller)
     steps = int(round(duration_s / plant_params.control_period_s))
-    names = ("torque_ref", "true_torque_nm", "measured_torque_nm", "stiffness_ref", "true_stiffness_nm_per_rad", "measured_stiffness_nm_per_rad",
-             "p1", "p2", "p1_ref", "p2_ref", "f1", "f2", "f1_ref", "f2_ref", "angle",
-             "inlet_1", "exhaust_1", "inlet_2", "exhaust_2")
-    columns = {name: np.zeros(steps + 1) for name in names}
-    time_s = np.zeros(steps + 1)
-    projected_steps = 0
-    dt = plant_params.control_period_s
-    start = time.perf_counter()
-    for k in range(steps + 1):
-        sensors = plant.read_sensors()
-        truth = plant.true_state()
-        setpoint = generator.at(sensors.time_s)
-        target_1, target_2, projected = targets_for_setpoint(setpoint, sensors.angle_rad, supply_pa, geometry)
-        projected_steps += projected
-        commands = [loop.update(dt if k else 0.0, target, sensors.pressures_pa[i], sensors.forces_n[i])
-                    for i, (loop, target) in enumerate(zip(loops, (target_1, target_2)))]
-        for i, command in enumerate(commands):
-            plant.set_duties(i, command.inlet_duty, command.exhaust_duty)
-        lengths = muscle_lengths(sensors.angle_rad, geometry)
-        row = columns
-        time_s[k] = sensors.time_s
-        if isinstance(setpoint, JointSetpoint):
-            row["torque_ref"][k] = setpoint.torque_nm
-            row["stiffness_ref"][k] = setpoint.stiffness_nm_per_rad
-        row["true_torque_nm"][k] = truth.torque_nm
-        row["true_stiffness_nm_per_rad"][k] = truth.stiffness_nm_per_rad
-        row["measured_torque_nm"][k] = joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry)
-        row["measured_stiffness_nm_per_rad"][k] = joint_stiffness(muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
-                                                   muscle_stiffness(sensors.pressures_pa[1], lengths[1], geometry),
-                                                   geometry)
-        row["p1"][k], row["p2"][k] = truth.pressures_pa
-        row["f1"][k], row["f2"][k] = truth.forces_n
-        row["p1_ref"][k], row["p2_ref"][k] = target_1.pressure_pa, target_2.pressure_pa
-        row["f1_ref"][k], row["f2_ref"][k] = target_1.force_n, target_2.force_n
-        row["angle"][k] = truth.angle_rad
-        row["inlet_1"][k], row["exhaust_1"][k] = commands[0].inlet_duty, commands[0].exhaust_duty
-        row["inlet_2"][k], row["exhaust_2"][k] = commands[1].inlet_duty, commands[1].exhaust_duty
-        if k < steps:
-            plant.step()
-    return BatchResult(time_s, columns, time.perf_counter() - start, projected_steps)
+    started = time.perf_counter()
+    sample_times_s = [k * plant.step_ns * 1e-9 for k in range(steps + 1)]   # the plant's clock, exactly
+    setpoints, joint_setpoint = setpoint_values(generator, sample_times_s)
+    noise = (plant.rng.standard_normal((steps + 1, 4)) if plant_params.sensors.noise_enabled
+             else np.zeros((steps + 1, 4)))
+    time_s, columns = np.zeros(steps + 1), np.zeros((len(CLOSED_LOOP_COLUMNS), steps + 1))
+    law_states = np.stack([loop.law.state, loop.law.state.copy()])
+    projected_steps = closed_loop_steps(plant.state, plant.constants, setpoints, joint_setpoint, noise,
+                                        float(controller["supply_pressure_pa"]), geometry, loop.law_code,
+                                        loop.law_gains[0], loop.law_gains[1], law_states, loop.duty_map_code,
+                                        loop.valves, time_s, columns)
+    wall_s = time.perf_counter() - started
+    return BatchResult(time_s, dict(zip(CLOSED_LOOP_COLUMNS, columns)), wall_s, int(projected_steps))
 
 
 def run_open_loop(plant_params: PlantParameters, controller: dict, generator: SetpointGenerator,

@@ -15,16 +15,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
+from pam_joint_control.compiled import kernel
 from pam_joint_control.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
                                       muscle_lengths, muscle_stiffness)
-from pam_joint_sim.pneumatics import MusclePneumatics
+from pam_joint_sim.pneumatics import (PneumaticsConstants, PneumaticsState, START_PA, MusclePneumatics,
+                                      advance_pressure, latch_pwm_period, new_pneumatics_state, open_fractions,
+                                      pressure_at)
 
 
-@dataclass(frozen=True)
-class LoadParameters:
+class LoadParameters(NamedTuple):
     """What the joint drives. The defaults stand for a spring-loaded test rig.
 
     A 6.8 N m torque on a bare inertia spins the joint into its stops
@@ -47,8 +50,7 @@ class LoadParameters:
     locked_angle_rad: float = 0.0
 
 
-@dataclass(frozen=True)
-class SensorParameters:
+class SensorParameters(NamedTuple):
     """Encoder, pressure sensors and load cells; noise is Gaussian, seeded."""
 
     encoder_counts_per_rev: int = 8000
@@ -77,8 +79,60 @@ class PlantParameters:
     sensors: SensorParameters = field(default_factory=SensorParameters)
 
 
-@dataclass
-class TrueState:
+class PlantConstants(NamedTuple):
+    """What the plant kernels read of PlantParameters, in the units they compute in."""
+
+    pneumatics: PneumaticsConstants
+    geometry: MuscleGeometry
+    load: LoadParameters
+    sensors: SensorParameters
+    step_ns: int                    # control period [ns]
+    pwm_period_ns: int
+    joint_substeps: int
+    control_period_s: float
+    encoder_resolution_rad: float
+
+
+def plant_constants(params: PlantParameters) -> PlantConstants:
+    load, sensors = params.load, params.sensors
+    return PlantConstants(
+        PneumaticsConstants(float(params.supply_pressure_pa), float(params.fill_time_constant_s),
+                            float(params.vent_time_constant_s), float(params.valve_open_delay_s),
+                            float(params.valve_close_delay_s)),
+        MuscleGeometry(*(float(v) for v in params.geometry)),
+        LoadParameters(*(bool(v) if isinstance(v, bool) else float(v) for v in load)),
+        SensorParameters(int(sensors.encoder_counts_per_rev), float(sensors.pressure_noise_std_pa),
+                         float(sensors.force_noise_std_n), bool(sensors.noise_enabled), int(sensors.seed)),
+        int(round(params.control_period_s * 1e9)), int(round(1e9 / params.pwm_frequency_hz)),
+        int(params.joint_substeps), float(params.control_period_s),
+        2.0 * math.pi / sensors.encoder_counts_per_rev)
+
+
+class PlantState(NamedTuple):
+    """Everything that changes as the plant runs.
+
+    joint: float64[3]: ANGLE [rad], VELOCITY [rad/s], ENCODER_ANGLE (the last encoder reading) [rad].
+    clock_ns: int64[2]: TIME and NEXT_PWM (the next PWM period start) [ns].
+    duties: float64[2, 2]: the held (inlet, exhaust) duty of each muscle.
+    valve_open_fractions: float64[4]: inlet 1, exhaust 1, inlet 2, exhaust 2 over the last period.
+    both_open_steps: int64[1]: periods in which both valves of a muscle were physically open.
+    max_pressure_pa: float64[1]: the highest pressure so far [Pa].
+    """
+
+    pneumatics: PneumaticsState
+    joint: np.ndarray
+    clock_ns: np.ndarray
+    duties: np.ndarray
+    valve_open_fractions: np.ndarray
+    both_open_steps: np.ndarray
+    max_pressure_pa: np.ndarray
+
+
+ANGLE, VELOCITY, ENCODER_ANGLE = 0, 1, 2
+TIME, NEXT_PWM = 0, 1
+
+
+class TrueState(NamedTuple):
     """The plant's noise-free state at one instant (for analysis, not control)."""
 
     time_s: float
@@ -92,8 +146,7 @@ class TrueState:
     valve_open_fractions: tuple   # (inlet 1, exhaust 1, inlet 2, exhaust 2) over the last period
 
 
-@dataclass
-class SensorReadings:
+class SensorReadings(NamedTuple):
     """What real sensors would give: encoder angle, its difference quotient, pressures, load cells."""
 
     time_s: float
@@ -112,20 +165,164 @@ class DutyCheck:
     rejected_reason: str = ""
 
 
-def sanitize_duties(inlet: float, exhaust: float) -> DutyCheck:
-    """Valve-driver safety: finite, in [0, 1], never both valves open.
+DUTY_ACCEPTED, NON_FINITE_DUTY, BOTH_VALVES_OPEN, DUTY_CLAMPED = 0, 1, 2, 3
+DUTY_REASONS = ("", "non-finite duty", "both valves commanded open", "duty outside [0, 1] clamped")
+
+
+@kernel
+def sanitized_duties(inlet: float, exhaust: float):
+    """Valve-driver safety: finite, in [0, 1], never both valves open; (inlet, exhaust, DUTY_* verdict).
 
     A non-finite duty, or both non-zero, is rejected: both valves close
     (the muscle holds its air). An out-of-range finite duty is clamped.
     """
     if not (math.isfinite(inlet) and math.isfinite(exhaust)):
-        return DutyCheck(0.0, 0.0, "non-finite duty")
+        return 0.0, 0.0, NON_FINITE_DUTY
     if inlet > 0.0 and exhaust > 0.0:
-        return DutyCheck(0.0, 0.0, "both valves commanded open")
+        return 0.0, 0.0, BOTH_VALVES_OPEN
     clamped_inlet = min(max(inlet, 0.0), 1.0)
     clamped_exhaust = min(max(exhaust, 0.0), 1.0)
-    reason = "" if (clamped_inlet == inlet and clamped_exhaust == exhaust) else "duty outside [0, 1] clamped"
-    return DutyCheck(clamped_inlet, clamped_exhaust, reason)
+    verdict = DUTY_ACCEPTED if (clamped_inlet == inlet and clamped_exhaust == exhaust) else DUTY_CLAMPED
+    return clamped_inlet, clamped_exhaust, verdict
+
+
+def sanitize_duties(inlet: float, exhaust: float) -> DutyCheck:
+    """sanitized_duties with its verdict in words (rejected_reason, empty when accepted)."""
+    clamped_inlet, clamped_exhaust, verdict = sanitized_duties(float(inlet), float(exhaust))
+    return DutyCheck(clamped_inlet, clamped_exhaust, DUTY_REASONS[verdict])
+
+
+@kernel
+def external_torque(load: LoadParameters, angle: float, velocity: float) -> float:
+    """Torque of the load on the joint [N m]: friction, spring, offset, gravity and the end stops."""
+    torque = (-load.viscous_friction_nm_s_per_rad * velocity
+              - load.spring_stiffness_nm_per_rad * (angle - load.spring_rest_angle_rad)
+              - load.offset_torque_nm - load.gravity_torque_nm * math.sin(angle))
+    if angle > load.upper_limit_rad:
+        torque -= (load.end_stop_stiffness_nm_per_rad * (angle - load.upper_limit_rad)
+                   + load.end_stop_damping_nm_s_per_rad * max(velocity, 0.0))
+    elif angle < load.lower_limit_rad:
+        torque -= (load.end_stop_stiffness_nm_per_rad * (angle - load.lower_limit_rad)
+                   + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0))
+    return torque
+
+
+@kernel
+def joint_acceleration(constants: PlantConstants, flexor_pressure_pa: float, extensor_pressure_pa: float,
+                       angle: float, velocity: float) -> float:
+    """J theta'' from eq 1 and 5 and the load [rad/s^2]."""
+    geometry = constants.geometry
+    length_1, length_2 = muscle_lengths(angle, geometry)
+    torque = joint_torque(muscle_force(flexor_pressure_pa, length_1, geometry),
+                          muscle_force(extensor_pressure_pa, length_2, geometry), geometry)
+    return (torque + external_torque(constants.load, angle, velocity)) / constants.load.inertia_kg_m2
+
+
+@kernel
+def integrate_joint(state: PlantState, constants: PlantConstants, start_s: float, end_s: float) -> None:
+    """Classic RK4 over [start_s, end_s] in joint_substeps steps on the exact pressures of the interval, each
+    stage time's pressures looked up once (RK4 asks for t + h/2 twice)."""
+    pneumatics = state.pneumatics
+    substeps = constants.joint_substeps
+    h = (end_s - start_s) / substeps
+    angle, velocity = state.joint[ANGLE], state.joint[VELOCITY]
+    for i in range(substeps):
+        t = start_s + i * h
+        p1_start, p2_start = pressure_at(pneumatics, 0, t), pressure_at(pneumatics, 1, t)
+        p1_mid, p2_mid = pressure_at(pneumatics, 0, t + 0.5 * h), pressure_at(pneumatics, 1, t + 0.5 * h)
+        p1_end, p2_end = pressure_at(pneumatics, 0, t + h), pressure_at(pneumatics, 1, t + h)
+        k1v, k1a = velocity, joint_acceleration(constants, p1_start, p2_start, angle, velocity)
+        k2v = velocity + 0.5 * h * k1a
+        k2a = joint_acceleration(constants, p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v)
+        k3v = velocity + 0.5 * h * k2a
+        k3a = joint_acceleration(constants, p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v)
+        k4v = velocity + h * k3a
+        k4a = joint_acceleration(constants, p1_end, p2_end, angle + h * k3v, k4v)
+        angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+    state.joint[ANGLE], state.joint[VELOCITY] = angle, velocity
+
+
+@kernel
+def plant_step(state: PlantState, constants: PlantConstants) -> None:
+    """Advance one control period with the duties held; PWM periods start on an integer-nanosecond grid and
+    latch the duties held at that instant."""
+    pneumatics, clock = state.pneumatics, state.clock_ns
+    start_ns, end_ns = clock[TIME], clock[TIME] + constants.step_ns
+    period_s = constants.pwm_period_ns * 1e-9
+    while clock[NEXT_PWM] < end_ns:
+        latch_s = clock[NEXT_PWM] * 1e-9
+        for muscle in range(2):
+            latch_pwm_period(pneumatics, muscle, constants.pneumatics, latch_s, period_s,
+                             state.duties[muscle, 0], state.duties[muscle, 1])
+        clock[NEXT_PWM] += constants.pwm_period_ns
+    start_s, end_s = start_ns * 1e-9, end_ns * 1e-9
+    both_open = False
+    for muscle in range(2):
+        advance_pressure(pneumatics, muscle, constants.pneumatics, start_s, end_s)
+        highest = state.max_pressure_pa[0]
+        for j in range(pneumatics.segment_count[muscle]):
+            highest = max(highest, pneumatics.segments[muscle, j, START_PA])
+        state.max_pressure_pa[0] = max(highest, pneumatics.pressure_pa[muscle])
+        inlet, exhaust, both = open_fractions(pneumatics, muscle)
+        state.valve_open_fractions[2 * muscle], state.valve_open_fractions[2 * muscle + 1] = inlet, exhaust
+        both_open = both_open or both > 0.0
+    if both_open:
+        state.both_open_steps[0] += 1
+    if not constants.load.locked:
+        integrate_joint(state, constants, start_s, end_s)
+    clock[TIME] = end_ns
+
+
+@kernel
+def true_state(state: PlantState, constants: PlantConstants) -> TrueState:
+    """The noise-free state now."""
+    geometry = constants.geometry
+    angle = state.joint[ANGLE]
+    pressures = (state.pneumatics.pressure_pa[0], state.pneumatics.pressure_pa[1])
+    lengths = muscle_lengths(angle, geometry)
+    forces = (muscle_force(pressures[0], lengths[0], geometry), muscle_force(pressures[1], lengths[1], geometry))
+    stiffness = joint_stiffness(muscle_stiffness(pressures[0], lengths[0], geometry),
+                                muscle_stiffness(pressures[1], lengths[1], geometry), geometry)
+    fractions = state.valve_open_fractions
+    return TrueState(state.clock_ns[TIME] * 1e-9, angle, state.joint[VELOCITY], pressures, forces, lengths,
+                     joint_torque(forces[0], forces[1], geometry), stiffness,
+                     (fractions[0], fractions[1], fractions[2], fractions[3]))
+
+
+@kernel
+def encoder_angle(angle_rad: float, resolution_rad: float) -> float:
+    """The incremental encoder's reading of an angle: whole counts below it [rad]."""
+    return math.floor(angle_rad / resolution_rad) * resolution_rad
+
+
+@kernel
+def read_sensors(state: PlantState, constants: PlantConstants, noise) -> SensorReadings:
+    """Sample the encoder, the pressure sensors and the load cells. ``noise``: four standard normal draws
+    (pressure 1, pressure 2, force 1, force 2), scaled here by the sensors' deviations when noise is on."""
+    sensors = constants.sensors
+    truth = true_state(state, constants)
+    angle = encoder_angle(state.joint[ANGLE], constants.encoder_resolution_rad)
+    velocity = (angle - state.joint[ENCODER_ANGLE]) / constants.control_period_s
+    state.joint[ENCODER_ANGLE] = angle
+    pressures, forces = truth.pressures_pa, truth.forces_n
+    if sensors.noise_enabled:
+        pressures = (pressures[0] + sensors.pressure_noise_std_pa * noise[0],
+                     pressures[1] + sensors.pressure_noise_std_pa * noise[1])
+        forces = (forces[0] + sensors.force_noise_std_n * noise[2], forces[1] + sensors.force_noise_std_n * noise[3])
+    return SensorReadings(truth.time_s, angle, velocity, pressures, forces)
+
+
+def new_plant_state(params: PlantParameters, constants: PlantConstants) -> PlantState:
+    load = params.load
+    angle = load.locked_angle_rad if load.locked else params.initial_angle_rad
+    joint = np.array([angle, 0.0, encoder_angle(float(angle), constants.encoder_resolution_rad)])
+    return PlantState(new_pneumatics_state(params.initial_pressures_pa), joint, np.zeros(2, np.int64),
+                      np.zeros((2, 2)), np.zeros(4), np.zeros(1, np.int64),
+                      np.array([float(max(params.initial_pressures_pa))]))
+
+
+NO_NOISE = np.zeros(4)
 
 
 class JointPlant:
@@ -133,138 +330,61 @@ class JointPlant:
 
     Time advances in control periods (``step``). PWM periods are counted in
     integer nanoseconds so that 2.5 ms and 1 ms grids never drift apart; at
-    each PWM period start the most recent duty command is latched.
+    each PWM period start the most recent duty command is latched. The state
+    is a PlantState advanced by the kernels above (the compiled batch loop
+    calls them directly); this class is the object view the node uses.
     """
 
     def __init__(self, params: PlantParameters):
         self.params = params
         self.geometry = params.geometry
-        self.muscles = [MusclePneumatics(params.supply_pressure_pa, params.fill_time_constant_s,
-                                         params.vent_time_constant_s, params.valve_open_delay_s,
-                                         params.valve_close_delay_s, params.initial_pressures_pa[i])
-                        for i in range(2)]
-        self.step_ns = int(round(params.control_period_s * 1e9))
-        self.pwm_period_ns = int(round(1e9 / params.pwm_frequency_hz))
-        self.time_ns = 0
-        self.next_pwm_ns = 0
-        load = params.load
-        self.angle_rad = load.locked_angle_rad if load.locked else params.initial_angle_rad
-        self.velocity_rad_per_s = 0.0
-        self.duties = [(0.0, 0.0), (0.0, 0.0)]
+        self.constants = plant_constants(params)
+        self.state = new_plant_state(params, self.constants)
+        self.muscles = [MusclePneumatics.view(self.state.pneumatics, self.constants.pneumatics, i) for i in range(2)]
+        self.step_ns = self.constants.step_ns
         self.rng = np.random.default_rng(params.sensors.seed)
-        resolution = 2.0 * math.pi / params.sensors.encoder_counts_per_rev
-        self.encoder_resolution_rad = resolution
-        self.previous_encoder_angle = self._encoder_angle()
-        self.last_open_fractions = (0.0, 0.0, 0.0, 0.0)
-        self.both_open_steps = 0
-        self.max_pressure_pa = max(params.initial_pressures_pa)
+
+    @property
+    def time_ns(self) -> int:
+        return int(self.state.clock_ns[TIME])
 
     @property
     def time_s(self) -> float:
         return self.time_ns * 1e-9
 
+    @property
+    def angle_rad(self) -> float:
+        return float(self.state.joint[ANGLE])
+
+    @property
+    def velocity_rad_per_s(self) -> float:
+        return float(self.state.joint[VELOCITY])
+
+    @property
+    def both_open_steps(self) -> int:
+        return int(self.state.both_open_steps[0])
+
+    @property
+    def max_pressure_pa(self) -> float:
+        return float(self.state.max_pressure_pa[0])
+
     def set_duties(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""
         check = sanitize_duties(inlet, exhaust)
-        self.duties[muscle_index] = (check.inlet, check.exhaust)
+        self.state.duties[muscle_index] = (check.inlet, check.exhaust)
         return check
 
     def _external_torque(self, angle: float, velocity: float) -> float:
-        load = self.params.load
-        torque = (-load.viscous_friction_nm_s_per_rad * velocity
-                  - load.spring_stiffness_nm_per_rad * (angle - load.spring_rest_angle_rad)
-                  - load.offset_torque_nm - load.gravity_torque_nm * math.sin(angle))
-        if angle > load.upper_limit_rad:
-            torque -= (load.end_stop_stiffness_nm_per_rad * (angle - load.upper_limit_rad)
-                       + load.end_stop_damping_nm_s_per_rad * max(velocity, 0.0))
-        elif angle < load.lower_limit_rad:
-            torque -= (load.end_stop_stiffness_nm_per_rad * (angle - load.lower_limit_rad)
-                       + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0))
-        return torque
+        return external_torque(self.constants.load, float(angle), float(velocity))
 
     def step(self) -> None:
         """Advance one control period with the duties held."""
-        start_ns, end_ns = self.time_ns, self.time_ns + self.step_ns
-        period_s = self.pwm_period_ns * 1e-9
-        while self.next_pwm_ns < end_ns:
-            latch_s = self.next_pwm_ns * 1e-9
-            for muscle, (inlet, exhaust) in zip(self.muscles, self.duties):
-                muscle.latch_pwm_period(latch_s, period_s, inlet, exhaust)
-            self.next_pwm_ns += self.pwm_period_ns
-        start_s, end_s = start_ns * 1e-9, end_ns * 1e-9
-        for muscle in self.muscles:
-            muscle.advance(start_s, end_s)
-            self.max_pressure_pa = max(self.max_pressure_pa, max(s.start_pa for s in muscle.segments),
-                                       muscle.pressure_pa)
-        fractions = [muscle.open_fractions() for muscle in self.muscles]
-        self.last_open_fractions = (fractions[0][0], fractions[0][1], fractions[1][0], fractions[1][1])
-        if fractions[0][2] > 0.0 or fractions[1][2] > 0.0:
-            self.both_open_steps += 1
-        if not self.params.load.locked:
-            self._integrate_joint(start_s, end_s)
-        self.time_ns = end_ns
-
-    def _integrate_joint(self, start_s: float, end_s: float) -> None:
-        substeps = self.params.joint_substeps
-        h = (end_s - start_s) / substeps
-        angle, velocity = self.angle_rad, self.velocity_rad_per_s
-        # J theta'' from eq 1 and 5 and the load, with each stage time's pressures looked up once (RK4 asks
-        # for t + h/2 twice) and the muscle model inlined: muscle.py's arithmetic in its order.
-        geometry, external, inertia = self.geometry, self._external_torque, self.params.load.inertia_kg_m2
-        r, working_length, b = geometry.pulley_radius_m, geometry.working_length_m, geometry.braid_length_m
-        n = geometry.braid_turns
-        per_pressure = 4.0 * math.pi * n * n
-        flexor, extensor = self.muscles
-
-        def acceleration(p1: float, p2: float, angle: float, velocity: float) -> float:
-            offset = r * angle
-            length_1, length_2 = working_length - offset, working_length + offset
-            force_1 = max((3.0 * length_1 * length_1 - b * b) / per_pressure, 0.0) * p1
-            force_2 = max((3.0 * length_2 * length_2 - b * b) / per_pressure, 0.0) * p2
-            return (r * (force_1 - force_2) + external(angle, velocity)) / inertia
-
-        for i in range(substeps):
-            t = start_s + i * h
-            p1_start, p2_start = flexor.pressure_at(t), extensor.pressure_at(t)
-            p1_mid, p2_mid = flexor.pressure_at(t + 0.5 * h), extensor.pressure_at(t + 0.5 * h)
-            p1_end, p2_end = flexor.pressure_at(t + h), extensor.pressure_at(t + h)
-            k1v, k1a = velocity, acceleration(p1_start, p2_start, angle, velocity)
-            k2v = velocity + 0.5 * h * k1a
-            k2a = acceleration(p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v)
-            k3v = velocity + 0.5 * h * k2a
-            k3a = acceleration(p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v)
-            k4v = velocity + h * k3a
-            k4a = acceleration(p1_end, p2_end, angle + h * k3v, k4v)
-            angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-            velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-        self.angle_rad, self.velocity_rad_per_s = angle, velocity
+        plant_step(self.state, self.constants)
 
     def true_state(self) -> TrueState:
-        pressures = (self.muscles[0].pressure_pa, self.muscles[1].pressure_pa)
-        lengths = muscle_lengths(self.angle_rad, self.geometry)
-        forces = tuple(muscle_force(p, length, self.geometry) for p, length in zip(pressures, lengths))
-        stiffness = joint_stiffness(muscle_stiffness(pressures[0], lengths[0], self.geometry),
-                                    muscle_stiffness(pressures[1], lengths[1], self.geometry), self.geometry)
-        return TrueState(self.time_s, self.angle_rad, self.velocity_rad_per_s, pressures, forces, lengths,
-                         joint_torque(forces[0], forces[1], self.geometry), stiffness, self.last_open_fractions)
-
-    def _encoder_angle(self) -> float:
-        return math.floor(self.angle_rad / self.encoder_resolution_rad) * self.encoder_resolution_rad
+        return true_state(self.state, self.constants)
 
     def read_sensors(self) -> SensorReadings:
         """Sample the encoder, the pressure sensors and the load cells (advances the noise stream)."""
-        sensors = self.params.sensors
-        state = self.true_state()
-        encoder_angle = self._encoder_angle()
-        velocity = (encoder_angle - self.previous_encoder_angle) / self.params.control_period_s
-        self.previous_encoder_angle = encoder_angle
-        if sensors.noise_enabled:
-            noise = self.rng.standard_normal(4)
-            pressures = (state.pressures_pa[0] + sensors.pressure_noise_std_pa * noise[0],
-                         state.pressures_pa[1] + sensors.pressure_noise_std_pa * noise[1])
-            forces = (state.forces_n[0] + sensors.force_noise_std_n * noise[2],
-                      state.forces_n[1] + sensors.force_noise_std_n * noise[3])
-        else:
-            pressures, forces = state.pressures_pa, state.forces_n
-        return SensorReadings(state.time_s, encoder_angle, velocity, pressures, forces)
-
+        noise = self.rng.standard_normal(4) if self.params.sensors.noise_enabled else NO_NOISE
+        return read_sensors(self.state, self.constants, noise)

@@ -5,70 +5,81 @@ constant input on each such segment, so the pressure has a closed form
 (an exponential) per segment and the plant has no step-size error. Valve
 opening and closing delays shift each commanded edge; a pulse shorter than
 the net delay never opens the valve, as on the bench.
+
+The state of any number of muscles lives in the arrays of a PneumaticsState,
+and the functions that advance it are kernels (pam_joint_control.compiled), so
+that the plant node and the compiled batch loop run the same code.
+MusclePneumatics is one muscle's object view of them.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
+
+import numpy as np
+
+from pam_joint_control.compiled import kernel
+
+INLET, EXHAUST = 0, 1
+# valve_flags[muscle, valve, ...]: what was last commanded, what the valve physically is, pending transitions.
+COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING = 0, 1, 2
+# A valve's transitions become physical within its longest delay (< 1 ms), and each PWM period commands at
+# most two edges per valve, so a few slots suffice; overflowing one is a bug and raises.
+QUEUE_CAPACITY = 8
+# Segments in one advanced interval: one more than the transitions due in it.
+MAX_SEGMENTS = 16
+# segments[muscle, j, ...]: the fields of one PressureSegment, in its order.
+START_S, END_S, START_PA, FINAL_PA, RATE_PER_S, INLET_OPEN, EXHAUST_OPEN = range(7)
 
 
-class DelayedValve:
-    """One solenoid valve: commanded edges, delayed into physical transitions.
+class PneumaticsConstants(NamedTuple):
+    """The valves and eq 4 of a muscle: supply [Pa], time constants [s], valve delays [s]."""
 
-    Times are in seconds. ``queue`` holds future physical transitions as
-    (time_s, open) in time order, always alternating.
+    supply_pa: float
+    fill_time_constant_s: float
+    vent_time_constant_s: float
+    open_delay_s: float
+    close_delay_s: float
+
+
+class PneumaticsState(NamedTuple):
+    """The valves and pressures of ``muscles`` muscles (index first in each array).
+
+    pressure_pa: float64[muscles], gauge pressure [Pa].
+    valve_flags: int64[muscles, 2, 3], per valve (INLET, EXHAUST): COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING.
+    pending: float64[muscles, 2, QUEUE_CAPACITY, 2]: future physical transitions as (time_s, opens 1/0),
+        in time order, always alternating.
+    segments: float64[muscles, MAX_SEGMENTS, 7]: the last advanced interval's segments (START_S...).
+    segment_count: int64[muscles].
     """
 
-    def __init__(self, open_delay_s: float, close_delay_s: float):
-        self.open_delay_s = open_delay_s
-        self.close_delay_s = close_delay_s
-        self.commanded_open = False
-        self.physically_open = False
-        self.queue: list = []
-
-    def command(self, time_s: float, want_open: bool) -> None:
-        """Commanded edge at ``time_s``; no-op if the command does not change."""
-        if want_open == self.commanded_open:
-            return
-        self.commanded_open = want_open
-        physical_time = time_s + (self.open_delay_s if want_open else self.close_delay_s)
-        if self.queue and self.queue[-1][0] >= physical_time:
-            # The edge overtakes the pending opposite one: a pulse (or gap)
-            # shorter than the delay difference, which the valve never shows.
-            self.queue.pop()
-            return
-        if not self.queue and want_open == self.physically_open:
-            return
-        self.queue.append((physical_time, want_open))
-
-    def pop_transitions_until(self, time_s: float) -> list:
-        """Remove and return the physical transitions at or before ``time_s``."""
-        count = 0
-        while count < len(self.queue) and self.queue[count][0] <= time_s:
-            count += 1
-        due, self.queue = self.queue[:count], self.queue[count:]
-        return due
+    pressure_pa: np.ndarray
+    valve_flags: np.ndarray
+    pending: np.ndarray
+    segments: np.ndarray
+    segment_count: np.ndarray
 
 
-class PressureSegment:
-    """Pressure over [start_s, end_s]: p(t) = final + (start - final) exp(-rate (t - start_s)).
-
-    A plain slotted class: a few are made every control step, and a frozen dataclass costs several
-    times more to build.
-    """
-
-    __slots__ = ("start_s", "end_s", "start_pa", "final_pa", "rate_per_s", "inlet_open", "exhaust_open")
-
-    def __init__(self, start_s: float, end_s: float, start_pa: float, final_pa: float, rate_per_s: float,
-                 inlet_open: bool, exhaust_open: bool):
-        self.start_s, self.end_s, self.start_pa, self.final_pa = start_s, end_s, start_pa, final_pa
-        self.rate_per_s, self.inlet_open, self.exhaust_open = rate_per_s, inlet_open, exhaust_open
-
-    def pressure_at(self, time_s: float) -> float:
-        if self.rate_per_s == 0.0:
-            return self.start_pa
-        return self.final_pa + (self.start_pa - self.final_pa) * math.exp(-self.rate_per_s * (time_s - self.start_s))
+def new_pneumatics_state(initial_pressures_pa) -> PneumaticsState:
+    muscles = len(initial_pressures_pa)
+    return PneumaticsState(np.array(initial_pressures_pa, dtype=np.float64), np.zeros((muscles, 2, 3), np.int64),
+                           np.zeros((muscles, 2, QUEUE_CAPACITY, 2)), np.zeros((muscles, MAX_SEGMENTS, 7)),
+                           np.zeros(muscles, np.int64))
 
 
+class PressureSegment(NamedTuple):
+    """Pressure over [start_s, end_s]: p(t) = final + (start - final) exp(-rate (t - start_s))."""
+
+    start_s: float
+    end_s: float
+    start_pa: float
+    final_pa: float
+    rate_per_s: float
+    inlet_open: bool
+    exhaust_open: bool
+
+
+@kernel
 def segment_dynamics(inlet_open: bool, exhaust_open: bool, supply_pa: float,
                      fill_time_constant_s: float, vent_time_constant_s: float):
     """(final pressure [Pa], rate [1/s]) of eq 4 for one valve state.
@@ -84,75 +95,193 @@ def segment_dynamics(inlet_open: bool, exhaust_open: bool, supply_pa: float,
     return supply_pa * fill_rate / rate, rate
 
 
+@kernel
+def exponential_pressure(start_pa: float, final_pa: float, rate_per_s: float, elapsed_s: float) -> float:
+    """Eq 4's solution ``elapsed_s`` into a segment that started at ``start_pa`` [Pa]."""
+    if rate_per_s == 0.0:
+        return start_pa
+    return final_pa + (start_pa - final_pa) * math.exp(-rate_per_s * elapsed_s)
+
+
+@kernel
+def command_valve(state: PneumaticsState, muscle: int, valve: int, time_s: float, want_open: bool,
+                  constants: PneumaticsConstants) -> None:
+    """Commanded edge of a valve at ``time_s`` [s], delayed into a physical transition; no-op if the command
+    does not change."""
+    flags = state.valve_flags[muscle, valve]
+    if want_open == (flags[COMMANDED_OPEN] == 1):
+        return
+    flags[COMMANDED_OPEN] = 1 if want_open else 0
+    physical_time = time_s + (constants.open_delay_s if want_open else constants.close_delay_s)
+    queue = state.pending[muscle, valve]
+    count = flags[PENDING]
+    if count > 0 and queue[count - 1, 0] >= physical_time:
+        # The edge overtakes the pending opposite one: a pulse (or gap)
+        # shorter than the delay difference, which the valve never shows.
+        flags[PENDING] = count - 1
+        return
+    if count == 0 and want_open == (flags[PHYSICALLY_OPEN] == 1):
+        return
+    if count == QUEUE_CAPACITY:
+        raise RuntimeError("pneumatics: valve transition queue full")
+    queue[count, 0] = physical_time
+    queue[count, 1] = 1.0 if want_open else 0.0
+    flags[PENDING] = count + 1
+
+
+@kernel
+def latch_pwm_period(state: PneumaticsState, muscle: int, constants: PneumaticsConstants, start_s: float,
+                     period_s: float, inlet_duty: float, exhaust_duty: float) -> None:
+    """Command both valves of a muscle for one PWM period starting at ``start_s`` (duties in [0, 1])."""
+    for valve in range(2):
+        duty = inlet_duty if valve == INLET else exhaust_duty
+        if duty <= 0.0:
+            command_valve(state, muscle, valve, start_s, False, constants)
+        else:
+            command_valve(state, muscle, valve, start_s, True, constants)
+            if duty < 1.0:
+                command_valve(state, muscle, valve, start_s + duty * period_s, False, constants)
+
+
+@kernel
+def _append_segment(state: PneumaticsState, muscle: int, constants: PneumaticsConstants, start_s: float,
+                    end_s: float, start_pa: float) -> float:
+    """Add the segment [start_s, end_s] at the valves' present physical state; return its end pressure."""
+    count = state.segment_count[muscle]
+    if count == MAX_SEGMENTS:
+        raise RuntimeError("pneumatics: too many valve transitions in one interval")
+    inlet_open = state.valve_flags[muscle, INLET, PHYSICALLY_OPEN] == 1
+    exhaust_open = state.valve_flags[muscle, EXHAUST, PHYSICALLY_OPEN] == 1
+    final, rate = segment_dynamics(inlet_open, exhaust_open, constants.supply_pa, constants.fill_time_constant_s,
+                                   constants.vent_time_constant_s)
+    segment = state.segments[muscle, count]
+    segment[START_S], segment[END_S], segment[START_PA] = start_s, end_s, start_pa
+    segment[FINAL_PA], segment[RATE_PER_S] = final, rate
+    segment[INLET_OPEN] = 1.0 if inlet_open else 0.0
+    segment[EXHAUST_OPEN] = 1.0 if exhaust_open else 0.0
+    state.segment_count[muscle] = count + 1
+    return exponential_pressure(start_pa, final, rate, end_s - start_s)
+
+
+@kernel
+def _pop_transition(state: PneumaticsState, muscle: int, valve: int) -> None:
+    """Make a valve's first pending transition physical."""
+    flags, queue = state.valve_flags[muscle, valve], state.pending[muscle, valve]
+    flags[PHYSICALLY_OPEN] = 1 if queue[0, 1] == 1.0 else 0
+    count = flags[PENDING]
+    for k in range(1, count):
+        queue[k - 1, 0], queue[k - 1, 1] = queue[k, 0], queue[k, 1]
+    flags[PENDING] = count - 1
+
+
+@kernel
+def advance_pressure(state: PneumaticsState, muscle: int, constants: PneumaticsConstants, start_s: float,
+                     end_s: float) -> None:
+    """Integrate a muscle's pressure exactly from ``start_s`` to ``end_s`` [s], splitting at every physical
+    valve transition up to ``end_s`` (an inlet transition before an exhaust one at the same instant); the
+    segments are left in ``state.segments``."""
+    flags, pending = state.valve_flags[muscle], state.pending[muscle]
+    state.segment_count[muscle] = 0
+    time_s, pressure = start_s, state.pressure_pa[muscle]
+    while True:
+        inlet_due = flags[INLET, PENDING] > 0 and pending[INLET, 0, 0] <= end_s
+        exhaust_due = flags[EXHAUST, PENDING] > 0 and pending[EXHAUST, 0, 0] <= end_s
+        if not (inlet_due or exhaust_due):
+            break
+        valve = INLET if inlet_due and (not exhaust_due or pending[INLET, 0, 0] <= pending[EXHAUST, 0, 0]) \
+            else EXHAUST
+        event_time = pending[valve, 0, 0]
+        if event_time > time_s:
+            pressure = _append_segment(state, muscle, constants, time_s, event_time, pressure)
+            time_s = event_time
+        _pop_transition(state, muscle, valve)
+    if end_s > time_s or state.segment_count[muscle] == 0:
+        pressure = _append_segment(state, muscle, constants, time_s, end_s, pressure)
+    state.pressure_pa[muscle] = pressure
+
+
+@kernel
+def pressure_at(state: PneumaticsState, muscle: int, time_s: float) -> float:
+    """A muscle's pressure at a time inside its last advanced interval [Pa]."""
+    for j in range(state.segment_count[muscle]):
+        segment = state.segments[muscle, j]
+        if time_s <= segment[END_S]:
+            return exponential_pressure(segment[START_PA], segment[FINAL_PA], segment[RATE_PER_S],
+                                        time_s - segment[START_S])
+    return state.pressure_pa[muscle]
+
+
+@kernel
+def open_fractions(state: PneumaticsState, muscle: int):
+    """Fraction of the last interval each valve of a muscle was physically open, and both at once."""
+    count = state.segment_count[muscle]
+    segments = state.segments[muscle]
+    total = segments[count - 1, END_S] - segments[0, START_S] if count > 0 else 0.0
+    if total <= 0.0:
+        return 0.0, 0.0, 0.0
+    inlet = exhaust = both = 0.0
+    for j in range(count):
+        duration = segments[j, END_S] - segments[j, START_S]
+        if segments[j, INLET_OPEN] == 1.0:
+            inlet += duration
+        if segments[j, EXHAUST_OPEN] == 1.0:
+            exhaust += duration
+        if segments[j, INLET_OPEN] == 1.0 and segments[j, EXHAUST_OPEN] == 1.0:
+            both += duration
+    return inlet / total, exhaust / total, both / total
+
+
 class MusclePneumatics:
-    """A muscle's inlet and exhaust valves and its gauge pressure [Pa]."""
+    """A muscle's inlet and exhaust valves and its gauge pressure [Pa]: one muscle of a PneumaticsState,
+    its own or (``view``) a plant's."""
 
     def __init__(self, supply_pa: float, fill_time_constant_s: float, vent_time_constant_s: float,
                  open_delay_s: float, close_delay_s: float, initial_pressure_pa: float = 0.0):
-        self.supply_pa = supply_pa
-        self.fill_time_constant_s = fill_time_constant_s
-        self.vent_time_constant_s = vent_time_constant_s
-        self.inlet = DelayedValve(open_delay_s, close_delay_s)
-        self.exhaust = DelayedValve(open_delay_s, close_delay_s)
-        self.pressure_pa = initial_pressure_pa
-        self.segments: list = []
-        # (final pressure, rate) of eq 4 for each (inlet open, exhaust open): the constants of a segment.
-        self._dynamics = {(i, e): segment_dynamics(i, e, supply_pa, fill_time_constant_s, vent_time_constant_s)
-                          for i in (False, True) for e in (False, True)}
+        self.constants = PneumaticsConstants(float(supply_pa), float(fill_time_constant_s),
+                                             float(vent_time_constant_s), float(open_delay_s), float(close_delay_s))
+        self.state = new_pneumatics_state((initial_pressure_pa,))
+        self.index = 0
+
+    @classmethod
+    def view(cls, state: PneumaticsState, constants: PneumaticsConstants, index: int) -> "MusclePneumatics":
+        muscle = cls.__new__(cls)
+        muscle.state, muscle.constants, muscle.index = state, constants, index
+        return muscle
+
+    @property
+    def pressure_pa(self) -> float:
+        return float(self.state.pressure_pa[self.index])
+
+    def command_valve(self, valve: int, time_s: float, want_open: bool) -> None:
+        """One commanded edge of a valve (INLET or EXHAUST) at ``time_s`` [s]."""
+        command_valve(self.state, self.index, valve, float(time_s), bool(want_open), self.constants)
+
+    def pending_transitions(self, valve: int) -> list:
+        """The valve's future physical transitions as (time_s, opens)."""
+        count = self.state.valve_flags[self.index, valve, PENDING]
+        return [(float(t), bool(opens)) for t, opens in self.state.pending[self.index, valve, :count]]
 
     def latch_pwm_period(self, start_s: float, period_s: float, inlet_duty: float, exhaust_duty: float) -> None:
         """Command both valves for one PWM period starting at ``start_s`` (duties in [0, 1])."""
-        for valve, duty in ((self.inlet, inlet_duty), (self.exhaust, exhaust_duty)):
-            if duty <= 0.0:
-                valve.command(start_s, False)
-            else:
-                valve.command(start_s, True)
-                if duty < 1.0:
-                    valve.command(start_s + duty * period_s, False)
+        latch_pwm_period(self.state, self.index, self.constants, float(start_s), float(period_s),
+                         float(inlet_duty), float(exhaust_duty))
 
     def advance(self, start_s: float, end_s: float) -> list:
         """Integrate the pressure exactly from ``start_s`` to ``end_s``; return the segments."""
-        inlet, exhaust, dynamics = self.inlet, self.exhaust, self._dynamics
-        events = [(t, 0, state) for t, state in inlet.pop_transitions_until(end_s)] if inlet.queue else []
-        if exhaust.queue:
-            events += [(t, 1, state) for t, state in exhaust.pop_transitions_until(end_s)]
-            events.sort()
-        events.append((end_s, -1, None))
-        segments = []
-        time_s, pressure = start_s, self.pressure_pa
-        for event_time, which, state in events:
-            if event_time > time_s:
-                inlet_open, exhaust_open = inlet.physically_open, exhaust.physically_open
-                final, rate = dynamics[inlet_open, exhaust_open]
-                segment = PressureSegment(time_s, event_time, pressure, final, rate, inlet_open, exhaust_open)
-                segments.append(segment)
-                pressure = segment.pressure_at(event_time)
-                time_s = event_time
-            if which == 0:
-                inlet.physically_open = state
-            elif which == 1:
-                exhaust.physically_open = state
-        if not segments:
-            final, rate = dynamics[inlet.physically_open, exhaust.physically_open]
-            segments.append(PressureSegment(start_s, end_s, pressure, final, rate,
-                                            inlet.physically_open, exhaust.physically_open))
-        self.pressure_pa = pressure
-        self.segments = segments
-        return segments
+        advance_pressure(self.state, self.index, self.constants, float(start_s), float(end_s))
+        return self.segments
+
+    @property
+    def segments(self) -> list:
+        """The last advanced interval's PressureSegments."""
+        rows = self.state.segments[self.index, :self.state.segment_count[self.index]]
+        return [PressureSegment(*(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
+                for row in rows]
 
     def pressure_at(self, time_s: float) -> float:
         """Pressure at a time inside the last advanced interval [Pa]."""
-        for segment in self.segments:
-            if time_s <= segment.end_s:
-                return segment.pressure_at(time_s)
-        return self.pressure_pa
+        return pressure_at(self.state, self.index, float(time_s))
 
     def open_fractions(self):
         """Fraction of the last interval each valve was physically open, and both at once."""
-        total = self.segments[-1].end_s - self.segments[0].start_s if self.segments else 0.0
-        if total <= 0.0:
-            return 0.0, 0.0, 0.0
-        inlet = sum(s.end_s - s.start_s for s in self.segments if s.inlet_open) / total
-        exhaust = sum(s.end_s - s.start_s for s in self.segments if s.exhaust_open) / total
-        both = sum(s.end_s - s.start_s for s in self.segments if s.inlet_open and s.exhaust_open) / total
-        return inlet, exhaust, both
+        return open_fractions(self.state, self.index)

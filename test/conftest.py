@@ -7,6 +7,12 @@ import fcntl
 import os
 
 import pytest
+from hypothesis import settings
+
+# Hypothesis' per-example deadline is a timing assertion, and the first example of a test may include
+# compiling a kernel (pam_joint_control.compiled); timings belong to the benchmarks.
+settings.register_profile("pam_joint", deadline=None)
+settings.load_profile("pam_joint")
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 _DOMAIN_LOCK = None
@@ -27,6 +33,13 @@ def _claim_domain() -> int:
 
 
 os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
+
+
+def pytest_sessionstart(session):
+    """Compile the kernels (or load them from the cache) once, before any test or node process needs them:
+    node processes started in parallel would otherwise each compile them at once."""
+    from pam_joint_control.compiled import warm_up
+    warm_up()
 
 
 @pytest.fixture(scope="session")

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from pam_joint_sim.plant import JointPlant, LoadParameters, PlantParameters, SensorParameters, sanitize_duties
-from pam_joint_sim.pneumatics import DelayedValve, MusclePneumatics
+from pam_joint_sim.pneumatics import INLET, MusclePneumatics
 
 PS = 400e3
 
@@ -71,10 +71,11 @@ def test_valve_edges_are_delayed_by_the_opening_and_closing_times():
 
 
 def test_pulse_shorter_than_the_delay_difference_never_opens():
-    valve = DelayedValve(0.45e-3, 0.2e-3)
-    valve.command(0.0, True)
-    valve.command(0.1e-3, False)   # 0.1 ms pulse + 0.2 ms closing < 0.45 ms opening
-    assert valve.queue == []
+    valves = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
+    valves.command_valve(INLET, 0.0, True)
+    assert valves.pending_transitions(INLET) == [(0.45e-3, True)]
+    valves.command_valve(INLET, 0.1e-3, False)   # 0.1 ms pulse + 0.2 ms closing < 0.45 ms opening
+    assert valves.pending_transitions(INLET) == []
     muscle = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
     muscle.latch_pwm_period(0.0, 2.5e-3, 0.04, 0.0)
     muscle.advance(0.0, 2.5e-3)
