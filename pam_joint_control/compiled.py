@@ -7,12 +7,17 @@ the very same code. With ``PAM_JOINT_JIT=0`` in the environment, or without numb
 plain Python function it was written as: slower, same numbers (test_compiled checks both give identical
 results).
 
-Compiled code is cached next to the sources (``__pycache__``); the first import on a new install compiles
-everything once (``python -m pam_joint_control.compiled`` does it ahead, ``make`` runs that).
+Compiled code is cached on disk, in KERNEL_CACHE_DIR: one folder per version of the kernels' sources, so
+that no stale machine code is ever loaded (numba checks only a function's own file, not the callees it
+inlined from other files, and an index written by an older version can fail to load at all). The first use
+of a version compiles everything once (about 10 s; ``python -m pam_joint_control.compiled`` does it ahead,
+``make`` runs that).
 """
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 try:
     import numba
@@ -22,14 +27,71 @@ except ImportError:   # numba is a runtime dependency; a ROS install without it 
 JIT_ENABLED = numba is not None and os.environ.get("PAM_JOINT_JIT", "1") != "0"
 
 
+def _kernel_sources_digest() -> str:
+    """A digest of every module of the core packages that defines kernels."""
+    digest = hashlib.sha1()
+    root = Path(__file__).resolve().parent.parent
+    for package in ("pam_joint_control", "pam_joint_sim"):
+        for path in sorted((root / package).glob("*.py")):
+            source = path.read_bytes()
+            if b"@kernel" in source or path.name == "compiled.py":
+                digest.update(path.name.encode() + b"\0" + source)
+    return digest.hexdigest()[:16]
+
+
+KERNEL_CACHE_ROOT = Path(os.environ.get("PAM_JOINT_KERNEL_CACHE")
+                         or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pam_joint")
+KERNEL_CACHE_DIR = KERNEL_CACHE_ROOT / f"kernels-{_kernel_sources_digest()}" if JIT_ENABLED else None
+
+
 def kernel(function):
-    """Compile ``function`` (nopython, cached) when JIT is enabled, else return it unchanged."""
+    """Compile ``function`` (nopython, cached in KERNEL_CACHE_DIR) when JIT is enabled, else return it
+    unchanged."""
     if not JIT_ENABLED:
         return function
-    # error_model="numpy": a division by zero gives inf/nan as in numpy instead of raising; every kernel
-    # checks its divisors first, so this only removes the check's cost. fastmath stays off: IEEE results,
-    # the same bits as the interpreted kernels.
-    return numba.njit(cache=True, error_model="numpy")(function)
+    # numba picks a function's cache folder when it is decorated: point it at ours just for that.
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(KERNEL_CACHE_DIR)
+    try:
+        # error_model="numpy": a division by zero gives inf/nan as in numpy instead of raising; every kernel
+        # checks its divisors first, so this only removes the check's cost. fastmath stays off: IEEE
+        # results, the same bits as the interpreted kernels.
+        return numba.njit(cache=True, error_model="numpy")(function)
+    finally:
+        numba.config.CACHE_DIR = previous
+
+
+def prune_old_caches(max_age_s: float = 86400.0) -> list:
+    """Remove the cache folders of other kernel versions unused for ``max_age_s``; return them."""
+    import shutil
+    import time
+    removed = []
+    if KERNEL_CACHE_DIR is None or not KERNEL_CACHE_ROOT.is_dir():
+        return removed
+    for folder in KERNEL_CACHE_ROOT.glob("kernels-*"):
+        if folder != KERNEL_CACHE_DIR and time.time() - folder.stat().st_mtime > max_age_s:
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def records(array):
+    """A structured array as kernels take it: itself when compiled (numba reads its elements' fields as
+    attributes), else its np.recarray view (whose elements do the same in Python; numba would pass one
+    about ten times slower)."""
+    import numpy as np
+    return array if JIT_ENABLED else array.view(np.recarray)
+
+
+def record(fields: dict):
+    """A one-element structured array of named scalars (float, int or bool each), through ``records``.
+
+    This is how the kernels take constants: a whole record passes from Python for about 0.3 us, where a
+    NamedTuple of the same scalars costs several (numba types each field on every call).
+    """
+    import numpy as np
+    dtype = np.dtype([(name, np.asarray(value).dtype) for name, value in fields.items()])
+    return records(np.array([tuple(fields.values())], dtype=dtype))
 
 
 def warm_up() -> float:
@@ -64,7 +126,10 @@ def main() -> int:
     if not JIT_ENABLED:
         print("pam_joint kernels: JIT disabled (numba missing or PAM_JOINT_JIT=0), nothing to compile")
         return 0
-    print(f"pam_joint kernels compiled or loaded from the cache in {warm_up():.1f} s (numba {numba.__version__})")
+    print(f"pam_joint kernels compiled or loaded from {KERNEL_CACHE_DIR} in {warm_up():.1f} s "
+          f"(numba {numba.__version__})")
+    for folder in prune_old_caches():
+        print(f"removed the unused kernel cache {folder}")
     return 0
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from pam_joint_control.compiled import kernel
+from pam_joint_control.compiled import kernel, record
 from pam_joint_control.duty_maps import DUTY_MAP_CODES, DUTY_MAPS, compensate_valve_delays, duty_map_by_code
 from pam_joint_control.muscle import MuscleGeometry, force_per_pressure
 from pam_joint_control.pid import PidForceController, PidGains, pid_update
@@ -54,9 +54,9 @@ class ValveCommand(NamedTuple):
 
 
 @kernel
-def valve_duties(duty_map_code: int, valves: ValveTimingModel, control_input: float, pressure_pa: float,
-                 supply_pa: float):
-    """(inlet, exhaust) duty for u in [0, 1] at the measured pressure [Pa]: duty map, then compensation."""
+def valve_duties(duty_map_code: int, valves, control_input: float, pressure_pa: float, supply_pa: float):
+    """(inlet, exhaust) duty for u in [0, 1] at the measured pressure [Pa]: duty map, then compensation.
+    ``valves``: anything with ValveTimingModel's fields."""
     inlet, exhaust = duty_map_by_code(duty_map_code, control_input, pressure_pa, supply_pa)
     if valves.compensate_delays:
         inlet = compensate_valve_delays(inlet, valves.open_delay_s, valves.close_delay_s, valves.pwm_period_s)
@@ -66,37 +66,48 @@ def valve_duties(duty_map_code: int, valves: ValveTimingModel, control_input: fl
     return inlet, exhaust
 
 
-@kernel
-def force_loop_update(law_code: int, sliding_mode_gains: SlidingModeGains, pid_gains: PidGains, law_state,
-                      duty_map_code: int, valves: ValveTimingModel, geometry: MuscleGeometry, dt_s: float,
-                      target: MuscleTarget, pressure_pa: float, force_n: float) -> ValveCommand:
-    """Duties for this control step from the target and the measured pressure [Pa] and force [N].
+def force_loop_constants(gains, duty_map: str, valves: ValveTimingModel, geometry: MuscleGeometry):
+    """The record (compiled.record) force_loop_update reads: law_code and duty_map_code, the law's gains
+    under their own names (the other law's fields zero), the valve timing's and the geometry's fields."""
+    law_code = SLIDING_MODE_LAW if isinstance(gains, SlidingModeGains) else PID_LAW
+    fields = {"law_code": law_code, "duty_map_code": DUTY_MAP_CODES[duty_map]}
+    fields.update(dict.fromkeys(SlidingModeGains._fields + PidGains._fields, 0.0))
+    for values in (gains, valves, geometry):
+        fields.update({name: value if isinstance(value, bool) else float(value)
+                       for name, value in values._asdict().items()})
+    return record(fields)
 
-    ``law_code`` picks the law (SLIDING_MODE_LAW or PID_LAW) and so which of the two gains is used;
-    ``law_state`` is the law's state (sliding_mode.new_law_state), updated in place. A non-finite input
-    gives the hold command (both valves closed) and leaves the state untouched, so one bad sample can
-    neither open a valve nor poison the integral.
+
+@kernel
+def force_loop_update(constants, law_state, dt_s: float, force_target_n: float, pressure_target_pa: float,
+                      pressure_target_rate_pa_per_s: float, length_m: float, pressure_pa: float,
+                      force_n: float) -> ValveCommand:
+    """Duties for this control step from the target (a MuscleTarget's fields) and the measured pressure [Pa]
+    and force [N].
+
+    ``constants``: the force_loop_constants record, whose law_code picks the law; ``law_state``: the
+    law's state (sliding_mode.new_law_state), updated in place. A non-finite input gives the hold command
+    (both valves closed) and leaves the state untouched, so one bad sample can neither open a valve nor
+    poison the integral.
     """
-    if not (math.isfinite(dt_s) and math.isfinite(target.force_n) and math.isfinite(target.pressure_pa)
-            and math.isfinite(target.pressure_rate_pa_per_s) and math.isfinite(target.length_m)
+    if not (math.isfinite(dt_s) and math.isfinite(force_target_n) and math.isfinite(pressure_target_pa)
+            and math.isfinite(pressure_target_rate_pa_per_s) and math.isfinite(length_m)
             and math.isfinite(pressure_pa) and math.isfinite(force_n)):
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
-    phi = max(force_per_pressure(target.length_m, geometry), MIN_FORCE_PER_PRESSURE_M2)
-    if law_code == SLIDING_MODE_LAW:
-        supply_pa = sliding_mode_gains.supply_pressure_pa
-        law = sliding_mode_update(sliding_mode_gains, law_state, dt_s, target.force_n, target.pressure_pa,
-                                  target.pressure_rate_pa_per_s, phi, pressure_pa, force_n)
+    c = constants[0]   # has the fields of the law's gains, of ValveTimingModel and of MuscleGeometry
+    phi = max(force_per_pressure(length_m, c), MIN_FORCE_PER_PRESSURE_M2)
+    if c.law_code == SLIDING_MODE_LAW:
+        law = sliding_mode_update(c, law_state, dt_s, force_target_n, pressure_target_pa,
+                                  pressure_target_rate_pa_per_s, phi, pressure_pa, force_n)
     else:
-        supply_pa = pid_gains.supply_pressure_pa
-        law = pid_update(pid_gains, law_state, dt_s, target.force_n, target.pressure_pa,
-                         target.pressure_rate_pa_per_s, phi, pressure_pa, force_n)
-    inlet, exhaust = valve_duties(duty_map_code, valves, law.control_input, pressure_pa, supply_pa)
+        law = pid_update(c, law_state, dt_s, force_target_n, pressure_target_pa, pressure_target_rate_pa_per_s,
+                         phi, pressure_pa, force_n)
+    inlet, exhaust = valve_duties(c.duty_map_code, c, law.control_input, pressure_pa, c.supply_pressure_pa)
     return ValveCommand(inlet, exhaust, law)
 
 
 @kernel
-def open_loop_command(duty_map_code: int, valves: ValveTimingModel, supply_pa: float, control_input: float,
-                      pressure_pa: float) -> ValveCommand:
+def open_loop_command(constants, control_input: float, pressure_pa: float) -> ValveCommand:
     """Duties for a given average-model input u (eq 12) without any law: the identification drive.
 
     Goes through the same duty map and dead-time compensation as closed-loop control, so the
@@ -104,8 +115,9 @@ def open_loop_command(duty_map_code: int, valves: ValveTimingModel, supply_pa: f
     """
     if not (math.isfinite(control_input) and math.isfinite(pressure_pa)):
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
+    c = constants[0]
     u = min(max(control_input, 0.0), 1.0)
-    inlet, exhaust = valve_duties(duty_map_code, valves, u, pressure_pa, supply_pa)
+    inlet, exhaust = valve_duties(c.duty_map_code, c, u, pressure_pa, c.supply_pressure_pa)
     return ValveCommand(inlet, exhaust, SlidingModeOutput(u, u, 0.0, 0.0, u != control_input))
 
 
@@ -127,23 +139,15 @@ class MuscleForceLoop:
             raise ValueError(f"duty_map {duty_map!r} not in {tuple(DUTY_MAPS)}")
         self.law = control_law_for(gains)
         self.geometry = geometry
-        self.duty_map_code = DUTY_MAP_CODES[duty_map]
         self.valves = valves
-        # force_loop_update takes both laws' gains; the other law's are unused defaults.
-        if isinstance(gains, SlidingModeGains):
-            self.law_code, self.law_gains = SLIDING_MODE_LAW, (gains, PidGains())
-        else:
-            self.law_code, self.law_gains = PID_LAW, (SlidingModeGains(), gains)
+        self.constants = force_loop_constants(gains, duty_map, valves, geometry)
 
     def update(self, dt_s: float, target: MuscleTarget, pressure_pa: float, force_n: float) -> ValveCommand:
         """Duties for this control step (force_loop_update)."""
-        target = MuscleTarget(float(target.force_n), float(target.pressure_pa), float(target.pressure_rate_pa_per_s),
-                              float(target.length_m))
-        return force_loop_update(self.law_code, self.law_gains[0], self.law_gains[1], self.law.state,
-                                 self.duty_map_code, self.valves, self.geometry, float(dt_s), target,
-                                 float(pressure_pa), float(force_n))
+        return force_loop_update(self.constants, self.law.state, float(dt_s), float(target.force_n),
+                                 float(target.pressure_pa), float(target.pressure_rate_pa_per_s),
+                                 float(target.length_m), float(pressure_pa), float(force_n))
 
     def open_loop(self, control_input: float, pressure_pa: float) -> ValveCommand:
         """Duties for a given average-model input u without any law (open_loop_command)."""
-        return open_loop_command(self.duty_map_code, self.valves, float(self.law.gains.supply_pressure_pa),
-                                 float(control_input), float(pressure_pa))
+        return open_loop_command(self.constants, float(control_input), float(pressure_pa))

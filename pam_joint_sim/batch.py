@@ -22,7 +22,7 @@ from pam_joint_control.allocator import target_values
 from pam_joint_control.compiled import kernel
 from pam_joint_control.metrics import joint_tracking_metrics
 from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
-from pam_joint_control.muscle_controller import MuscleTarget, force_loop_update
+from pam_joint_control.muscle_controller import force_loop_update
 from pam_joint_control.node_parameters import force_loop_from, geometry_from
 from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
 from pam_joint_sim.plant import JointPlant, PlantParameters, plant_step, read_sensors, sanitized_duties, true_state
@@ -43,17 +43,17 @@ class BatchResult:
 
 @kernel
 def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: bool, noise, supply_pa: float,
-                      geometry, law_code: int, sliding_mode_gains, pid_gains, law_states, duty_map_code: int,
-                      valves, time_s, columns) -> int:
+                      geometry, force_loop_constants, law_states, time_s, columns) -> int:
     """Run the closed loop for len(time_s) samples, recording each into ``time_s`` and ``columns``
     (CLOSED_LOOP_COLUMNS by row); return how many steps the allocator projected.
 
     setpoints[k]: the four setpoint values at sample k (allocator.target_values; ``joint_setpoint`` says
-    which kind); noise[k]: the sensors' four standard normal draws; law_states[i]: muscle i's law state.
+    which kind); noise[k]: the sensors' four standard normal draws; law_states[i]: muscle i's law state;
+    force_loop_constants: both muscles' (muscle_controller.force_loop_constants).
     The duties of sample k are held over the period that follows it, then the plant steps.
     """
     samples = time_s.shape[0]
-    dt = plant_constants.control_period_s
+    dt = plant_constants[0].control_period_s
     projected_steps = 0
     for k in range(samples):
         sensors = read_sensors(plant_state, plant_constants, noise[k])
@@ -62,15 +62,14 @@ def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: b
                                                       setpoints[k, 2], setpoints[k, 3], sensors.angle_rad,
                                                       supply_pa, geometry)
         projected_steps += projected
-        commands = (force_loop_update(law_code, sliding_mode_gains, pid_gains, law_states[0], duty_map_code,
-                                      valves, geometry, dt if k else 0.0, MuscleTarget(*target_1),
-                                      sensors.pressures_pa[0], sensors.forces_n[0]),
-                    force_loop_update(law_code, sliding_mode_gains, pid_gains, law_states[1], duty_map_code,
-                                      valves, geometry, dt if k else 0.0, MuscleTarget(*target_2),
-                                      sensors.pressures_pa[1], sensors.forces_n[1]))
+        commands = (force_loop_update(force_loop_constants, law_states[0], dt if k else 0.0, target_1[0], target_1[1],
+                                      target_1[2], target_1[3], sensors.pressures_pa[0], sensors.forces_n[0]),
+                    force_loop_update(force_loop_constants, law_states[1], dt if k else 0.0, target_2[0], target_2[1],
+                                      target_2[2], target_2[3], sensors.pressures_pa[1], sensors.forces_n[1]))
+        duties = plant_state[0].duties
         for i in range(2):
             inlet, exhaust, _ = sanitized_duties(commands[i].inlet_duty, commands[i].exhaust_duty)
-            plant_state.duties[i, 0], plant_state.duties[i, 1] = inlet, exhaust
+            duties[i, 0], duties[i, 1] = inlet, exhaust
         lengths = muscle_lengths(sensors.angle_rad, geometry)
         time_s[k] = sensors.time_s
         row = (setpoints[k, 0] if joint_setpoint else 0.0, truth.torque_nm,
@@ -122,9 +121,8 @@ def run_closed_loop(plant_params: PlantParameters, controller: dict, generator: 
     time_s, columns = np.zeros(steps + 1), np.zeros((len(CLOSED_LOOP_COLUMNS), steps + 1))
     law_states = np.stack([loop.law.state, loop.law.state.copy()])
     projected_steps = closed_loop_steps(plant.state, plant.constants, setpoints, joint_setpoint, noise,
-                                        float(controller["supply_pressure_pa"]), geometry, loop.law_code,
-                                        loop.law_gains[0], loop.law_gains[1], law_states, loop.duty_map_code,
-                                        loop.valves, time_s, columns)
+                                        float(controller["supply_pressure_pa"]), geometry, loop.constants,
+                                        law_states, time_s, columns)
     wall_s = time.perf_counter() - started
     return BatchResult(time_s, dict(zip(CLOSED_LOOP_COLUMNS, columns)), wall_s, int(projected_steps))
 

@@ -19,11 +19,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pam_joint_control.compiled import kernel
+from pam_joint_control.compiled import kernel, record, records
 from pam_joint_control.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
                                       muscle_lengths, muscle_stiffness)
-from pam_joint_sim.pneumatics import (PneumaticsConstants, PneumaticsState, START_PA, MusclePneumatics,
-                                      advance_pressure, latch_pwm_period, new_pneumatics_state, open_fractions,
+from pam_joint_sim.pneumatics import (START_PA, MusclePneumatics, advance_pressure, latch_pwm_period,
+                                      open_fractions, pneumatics_constant_fields, pneumatics_state_fields,
                                       pressure_at)
 
 
@@ -79,55 +79,36 @@ class PlantParameters:
     sensors: SensorParameters = field(default_factory=SensorParameters)
 
 
-class PlantConstants(NamedTuple):
-    """What the plant kernels read of PlantParameters, in the units they compute in."""
-
-    pneumatics: PneumaticsConstants
-    geometry: MuscleGeometry
-    load: LoadParameters
-    sensors: SensorParameters
-    step_ns: int                    # control period [ns]
-    pwm_period_ns: int
-    joint_substeps: int
-    control_period_s: float
-    encoder_resolution_rad: float
-
-
-def plant_constants(params: PlantParameters) -> PlantConstants:
-    load, sensors = params.load, params.sensors
-    return PlantConstants(
-        PneumaticsConstants(float(params.supply_pressure_pa), float(params.fill_time_constant_s),
-                            float(params.vent_time_constant_s), float(params.valve_open_delay_s),
-                            float(params.valve_close_delay_s)),
-        MuscleGeometry(*(float(v) for v in params.geometry)),
-        LoadParameters(*(bool(v) if isinstance(v, bool) else float(v) for v in load)),
-        SensorParameters(int(sensors.encoder_counts_per_rev), float(sensors.pressure_noise_std_pa),
-                         float(sensors.force_noise_std_n), bool(sensors.noise_enabled), int(sensors.seed)),
-        int(round(params.control_period_s * 1e9)), int(round(1e9 / params.pwm_frequency_hz)),
-        int(params.joint_substeps), float(params.control_period_s),
-        2.0 * math.pi / sensors.encoder_counts_per_rev)
+def plant_constants(params: PlantParameters) -> np.ndarray:
+    """The record (compiled.record) the plant kernels read: the pneumatics' constants
+    (pneumatics_constant_fields), the geometry's and the load's fields under their own names, the sensor
+    deviations, and the clock: step_ns (control period) and pwm_period_ns [ns], joint_substeps,
+    control_period_s, encoder_resolution_rad."""
+    sensors = params.sensors
+    fields = pneumatics_constant_fields(params.supply_pressure_pa, params.fill_time_constant_s,
+                                        params.vent_time_constant_s, params.valve_open_delay_s,
+                                        params.valve_close_delay_s)
+    fields.update({name: float(value) for name, value in params.geometry._asdict().items()})
+    fields.update({name: value if isinstance(value, bool) else float(value)
+                   for name, value in params.load._asdict().items()})
+    fields.update(pressure_noise_std_pa=float(sensors.pressure_noise_std_pa),
+                  force_noise_std_n=float(sensors.force_noise_std_n), noise_enabled=bool(sensors.noise_enabled),
+                  step_ns=int(round(params.control_period_s * 1e9)), pwm_period_ns=int(round(1e9 / params.pwm_frequency_hz)),
+                  joint_substeps=int(params.joint_substeps), control_period_s=float(params.control_period_s),
+                  encoder_resolution_rad=2.0 * math.pi / sensors.encoder_counts_per_rev)
+    return record(fields)
 
 
-class PlantState(NamedTuple):
-    """Everything that changes as the plant runs.
-
-    joint: float64[3]: ANGLE [rad], VELOCITY [rad/s], ENCODER_ANGLE (the last encoder reading) [rad].
-    clock_ns: int64[2]: TIME and NEXT_PWM (the next PWM period start) [ns].
-    duties: float64[2, 2]: the held (inlet, exhaust) duty of each muscle.
-    valve_open_fractions: float64[4]: inlet 1, exhaust 1, inlet 2, exhaust 2 over the last period.
-    both_open_steps: int64[1]: periods in which both valves of a muscle were physically open.
-    max_pressure_pa: float64[1]: the highest pressure so far [Pa].
-    """
-
-    pneumatics: PneumaticsState
-    joint: np.ndarray
-    clock_ns: np.ndarray
-    duties: np.ndarray
-    valve_open_fractions: np.ndarray
-    both_open_steps: np.ndarray
-    max_pressure_pa: np.ndarray
-
-
+# The plant's state record: both muscles' pneumatics (pneumatics_state_fields) and
+#   joint: [3]: ANGLE [rad], VELOCITY [rad/s], ENCODER_ANGLE (the last encoder reading) [rad];
+#   clock_ns: int64[2]: TIME and NEXT_PWM (the next PWM period start) [ns];
+#   duties: [2, 2]: the held (inlet, exhaust) duty of each muscle;
+#   valve_open_fractions: [4]: inlet 1, exhaust 1, inlet 2, exhaust 2 over the last period;
+#   both_open_steps: periods in which both valves of a muscle were physically open;
+#   max_pressure_pa: the highest pressure so far [Pa].
+PLANT_STATE = np.dtype(pneumatics_state_fields(2) + [
+    ("joint", np.float64, (3,)), ("clock_ns", np.int64, (2,)), ("duties", np.float64, (2, 2)),
+    ("valve_open_fractions", np.float64, (4,)), ("both_open_steps", np.int64), ("max_pressure_pa", np.float64)])
 ANGLE, VELOCITY, ENCODER_ANGLE = 0, 1, 2
 TIME, NEXT_PWM = 0, 1
 
@@ -193,8 +174,9 @@ def sanitize_duties(inlet: float, exhaust: float) -> DutyCheck:
 
 
 @kernel
-def external_torque(load: LoadParameters, angle: float, velocity: float) -> float:
-    """Torque of the load on the joint [N m]: friction, spring, offset, gravity and the end stops."""
+def external_torque(load, angle: float, velocity: float) -> float:
+    """Torque of the load on the joint [N m]: friction, spring, offset, gravity and the end stops. ``load``:
+    anything with LoadParameters' fields (the plant's constants record)."""
     torque = (-load.viscous_friction_nm_s_per_rad * velocity
               - load.spring_stiffness_nm_per_rad * (angle - load.spring_rest_angle_rad)
               - load.offset_torque_nm - load.gravity_torque_nm * math.sin(angle))
@@ -208,84 +190,85 @@ def external_torque(load: LoadParameters, angle: float, velocity: float) -> floa
 
 
 @kernel
-def joint_acceleration(constants: PlantConstants, flexor_pressure_pa: float, extensor_pressure_pa: float,
-                       angle: float, velocity: float) -> float:
-    """J theta'' from eq 1 and 5 and the load [rad/s^2]."""
-    geometry = constants.geometry
-    length_1, length_2 = muscle_lengths(angle, geometry)
-    torque = joint_torque(muscle_force(flexor_pressure_pa, length_1, geometry),
-                          muscle_force(extensor_pressure_pa, length_2, geometry), geometry)
-    return (torque + external_torque(constants.load, angle, velocity)) / constants.load.inertia_kg_m2
+def joint_acceleration(constants, flexor_pressure_pa: float, extensor_pressure_pa: float, angle: float,
+                       velocity: float) -> float:
+    """J theta'' from eq 1 and 5 and the load [rad/s^2]; ``constants``: the plant's record element, which
+    has the geometry's and the load's fields."""
+    length_1, length_2 = muscle_lengths(angle, constants)
+    torque = joint_torque(muscle_force(flexor_pressure_pa, length_1, constants),
+                          muscle_force(extensor_pressure_pa, length_2, constants), constants)
+    return (torque + external_torque(constants, angle, velocity)) / constants.inertia_kg_m2
 
 
 @kernel
-def integrate_joint(state: PlantState, constants: PlantConstants, start_s: float, end_s: float) -> None:
+def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
     """Classic RK4 over [start_s, end_s] in joint_substeps steps on the exact pressures of the interval, each
     stage time's pressures looked up once (RK4 asks for t + h/2 twice)."""
-    pneumatics = state.pneumatics
-    substeps = constants.joint_substeps
+    pneumatics, joint, c = state, state[0].joint, constants[0]
+    substeps = c.joint_substeps
     h = (end_s - start_s) / substeps
-    angle, velocity = state.joint[ANGLE], state.joint[VELOCITY]
+    angle, velocity = joint[ANGLE], joint[VELOCITY]
     for i in range(substeps):
         t = start_s + i * h
         p1_start, p2_start = pressure_at(pneumatics, 0, t), pressure_at(pneumatics, 1, t)
         p1_mid, p2_mid = pressure_at(pneumatics, 0, t + 0.5 * h), pressure_at(pneumatics, 1, t + 0.5 * h)
         p1_end, p2_end = pressure_at(pneumatics, 0, t + h), pressure_at(pneumatics, 1, t + h)
-        k1v, k1a = velocity, joint_acceleration(constants, p1_start, p2_start, angle, velocity)
+        k1v, k1a = velocity, joint_acceleration(c, p1_start, p2_start, angle, velocity)
         k2v = velocity + 0.5 * h * k1a
-        k2a = joint_acceleration(constants, p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v)
+        k2a = joint_acceleration(c, p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v)
         k3v = velocity + 0.5 * h * k2a
-        k3a = joint_acceleration(constants, p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v)
+        k3a = joint_acceleration(c, p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v)
         k4v = velocity + h * k3a
-        k4a = joint_acceleration(constants, p1_end, p2_end, angle + h * k3v, k4v)
+        k4a = joint_acceleration(c, p1_end, p2_end, angle + h * k3v, k4v)
         angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-    state.joint[ANGLE], state.joint[VELOCITY] = angle, velocity
+    joint[ANGLE], joint[VELOCITY] = angle, velocity
 
 
 @kernel
-def plant_step(state: PlantState, constants: PlantConstants) -> None:
+def plant_step(state, constants) -> None:
     """Advance one control period with the duties held; PWM periods start on an integer-nanosecond grid and
-    latch the duties held at that instant."""
-    pneumatics, clock = state.pneumatics, state.clock_ns
-    start_ns, end_ns = clock[TIME], clock[TIME] + constants.step_ns
-    period_s = constants.pwm_period_ns * 1e-9
+    latch the duties held at that instant. ``state``: a one-element PLANT_STATE array; ``constants``: the
+    plant_constants record."""
+    s, c = state[0], constants[0]
+    clock = s.clock_ns
+    start_ns, end_ns = clock[TIME], clock[TIME] + c.step_ns
+    period_s = c.pwm_period_ns * 1e-9
     while clock[NEXT_PWM] < end_ns:
         latch_s = clock[NEXT_PWM] * 1e-9
         for muscle in range(2):
-            latch_pwm_period(pneumatics, muscle, constants.pneumatics, latch_s, period_s,
-                             state.duties[muscle, 0], state.duties[muscle, 1])
-        clock[NEXT_PWM] += constants.pwm_period_ns
+            latch_pwm_period(state, muscle, constants, latch_s, period_s, s.duties[muscle, 0], s.duties[muscle, 1])
+        clock[NEXT_PWM] += c.pwm_period_ns
     start_s, end_s = start_ns * 1e-9, end_ns * 1e-9
     both_open = False
     for muscle in range(2):
-        advance_pressure(pneumatics, muscle, constants.pneumatics, start_s, end_s)
-        highest = state.max_pressure_pa[0]
-        for j in range(pneumatics.segment_count[muscle]):
-            highest = max(highest, pneumatics.segments[muscle, j, START_PA])
-        state.max_pressure_pa[0] = max(highest, pneumatics.pressure_pa[muscle])
-        inlet, exhaust, both = open_fractions(pneumatics, muscle)
-        state.valve_open_fractions[2 * muscle], state.valve_open_fractions[2 * muscle + 1] = inlet, exhaust
+        advance_pressure(state, muscle, constants, start_s, end_s)
+        highest = s.max_pressure_pa
+        for j in range(s.segment_count[muscle]):
+            highest = max(highest, s.segments[muscle, j, START_PA])
+        s.max_pressure_pa = max(highest, s.pressure_pa[muscle])
+        inlet, exhaust, both = open_fractions(state, muscle)
+        s.valve_open_fractions[2 * muscle], s.valve_open_fractions[2 * muscle + 1] = inlet, exhaust
         both_open = both_open or both > 0.0
     if both_open:
-        state.both_open_steps[0] += 1
-    if not constants.load.locked:
+        s.both_open_steps += 1
+    if not c.locked:
         integrate_joint(state, constants, start_s, end_s)
     clock[TIME] = end_ns
 
 
 @kernel
-def true_state(state: PlantState, constants: PlantConstants) -> TrueState:
+def true_state(state, constants) -> TrueState:
     """The noise-free state now."""
-    geometry = constants.geometry
-    angle = state.joint[ANGLE]
-    pressures = (state.pneumatics.pressure_pa[0], state.pneumatics.pressure_pa[1])
+    s, geometry = state[0], constants[0]
+    angle = s.joint[ANGLE]
+    pressures = (s.pressure_pa[0], s.pressure_pa[1])
     lengths = muscle_lengths(angle, geometry)
     forces = (muscle_force(pressures[0], lengths[0], geometry), muscle_force(pressures[1], lengths[1], geometry))
     stiffness = joint_stiffness(muscle_stiffness(pressures[0], lengths[0], geometry),
                                 muscle_stiffness(pressures[1], lengths[1], geometry), geometry)
-    fractions = state.valve_open_fractions
-    return TrueState(state.clock_ns[TIME] * 1e-9, angle, state.joint[VELOCITY], pressures, forces, lengths,
+    fractions = s.valve_open_fractions
+    return TrueState(s.clock_ns[TIME] * 1e-9, angle, s.joint[VELOCITY], pressures, forces, lengths,
                      joint_torque(forces[0], forces[1], geometry), stiffness,
                      (fractions[0], fractions[1], fractions[2], fractions[3]))
 
@@ -297,14 +280,14 @@ def encoder_angle(angle_rad: float, resolution_rad: float) -> float:
 
 
 @kernel
-def read_sensors(state: PlantState, constants: PlantConstants, noise) -> SensorReadings:
+def read_sensors(state, constants, noise) -> SensorReadings:
     """Sample the encoder, the pressure sensors and the load cells. ``noise``: four standard normal draws
     (pressure 1, pressure 2, force 1, force 2), scaled here by the sensors' deviations when noise is on."""
-    sensors = constants.sensors
+    joint, sensors = state[0].joint, constants[0]
     truth = true_state(state, constants)
-    angle = encoder_angle(state.joint[ANGLE], constants.encoder_resolution_rad)
-    velocity = (angle - state.joint[ENCODER_ANGLE]) / constants.control_period_s
-    state.joint[ENCODER_ANGLE] = angle
+    angle = encoder_angle(joint[ANGLE], sensors.encoder_resolution_rad)
+    velocity = (angle - joint[ENCODER_ANGLE]) / sensors.control_period_s
+    joint[ENCODER_ANGLE] = angle
     pressures, forces = truth.pressures_pa, truth.forces_n
     if sensors.noise_enabled:
         pressures = (pressures[0] + sensors.pressure_noise_std_pa * noise[0],
@@ -313,13 +296,15 @@ def read_sensors(state: PlantState, constants: PlantConstants, noise) -> SensorR
     return SensorReadings(truth.time_s, angle, velocity, pressures, forces)
 
 
-def new_plant_state(params: PlantParameters, constants: PlantConstants) -> PlantState:
+def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarray:
+    """A one-element PLANT_STATE array at the plant's initial state."""
+    state = records(np.zeros(1, PLANT_STATE))
     load = params.load
-    angle = load.locked_angle_rad if load.locked else params.initial_angle_rad
-    joint = np.array([angle, 0.0, encoder_angle(float(angle), constants.encoder_resolution_rad)])
-    return PlantState(new_pneumatics_state(params.initial_pressures_pa), joint, np.zeros(2, np.int64),
-                      np.zeros((2, 2)), np.zeros(4), np.zeros(1, np.int64),
-                      np.array([float(max(params.initial_pressures_pa))]))
+    angle = float(load.locked_angle_rad if load.locked else params.initial_angle_rad)
+    state["pressure_pa"][0] = params.initial_pressures_pa
+    state["joint"][0] = (angle, 0.0, encoder_angle(angle, float(constants["encoder_resolution_rad"][0])))
+    state["max_pressure_pa"][0] = max(params.initial_pressures_pa)
+    return state
 
 
 NO_NOISE = np.zeros(4)
@@ -331,7 +316,7 @@ class JointPlant:
     Time advances in control periods (``step``). PWM periods are counted in
     integer nanoseconds so that 2.5 ms and 1 ms grids never drift apart; at
     each PWM period start the most recent duty command is latched. The state
-    is a PlantState advanced by the kernels above (the compiled batch loop
+    is a one-element PLANT_STATE array advanced by the kernels above (the compiled batch loop
     calls them directly); this class is the object view the node uses.
     """
 
@@ -340,13 +325,13 @@ class JointPlant:
         self.geometry = params.geometry
         self.constants = plant_constants(params)
         self.state = new_plant_state(params, self.constants)
-        self.muscles = [MusclePneumatics.view(self.state.pneumatics, self.constants.pneumatics, i) for i in range(2)]
-        self.step_ns = self.constants.step_ns
+        self.muscles = [MusclePneumatics.view(self.state, self.constants, i) for i in range(2)]
+        self.step_ns = int(self.constants["step_ns"][0])
         self.rng = np.random.default_rng(params.sensors.seed)
 
     @property
     def time_ns(self) -> int:
-        return int(self.state.clock_ns[TIME])
+        return int(self.state["clock_ns"][0, TIME])
 
     @property
     def time_s(self) -> float:
@@ -354,28 +339,28 @@ class JointPlant:
 
     @property
     def angle_rad(self) -> float:
-        return float(self.state.joint[ANGLE])
+        return float(self.state["joint"][0, ANGLE])
 
     @property
     def velocity_rad_per_s(self) -> float:
-        return float(self.state.joint[VELOCITY])
+        return float(self.state["joint"][0, VELOCITY])
 
     @property
     def both_open_steps(self) -> int:
-        return int(self.state.both_open_steps[0])
+        return int(self.state["both_open_steps"][0])
 
     @property
     def max_pressure_pa(self) -> float:
-        return float(self.state.max_pressure_pa[0])
+        return float(self.state["max_pressure_pa"][0])
 
     def set_duties(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""
         check = sanitize_duties(inlet, exhaust)
-        self.state.duties[muscle_index] = (check.inlet, check.exhaust)
+        self.state["duties"][0, muscle_index] = (check.inlet, check.exhaust)
         return check
 
     def _external_torque(self, angle: float, velocity: float) -> float:
-        return external_torque(self.constants.load, float(angle), float(velocity))
+        return external_torque(self.constants[0], float(angle), float(velocity))
 
     def step(self) -> None:
         """Advance one control period with the duties held."""

@@ -6,10 +6,12 @@ constant input on each such segment, so the pressure has a closed form
 opening and closing delays shift each commanded edge; a pulse shorter than
 the net delay never opens the valve, as on the bench.
 
-The state of any number of muscles lives in the arrays of a PneumaticsState,
+The state of any number of muscles is one structured record (pneumatics_state)
 and the functions that advance it are kernels (pam_joint_control.compiled), so
-that the plant node and the compiled batch loop run the same code.
-MusclePneumatics is one muscle's object view of them.
+that the plant node and the compiled batch loop run the same code; they read
+their constants from a record too (pneumatics_constants). A record of any
+layout that has these fields will do: the plant's holds its joint beside them.
+MusclePneumatics is one muscle's object view.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pam_joint_control.compiled import kernel
+from pam_joint_control.compiled import kernel, record, records
 
 INLET, EXHAUST = 0, 1
 # valve_flags[muscle, valve, ...]: what was last commanded, what the valve physically is, pending transitions.
@@ -32,39 +34,27 @@ MAX_SEGMENTS = 16
 START_S, END_S, START_PA, FINAL_PA, RATE_PER_S, INLET_OPEN, EXHAUST_OPEN = range(7)
 
 
-class PneumaticsConstants(NamedTuple):
-    """The valves and eq 4 of a muscle: supply [Pa], time constants [s], valve delays [s]."""
-
-    supply_pa: float
-    fill_time_constant_s: float
-    vent_time_constant_s: float
-    open_delay_s: float
-    close_delay_s: float
+def pneumatics_constant_fields(supply_pa: float, fill_time_constant_s: float, vent_time_constant_s: float,
+                               open_delay_s: float, close_delay_s: float) -> dict:
+    """The constants the pneumatics kernels read: supply [Pa], eq 4's time constants [s], valve delays [s]."""
+    return {"supply_pa": float(supply_pa), "fill_time_constant_s": float(fill_time_constant_s),
+            "vent_time_constant_s": float(vent_time_constant_s), "open_delay_s": float(open_delay_s),
+            "close_delay_s": float(close_delay_s)}
 
 
-class PneumaticsState(NamedTuple):
-    """The valves and pressures of ``muscles`` muscles (index first in each array).
+def pneumatics_state_fields(muscles: int) -> list:
+    """The state of ``muscles`` muscles (index first in each field), as structured-dtype fields.
 
-    pressure_pa: float64[muscles], gauge pressure [Pa].
+    pressure_pa: [muscles], gauge pressure [Pa].
     valve_flags: int64[muscles, 2, 3], per valve (INLET, EXHAUST): COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING.
-    pending: float64[muscles, 2, QUEUE_CAPACITY, 2]: future physical transitions as (time_s, opens 1/0),
+    pending: [muscles, 2, QUEUE_CAPACITY, 2]: future physical transitions as (time_s, opens 1/0),
         in time order, always alternating.
-    segments: float64[muscles, MAX_SEGMENTS, 7]: the last advanced interval's segments (START_S...).
+    segments: [muscles, MAX_SEGMENTS, 7]: the last advanced interval's segments (START_S...).
     segment_count: int64[muscles].
     """
-
-    pressure_pa: np.ndarray
-    valve_flags: np.ndarray
-    pending: np.ndarray
-    segments: np.ndarray
-    segment_count: np.ndarray
-
-
-def new_pneumatics_state(initial_pressures_pa) -> PneumaticsState:
-    muscles = len(initial_pressures_pa)
-    return PneumaticsState(np.array(initial_pressures_pa, dtype=np.float64), np.zeros((muscles, 2, 3), np.int64),
-                           np.zeros((muscles, 2, QUEUE_CAPACITY, 2)), np.zeros((muscles, MAX_SEGMENTS, 7)),
-                           np.zeros(muscles, np.int64))
+    return [("pressure_pa", np.float64, (muscles,)), ("valve_flags", np.int64, (muscles, 2, 3)),
+            ("pending", np.float64, (muscles, 2, QUEUE_CAPACITY, 2)),
+            ("segments", np.float64, (muscles, MAX_SEGMENTS, 7)), ("segment_count", np.int64, (muscles,))]
 
 
 class PressureSegment(NamedTuple):
@@ -104,16 +94,17 @@ def exponential_pressure(start_pa: float, final_pa: float, rate_per_s: float, el
 
 
 @kernel
-def command_valve(state: PneumaticsState, muscle: int, valve: int, time_s: float, want_open: bool,
-                  constants: PneumaticsConstants) -> None:
+def command_valve(state, muscle: int, valve: int, time_s: float, want_open: bool, constants) -> None:
     """Commanded edge of a valve at ``time_s`` [s], delayed into a physical transition; no-op if the command
-    does not change."""
-    flags = state.valve_flags[muscle, valve]
+    does not change. ``state``, ``constants``: one-element records (pneumatics_state_fields,
+    pneumatics_constant_fields)."""
+    s, c = state[0], constants[0]
+    flags = s.valve_flags[muscle, valve]
     if want_open == (flags[COMMANDED_OPEN] == 1):
         return
     flags[COMMANDED_OPEN] = 1 if want_open else 0
-    physical_time = time_s + (constants.open_delay_s if want_open else constants.close_delay_s)
-    queue = state.pending[muscle, valve]
+    physical_time = time_s + (c.open_delay_s if want_open else c.close_delay_s)
+    queue = s.pending[muscle, valve]
     count = flags[PENDING]
     if count > 0 and queue[count - 1, 0] >= physical_time:
         # The edge overtakes the pending opposite one: a pulse (or gap)
@@ -130,8 +121,8 @@ def command_valve(state: PneumaticsState, muscle: int, valve: int, time_s: float
 
 
 @kernel
-def latch_pwm_period(state: PneumaticsState, muscle: int, constants: PneumaticsConstants, start_s: float,
-                     period_s: float, inlet_duty: float, exhaust_duty: float) -> None:
+def latch_pwm_period(state, muscle: int, constants, start_s: float, period_s: float, inlet_duty: float,
+                     exhaust_duty: float) -> None:
     """Command both valves of a muscle for one PWM period starting at ``start_s`` (duties in [0, 1])."""
     for valve in range(2):
         duty = inlet_duty if valve == INLET else exhaust_duty
@@ -144,29 +135,29 @@ def latch_pwm_period(state: PneumaticsState, muscle: int, constants: PneumaticsC
 
 
 @kernel
-def _append_segment(state: PneumaticsState, muscle: int, constants: PneumaticsConstants, start_s: float,
-                    end_s: float, start_pa: float) -> float:
+def _append_segment(state, muscle: int, constants, start_s: float, end_s: float, start_pa: float) -> float:
     """Add the segment [start_s, end_s] at the valves' present physical state; return its end pressure."""
-    count = state.segment_count[muscle]
+    s, c = state[0], constants[0]
+    count = s.segment_count[muscle]
     if count == MAX_SEGMENTS:
         raise RuntimeError("pneumatics: too many valve transitions in one interval")
-    inlet_open = state.valve_flags[muscle, INLET, PHYSICALLY_OPEN] == 1
-    exhaust_open = state.valve_flags[muscle, EXHAUST, PHYSICALLY_OPEN] == 1
-    final, rate = segment_dynamics(inlet_open, exhaust_open, constants.supply_pa, constants.fill_time_constant_s,
-                                   constants.vent_time_constant_s)
-    segment = state.segments[muscle, count]
+    inlet_open = s.valve_flags[muscle, INLET, PHYSICALLY_OPEN] == 1
+    exhaust_open = s.valve_flags[muscle, EXHAUST, PHYSICALLY_OPEN] == 1
+    final, rate = segment_dynamics(inlet_open, exhaust_open, c.supply_pa, c.fill_time_constant_s,
+                                   c.vent_time_constant_s)
+    segment = s.segments[muscle, count]
     segment[START_S], segment[END_S], segment[START_PA] = start_s, end_s, start_pa
     segment[FINAL_PA], segment[RATE_PER_S] = final, rate
     segment[INLET_OPEN] = 1.0 if inlet_open else 0.0
     segment[EXHAUST_OPEN] = 1.0 if exhaust_open else 0.0
-    state.segment_count[muscle] = count + 1
+    s.segment_count[muscle] = count + 1
     return exponential_pressure(start_pa, final, rate, end_s - start_s)
 
 
 @kernel
-def _pop_transition(state: PneumaticsState, muscle: int, valve: int) -> None:
+def _pop_transition(state, muscle: int, valve: int) -> None:
     """Make a valve's first pending transition physical."""
-    flags, queue = state.valve_flags[muscle, valve], state.pending[muscle, valve]
+    flags, queue = state[0].valve_flags[muscle, valve], state[0].pending[muscle, valve]
     flags[PHYSICALLY_OPEN] = 1 if queue[0, 1] == 1.0 else 0
     count = flags[PENDING]
     for k in range(1, count):
@@ -175,14 +166,14 @@ def _pop_transition(state: PneumaticsState, muscle: int, valve: int) -> None:
 
 
 @kernel
-def advance_pressure(state: PneumaticsState, muscle: int, constants: PneumaticsConstants, start_s: float,
-                     end_s: float) -> None:
+def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float) -> None:
     """Integrate a muscle's pressure exactly from ``start_s`` to ``end_s`` [s], splitting at every physical
     valve transition up to ``end_s`` (an inlet transition before an exhaust one at the same instant); the
-    segments are left in ``state.segments``."""
-    flags, pending = state.valve_flags[muscle], state.pending[muscle]
-    state.segment_count[muscle] = 0
-    time_s, pressure = start_s, state.pressure_pa[muscle]
+    segments are left in the state's ``segments``."""
+    s = state[0]
+    flags, pending = s.valve_flags[muscle], s.pending[muscle]
+    s.segment_count[muscle] = 0
+    time_s, pressure = start_s, s.pressure_pa[muscle]
     while True:
         inlet_due = flags[INLET, PENDING] > 0 and pending[INLET, 0, 0] <= end_s
         exhaust_due = flags[EXHAUST, PENDING] > 0 and pending[EXHAUST, 0, 0] <= end_s
@@ -195,27 +186,28 @@ def advance_pressure(state: PneumaticsState, muscle: int, constants: PneumaticsC
             pressure = _append_segment(state, muscle, constants, time_s, event_time, pressure)
             time_s = event_time
         _pop_transition(state, muscle, valve)
-    if end_s > time_s or state.segment_count[muscle] == 0:
+    if end_s > time_s or s.segment_count[muscle] == 0:
         pressure = _append_segment(state, muscle, constants, time_s, end_s, pressure)
-    state.pressure_pa[muscle] = pressure
+    s.pressure_pa[muscle] = pressure
 
 
 @kernel
-def pressure_at(state: PneumaticsState, muscle: int, time_s: float) -> float:
+def pressure_at(state, muscle: int, time_s: float) -> float:
     """A muscle's pressure at a time inside its last advanced interval [Pa]."""
-    for j in range(state.segment_count[muscle]):
-        segment = state.segments[muscle, j]
+    s = state[0]
+    for j in range(s.segment_count[muscle]):
+        segment = s.segments[muscle, j]
         if time_s <= segment[END_S]:
             return exponential_pressure(segment[START_PA], segment[FINAL_PA], segment[RATE_PER_S],
                                         time_s - segment[START_S])
-    return state.pressure_pa[muscle]
+    return s.pressure_pa[muscle]
 
 
 @kernel
-def open_fractions(state: PneumaticsState, muscle: int):
+def open_fractions(state, muscle: int):
     """Fraction of the last interval each valve of a muscle was physically open, and both at once."""
-    count = state.segment_count[muscle]
-    segments = state.segments[muscle]
+    count = state[0].segment_count[muscle]
+    segments = state[0].segments[muscle]
     total = segments[count - 1, END_S] - segments[0, START_S] if count > 0 else 0.0
     if total <= 0.0:
         return 0.0, 0.0, 0.0
@@ -232,25 +224,26 @@ def open_fractions(state: PneumaticsState, muscle: int):
 
 
 class MusclePneumatics:
-    """A muscle's inlet and exhaust valves and its gauge pressure [Pa]: one muscle of a PneumaticsState,
+    """A muscle's inlet and exhaust valves and its gauge pressure [Pa]: one muscle of a pneumatics record,
     its own or (``view``) a plant's."""
 
     def __init__(self, supply_pa: float, fill_time_constant_s: float, vent_time_constant_s: float,
                  open_delay_s: float, close_delay_s: float, initial_pressure_pa: float = 0.0):
-        self.constants = PneumaticsConstants(float(supply_pa), float(fill_time_constant_s),
-                                             float(vent_time_constant_s), float(open_delay_s), float(close_delay_s))
-        self.state = new_pneumatics_state((initial_pressure_pa,))
+        self.constants = record(pneumatics_constant_fields(supply_pa, fill_time_constant_s, vent_time_constant_s,
+                                                           open_delay_s, close_delay_s))
+        self.state = records(np.zeros(1, np.dtype(pneumatics_state_fields(1))))
+        self.state["pressure_pa"][0, 0] = initial_pressure_pa
         self.index = 0
 
     @classmethod
-    def view(cls, state: PneumaticsState, constants: PneumaticsConstants, index: int) -> "MusclePneumatics":
+    def view(cls, state: np.ndarray, constants: np.ndarray, index: int) -> "MusclePneumatics":
         muscle = cls.__new__(cls)
         muscle.state, muscle.constants, muscle.index = state, constants, index
         return muscle
 
     @property
     def pressure_pa(self) -> float:
-        return float(self.state.pressure_pa[self.index])
+        return float(self.state["pressure_pa"][0, self.index])
 
     def command_valve(self, valve: int, time_s: float, want_open: bool) -> None:
         """One commanded edge of a valve (INLET or EXHAUST) at ``time_s`` [s]."""
@@ -258,8 +251,8 @@ class MusclePneumatics:
 
     def pending_transitions(self, valve: int) -> list:
         """The valve's future physical transitions as (time_s, opens)."""
-        count = self.state.valve_flags[self.index, valve, PENDING]
-        return [(float(t), bool(opens)) for t, opens in self.state.pending[self.index, valve, :count]]
+        count = self.state["valve_flags"][0, self.index, valve, PENDING]
+        return [(float(t), bool(opens)) for t, opens in self.state["pending"][0, self.index, valve, :count]]
 
     def latch_pwm_period(self, start_s: float, period_s: float, inlet_duty: float, exhaust_duty: float) -> None:
         """Command both valves for one PWM period starting at ``start_s`` (duties in [0, 1])."""
@@ -274,7 +267,7 @@ class MusclePneumatics:
     @property
     def segments(self) -> list:
         """The last advanced interval's PressureSegments."""
-        rows = self.state.segments[self.index, :self.state.segment_count[self.index]]
+        rows = self.state["segments"][0, self.index, :self.state["segment_count"][0, self.index]]
         return [PressureSegment(*(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
                 for row in rows]
 
