@@ -54,6 +54,9 @@ class Allocator(Node):
         self.params = DeclaredParameters(self, ALLOCATOR, on_change=self._configure)
         self.supervisor = None
         self._configure(())
+        # Load the compiled kernels (up to a second) now, not at the first step.
+        for setpoint in (JointSetpoint(0.0, 0.0, 0.0, 0.0), MuscleForceSetpoint((0.0, 0.0), (0.0, 0.0))):
+            targets_for_setpoint(setpoint, 0.0, self.supply_pa, self.geometry)
         self.rejections = RejectionLog(self.get_logger())
         self.steps = 0
         self.projected_steps = 0

@@ -42,6 +42,10 @@ class SlidingModeController(Node):
         self.params = DeclaredParameters(self, SMC, on_change=self._configure)
         self.loop = None
         self._configure(())
+        # Load the compiled kernels (up to a second) now, not at the first control step.
+        spare = force_loop_from(self.params.values)
+        spare.update(0.0, MuscleTarget(0.0, 0.0, 0.0, 0.2), 0.0, 0.0)
+        spare.open_loop(0.0, 0.0)
         self.rejections = RejectionLog(self.get_logger())
         self.steps = 0
         self.saturated_steps = 0

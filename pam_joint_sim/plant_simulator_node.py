@@ -43,6 +43,12 @@ class PlantSimulator(Node):
         super().__init__("plant_simulator", cli_args=cli_args)
         self.params = DeclaredParameters(self, PLANT_SIMULATOR)
         self.plant = JointPlant(plant_parameters_from(self.params.values))
+        # Load the compiled kernels (up to a second) now, on a spare plant, not at the first step.
+        spare = JointPlant(self.plant.params)
+        spare.set_duties(0, 0.0, 0.0)
+        spare.step()
+        spare.read_sensors()
+        spare.true_state()
         self.lockstep = self.params["clock_mode"] == "lockstep"
         self.rejections = RejectionLog(self.get_logger())
         self.lockstep_timeouts = 0
