@@ -12,6 +12,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from pam_joint_control.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.bringup import CONTROLLER_NODES, Bringup, GraphSpec
@@ -21,11 +22,24 @@ from pam_joint_control.run_metrics import run_signals
 SUPPLY_PA = 400e3
 
 
+_GRAPHS_STARTED: list = []
+
+
+@pytest.fixture(autouse=True)
+def _stop_graphs_left_running():
+    """A test that fails before Graph.finish would leave its graph running, in this session's domain,
+    beside the next test's graph (a failed run once fed its stamps to every graph after it): stop it."""
+    yield
+    while _GRAPHS_STARTED:
+        _GRAPHS_STARTED.pop().bringup.stop()
+
+
 class Graph:
     def __init__(self, tmp_path, duration_s: float, record: bool = True):
         self.bag = tmp_path / "bag"
         self.bringup = Bringup(GraphSpec(duration_s=duration_s, record=self.bag if record else None,
                                          log_dir=tmp_path / "logs"))
+        _GRAPHS_STARTED.append(self)
         self.bringup.start()
         self.wait_for_log("plant_simulator", "stepping started", 60.0)
 
@@ -202,17 +216,15 @@ kinds = {   # topic -> the bad variants sent on it, in turn
                             (duty, topics["valve_duty"].layout.serialize(0, (math.nan, 0.0))),
                             (duty, bad_layout)],
 }
-for name, variants in kinds.items():   # each topic: 1 s at 1 kHz, the variants in turn
+for name, variants in kinds.items():   # each topic: 1000 messages on a 1 kHz schedule, the variants in turn
     start = time.monotonic()
     next_due = start
-    sent = 0
-    while time.monotonic() - start < 1.0:
+    for sent in range(1000):   # a late slot (this process kept off the CPU) is caught up at once
         publisher, message = variants[sent % len(variants)]
         publisher.publish(message)
-        sent += 1
         next_due += 0.001
         time.sleep(max(0.0, next_due - time.monotonic()))
-    print(name, sent / (time.monotonic() - start))
+    print(name, sent + 1, time.monotonic() - start)
 '''
 
 
@@ -220,8 +232,11 @@ def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
     graph = Graph(tmp_path, duration_s=14.0)
     injector = subprocess.run([sys.executable, "-c", INJECTOR], capture_output=True, text=True, timeout=60)
     assert injector.returncode == 0, injector.stderr
-    rates = {line.split()[0]: float(line.split()[1]) for line in injector.stdout.splitlines()}
-    assert len(rates) == 5 and min(rates.values()) > 800, rates      # about 1 kHz on each topic
+    sent = {line.split()[0]: (int(line.split()[1]), float(line.split()[2])) for line in injector.stdout.splitlines()}
+    assert len(sent) == 5 and all(count == 1000 for count, _ in sent.values()), sent
+    # About 1 kHz: 5000 messages in little more than 5 s. Per topic, one stall of this VM (up to 0.6 s
+    # seen) can stretch a single second; the schedule then sends the missed slots at once.
+    assert sum(count for count, _ in sent.values()) / sum(seconds for _, seconds in sent.values()) > 800, sent
     codes = graph.finish()
     assert all(code == 0 for code in codes.values()), codes
     bag = read_bag(graph.bag)
