@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pam_joint_sim.pneumatics import MusclePneumatics, segment_dynamics
+from pam_joint_control.compiled import kernel
+from pam_joint_sim.pneumatics import (EXHAUST_OPEN, INLET_OPEN, MAX_SEGMENTS, MusclePneumatics, PressureSegment,
+                                      advance_pressure, latch_pwm_period, segment_dynamics)
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,27 @@ def random_duties(periods: int, seed: int = 3):
     return duties
 
 
+@kernel
+def drive_pwm_schedule(state, constants, duties, step_ns: int, pwm_ns: int, pwm_period_s: float, pressures,
+                       segments, segment_counts) -> None:
+    """Drive muscle 0 of a pneumatics record with duties[j] = (inlet, exhaust) in PWM period j (the last one
+    held), as the plant latches them, for len(segment_counts) control steps; record the pressure after
+    each step (pressures[k + 1]) and its segments (segments[k, :segment_counts[k]])."""
+    next_pwm_ns, period = 0, 0
+    for k in range(segment_counts.shape[0]):
+        end_ns = (k + 1) * step_ns
+        while next_pwm_ns < end_ns:
+            j = min(period, duties.shape[0] - 1)
+            latch_pwm_period(state, 0, constants, next_pwm_ns * 1e-9, pwm_period_s, duties[j, 0], duties[j, 1])
+            next_pwm_ns += pwm_ns
+            period += 1
+        advance_pressure(state, 0, constants, k * step_ns * 1e-9, end_ns * 1e-9)
+        count = state[0].segment_count[0]
+        segments[k, :count] = state[0].segments[0, :count]
+        segment_counts[k] = count
+        pressures[k + 1] = state[0].pressure_pa[0]
+
+
 def compare_with_solve_ivp(duration_s: float = 1.0, supply_pa: float = 400e3, fill_time_constant_s: float = 0.1,
                            vent_time_constant_s: float = 0.1, open_delay_s: float = 0.45e-3,
                            close_delay_s: float = 0.2e-3, pwm_period_s: float = 2.5e-3,
@@ -50,25 +73,20 @@ def compare_with_solve_ivp(duration_s: float = 1.0, supply_pa: float = 400e3, fi
     steps = int(round(duration_s / control_period_s))
     step_ns, pwm_ns = int(round(control_period_s * 1e9)), int(round(pwm_period_s * 1e9))
 
-    def exact_run(record_segments: bool):
+    def exact_run(run_steps: int):
         muscle = MusclePneumatics(supply_pa, fill_time_constant_s, vent_time_constant_s, open_delay_s, close_delay_s)
-        pressures, segments, next_pwm_ns, period = np.zeros(steps + 1), [], 0, 0
-        for k in range(steps):
-            end_ns = (k + 1) * step_ns
-            while next_pwm_ns < end_ns:
-                muscle.latch_pwm_period(next_pwm_ns * 1e-9, pwm_period_s, *duties[min(period, periods - 1)])
-                next_pwm_ns += pwm_ns
-                period += 1
-            advanced = muscle.advance(k * step_ns * 1e-9, end_ns * 1e-9)
-            if record_segments:
-                segments.extend(advanced)
-            pressures[k + 1] = muscle.pressure_pa
-        return pressures, segments
+        pressures, segments = np.zeros(run_steps + 1), np.zeros((run_steps, MAX_SEGMENTS, 7))
+        segment_counts = np.zeros(run_steps, np.int64)
+        started = time.perf_counter()
+        drive_pwm_schedule(muscle.state, muscle.constants, np.array(duties), step_ns, pwm_ns, pwm_period_s,
+                           pressures, segments, segment_counts)
+        return pressures, segments, segment_counts, time.perf_counter() - started
 
-    started = time.perf_counter()
-    exact, _ = exact_run(False)
-    exact_wall_s = time.perf_counter() - started
-    _, segments = exact_run(True)   # the valve states over time, to give the solver the same switches
+    exact_run(2)   # loads the compiled kernels, which the timed run should not pay for
+    exact, segment_rows, segment_counts, exact_wall_s = exact_run(steps)
+    # The valve states over time, to give the solver the same switches.
+    segments = [PressureSegment(*row[:INLET_OPEN], bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
+                for k in range(steps) for row in segment_rows[k, :segment_counts[k]]]
 
     def rate(_t, pressure, final, rate_per_s):
         return [rate_per_s * (final - pressure[0])]

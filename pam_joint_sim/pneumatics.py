@@ -259,10 +259,9 @@ class MusclePneumatics:
         latch_pwm_period(self.state, self.index, self.constants, float(start_s), float(period_s),
                          float(inlet_duty), float(exhaust_duty))
 
-    def advance(self, start_s: float, end_s: float) -> list:
-        """Integrate the pressure exactly from ``start_s`` to ``end_s``; return the segments."""
+    def advance(self, start_s: float, end_s: float) -> None:
+        """Integrate the pressure exactly from ``start_s`` to ``end_s`` (its segments: ``segments``)."""
         advance_pressure(self.state, self.index, self.constants, float(start_s), float(end_s))
-        return self.segments
 
     @property
     def segments(self) -> list:

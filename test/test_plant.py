@@ -41,7 +41,8 @@ def test_exact_pressure_matches_fine_integration_within_1e_9():
     segments = []
     for k, (inlet, exhaust) in enumerate(duties):
         muscle.latch_pwm_period(k * period, period, inlet, exhaust)
-        segments += muscle.advance(k * period, (k + 1) * period)
+        muscle.advance(k * period, (k + 1) * period)
+        segments += muscle.segments
 
     def schedule(t):
         for segment in segments:
@@ -57,8 +58,8 @@ def test_exact_pressure_matches_fine_integration_within_1e_9():
 def test_valve_edges_are_delayed_by_the_opening_and_closing_times():
     muscle = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
     muscle.latch_pwm_period(0.0, 2.5e-3, 0.4, 0.0)          # commanded open [0, 1.0 ms)
-    segments = muscle.advance(0.0, 2.5e-3)
-    open_segments = [s for s in segments if s.inlet_open]
+    muscle.advance(0.0, 2.5e-3)
+    open_segments = [s for s in muscle.segments if s.inlet_open]
     assert len(open_segments) == 1
     assert open_segments[0].start_s == pytest.approx(0.45e-3)
     assert open_segments[0].end_s == pytest.approx(1.0e-3 + 0.2e-3)
@@ -66,8 +67,8 @@ def test_valve_edges_are_delayed_by_the_opening_and_closing_times():
     muscle.latch_pwm_period(2.5e-3, 2.5e-3, 1.0, 0.0)
     muscle.advance(2.5e-3, 5e-3)
     muscle.latch_pwm_period(5e-3, 2.5e-3, 1.0, 0.0)
-    segments = muscle.advance(5e-3, 7.5e-3)
-    assert all(s.inlet_open for s in segments)
+    muscle.advance(5e-3, 7.5e-3)
+    assert all(s.inlet_open for s in muscle.segments)
 
 
 def test_pulse_shorter_than_the_delay_difference_never_opens():
