@@ -32,6 +32,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from pam_joint_control.node_runtime import StopFlag, close_nodes, default_loopback_environment
+from pam_joint_msgs_py.topics import CLOCK
 
 NODE_CLASSES = {
     "pam_joint_control.reference_generator_node": "ReferenceGenerator",
@@ -75,6 +76,14 @@ def main(argv=None) -> int:
             executor.add_node(node)
             if node is not owner:
                 owner.hot.adopt(node.hot)
+            # A use_sim_time node's clock follows /clock through its TimeSource's subscription, which the
+            # executor serves one callback per spin: five nodes' clocks then fell several hundred ms of
+            # simulated time behind a 7x-real-time lockstep, fresh stamps were refused as from the future
+            # and sensor watchdogs tripped. In the loop (and routed in process below) every clock follows
+            # each tick at once.
+            for subscription in node.subscriptions:
+                if subscription.topic_name == CLOCK.name:
+                    owner.hot.serve(subscription)
         owner.hot.connect_in_process(nodes)
         if simulator:
             code = simulator.run(executor, stop) or 0

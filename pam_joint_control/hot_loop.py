@@ -66,11 +66,15 @@ class HotLoop:
         ``info`` is the middleware's dict (received_timestamp, publication_sequence_number, ...).
         """
         subscription = create_subscription(self.node, topic, callback, profile, raw=raw, callback_group=self.group)
+        self.serve(subscription, with_info)
+        return subscription
+
+    def serve(self, subscription, with_info: bool = False) -> None:
+        """Take an existing subscription's messages in this loop too (the executor may also take them)."""
         self.subscriptions.append(subscription)
         self.with_info.append(with_info)
         self._wait_set = None
         self._ready = None
-        return subscription
 
     def adopt(self, other: "HotLoop") -> None:
         """Serve ``other``'s subscriptions and periodic callbacks in this loop too (nodes composed in one

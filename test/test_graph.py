@@ -146,5 +146,14 @@ def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout):
     result = json.loads(summary.read_text())
     batch = run_from_config(DEFAULT_CONFIG, 2.0)
     assert result["steps"] == 2000 and result["lockstep_timeouts"] == 0
+    # While it stepped, no node's clock fell behind the stamps: nothing refused as from the future, no
+    # watchdog tripped (after the simulator's end the controllers' sensor watchdogs rightly do).
+    lines = [line for path in (tmp_path / "logs").glob("*.log") for line in path.read_text().splitlines()
+             if line.startswith("[")]
+    stamp = lambda line: float(line.split("] [")[1])   # noqa: E731   "[LEVEL] [seconds] [node]: ..."
+    ended = max(stamp(line) for line in lines if "plant_simulator: 2000 steps" in line)
+    stepping = [line for line in lines if stamp(line) <= ended]
+    assert not [line for line in stepping if any(text in line for text in (
+        "stamp too far in the future", "no sensor data", "no setpoint"))]
     assert result["final_pressures_pa"] == [batch.columns["p1"][-1], batch.columns["p2"][-1]]
     assert result["final_angle_rad"] == batch.columns["angle"][-1]
