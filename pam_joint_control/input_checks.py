@@ -5,6 +5,8 @@ import math
 import time
 from collections import Counter
 
+from pam_joint_msgs_py.topics import LayoutError
+
 
 # A message stamped further ahead of the node's clock than this is refused: one bogus future stamp
 # would otherwise out-rank every genuine message after it (newest stamp wins).
@@ -12,7 +14,7 @@ FUTURE_ALLOWANCE_NS = 500_000_000
 
 
 def all_finite(values) -> bool:
-    return all(math.isfinite(v) for v in values)
+    return all(map(math.isfinite, values))
 
 
 class RejectionLog:
@@ -73,7 +75,6 @@ class RejectionLog:
 
         Rejects another layout and any non-finite value.
         """
-        from pam_joint_msgs_py.topics import LayoutError
         try:
             stamp_ns, values = topic.layout.deserialize(data)
         except LayoutError as error:

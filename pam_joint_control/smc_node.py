@@ -143,7 +143,7 @@ class SlidingModeController(Node):
         self.duty_publisher.publish(duty)
         self.cached_duty = duty
         law = command.law
-        if self.state_publisher is not None and self.state_publisher.get_subscription_count():   # analysis only
+        if self.state_publisher is not None and self.state_publisher.subscription_count():   # analysis only
             self.state_publisher.publish(self.topics["controller_state"].layout.serialize(
                 stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
                            self.loop.law.integral_pa)))

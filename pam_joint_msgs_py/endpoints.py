@@ -27,12 +27,16 @@ class ContractPublisher:
     one still queued in the middleware). Everything else is the rclpy publisher's.
     """
 
-    __slots__ = ("publisher", "_local_readers", "_deliver")
+    __slots__ = ("publisher", "_local_readers", "_deliver", "subscription_count")
 
     def __init__(self, publisher):
         self.publisher = publisher
         self._local_readers = 0
         self._deliver = None
+        # The readers the middleware has matched, asked of the rcl publisher directly: rclpy's
+        # get_subscription_count wraps the same call in a handle guard that costs twice the call itself,
+        # and this runs on every in-process publish. Our publishers live as long as their node.
+        self.subscription_count = publisher.handle.get_subscription_count
 
     def route_in_process(self, local_readers: int, deliver) -> None:
         """``deliver(message)`` reaches the ``local_readers`` subscriptions of this process."""
@@ -45,7 +49,7 @@ class ContractPublisher:
     def publish(self, message) -> None:
         """Publish a message (or its serialized bytes)."""
         if self._deliver is not None:
-            if self.publisher.get_subscription_count() <= self._local_readers:
+            if self.subscription_count() <= self._local_readers:
                 self._deliver(message)
                 return
             self._deliver = None   # a reader outside: the middleware from now on

@@ -328,10 +328,12 @@ class JointPlant:
         self.muscles = [MusclePneumatics.view(self.state, self.constants, i) for i in range(2)]
         self.step_ns = int(self.constants["step_ns"][0])
         self.rng = np.random.default_rng(params.sensors.seed)
+        # Views of the fields read on every step (a field lookup builds a new view each time).
+        self._clock_ns, self._duties = self.state["clock_ns"][0], self.state["duties"][0]
 
     @property
     def time_ns(self) -> int:
-        return int(self.state["clock_ns"][0, TIME])
+        return int(self._clock_ns[TIME])
 
     @property
     def time_s(self) -> float:
@@ -356,7 +358,7 @@ class JointPlant:
     def set_duties(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""
         check = sanitize_duties(inlet, exhaust)
-        self.state["duties"][0, muscle_index] = (check.inlet, check.exhaust)
+        self._duties[muscle_index] = (check.inlet, check.exhaust)
         return check
 
     def _external_torque(self, angle: float, velocity: float) -> float:

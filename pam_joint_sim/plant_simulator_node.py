@@ -148,7 +148,7 @@ class PlantSimulator(Node):
         for i in range(2):
             outgoing.append((self.sensor_publishers[i], MUSCLE_SENSORS_LAYOUT.serialize(
                 stamp_ns, (readings.pressures_pa[i], readings.forces_n[i]))))
-        if self.truth_publisher.get_subscription_count():   # analysis only: nothing built for no reader
+        if self.truth_publisher.subscription_count():   # analysis only: nothing built for no reader
             truth = self.plant.true_state()
             outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
                 truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,

@@ -14,6 +14,11 @@ class StubPublisher:
     def get_subscription_count(self) -> int:
         return self.matched
 
+    @property
+    def handle(self):
+        """rclpy's is the rcl publisher, which answers get_subscription_count itself."""
+        return self
+
     def publish(self, message) -> None:
         self.sent.append(message)
 
