@@ -20,7 +20,7 @@ import math
 from typing import NamedTuple
 
 from pam_joint_control.compiled import kernel
-from pam_joint_control.sliding_mode import FILTERED_ERROR, INTEGRAL, SlidingModeOutput, new_law_state
+from pam_joint_control.sliding_mode import FILTERED_ERROR, INTEGRAL, ForceLaw, SlidingModeOutput
 
 DERIVATIVE_FILTER_RATIO = 10.0
 
@@ -67,21 +67,9 @@ def pid_update(gains: PidGains, state, dt_s: float, force_target_n: float, press
     return SlidingModeOutput(control, feedforward, feedback, error, saturated)
 
 
-class PidForceController:
+class PidForceController(ForceLaw):
     """u from the force error; holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the
     filtered error [Pa]."""
-
-    def __init__(self, gains: PidGains):
-        self.gains = gains
-        self.state = new_law_state()
-
-    @property
-    def integral_pa(self) -> float:
-        return float(self.state[INTEGRAL])
-
-    @integral_pa.setter
-    def integral_pa(self, value: float) -> None:
-        self.state[INTEGRAL] = value
 
     @property
     def filtered_error_pa(self):

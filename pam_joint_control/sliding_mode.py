@@ -101,10 +101,11 @@ def sliding_mode_update(gains: SlidingModeGains, state, dt_s: float, force_targe
     return SlidingModeOutput(control, equivalent, switching, surface, saturated)
 
 
-class SlidingModeForceController:
-    """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
+class ForceLaw:
+    """What a force law holds: its gains and its state (new_law_state), whose integral [Pa] is readable and
+    settable (a rebuilt law keeps it: bumpless)."""
 
-    def __init__(self, gains: SlidingModeGains):
+    def __init__(self, gains):
         self.gains = gains
         self.state = new_law_state()
 
@@ -115,6 +116,10 @@ class SlidingModeForceController:
     @integral_pa.setter
     def integral_pa(self, value: float) -> None:
         self.state[INTEGRAL] = value
+
+
+class SlidingModeForceController(ForceLaw):
+    """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
 
     def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
                pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
