@@ -31,7 +31,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from pam_joint_control.node_runtime import StopFlag, close_nodes, default_loopback_environment
+from pam_joint_control.node_runtime import (StopFlag, close_nodes, default_loopback_environment,
+                                           settle_garbage_collector)
 from pam_joint_msgs_py.topics import CLOCK
 
 NODE_CLASSES = {
@@ -85,6 +86,7 @@ def main(argv=None) -> int:
                 if subscription.topic_name == CLOCK.name:
                     owner.hot.serve(subscription)
         owner.hot.connect_in_process(nodes)
+        settle_garbage_collector()
         if simulator:
             code = simulator.run(executor, stop) or 0
         else:
