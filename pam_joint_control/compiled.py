@@ -83,13 +83,25 @@ def records(array):
     return array if JIT_ENABLED else array.view(np.recarray)
 
 
-def record(fields: dict):
-    """A one-element structured array of named scalars (float, int or bool each), through ``records``.
+def scalar_fields(values) -> dict:
+    """A NamedTuple's fields as record scalars: a bool stays a bool, a number becomes a float."""
+    return {name: value if isinstance(value, bool) else float(value) for name, value in values._asdict().items()}
+
+
+def record(*groups: dict):
+    """A one-element structured array of the named scalars (float, int or bool each) of ``groups``, through
+    ``records``; a name in two groups is an error (one value would silently hide the other).
 
     This is how the kernels take constants: a whole record passes from Python for about 0.3 us, where a
     NamedTuple of the same scalars costs several (numba types each field on every call).
     """
     import numpy as np
+    fields = {}
+    for group in groups:
+        clash = fields.keys() & group.keys()
+        if clash:
+            raise ValueError(f"record: {sorted(clash)} given twice")
+        fields.update(group)
     dtype = np.dtype([(name, np.asarray(value).dtype) for name, value in fields.items()])
     return records(np.array([tuple(fields.values())], dtype=dtype))
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from pam_joint_control.compiled import kernel, record
+from pam_joint_control.compiled import kernel, record, scalar_fields
 from pam_joint_control.duty_maps import DUTY_MAP_CODES, DUTY_MAPS, compensate_valve_delays, duty_map_by_code
 from pam_joint_control.muscle import MuscleGeometry, force_per_pressure
 from pam_joint_control.pid import PidForceController, PidGains, pid_update
@@ -70,12 +70,9 @@ def force_loop_constants(gains, duty_map: str, valves: ValveTimingModel, geometr
     """The record (compiled.record) force_loop_update reads: law_code and duty_map_code, the law's gains
     under their own names (the other law's fields zero), the valve timing's and the geometry's fields."""
     law_code = SLIDING_MODE_LAW if isinstance(gains, SlidingModeGains) else PID_LAW
-    fields = {"law_code": law_code, "duty_map_code": DUTY_MAP_CODES[duty_map]}
-    fields.update(dict.fromkeys(SlidingModeGains._fields + PidGains._fields, 0.0))
-    for values in (gains, valves, geometry):
-        fields.update({name: value if isinstance(value, bool) else float(value)
-                       for name, value in values._asdict().items()})
-    return record(fields)
+    law_gains = {**dict.fromkeys(SlidingModeGains._fields + PidGains._fields, 0.0), **scalar_fields(gains)}
+    return record({"law_code": law_code, "duty_map_code": DUTY_MAP_CODES[duty_map]}, law_gains,
+                  scalar_fields(valves), scalar_fields(geometry))
 
 
 @kernel

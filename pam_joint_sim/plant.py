@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pam_joint_control.compiled import kernel, record, records
+from pam_joint_control.compiled import kernel, record, records, scalar_fields
 from pam_joint_control.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
                                       muscle_lengths, muscle_stiffness)
 from pam_joint_sim.pneumatics import (START_PA, MusclePneumatics, advance_pressure, latch_pwm_period,
@@ -85,18 +85,16 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
     deviations, and the clock: step_ns (control period) and pwm_period_ns [ns], joint_substeps,
     control_period_s, encoder_resolution_rad."""
     sensors = params.sensors
-    fields = pneumatics_constant_fields(params.supply_pressure_pa, params.fill_time_constant_s,
-                                        params.vent_time_constant_s, params.valve_open_delay_s,
-                                        params.valve_close_delay_s)
-    fields.update({name: float(value) for name, value in params.geometry._asdict().items()})
-    fields.update({name: value if isinstance(value, bool) else float(value)
-                   for name, value in params.load._asdict().items()})
-    fields.update(pressure_noise_std_pa=float(sensors.pressure_noise_std_pa),
-                  force_noise_std_n=float(sensors.force_noise_std_n), noise_enabled=bool(sensors.noise_enabled),
-                  step_ns=int(round(params.control_period_s * 1e9)), pwm_period_ns=int(round(1e9 / params.pwm_frequency_hz)),
-                  joint_substeps=int(params.joint_substeps), control_period_s=float(params.control_period_s),
-                  encoder_resolution_rad=2.0 * math.pi / sensors.encoder_counts_per_rev)
-    return record(fields)
+    pneumatics = pneumatics_constant_fields(params.supply_pressure_pa, params.fill_time_constant_s,
+                                            params.vent_time_constant_s, params.valve_open_delay_s,
+                                            params.valve_close_delay_s)
+    sensing_and_clock = {
+        "pressure_noise_std_pa": float(sensors.pressure_noise_std_pa), "force_noise_std_n": float(sensors.force_noise_std_n),
+        "noise_enabled": bool(sensors.noise_enabled), "step_ns": int(round(params.control_period_s * 1e9)),
+        "pwm_period_ns": int(round(1e9 / params.pwm_frequency_hz)), "joint_substeps": int(params.joint_substeps),
+        "control_period_s": float(params.control_period_s),
+        "encoder_resolution_rad": 2.0 * math.pi / sensors.encoder_counts_per_rev}
+    return record(pneumatics, scalar_fields(params.geometry), scalar_fields(params.load), sensing_and_clock)
 
 
 # The plant's state record: both muscles' pneumatics (pneumatics_state_fields) and
