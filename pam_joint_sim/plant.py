@@ -22,9 +22,9 @@ import numpy as np
 from pam_joint_control.compiled import kernel, record, records, scalar_fields
 from pam_joint_control.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
                                       muscle_lengths, muscle_stiffness)
-from pam_joint_sim.pneumatics import (START_PA, MusclePneumatics, advance_pressure, latch_pwm_period,
-                                      open_fractions, pneumatics_constant_fields, pneumatics_state_fields,
-                                      pressure_at)
+from pam_joint_sim.pneumatics import (START_PA, MusclePneumatics, advance_pressure, buffer_sizes,
+                                      latch_pwm_period, open_fractions, pneumatics_constant_fields,
+                                      pneumatics_state_fields, pressure_at)
 
 
 class LoadParameters(NamedTuple):
@@ -104,9 +104,16 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
 #   valve_open_fractions: [4]: inlet 1, exhaust 1, inlet 2, exhaust 2 over the last period;
 #   both_open_steps: periods in which both valves of a muscle were physically open;
 #   max_pressure_pa: the highest pressure so far [Pa].
-PLANT_STATE = np.dtype(pneumatics_state_fields(2) + [
+def plant_state_dtype(params: PlantParameters) -> np.dtype:
+    """The plant state layout (PLANT_STATE_FIELDS, below) with the pneumatics' buffers sized for this plant's periods."""
+    sizes = buffer_sizes(params.control_period_s, 1.0 / params.pwm_frequency_hz,
+                         max(params.valve_open_delay_s, params.valve_close_delay_s))
+    return np.dtype(pneumatics_state_fields(2, sizes) + PLANT_STATE_FIELDS)
+
+
+PLANT_STATE_FIELDS = [
     ("joint", np.float64, (3,)), ("clock_ns", np.int64, (2,)), ("duties", np.float64, (2, 2)),
-    ("valve_open_fractions", np.float64, (4,)), ("both_open_steps", np.int64), ("max_pressure_pa", np.float64)])
+    ("valve_open_fractions", np.float64, (4,)), ("both_open_steps", np.int64), ("max_pressure_pa", np.float64)]
 ANGLE, VELOCITY, ENCODER_ANGLE = 0, 1, 2
 TIME, NEXT_PWM = 0, 1
 
@@ -226,7 +233,7 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
 @kernel
 def plant_step(state, constants) -> None:
     """Advance one control period with the duties held; PWM periods start on an integer-nanosecond grid and
-    latch the duties held at that instant. ``state``: a one-element PLANT_STATE array; ``constants``: the
+    latch the duties held at that instant. ``state``: a one-element plant_state_dtype array; ``constants``: the
     plant_constants record."""
     s, c = state[0], constants[0]
     clock = s.clock_ns
@@ -295,8 +302,8 @@ def read_sensors(state, constants, noise) -> SensorReadings:
 
 
 def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarray:
-    """A one-element PLANT_STATE array at the plant's initial state."""
-    state = records(np.zeros(1, PLANT_STATE))
+    """A one-element plant_state_dtype array at the plant's initial state."""
+    state = records(np.zeros(1, plant_state_dtype(params)))
     load = params.load
     angle = float(load.locked_angle_rad if load.locked else params.initial_angle_rad)
     state["pressure_pa"][0] = params.initial_pressures_pa
@@ -314,7 +321,7 @@ class JointPlant:
     Time advances in control periods (``step``). PWM periods are counted in
     integer nanoseconds so that 2.5 ms and 1 ms grids never drift apart; at
     each PWM period start the most recent duty command is latched. The state
-    is a one-element PLANT_STATE array advanced by the kernels above (the compiled batch loop
+    is a one-element plant_state_dtype array advanced by the kernels above (the compiled batch loop
     calls them directly); this class is the object view the node uses.
     """
 

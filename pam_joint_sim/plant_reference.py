@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pam_joint_control.compiled import kernel
-from pam_joint_sim.pneumatics import (EXHAUST_OPEN, INLET_OPEN, MAX_SEGMENTS, MusclePneumatics, PressureSegment,
+from pam_joint_sim.pneumatics import (EXHAUST_OPEN, INLET_OPEN, MusclePneumatics, PressureSegment,
                                       advance_pressure, latch_pwm_period, segment_dynamics)
 
 
@@ -74,8 +74,10 @@ def compare_with_solve_ivp(duration_s: float = 1.0, supply_pa: float = 400e3, fi
     step_ns, pwm_ns = int(round(control_period_s * 1e9)), int(round(pwm_period_s * 1e9))
 
     def exact_run(run_steps: int):
-        muscle = MusclePneumatics(supply_pa, fill_time_constant_s, vent_time_constant_s, open_delay_s, close_delay_s)
-        pressures, segments = np.zeros(run_steps + 1), np.zeros((run_steps, MAX_SEGMENTS, 7))
+        muscle = MusclePneumatics(supply_pa, fill_time_constant_s, vent_time_constant_s, open_delay_s, close_delay_s,
+                                  longest_interval_s=control_period_s, pwm_period_s=pwm_period_s)
+        segments = np.zeros((run_steps,) + muscle.state["segments"].shape[2:])
+        pressures = np.zeros(run_steps + 1)
         segment_counts = np.zeros(run_steps, np.int64)
         started = time.perf_counter()
         drive_pwm_schedule(muscle.state, muscle.constants, np.array(duties), step_ns, pwm_ns, pwm_period_s,

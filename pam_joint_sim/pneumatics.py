@@ -25,11 +25,22 @@ from pam_joint_control.compiled import kernel, record, records
 INLET, EXHAUST = 0, 1
 # valve_flags[muscle, valve, ...]: what was last commanded, what the valve physically is, pending transitions.
 COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING = 0, 1, 2
-# A valve's transitions become physical within its longest delay (< 1 ms), and each PWM period commands at
-# most two edges per valve, so a few slots suffice; overflowing one is a bug and raises.
-QUEUE_CAPACITY = 8
-# Segments in one advanced interval: one more than the transitions due in it.
-MAX_SEGMENTS = 16
+# The state's buffers are sized for the intervals it will be advanced over (buffer_sizes): a valve's
+# pending transitions and an interval's segments; overflowing one is a bug and raises.
+
+
+def buffer_sizes(interval_s: float, pwm_period_s: float, longest_delay_s: float) -> tuple[int, int]:
+    """(pending transitions per valve, segments per interval) for advancing over intervals up to
+    ``interval_s`` [s] with PWM periods of ``pwm_period_s`` and valve delays up to ``longest_delay_s``.
+
+    Each PWM period commands at most two edges per valve; before an interval is advanced its valves hold
+    the edges of every period latched in it and of those whose delay reaches past its start.
+    """
+    periods = math.ceil((interval_s + longest_delay_s) / pwm_period_s) + 2
+    queue = 2 * periods
+    return queue, 2 * queue + 1
+
+
 # segments[muscle, j, ...]: the fields of one PressureSegment, in its order.
 START_S, END_S, START_PA, FINAL_PA, RATE_PER_S, INLET_OPEN, EXHAUST_OPEN = range(7)
 
@@ -42,19 +53,21 @@ def pneumatics_constant_fields(supply_pa: float, fill_time_constant_s: float, ve
             "close_delay_s": float(close_delay_s)}
 
 
-def pneumatics_state_fields(muscles: int) -> list:
-    """The state of ``muscles`` muscles (index first in each field), as structured-dtype fields.
+def pneumatics_state_fields(muscles: int, sizes: tuple[int, int]) -> list:
+    """The state of ``muscles`` muscles (index first in each field), as structured-dtype fields;
+    ``sizes``: buffer_sizes.
 
     pressure_pa: [muscles], gauge pressure [Pa].
     valve_flags: int64[muscles, 2, 3], per valve (INLET, EXHAUST): COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING.
-    pending: [muscles, 2, QUEUE_CAPACITY, 2]: future physical transitions as (time_s, opens 1/0),
+    pending: [muscles, 2, queue, 2]: future physical transitions as (time_s, opens 1/0),
         in time order, always alternating.
-    segments: [muscles, MAX_SEGMENTS, 7]: the last advanced interval's segments (START_S...).
+    segments: [muscles, segments, 7]: the last advanced interval's segments (START_S...).
     segment_count: int64[muscles].
     """
+    queue, segments = sizes
     return [("pressure_pa", np.float64, (muscles,)), ("valve_flags", np.int64, (muscles, 2, 3)),
-            ("pending", np.float64, (muscles, 2, QUEUE_CAPACITY, 2)),
-            ("segments", np.float64, (muscles, MAX_SEGMENTS, 7)), ("segment_count", np.int64, (muscles,))]
+            ("pending", np.float64, (muscles, 2, queue, 2)),
+            ("segments", np.float64, (muscles, segments, 7)), ("segment_count", np.int64, (muscles,))]
 
 
 class PressureSegment(NamedTuple):
@@ -113,8 +126,8 @@ def command_valve(state, muscle: int, valve: int, time_s: float, want_open: bool
         return
     if count == 0 and want_open == (flags[PHYSICALLY_OPEN] == 1):
         return
-    if count == QUEUE_CAPACITY:
-        raise RuntimeError("pneumatics: valve transition queue full")
+    if count == queue.shape[0]:
+        raise RuntimeError("pneumatics: valve transition queue full (state sized for shorter intervals)")
     queue[count, 0] = physical_time
     queue[count, 1] = 1.0 if want_open else 0.0
     flags[PENDING] = count + 1
@@ -139,8 +152,8 @@ def _append_segment(state, muscle: int, constants, start_s: float, end_s: float,
     """Add the segment [start_s, end_s] at the valves' present physical state; return its end pressure."""
     s, c = state[0], constants[0]
     count = s.segment_count[muscle]
-    if count == MAX_SEGMENTS:
-        raise RuntimeError("pneumatics: too many valve transitions in one interval")
+    if count == s.segments.shape[1]:
+        raise RuntimeError("pneumatics: too many valve transitions in one interval (state sized for shorter ones)")
     inlet_open = s.valve_flags[muscle, INLET, PHYSICALLY_OPEN] == 1
     exhaust_open = s.valve_flags[muscle, EXHAUST, PHYSICALLY_OPEN] == 1
     final, rate = segment_dynamics(inlet_open, exhaust_open, c.supply_pa, c.fill_time_constant_s,
@@ -186,8 +199,10 @@ def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float
             pressure = _append_segment(state, muscle, constants, time_s, event_time, pressure)
             time_s = event_time
         _pop_transition(state, muscle, valve)
-    if end_s > time_s or s.segment_count[muscle] == 0:
+    if end_s > time_s:
         pressure = _append_segment(state, muscle, constants, time_s, end_s, pressure)
+    elif s.segment_count[muscle] == 0:
+        _append_segment(state, muscle, constants, start_s, end_s, pressure)   # an empty interval: pressure kept
     s.pressure_pa[muscle] = pressure
 
 
@@ -228,10 +243,14 @@ class MusclePneumatics:
     its own or (``view``) a plant's."""
 
     def __init__(self, supply_pa: float, fill_time_constant_s: float, vent_time_constant_s: float,
-                 open_delay_s: float, close_delay_s: float, initial_pressure_pa: float = 0.0):
+                 open_delay_s: float, close_delay_s: float, initial_pressure_pa: float = 0.0,
+                 longest_interval_s: float = 0.01, pwm_period_s: float = 1e-3):
+        """``longest_interval_s``, ``pwm_period_s``: the longest interval it will be advanced over and the
+        shortest PWM period it will be driven with (they size its buffers)."""
         self.constants = record(pneumatics_constant_fields(supply_pa, fill_time_constant_s, vent_time_constant_s,
                                                            open_delay_s, close_delay_s))
-        self.state = records(np.zeros(1, np.dtype(pneumatics_state_fields(1))))
+        sizes = buffer_sizes(longest_interval_s, pwm_period_s, max(open_delay_s, close_delay_s))
+        self.state = records(np.zeros(1, np.dtype(pneumatics_state_fields(1, sizes))))
         self.state["pressure_pa"][0, 0] = initial_pressure_pa
         self.index = 0
 

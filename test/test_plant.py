@@ -155,3 +155,32 @@ def test_joint_integration_matches_the_muscle_model_exactly():
         angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
     assert (plant.angle_rad, plant.velocity_rad_per_s) == (angle, velocity)
+
+
+@pytest.mark.parametrize("control_period_s, pwm_frequency_hz, delay_s", [(0.05, 1000.0, 0.45e-3), (0.001, 400.0, 0.01)])
+def test_long_steps_and_long_valve_delays_give_the_pressure_of_short_steps(control_period_s, pwm_frequency_hz, delay_s):
+    """Control periods spanning many PWM periods, or valve delays spanning several, within the schema's
+    bounds: the pressure is exact whatever the step, so it equals the same duties stepped at 1 ms."""
+    def pressures_after(period_s: float) -> tuple:
+        params = PlantParameters(control_period_s=period_s, pwm_frequency_hz=pwm_frequency_hz,
+                                 valve_open_delay_s=delay_s, valve_close_delay_s=delay_s,
+                                 load=LoadParameters(locked=True), initial_pressures_pa=(50e3, 300e3))
+        plant = JointPlant(params)
+        plant.set_duties(0, 0.3, 0.0)
+        plant.set_duties(1, 0.0, 0.5)
+        for _ in range(int(round(0.5 / period_s))):
+            plant.step()
+        return tuple(muscle.pressure_pa for muscle in plant.muscles)
+    long, short = pressures_after(control_period_s), pressures_after(0.001 if control_period_s > 0.001 else 0.0005)
+    assert long == pytest.approx(short, rel=1e-9)
+    assert 50e3 < long[0] < PS and long[1] < 300e3
+
+
+def test_an_empty_interval_leaves_the_pressure_as_it_was():
+    muscle = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
+    muscle.latch_pwm_period(0.0, 2.5e-3, 1.0, 0.0)
+    muscle.advance(0.0, 1e-3)
+    before = muscle.pressure_pa
+    muscle.advance(1e-3, 1e-3)
+    muscle.advance(1e-3, 0.5e-3)
+    assert muscle.pressure_pa == before > 100e3
