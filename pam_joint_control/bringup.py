@@ -246,6 +246,8 @@ class Bringup:
 
     def start(self) -> None:
         """Recorders and controllers at once; each simulator once its recorder matched every publisher."""
+        from pam_joint_control.compiled import ensure_compiled
+        ensure_compiled()   # once, here, not in every node process at the same time
         spec = self.spec
         recorders = {}
         for namespace in spec.namespaces():

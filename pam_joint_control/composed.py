@@ -67,9 +67,8 @@ def main(argv=None) -> int:
         owner = simulator or nodes[0]
         executor = SingleThreadedExecutor()
         # One executor over five nodes' services costs about a millisecond a spin here: spun every 10 ms it
-        # made the 1 kHz real-time tick miss periods, so in real time parameters wait up to 100 ms. Not in
-        # lockstep: there the executor also brings each node's /clock, and a clock 100 ms of wall time
-        # behind (several hundred ms of simulated time) would take fresh stamps for future ones.
+        # made the 1 kHz real-time tick miss periods, so in real time parameters wait up to 100 ms. In
+        # lockstep it stays at 10 ms (the clocks no longer depend on it, see below; services do).
         realtime = not simulator.lockstep if simulator else not owner.get_parameter("use_sim_time").value
         if realtime:
             owner.hot.service_period_ns = int(REALTIME_SERVICE_PERIOD_S * 1e9)

@@ -59,16 +59,19 @@ def averaging_duty_map(control_input: float, pressure_pa: float, supply_pa: floa
 
 
 DUTY_MAPS = {"paper": paper_duty_map, "averaging": averaging_duty_map}
-# Compiled code picks a map by its number, its place in DUTY_MAPS (the order duty_map_by_code follows).
-DUTY_MAP_CODES = {name: code for code, name in enumerate(DUTY_MAPS)}
+# Compiled code picks a map by number.
+PAPER_MAP, AVERAGING_MAP = 0, 1
+DUTY_MAP_CODES = {"paper": PAPER_MAP, "averaging": AVERAGING_MAP}
 
 
 @kernel
 def duty_map_by_code(duty_map_code: int, control_input: float, pressure_pa: float, supply_pa: float):
-    """(inlet, exhaust) duty of the map numbered ``duty_map_code`` (DUTY_MAP_CODES: 0 paper, 1 averaging)."""
-    if duty_map_code == 0:
+    """(inlet, exhaust) duty of the map numbered ``duty_map_code`` (DUTY_MAP_CODES)."""
+    if duty_map_code == PAPER_MAP:
         return paper_duty_map(control_input, pressure_pa, supply_pa)
-    return averaging_duty_map(control_input, pressure_pa, supply_pa)
+    if duty_map_code == AVERAGING_MAP:
+        return averaging_duty_map(control_input, pressure_pa, supply_pa)
+    raise ValueError("duty_map_by_code: no such duty map")
 
 
 @kernel

@@ -9,7 +9,8 @@ directly. The executor still serves parameter services, rosout and the
 use_sim_time clock every ``service_period_s``. Remapping, namespaces and
 introspection see ordinary subscriptions on the node. In a composed graph
 (all nodes in one process) :meth:`HotLoop.connect_in_process` also routes
-messages between those nodes without the middleware.
+messages between those nodes without the middleware, and the loop serves
+every node's use_sim_time /clock subscription too (composed.py).
 
 Measured in a two-process ping-pong on this machine: 104 us of CPU per hop
 against 250 us through SingleThreadedExecutor (see README, Performance).

@@ -71,12 +71,6 @@ class PidForceController(ForceLaw):
     """u from the force error; holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the
     filtered error [Pa]."""
 
-    @property
-    def filtered_error_pa(self):
-        """The derivative filter's state [Pa], None before the first sample."""
-        value = float(self.state[FILTERED_ERROR])
-        return None if math.isnan(value) else value
-
     def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
                pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
                pressure_pa: float, force_n: float) -> SlidingModeOutput:

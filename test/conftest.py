@@ -38,8 +38,8 @@ os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
 def pytest_sessionstart(session):
     """Compile the kernels (or load them from the cache) once, before any test or node process needs them:
     node processes started in parallel would otherwise each compile them at once."""
-    from pam_joint_control.compiled import warm_up
-    warm_up()
+    from pam_joint_control.compiled import ensure_compiled
+    ensure_compiled()
 
 
 @pytest.fixture(scope="session")

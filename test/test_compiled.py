@@ -15,8 +15,8 @@ import json, sys
 from pam_joint_control.bringup import DEFAULT_CONFIG, SCENARIOS
 from pam_joint_control.compiled import JIT_ENABLED
 from pam_joint_sim.batch import run_from_config
-law, duty_map, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
-overrides = {node: dict(values) for node, values in SCENARIOS["fig7_torque_stiffness"].items()}
+law, duty_map, scenario, duration = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+overrides = {node: dict(values) for node, values in SCENARIOS[scenario].items()}
 overrides.setdefault("smc_1", {}).update(control_law=law, duty_map=duty_map, pid_derivative_time_s=0.002)
 result = run_from_config(DEFAULT_CONFIG, duration, overrides)
 print(json.dumps({"time_s": [v.hex() for v in result.time_s],
@@ -25,17 +25,19 @@ print(json.dumps({"time_s": [v.hex() for v in result.time_s],
 """
 
 
-def _run(law: str, duty_map: str, jit: bool) -> dict:
+def _run(law: str, duty_map: str, scenario: str, jit: bool) -> dict:
     environment = {**os.environ, "PAM_JOINT_JIT": "1" if jit else "0"}
-    completed = subprocess.run([sys.executable, "-c", RUN, law, duty_map, "0.06"], env=environment,
+    completed = subprocess.run([sys.executable, "-c", RUN, law, duty_map, scenario, "0.06"], env=environment,
                                capture_output=True, text=True, timeout=300, check=True)
     return json.loads(completed.stdout)
 
 
 @pytest.mark.skipif(not JIT_ENABLED, reason="numba missing or PAM_JOINT_JIT=0: nothing compiled to compare")
-@pytest.mark.parametrize("law, duty_map", [("sliding_mode", "averaging"), ("pid", "paper")])
-def test_compiled_batch_loop_equals_the_interpreted_one_bit_for_bit(law, duty_map):
-    compiled, interpreted = _run(law, duty_map, True), _run(law, duty_map, False)
+@pytest.mark.parametrize("law, duty_map, scenario", [("sliding_mode", "averaging", "fig7_torque_stiffness"),
+                                                     ("pid", "paper", "fig7_torque_stiffness"),
+                                                     ("sliding_mode", "averaging", "fig6_force")])   # force targets
+def test_compiled_batch_loop_equals_the_interpreted_one_bit_for_bit(law, duty_map, scenario):
+    compiled, interpreted = _run(law, duty_map, scenario, True), _run(law, duty_map, scenario, False)
     assert compiled.pop("jit") is True and interpreted.pop("jit") is False   # the switch did switch
     assert compiled.keys() == interpreted.keys()
     for name in compiled:

@@ -28,6 +28,7 @@ def test_live_change_validated_and_applied_between_steps(smc_node):
     smc_node.loop.law.integral_pa = 123.0
     assert smc_node.set_parameters([Parameter("switching_gain", value=0.2)])[0].successful
     assert smc_node.loop.law.gains.switching_gain == 0.2
+    assert smc_node.loop.constants["switching_gain"][0] == 0.2   # what the compiled loop reads
     assert smc_node.loop.law.integral_pa == 123.0          # bumpless: the integral survives the rebuild
     assert not smc_node.set_parameters([Parameter("muscle_index", value=2)])[0].successful   # read-only
     result = smc_node.set_parameters([Parameter("duty_map", value="bang_bang")])[0]
