@@ -1,9 +1,9 @@
 """Compilation of the core's arithmetic kernels (numba), with plain Python as the fallback.
 
 The models, the allocator, the control laws, the duty maps and the plant are written once, as functions
-of floats, NamedTuples and one-element structured arrays (records) that hold constants and state. ``@kernel`` compiles each such function with
-numba (nopython, cached on disk) so that the batch loop can run whole in machine code and the nodes call
-the very same code. With ``PAM_JOINT_JIT=0`` in the environment, or without numba, every kernel stays the
+of floats, NamedTuples and one-element structured arrays (records) that hold constants and state.
+``@kernel`` compiles each such function with numba (nopython, cached on disk) so that the batch loop can
+run whole in machine code and the nodes call the very same code. With ``PAM_JOINT_JIT=0`` in the environment, or without numba, every kernel stays the
 plain Python function it was written as: slower, same numbers (test_compiled checks both give identical
 results).
 
