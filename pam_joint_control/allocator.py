@@ -250,6 +250,18 @@ def target_values(joint_setpoint: bool, first: float, second: float, third: floa
             clamped_1 or clamped_2)
 
 
+def target_inputs(setpoint):
+    """(joint_setpoint, (first, second, third, fourth)): a JointSetpoint or MuscleForceSetpoint as
+    target_values takes it."""
+    from pam_joint_control.setpoints import JointSetpoint
+
+    if isinstance(setpoint, JointSetpoint):
+        return True, (float(setpoint.torque_nm), float(setpoint.torque_rate_nm_per_s),
+                      float(setpoint.stiffness_nm_per_rad), float(setpoint.stiffness_rate_nm_per_rad_s))
+    forces, rates = setpoint.forces_n, setpoint.force_rates_n_per_s
+    return False, (float(forces[0]), float(forces[1]), float(rates[0]), float(rates[1]))
+
+
 def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry):
     """Both muscles' targets for either kind of setpoint, and whether it was projected.
 
@@ -260,14 +272,8 @@ def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geo
         (MuscleTarget for muscle 1, MuscleTarget for muscle 2, projected: bool)
     """
     from pam_joint_control.muscle_controller import MuscleTarget
-    from pam_joint_control.setpoints import JointSetpoint
 
-    if isinstance(setpoint, JointSetpoint):
-        values = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
-                  setpoint.stiffness_rate_nm_per_rad_s)
-    else:
-        values = (setpoint.forces_n[0], setpoint.forces_n[1], setpoint.force_rates_n_per_s[0],
-                  setpoint.force_rates_n_per_s[1])
-    first, second, projected = target_values(isinstance(setpoint, JointSetpoint), *(float(v) for v in values),
-                                             float(joint_angle_rad), float(supply_pa), geometry)
+    joint_setpoint, values = target_inputs(setpoint)
+    first, second, projected = target_values(joint_setpoint, *values, float(joint_angle_rad), float(supply_pa),
+                                             geometry)
     return MuscleTarget(*first), MuscleTarget(*second), projected

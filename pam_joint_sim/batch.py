@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pam_joint_control.allocator import target_values
+from pam_joint_control.allocator import target_inputs, target_values
 from pam_joint_control.compiled import kernel
 from pam_joint_control.metrics import joint_tracking_metrics
 from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
 from pam_joint_control.muscle_controller import force_loop_update
 from pam_joint_control.node_parameters import force_loop_from, geometry_from
-from pam_joint_control.setpoints import JointSetpoint, SetpointGenerator
+from pam_joint_control.setpoints import SetpointGenerator
 from pam_joint_sim.plant import JointPlant, PlantParameters, plant_step, read_sensors, sanitized_duties, true_state
 
 # The closed loop's columns, in the order closed_loop_steps records them.
@@ -91,14 +91,9 @@ def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, 
     """(float64[len(times_s), 4] of the setpoints at those times as allocator.target_values takes them,
     whether they are joint setpoints)."""
     values = np.zeros((len(times_s), 4))
-    joint = generator.mode == "torque_stiffness"
+    joint = True
     for k, t in enumerate(times_s):
-        setpoint = generator.at(t)
-        if isinstance(setpoint, JointSetpoint):
-            values[k] = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
-                         setpoint.stiffness_rate_nm_per_rad_s)
-        else:
-            values[k] = (*setpoint.forces_n, *setpoint.force_rates_n_per_s)
+        joint, values[k] = target_inputs(generator.at(t))
     return values, joint
 
 
