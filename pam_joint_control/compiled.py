@@ -156,24 +156,19 @@ def record(*groups: dict):
     return records(np.array([tuple(fields.values())], dtype=dtype))
 
 
-def warm_up() -> float:
+def warm_up() -> None:
     """Compile (or load from the cache) every kernel the nodes and the batch loop call, with the argument
-    types they call it with; return the wall seconds it took."""
-    import time
-    started = time.perf_counter()
+    types they call it with. One batch run covers every branch of the loop: numba compiles a function
+    whole, and the law, the duty map and the kind of setpoint are values, not types."""
     from pam_joint_control.allocator import targets_for_setpoint
-    from pam_joint_control.bringup import DEFAULT_CONFIG, SCENARIOS
+    from pam_joint_control.bringup import DEFAULT_CONFIG
     from pam_joint_control.muscle import MuscleGeometry
     from pam_joint_control.muscle_controller import MuscleForceLoop
     from pam_joint_control.setpoints import MuscleForceSetpoint
     from pam_joint_control.sliding_mode import SlidingModeGains
     from pam_joint_sim.batch import run_from_config
     from pam_joint_sim.plant import JointPlant, PlantParameters
-    for law in ("sliding_mode", "pid"):
-        for duty_map in ("averaging", "paper"):
-            overrides = {node: dict(values) for node, values in SCENARIOS["fig7_torque_stiffness"].items()}
-            overrides.setdefault("smc_1", {}).update(control_law=law, duty_map=duty_map)
-            run_from_config(DEFAULT_CONFIG, 0.01, overrides)
+    run_from_config(DEFAULT_CONFIG, 0.01)
     # What only the nodes call: the plant's object view, the open-loop drive, force setpoints.
     plant = JointPlant(PlantParameters())
     plant.set_duties(0, 0.5, 0.0)
@@ -181,7 +176,6 @@ def warm_up() -> float:
     plant.read_sensors()
     MuscleForceLoop(SlidingModeGains(), MuscleGeometry()).open_loop(0.5, 1e5)
     targets_for_setpoint(MuscleForceSetpoint((100.0, 50.0), (0.0, 0.0)), 0.0, 400e3, MuscleGeometry())
-    return time.perf_counter() - started
 
 
 def main() -> int:
@@ -191,8 +185,7 @@ def main() -> int:
     import time
     started = time.perf_counter()
     ensure_compiled()
-    warm_up()
-    print(f"pam_joint kernels compiled or loaded from {KERNEL_CACHE_DIR} in {time.perf_counter() - started:.1f} s "
+    print(f"pam_joint kernels compiled (or found compiled) in {KERNEL_CACHE_DIR}: {time.perf_counter() - started:.1f} s "
           f"(numba {numba.__version__})")
     for folder in prune_old_caches():
         print(f"removed the unused kernel cache {folder}")
