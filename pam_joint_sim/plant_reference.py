@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pam_joint_control.compiled import kernel
-from pam_joint_sim.pneumatics import (EXHAUST_OPEN, INLET_OPEN, MusclePneumatics, PressureSegment,
-                                      advance_pressure, latch_pwm_period, segment_dynamics)
+from pam_joint_sim.pneumatics import (MusclePneumatics, PressureSegment, advance_pressure, latch_pwm_period,
+                                      segment_dynamics)
 
 
 @dataclass(frozen=True)
@@ -87,8 +87,7 @@ def compare_with_solve_ivp(duration_s: float = 1.0, supply_pa: float = 400e3, fi
     exact_run(2)   # loads the compiled kernels, which the timed run should not pay for
     exact, segment_rows, segment_counts, exact_wall_s = exact_run(steps)
     # The valve states over time, to give the solver the same switches.
-    segments = [PressureSegment(*row[:INLET_OPEN], bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
-                for k in range(steps) for row in segment_rows[k, :segment_counts[k]]]
+    segments = [PressureSegment.from_row(row) for k in range(steps) for row in segment_rows[k, :segment_counts[k]]]
 
     def rate(_t, pressure, final, rate_per_s):
         return [rate_per_s * (final - pressure[0])]

@@ -81,6 +81,11 @@ class PressureSegment(NamedTuple):
     inlet_open: bool
     exhaust_open: bool
 
+    @classmethod
+    def from_row(cls, row) -> "PressureSegment":
+        """The segment a row of a state's ``segments`` holds (START_S ... EXHAUST_OPEN)."""
+        return cls(*(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
+
 
 @kernel
 def segment_dynamics(inlet_open: bool, exhaust_open: bool, supply_pa: float,
@@ -286,8 +291,7 @@ class MusclePneumatics:
     def segments(self) -> list:
         """The last advanced interval's PressureSegments."""
         rows = self.state["segments"][0, self.index, :self.state["segment_count"][0, self.index]]
-        return [PressureSegment(*(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
-                for row in rows]
+        return [PressureSegment.from_row(row) for row in rows]
 
     def pressure_at(self, time_s: float) -> float:
         """Pressure at a time inside the last advanced interval [Pa]."""
