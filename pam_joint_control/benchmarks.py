@@ -6,9 +6,12 @@
 recording: lockstep real-time factor of the real graph (separate processes) with the
 recorder on, against the same run with it off, alternated so drift hits both alike.
 all: every figure below in one invocation, a table, and <out>/bench.json:
-  floor_laps_per_s       the bare ring (floor_ring.py) with the loop's hops, processes, loop and QoS
+  floor_laps_per_s       the bare floor (floor_ring.py, layout graph): the lockstep graph's processes, hops,
+                         topics, loop and QoS with empty callbacks
   lockstep_steps_per_s   the real graph in lockstep, separate processes, no recorder
-  lockstep_vs_floor      their ratio (1: the graph costs no more than the ring)
+  lockstep_vs_floor      their ratio (1: the graph costs no more than its floor)
+  ring3_laps_per_s       a smaller floor, head -> relay -> relay -> head (layout ring3), and
+  lockstep_vs_ring3      lockstep_steps_per_s over it
   recording_ratio        lockstep RTF with the recorder over without
   lockstep_rtf_composed  the same graph composed in one process (bringup --composed)
   timer_floor_*          a bare 1 kHz sleep loop: how often the machine itself wakes it too late
@@ -34,6 +37,7 @@ import sys
 import time
 
 from pam_joint_control.bringup import DEFAULT_CONFIG, GraphSpec, run_to_end
+from pam_joint_control.floor_ring import FLOOR_LAYOUTS
 from pam_joint_control.node_runtime import default_loopback_environment
 from pam_joint_sim.command_timing import periods_elapsed
 
@@ -60,20 +64,19 @@ def bench_recording(duration_s: float, repeats: int) -> dict:
     return result
 
 
-def floor_laps_per_s(duration_s: float, folder: Path) -> float:
-    """Laps per second of the bare ring head -> relay -> relay -> head, each in its own process."""
+def floor_laps_per_s(duration_s: float, folder: Path, layout: str = "graph") -> float:
+    """Laps per second of a bare floor (floor_ring.FLOOR_LAYOUTS), each of its nodes in its own process."""
     default_loopback_environment()
     folder.mkdir(parents=True, exist_ok=True)
     summary = folder / "floor.json"
-    hops = [("head", "ring_c", "ring_a"), ("relay", "ring_a", "ring_b"), ("relay", "ring_b", "ring_c")]
     processes = []
     try:
-        for index, (role, source, sink) in enumerate(hops):
+        for name, role, inputs, outputs in FLOOR_LAYOUTS[layout]:
             command = [sys.executable, "-m", "pam_joint_control.floor_ring", "--ros-args", "-r",
-                       f"__node:=floor_ring_{index}", "-p", f"role:={role}", "-p", f"input:={source}", "-p",
-                       f"output:={sink}", "-p", f"duration_s:={float(duration_s)}", "-p",
-                       f"summary_path:={summary}"]
-            log = open(folder / f"floor_{index}.log", "w")
+                       f"__node:=floor_{name}", "-p", f"role:={role}", "-p", f"inputs:=[{','.join(inputs)}]",
+                       "-p", f"outputs:=[{','.join(outputs)}]", "-p", f"duration_s:={float(duration_s)}",
+                       "-p", f"summary_path:={summary}"]
+            log = open(folder / f"floor_{name}.log", "w")
             processes.append(subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ)))
             log.close()
         head = processes[0]
@@ -180,7 +183,10 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="pam_joint_bench_") as scratch:
         scratch = Path(scratch)
-        floor = [floor_laps_per_s(duration_s, scratch / f"floor_{k}") for k in range(repeats)]
+        floor, ring3 = [], []
+        for k in range(repeats):   # alternated, so drift hits both alike
+            floor.append(floor_laps_per_s(duration_s, scratch / f"floor_{k}"))
+            ring3.append(floor_laps_per_s(duration_s, scratch / f"ring3_{k}", layout="ring3"))
         recording = bench_recording(duration_s, repeats)
         composed = [lockstep_rtf(duration_s, False, scratch / f"composed_{k}", composed=True)
                     for k in range(repeats)]
@@ -206,6 +212,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
                     "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")},
         "duration_s": duration_s, "repeats": repeats,
         "floor_laps_per_s": statistics.median(floor), "floor_runs": floor,
+        "ring3_laps_per_s": statistics.median(ring3), "ring3_runs": ring3,
         "lockstep_steps_per_s": statistics.median(steps_per_s), "lockstep_runs": steps_per_s,
         "recording_rtf_off": recording["rtf_recorder_off"], "recording_rtf_on": recording["rtf_recorder_on"],
         "recording_ratio": recording["ratio_on_over_off"],
@@ -231,15 +238,18 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         **plant_comparison(),
     }
     figures["lockstep_vs_floor"] = figures["lockstep_steps_per_s"] / figures["floor_laps_per_s"]
+    figures["lockstep_vs_ring3"] = figures["lockstep_steps_per_s"] / figures["ring3_laps_per_s"]
     figures["lockstep_rtf"] = figures["lockstep_steps_per_s"] * 1e-3
     (out / "bench.json").write_text(json.dumps(figures, indent=2) + "\n")
     return figures
 
 
 BENCH_ROWS = (
-    ("floor_laps_per_s", "bare ring, 3 processes, laps/s", "baseline", ""),
+    ("floor_laps_per_s", "bare floor of the graph's layout, 5 processes, laps/s", "baseline", ""),
+    ("ring3_laps_per_s", "bare ring of 3 processes, one message a hop, laps/s", "baseline", ""),
     ("lockstep_steps_per_s", "real graph, lockstep, steps/s", "", ""),
-    ("lockstep_vs_floor", "graph / ring", ">= 0.67", "lockstep_steps_per_s / floor_laps_per_s"),
+    ("lockstep_vs_floor", "graph / its floor", ">= 0.67", "lockstep_steps_per_s / floor_laps_per_s"),
+    ("lockstep_vs_ring3", "graph / 3-process ring", "", "lockstep_steps_per_s / ring3_laps_per_s"),
     ("lockstep_rtf", "lockstep real-time factor (1 kHz steps)", ">= 1.0", ""),
     ("recording_ratio", "lockstep RTF, recorder on / off", ">= 0.8", "same invocation, alternated"),
     ("lockstep_rtf_composed", "lockstep, all nodes in one process and loop", ">= 10", ""),
