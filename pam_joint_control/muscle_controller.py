@@ -13,8 +13,8 @@ from pam_joint_control.compiled import kernel, record, scalar_fields
 from pam_joint_control.duty_maps import DUTY_MAP_CODES, DUTY_MAPS, compensate_valve_delays, duty_map_by_code
 from pam_joint_control.muscle import MuscleGeometry, force_per_pressure
 from pam_joint_control.pid import PidForceController, PidGains, pid_update
-from pam_joint_control.sliding_mode import (SlidingModeForceController, SlidingModeGains, SlidingModeOutput,
-                                            sliding_mode_update)
+from pam_joint_control.sliding_mode import (FILTERED_ERROR, INTEGRAL, SlidingModeForceController, SlidingModeGains,
+                                            SlidingModeOutput, sliding_mode_update)
 
 
 # Floor on phi(L) in the law: near full contraction phi -> 0 and the weighted
@@ -83,9 +83,9 @@ def force_loop_update(constants, law_state, dt_s: float, force_target_n: float, 
     and force [N].
 
     ``constants``: the force_loop_constants record, whose law_code picks the law; ``law_state``: the
-    law's state (sliding_mode.new_law_state), updated in place. A non-finite input gives the hold command
-    (both valves closed) and leaves the state untouched, so one bad sample can neither open a valve nor
-    poison the integral.
+    law's state (sliding_mode.new_law_state), updated in place. A non-finite input, or one that overflows
+    the law, gives the hold command (both valves closed) and leaves the state untouched, so one bad sample
+    can neither open a valve nor poison the integral.
     """
     if not (math.isfinite(dt_s) and math.isfinite(force_target_n) and math.isfinite(pressure_target_pa)
             and math.isfinite(pressure_target_rate_pa_per_s) and math.isfinite(length_m)
@@ -93,12 +93,20 @@ def force_loop_update(constants, law_state, dt_s: float, force_target_n: float, 
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
     c = constants[0]   # has the fields of the law's gains, of ValveTimingModel and of MuscleGeometry
     phi = max(force_per_pressure(length_m, c), MIN_FORCE_PER_PRESSURE_M2)
+    integral, filtered_error = law_state[INTEGRAL], law_state[FILTERED_ERROR]
     if c.law_code == SLIDING_MODE_LAW:
         law = sliding_mode_update(c, law_state, dt_s, force_target_n, pressure_target_pa,
                                   pressure_target_rate_pa_per_s, phi, pressure_pa, force_n)
     else:
         law = pid_update(c, law_state, dt_s, force_target_n, pressure_target_pa, pressure_target_rate_pa_per_s,
                          phi, pressure_pa, force_n)
+    # Finite inputs can still overflow the law's arithmetic (a reading of 1e307 Pa gives inf - inf, or inf
+    # times a zero dt): the same hold, and the state as it was. (A NaN filtered error means "not yet set".)
+    if not (math.isfinite(law.control_input) and math.isfinite(law_state[INTEGRAL])
+            and not math.isinf(law_state[FILTERED_ERROR])
+            and (math.isnan(filtered_error) or not math.isnan(law_state[FILTERED_ERROR]))):
+        law_state[INTEGRAL], law_state[FILTERED_ERROR] = integral, filtered_error
+        return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
     inlet, exhaust = valve_duties(c.duty_map_code, c, law.control_input, pressure_pa, c.supply_pressure_pa)
     return ValveCommand(inlet, exhaust, law)
 

@@ -2,13 +2,14 @@
 import math
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from pam_joint_control.allocator import allocate
 from pam_joint_control.muscle import MuscleGeometry
 from pam_joint_control.muscle_controller import MuscleForceLoop, MuscleTarget
+from pam_joint_control.pid import PidGains
 from pam_joint_control.setpoints import JointSetpoint
-from pam_joint_control.sliding_mode import SlidingModeGains
+from pam_joint_control.sliding_mode import FILTERED_ERROR, SlidingModeGains
 from pam_joint_control.supervision import (FRESH, HOLDING, RAMPING_TO_SAFE, RECOVERING, SetpointSupervisor,
                                            Watchdog, safe_duties)
 
@@ -73,14 +74,20 @@ def test_allocator_raises_only_its_validation_error_and_targets_stay_in_the_box(
 
 @settings(max_examples=300, deadline=None)
 @given(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT)
+# Finite, but overflowing the law: the sliding-mode integral became inf * 0 = NaN before the loop caught it.
+@example(0.0, 0.0, 0.0, 0.0, 0.0, 1.797693134862316e+307, 8.988465674311581e+301)
+@example(1e-3, 0.0, 0.0, 0.0, 0.0, 1.797693134862316e+307, 8.988465674311581e+301)
 def test_force_loop_for_any_input_at_all(dt, force_target, pressure_target, rate, length, pressure, force):
-    """Any floats, NaN and infinities included: no exception, duties finite in [0, 1], never both open."""
-    loop = MuscleForceLoop(SlidingModeGains(), MuscleGeometry())
-    for _ in range(2):
-        command = loop.update(dt, MuscleTarget(force_target, pressure_target, rate, length), pressure, force)
-        assert 0.0 <= command.inlet_duty <= 1.0 and 0.0 <= command.exhaust_duty <= 1.0
-        assert command.inlet_duty == 0.0 or command.exhaust_duty == 0.0
-        assert math.isfinite(loop.law.integral_pa)
+    """Any floats, NaN and infinities included, for both laws: no exception, duties finite in [0, 1], never
+    both open, the law's state finite."""
+    for gains in (SlidingModeGains(), PidGains(derivative_time_s=0.01)):
+        loop = MuscleForceLoop(gains, MuscleGeometry())
+        for _ in range(2):
+            command = loop.update(dt, MuscleTarget(force_target, pressure_target, rate, length), pressure, force)
+            assert 0.0 <= command.inlet_duty <= 1.0 and 0.0 <= command.exhaust_duty <= 1.0
+            assert command.inlet_duty == 0.0 or command.exhaust_duty == 0.0
+            assert math.isfinite(loop.law.integral_pa)
+            assert not math.isinf(loop.law.state[FILTERED_ERROR])
 
 
 def test_supervisor_returns_from_a_brief_hold_in_about_the_time_it_lasted():
