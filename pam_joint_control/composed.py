@@ -32,7 +32,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from pam_joint_control.node_runtime import (StopFlag, close_nodes, default_loopback_environment,
-                                           settle_garbage_collector)
+                                           dump_stacks_on_request, settle_garbage_collector)
 from pam_joint_msgs_py.topics import CLOCK
 
 NODE_CLASSES = {
@@ -42,7 +42,7 @@ NODE_CLASSES = {
     "pam_joint_sim.plant_simulator_node": "PlantSimulator",
 }
 SIMULATOR_MODULE = "pam_joint_sim.plant_simulator_node"
-REALTIME_SERVICE_PERIOD_S = 0.1
+SERVICE_PERIOD_S = 0.1
 
 
 def main(argv=None) -> int:
@@ -52,6 +52,7 @@ def main(argv=None) -> int:
     stop = StopFlag()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    dump_stacks_on_request()
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     nodes, code = [], 1
     try:
@@ -66,12 +67,12 @@ def main(argv=None) -> int:
         simulator = simulators[0] if simulators else None
         owner = simulator or nodes[0]
         executor = SingleThreadedExecutor()
-        # One executor over five nodes' services costs about a millisecond a spin here: spun every 10 ms it
-        # made the 1 kHz real-time tick miss periods, so in real time parameters wait up to 100 ms. In
-        # lockstep it stays at 10 ms (the clocks no longer depend on it, see below; services do).
-        realtime = not simulator.lockstep if simulator else not owner.get_parameter("use_sim_time").value
-        if realtime:
-            owner.hot.service_period_ns = int(REALTIME_SERVICE_PERIOD_S * 1e9)
+        # One executor over five nodes' services costs 0.4 ms a spin when idle here and 1.4 ms on average in a
+        # running lockstep graph (mostly rcl_wait on its ~40 entities, even with a zero timeout): spun every
+        # 10 ms it took 12 % of a composed lockstep run and made the 1 kHz real-time tick miss periods. Both
+        # modes spin it every 100 ms: a parameter change waits up to that long (the clocks no longer depend
+        # on it, see below).
+        owner.hot.service_period_ns = int(SERVICE_PERIOD_S * 1e9)
         for node in nodes:
             executor.add_node(node)
             if node is not owner:
