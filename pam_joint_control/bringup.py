@@ -13,6 +13,7 @@ also get SIGTERM if this process dies (PR_SET_PDEATHSIG), so none is orphaned.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import json
 import os
@@ -99,6 +100,7 @@ def _die_with_parent() -> None:
 # also starves the recorder's discovery threads: in a fresh-clone test run a writer had not yet
 # matched it when the simulator started, and the first setpoints were missing from the bag.)
 RECORDER_NICENESS = 10
+STACK_DUMP_WAIT_S = 0.5   # for a node's stacks to reach its log before it is killed
 
 
 def _recorder_preexec() -> None:
@@ -324,6 +326,11 @@ class Bringup:
                 try:
                     node.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
                 except subprocess.TimeoutExpired:
+                    print(f"bringup: {node.label} outlived the {grace_s} s grace period; its stacks are in its "
+                          "log", file=sys.stderr)
+                    node.process.send_signal(signal.SIGUSR1)   # node_runtime.dump_stacks_on_request
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        node.process.wait(timeout=STACK_DUMP_WAIT_S)
                     node.process.kill()
                     node.process.wait()
         return {node.label: node.process.returncode for node in self.processes}

@@ -7,6 +7,7 @@ safe, bag closed), the node is destroyed and the context shut down.
 """
 from __future__ import annotations
 
+import faulthandler
 import gc
 import os
 import signal
@@ -38,6 +39,13 @@ def default_loopback_environment() -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
+def dump_stacks_on_request() -> None:
+    """On SIGUSR1, write every thread's Python stack to stderr (the node's log under the bringup), even while
+    the main thread is stuck in C: the bringup asks for it before it kills a node that outlived its grace
+    period, so a hang says where it was."""
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
 def settle_garbage_collector() -> None:
     """Collect once, then move every object alive into the permanent generation (gc.freeze).
 
@@ -60,6 +68,7 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     stop = StopFlag()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    dump_stacks_on_request()
     node = None
     code = 0
     try:

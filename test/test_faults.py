@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pam_joint_control.bag_reader import read_bag, read_diagnostics
-from pam_joint_control.bringup import CONTROLLER_NODES, Bringup, GraphSpec
+from pam_joint_control.bringup import CONTROLLER_NODES, Bringup, GraphSpec, NodeProcess
 from pam_joint_control.health import ERROR
 from pam_joint_control.run_metrics import run_signals
 
@@ -266,3 +266,40 @@ def test_sigterm_to_every_node_ends_all_within_2_s(tmp_path):
     assert time.monotonic() - started < 2.0
     assert all(process.returncode == 0 for process in processes), [p.returncode for p in processes]
     assert read_bag(graph.bag).series("plant/true_state").stamp_ns.size > 0   # the bag was closed properly
+
+
+STUCK_NODE = """
+import time
+from rclpy.node import Node
+from pam_joint_control.node_runtime import run_node
+
+
+class StuckInShutdown(Node):
+    def __init__(self):
+        super().__init__("stuck_in_shutdown")
+        print("spinning", flush=True)
+
+    def shutdown(self):
+        time.sleep(60.0)
+
+
+raise SystemExit(run_node(StuckInShutdown))
+"""
+
+
+def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(tmp_path):
+    script, log_path = tmp_path / "stuck.py", tmp_path / "stuck.log"
+    script.write_text(STUCK_NODE)
+    bringup = Bringup(GraphSpec(log_dir=tmp_path / "logs"))
+    node = NodeProcess("stuck", "/", [sys.executable, str(script)], log_path)
+    with open(log_path, "w") as log:
+        node.process = subprocess.Popen(node.command, stdout=log, stderr=subprocess.STDOUT)
+    bringup.processes = [node]
+    deadline = time.monotonic() + 30.0
+    while "spinning" not in log_path.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    started = time.monotonic()
+    codes = bringup.stop(grace_s=1.0)
+    assert codes == {node.label: -signal.SIGKILL} and time.monotonic() - started < 5.0
+    stacks = log_path.read_text()
+    assert "in shutdown" in stacks and "in close_nodes" in stacks and "in run_node" in stacks
