@@ -31,7 +31,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from pam_joint_control.node_runtime import (StopFlag, close_nodes, default_loopback_environment,
+from pam_joint_control.node_runtime import (StopFlag, ack_budget_for, close_nodes, default_loopback_environment,
                                            dump_stacks_on_request, settle_garbage_collector)
 from pam_joint_msgs_py.topics import CLOCK
 
@@ -96,7 +96,7 @@ def main(argv=None) -> int:
         traceback.print_exc()
         code = 1
     finally:
-        close_nodes(nodes)
+        close_nodes(nodes, ack_budget_for(stop))
     return code
 
 

@@ -95,11 +95,24 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
             print(message, file=sys.stderr)
         code = 1
     finally:
-        close_nodes([node] if node is not None else [])
+        close_nodes([node] if node is not None else [], ack_budget_for(stop))
     return code
 
 
-def close_nodes(nodes, ack_budget_s: float = 0.5) -> None:
+# How long a process that ends waits for its readers to acknowledge what it published. On a stop (a signal)
+# every node ends at once and readers that exit are unmatched: a short wait. A run that ended by itself (a
+# lockstep simulator, a composed graph) may have a reader far behind: a recorder at nice 10 trails a
+# composed lockstep graph by 2.5 s of wall time at the end of a run here, and with 0.5 s the bag lost the
+# last ~8 % of a 1 s run about once in four. Readers that keep up acknowledge at once.
+STOP_ACK_BUDGET_S = 0.5
+FINISHED_ACK_BUDGET_S = 5.0
+
+
+def ack_budget_for(stop: StopFlag) -> float:
+    return STOP_ACK_BUDGET_S if stop.requested else FINISHED_ACK_BUDGET_S
+
+
+def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
     """Each node's ``shutdown()``, then up to ``ack_budget_s`` in all for the readers to acknowledge what was
     published (a process that ends while the middleware still delivers loses its last messages to a
     slower reader, say a recorder), then destroy the nodes and shut the context down."""
