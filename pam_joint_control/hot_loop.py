@@ -114,12 +114,17 @@ class HotLoop:
     def _take_in_process(self) -> int:
         """Call the callbacks of the messages routed in this process, in order (they may route more)."""
         queue, taken = self._in_process, 0
+        data = decoded = None
         while queue:
             subscription, with_info, message = queue.popleft()
             if subscription.raw and not isinstance(message, bytes):
                 message = serialize_message(message)
             elif not subscription.raw and isinstance(message, bytes):
-                message = deserialize_message(message, subscription.msg_type)
+                # One message to several readers (each composed node's TimeSource reads the same /clock bytes):
+                # decoded once. They share the object, which those readers only read.
+                if message is not data or type(decoded) is not subscription.msg_type:
+                    data, decoded = message, deserialize_message(message, subscription.msg_type)
+                message = decoded
             if with_info:
                 subscription.callback(message, {"received_timestamp": time.time_ns(),
                                                 "publication_sequence_number": None})

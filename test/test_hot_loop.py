@@ -7,7 +7,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import VALVE_DUTY_LAYOUT, muscle_topics
+from pam_joint_msgs_py.cdr import serialize_clock
+from pam_joint_msgs_py.topics import CLOCK, VALVE_DUTY_LAYOUT, muscle_topics
 
 
 class _Stop:
@@ -46,6 +47,33 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken():
         loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
         assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
         assert seen_by_watchdog[0] == 2
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def test_in_process_messages_reach_every_reader_decoded_once_per_message():
+    """Composed: the same serialized /clock goes to several readers that want messages; each gets its
+    value, and a later message its own."""
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("hot_loop_route_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        decoded_a, decoded_b, raw = [], [], []
+        loop = HotLoop(node)
+        loop.subscribe(CLOCK, lambda m: decoded_a.append(m.clock.nanosec))
+        loop.subscribe(CLOCK, lambda m: decoded_b.append(m.clock.nanosec))
+        loop.subscribe(CLOCK, raw.append, raw=True)
+        publisher = create_publisher(node, CLOCK)
+        assert loop.connect_in_process([node]) == 1
+        for stamp_ns in (1_000, 2_000):
+            publisher.publish(serialize_clock(stamp_ns))
+        assert loop.run(executor, _Stop(), until=lambda: len(raw) == 2, timeout_s=5.0)
+        assert decoded_a == decoded_b == [1_000, 2_000]
+        assert raw == [serialize_clock(1_000), serialize_clock(2_000)]
     finally:
         executor.shutdown()
         node.destroy_node()
