@@ -15,11 +15,10 @@ settings.register_profile("pam_joint", deadline=None)
 settings.load_profile("pam_joint")
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-_DOMAIN_LOCK = None
+_DOMAIN_LOCKS = []   # held until the session ends: no domain is used twice in it
 
 
 def _claim_domain() -> int:
-    global _DOMAIN_LOCK
     for domain in range(120, 232 - 1):   # 120-231: above the usual 0-101 range users pick by hand
         handle = open(f"/tmp/pam_joint_test_domain_{domain}.lock", "w")
         try:
@@ -27,7 +26,7 @@ def _claim_domain() -> int:
         except OSError:
             handle.close()
             continue
-        _DOMAIN_LOCK = handle
+        _DOMAIN_LOCKS.append(handle)
         return domain
     raise RuntimeError("no free ROS_DOMAIN_ID for this test session")
 
@@ -45,6 +44,17 @@ def pytest_sessionstart(session):
 @pytest.fixture(scope="session")
 def ros_domain_id() -> int:
     return int(os.environ["ROS_DOMAIN_ID"])
+
+
+@pytest.fixture
+def own_domain(monkeypatch) -> int:
+    """A DDS domain for this test alone, for a test that SIGKILLs a node. Fast DDS's shared memory, left
+    behind by a process killed mid-run, can stall other participants of the same domain, then and later
+    (eProsima/Fast-DDS#1144, #5469): after such tests, a node of a later graph once hung at shutdown, and
+    an allocator once stopped receiving. Nodes the test starts inherit it from the environment."""
+    domain = _claim_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    return domain
 
 
 @pytest.fixture(scope="session")

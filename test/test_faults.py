@@ -93,7 +93,7 @@ def _assert_invariants(bag, injected: bool = False) -> None:
     assert status.column("both_open_physical_steps").max() == 0
 
 
-def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(tmp_path):
+def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(tmp_path, own_domain):
     graph = Graph(tmp_path, duration_s=14.0)
     time.sleep(3.0)
     graph.node("smc_2").process.kill()
@@ -139,7 +139,7 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
             assert missing.size == 0, (topic, missing[:5])
 
 
-def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path):
+def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path, own_domain):
     graph = Graph(tmp_path, duration_s=10.0)
     time.sleep(2.0)
     graph.node("reference_generator").process.kill()
@@ -287,7 +287,7 @@ raise SystemExit(run_node(StuckInShutdown))
 """
 
 
-def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(tmp_path):
+def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(tmp_path, own_domain):
     script, log_path = tmp_path / "stuck.py", tmp_path / "stuck.log"
     script.write_text(STUCK_NODE)
     bringup = Bringup(GraphSpec(log_dir=tmp_path / "logs"))
