@@ -1,6 +1,7 @@
 """HotLoop with a real rclpy node in this process (domain and loopback from conftest)."""
 import time
 
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -15,66 +16,62 @@ class _Stop:
     requested = False
 
 
-def test_periodic_callbacks_run_after_what_was_waiting_is_taken():
-    """A watchdog must not call an input missing that already waits in the queue (after this machine
-    stalled, say): the loop takes what is ready before it runs the periodic callbacks."""
+@pytest.fixture
+def node_and_executor():
+    """A node of its own context, and an executor over it; both gone after the test."""
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node("hot_loop_test", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    try:
-        topic = muscle_topics(1)["valve_duty"]
-        received, seen_by_watchdog = [], []
-        loop = HotLoop(node)
-        subscription = loop.subscribe(topic, received.append, raw=True)
-        publisher = create_publisher(node, topic)
-        deadline = time.monotonic() + 10.0
-        while subscription.get_publisher_count() == 0 and time.monotonic() < deadline:
-            time.sleep(0.01)
-        publisher.publish(VALVE_DUTY_LAYOUT.serialize(1, (0.5, 0.0)))
-        time.sleep(0.3)   # delivered into the subscription's queue, not taken
-        loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
-        assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
-        assert seen_by_watchdog[0] == 1
-        # Also what came after the loop's last wait (which found nothing ready): the message a process
-        # stalled on, say, between its wait and its watchdog.
-        seen_by_watchdog.clear()
-        loop.periodic.clear()
-        loop.run(executor, _Stop(), timeout_s=0.05)
-        publisher.publish(VALVE_DUTY_LAYOUT.serialize(2, (0.5, 0.0)))
-        time.sleep(0.3)
-        loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
-        assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
-        assert seen_by_watchdog[0] == 2
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=context)
 
 
-def test_in_process_messages_reach_every_reader_decoded_once_per_message():
+def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executor):
+    """A watchdog must not call an input missing that already waits in the queue (after this machine
+    stalled, say): the loop takes what is ready before it runs the periodic callbacks."""
+    node, executor = node_and_executor
+    topic = muscle_topics(1)["valve_duty"]
+    received, seen_by_watchdog = [], []
+    loop = HotLoop(node)
+    subscription = loop.subscribe(topic, received.append, raw=True)
+    publisher = create_publisher(node, topic)
+    deadline = time.monotonic() + 10.0
+    while subscription.get_publisher_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    publisher.publish(VALVE_DUTY_LAYOUT.serialize(1, (0.5, 0.0)))
+    time.sleep(0.3)   # delivered into the subscription's queue, not taken
+    loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
+    assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
+    assert seen_by_watchdog[0] == 1
+    # Also what came after the loop's last wait (which found nothing ready): the message a process
+    # stalled on, say, between its wait and its watchdog.
+    seen_by_watchdog.clear()
+    loop.periodic.clear()
+    loop.run(executor, _Stop(), timeout_s=0.05)
+    publisher.publish(VALVE_DUTY_LAYOUT.serialize(2, (0.5, 0.0)))
+    time.sleep(0.3)
+    loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
+    assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
+    assert seen_by_watchdog[0] == 2
+
+
+def test_in_process_messages_reach_every_reader_decoded_once_per_message(node_and_executor):
     """Composed: the same serialized /clock goes to several readers that want messages; each gets its
     value, and a later message its own."""
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("hot_loop_route_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        decoded_a, decoded_b, raw = [], [], []
-        loop = HotLoop(node)
-        loop.subscribe(CLOCK, lambda m: decoded_a.append(m.clock.nanosec))
-        loop.subscribe(CLOCK, lambda m: decoded_b.append(m.clock.nanosec))
-        loop.subscribe(CLOCK, raw.append, raw=True)
-        publisher = create_publisher(node, CLOCK)
-        assert loop.connect_in_process([node]) == 1
-        for stamp_ns in (1_000, 2_000):
-            publisher.publish(serialize_clock(stamp_ns))
-        assert loop.run(executor, _Stop(), until=lambda: len(raw) == 2, timeout_s=5.0)
-        assert decoded_a == decoded_b == [1_000, 2_000]
-        assert raw == [serialize_clock(1_000), serialize_clock(2_000)]
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+    node, executor = node_and_executor
+    decoded_a, decoded_b, raw = [], [], []
+    loop = HotLoop(node)
+    loop.subscribe(CLOCK, lambda m: decoded_a.append(m.clock.nanosec))
+    loop.subscribe(CLOCK, lambda m: decoded_b.append(m.clock.nanosec))
+    loop.subscribe(CLOCK, raw.append, raw=True)
+    publisher = create_publisher(node, CLOCK)
+    assert loop.connect_in_process([node]) == 1
+    for stamp_ns in (1_000, 2_000):
+        publisher.publish(serialize_clock(stamp_ns))
+    assert loop.run(executor, _Stop(), until=lambda: len(raw) == 2, timeout_s=5.0)
+    assert decoded_a == decoded_b == [1_000, 2_000]
+    assert raw == [serialize_clock(1_000), serialize_clock(2_000)]
