@@ -50,8 +50,8 @@ def ros_domain_id() -> int:
 def own_domain(monkeypatch) -> int:
     """A DDS domain for this test alone, for a test that SIGKILLs a node. Fast DDS's shared memory, left
     behind by a process killed mid-run, can stall other participants of the same domain, then and later
-    (eProsima/Fast-DDS#1144, #5469): after such tests, a node of a later graph once hung at shutdown, and
-    an allocator once stopped receiving. Nodes the test starts inherit it from the environment."""
+    (eProsima/Fast-DDS#1144, #5469), so such a test must not share its domain with the tests after it.
+    Nodes the test starts inherit it from the environment."""
     domain = _claim_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     return domain
