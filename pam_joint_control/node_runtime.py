@@ -7,13 +7,20 @@ safe, bag closed), the node is destroyed and the context shut down.
 """
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import gc
 import os
 import signal
 import sys
+import tempfile
 import time
 import traceback
+
+try:
+    import fcntl
+except ImportError:   # not POSIX: no teardown lock (see one_middleware_teardown_at_a_time)
+    fcntl = None
 
 import rclpy
 from rclpy.duration import Duration
@@ -123,6 +130,60 @@ def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
     for node in nodes:
         for publisher in contract_publishers(node):
             publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown()
+    with one_middleware_teardown_at_a_time():
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# The middleware teardown lock: how long a process waits for it before it tears down anyway (a holder stuck
+# for another reason must not keep the rest of the graph alive), and how long it lets the previous holder's
+# departure (its endpoints and participant going away) reach it before it deletes its own participant.
+TEARDOWN_LOCK_WAIT_S = 3.0
+TEARDOWN_SETTLE_S = 0.02
+
+
+def teardown_lock_path() -> str:
+    return os.path.join(tempfile.gettempdir(),
+                        f"pam_joint_dds_teardown_domain_{os.environ.get('ROS_DOMAIN_ID', '0')}.lock")
+
+
+@contextlib.contextmanager
+def one_middleware_teardown_at_a_time(wait_s: float = TEARDOWN_LOCK_WAIT_S):
+    """Hold this DDS domain's teardown lock (a file lock) while the nodes and the participant are destroyed.
+
+    Fast DDS 2.14 (Jazzy's) can hang for good deleting a participant while one of the participant's
+    discovery callbacks is in flight: rmw_destroy_node -> destroy_participant -> DomainParticipant::set_listener
+    spins on the steady clock, while the reception thread inside
+    DomainParticipantImpl::MyRTPSParticipantListener::onWriterDiscovery (a remote writer removed) waits on a
+    mutex for good (gdb on two hung nodes here; pinning every thread of the process to one CPU did not free
+    it; Fast-DDS#6513 reports the same spin). Such callbacks come from the other participants' endpoints going
+    away, so when a whole graph stops at once (Ctrl-C to the process group, SIGTERM from a process manager)
+    every participant deletes itself in a storm of them: a node hung in 2 of 4 full test suites here. One
+    teardown at a time, the others wait with their endpoints in place, and the deleting participant has
+    nothing to discover.
+
+    A node of another package tearing down at the same moment can still cause it; then the bringup's grace
+    period, its stack dump and its kill remain. Yields whether the lock was held (False after ``wait_s``).
+    """
+    if fcntl is None:
+        yield False
+        return
+    with open(teardown_lock_path(), "a") as lock_file:
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                held = True
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    held = False
+                    break
+                time.sleep(0.005)
+        try:
+            time.sleep(TEARDOWN_SETTLE_S)
+            yield held
+        finally:
+            if held:
+                fcntl.flock(lock_file, fcntl.LOCK_UN)

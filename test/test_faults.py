@@ -303,3 +303,46 @@ def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_
     assert codes == {node.label: -signal.SIGKILL} and time.monotonic() - started < 5.0
     stacks = log_path.read_text()
     assert "in shutdown" in stacks and "in close_nodes" in stacks and "in run_node" in stacks
+
+
+QUIET_NODE = """
+from rclpy.node import Node
+from pam_joint_control.node_runtime import run_node
+
+
+class Quiet(Node):
+    def __init__(self):
+        super().__init__("quiet")
+        print("spinning", flush=True)
+
+
+raise SystemExit(run_node(Quiet))
+"""
+
+
+@pytest.mark.parametrize("released_after_s", [1.0, None])
+def test_a_node_tears_its_middleware_down_only_under_the_domain_teardown_lock(tmp_path, released_after_s):
+    """One participant deleted at a time (node_runtime.one_middleware_teardown_at_a_time): a stopped node waits
+    while another process holds this domain's teardown lock, and goes on by itself if the lock never comes."""
+    import fcntl
+
+    from pam_joint_control.node_runtime import TEARDOWN_LOCK_WAIT_S, teardown_lock_path
+    script, log_path = tmp_path / "quiet.py", tmp_path / "quiet.log"
+    script.write_text(QUIET_NODE)
+    with open(teardown_lock_path(), "a") as lock, open(log_path, "w") as log:
+        process = subprocess.Popen([sys.executable, str(script)], stdout=log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 30.0
+        while "spinning" not in log_path.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        process.send_signal(signal.SIGTERM)
+        stopped = time.monotonic()
+        if released_after_s is not None:
+            with pytest.raises(subprocess.TimeoutExpired):
+                process.wait(timeout=released_after_s)   # waiting for the lock, not ended
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            assert process.wait(timeout=5.0) == 0
+            assert time.monotonic() - stopped < released_after_s + 2.0
+        else:
+            assert process.wait(timeout=TEARDOWN_LOCK_WAIT_S + 5.0) == 0
+            assert time.monotonic() - stopped >= TEARDOWN_LOCK_WAIT_S
