@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 from pam_joint_control.compiled import kernel
 from pam_joint_control.muscle import MuscleGeometry, force_per_pressure, muscle_lengths
+from pam_joint_control.muscle_controller import MuscleTarget
+from pam_joint_control.setpoints import JointSetpoint
 
 _EPS = 1e-12
 # |dPd/dt| is clamped to this many supply pressures per second: far beyond what any valve can do
@@ -253,8 +255,6 @@ def target_values(joint_setpoint: bool, first: float, second: float, third: floa
 def target_inputs(setpoint):
     """(joint_setpoint, (first, second, third, fourth)): a JointSetpoint or MuscleForceSetpoint as
     target_values takes it."""
-    from pam_joint_control.setpoints import JointSetpoint
-
     if isinstance(setpoint, JointSetpoint):
         return True, (float(setpoint.torque_nm), float(setpoint.torque_rate_nm_per_s),
                       float(setpoint.stiffness_nm_per_rad), float(setpoint.stiffness_rate_nm_per_rad_s))
@@ -271,8 +271,6 @@ def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geo
     Returns:
         (MuscleTarget for muscle 1, MuscleTarget for muscle 2, projected: bool)
     """
-    from pam_joint_control.muscle_controller import MuscleTarget
-
     joint_setpoint, values = target_inputs(setpoint)
     first, second, projected = target_values(joint_setpoint, *values, float(joint_angle_rad), float(supply_pa),
                                              geometry)
