@@ -313,6 +313,9 @@ def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarra
 
 
 NO_NOISE = np.zeros(4)
+# Sensor noise is drawn this many samples at a time: the same numbers, in the same order, as one draw per
+# sample (numpy's Generator fills a block from the stream in order), at a sixth of a draw's cost each.
+NOISE_BLOCK_SAMPLES = 1024
 
 
 class JointPlant:
@@ -333,6 +336,7 @@ class JointPlant:
         self.muscles = [MusclePneumatics.view(self.state, self.constants, i) for i in range(2)]
         self.step_ns = int(self.constants["step_ns"][0])
         self.rng = np.random.default_rng(params.sensors.seed)
+        self._noise_block, self._noise_row = NO_NOISE[:0].reshape(0, 4), 0
         # Views of the fields read on every step (a field lookup builds a new view each time).
         self._clock_ns, self._duties = self.state["clock_ns"][0], self.state["duties"][0]
 
@@ -378,5 +382,12 @@ class JointPlant:
 
     def read_sensors(self) -> SensorReadings:
         """Sample the encoder, the pressure sensors and the load cells (advances the noise stream)."""
-        noise = self.rng.standard_normal(4) if self.params.sensors.noise_enabled else NO_NOISE
-        return read_sensors(self.state, self.constants, noise)
+        return read_sensors(self.state, self.constants, self._next_noise())
+
+    def _next_noise(self):
+        if not self.params.sensors.noise_enabled:
+            return NO_NOISE
+        if self._noise_row == len(self._noise_block):
+            self._noise_block, self._noise_row = self.rng.standard_normal((NOISE_BLOCK_SAMPLES, 4)), 0
+        self._noise_row += 1
+        return self._noise_block[self._noise_row - 1]

@@ -1,6 +1,7 @@
 """The exact PWM plant against a fine numerical integration of eq 4, valve delays, safety."""
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
@@ -184,3 +185,14 @@ def test_an_empty_interval_leaves_the_pressure_as_it_was():
     muscle.advance(1e-3, 1e-3)
     muscle.advance(1e-3, 0.5e-3)
     assert muscle.pressure_pa == before > 100e3
+
+
+def test_sensor_noise_drawn_in_blocks_is_the_per_sample_stream():
+    """Block draws (NOISE_BLOCK_SAMPLES at a time) give each sample the numbers one draw per sample gives,
+    across block boundaries, so runs and their seeds stay what they were."""
+    from pam_joint_sim.plant import NOISE_BLOCK_SAMPLES
+    params = PlantParameters(sensors=SensorParameters(seed=11))
+    plant = JointPlant(params)
+    one_at_a_time = np.random.default_rng(11)
+    for _ in range(2 * NOISE_BLOCK_SAMPLES + 3):
+        assert np.array_equal(plant._next_noise(), one_at_a_time.standard_normal(4))
