@@ -166,24 +166,27 @@ def one_middleware_teardown_at_a_time(wait_s: float = TEARDOWN_LOCK_WAIT_S):
     A node of another package tearing down at the same moment can still cause it; then the bringup's grace
     period, its stack dump and its kill remain. Yields whether the lock was held (False after ``wait_s``).
     """
-    if fcntl is None:
+    try:
+        lock_file = open(teardown_lock_path(), "a") if fcntl is not None else None
+    except OSError:   # no writable temporary folder, another user's lock file: tear down as before
+        lock_file = None
+    if lock_file is None:
         yield False
         return
-    with open(teardown_lock_path(), "a") as lock_file:
-        deadline = time.monotonic() + wait_s
-        while True:
-            try:
-                fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                held = True
-                break
-            except BlockingIOError:
-                if time.monotonic() >= deadline:
-                    held = False
-                    break
-                time.sleep(0.005)
+    with lock_file:   # closing it releases the lock
+        held = _lock_within(lock_file, wait_s)
+        time.sleep(TEARDOWN_SETTLE_S)
+        yield held
+
+
+def _lock_within(lock_file, wait_s: float) -> bool:
+    """An exclusive lock on ``lock_file`` within ``wait_s``; False if another process kept it."""
+    deadline = time.monotonic() + wait_s
+    while True:
         try:
-            time.sleep(TEARDOWN_SETTLE_S)
-            yield held
-        finally:
-            if held:
-                fcntl.flock(lock_file, fcntl.LOCK_UN)
+            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
