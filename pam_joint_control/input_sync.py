@@ -25,7 +25,7 @@ A message older than the one already held is refused (counted by caller).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 NEW, REPEAT, WAIT, OUT_OF_ORDER = "new", "repeat", "wait", "out_of_order"
 
@@ -36,11 +36,13 @@ NEW, REPEAT, WAIT, OUT_OF_ORDER = "new", "repeat", "wait", "out_of_order"
 BACKLOG = 16
 
 
-@dataclass
-class SyncResult:
+class SyncResult(NamedTuple):
     verdict: str
     stamp_ns: int = 0
     values: dict | None = None
+
+
+_WAIT = SyncResult(WAIT)   # the commonest verdict, made once (an offer runs per input message)
 
 
 class StampedInputs:
@@ -91,14 +93,14 @@ class StampedInputs:
     def _offer_latest(self, name: str, stamp_ns: int) -> SyncResult:
         """The step of the trigger's stamp on the newest of every input (waiting for same-instant ones)."""
         if any(entry is None for entry in self.latest.values()):
-            return SyncResult(WAIT)
+            return _WAIT
         oldest_ok_ns = self.latest[self.trigger][0] - self.same_instant_tolerance_ns
         behind = [n for n in self.same_instant if self.latest[n][0] < oldest_ok_ns]
         if name == self.trigger:
             if behind and not self.lagging and self.waiting_ns is None:
                 self.waiting_ns = stamp_ns
                 self.same_instant_waits += 1
-                return SyncResult(WAIT)
+                return _WAIT
             if behind and self.waiting_ns is not None:
                 self.lagging = True    # what it waited for never came before this trigger
                 self.same_instant_given_up += 1
@@ -108,7 +110,7 @@ class StampedInputs:
             if not behind:
                 self.lagging = False
             if self.waiting_ns is None or behind:
-                return SyncResult(WAIT)
+                return _WAIT
             step_ns, self.waiting_ns = self.waiting_ns, None
         self.last_step_ns = step_ns
         return SyncResult(NEW, step_ns, {key: entry[1] for key, entry in self.latest.items()})
@@ -122,13 +124,13 @@ class StampedInputs:
         values = {}
         for other, held in self.recent.items():
             if stamp_ns not in held:
-                return SyncResult(WAIT)
+                return _WAIT
             values[other] = held[stamp_ns]
         if stamp_ns == self.last_step_ns:
             return SyncResult(REPEAT, stamp_ns)
         if stamp_ns < self.last_step_ns:
             # A step already run: the node went on without this late input (and counted that); a later
             # step must not run twice, nor an earlier one after it.
-            return SyncResult(WAIT)
+            return _WAIT
         self.last_step_ns = stamp_ns
         return SyncResult(NEW, stamp_ns, values)
