@@ -337,6 +337,7 @@ class JointPlant:
         self.step_ns = int(self.constants["step_ns"][0])
         self.rng = np.random.default_rng(params.sensors.seed)
         self._noise_block, self._noise_row = NO_NOISE[:0].reshape(0, 4), 0
+        self._noise_samples = 0
         # Views of the fields read on every step (a field lookup builds a new view each time).
         self._clock_ns, self._duties = self.state["clock_ns"][0], self.state["duties"][0]
 
@@ -384,10 +385,16 @@ class JointPlant:
         """Sample the encoder, the pressure sensors and the load cells (advances the noise stream)."""
         return read_sensors(self.state, self.constants, self._next_noise())
 
+    @property
+    def noise_samples_drawn(self) -> int:
+        """How many samples' sensor noise has been drawn: the position in the seeded noise stream."""
+        return self._noise_samples
+
     def _next_noise(self):
         if not self.params.sensors.noise_enabled:
             return NO_NOISE
         if self._noise_row == len(self._noise_block):
             self._noise_block, self._noise_row = self.rng.standard_normal((NOISE_BLOCK_SAMPLES, 4)), 0
         self._noise_row += 1
+        self._noise_samples += 1
         return self._noise_block[self._noise_row - 1]

@@ -44,13 +44,13 @@ def test_simulator_resends_a_step_byte_for_byte_without_new_noise():
         node = PlantSimulator()
         node._publish_step(0)
         first = [data for _, data in node.sent_step[1]]
-        state = node.plant.rng.bit_generator.state
+        drawn = node.plant.noise_samples_drawn
         node._publish_step(0)
-        assert node.plant.rng.bit_generator.state == state
+        assert node.plant.noise_samples_drawn == drawn == 1
         assert [data for _, data in node.sent_step[1]] == first
         node.plant.step()
         node._publish_step(node.plant.time_ns)
-        assert node.plant.rng.bit_generator.state != state
+        assert node.plant.noise_samples_drawn == drawn + 1
         node.destroy_node()
     finally:
         rclpy.shutdown()
