@@ -336,7 +336,7 @@ class JointPlant:
         self.muscles = [MusclePneumatics.view(self.state, self.constants, i) for i in range(2)]
         self.step_ns = int(self.constants["step_ns"][0])
         self.rng = np.random.default_rng(params.sensors.seed)
-        self._noise_block, self._noise_row = NO_NOISE[:0].reshape(0, 4), 0
+        self._noise_block, self._noise_row = np.empty((0, 4)), 0
         self._noise_samples = 0
         # Views of the fields read on every step (a field lookup builds a new view each time).
         self._clock_ns, self._duties = self.state["clock_ns"][0], self.state["duties"][0]
