@@ -284,8 +284,11 @@ class PlantSimulator(Node):
             self.timing.skipped(unsampled)
         stamp_ns = self.wall_origin_ns + self.plant.time_ns
         self._publish_step(stamp_ns)
-        self.timing.sensors_sent(stamp_ns, time.monotonic(), awaited)
-        if duration_ns and self.plant.time_ns >= duration_ns:
+        last = bool(duration_ns) and self.plant.time_ns >= duration_ns
+        # The last sample closes the run: no period follows it for a duty to act in, so it is not scored (it
+        # was, as one period too many, whenever the summary came a period after it).
+        self.timing.sensors_sent(stamp_ns, time.monotonic(), () if last else awaited)
+        if last:
             self.finished = True
             self.stepping_ended = time.monotonic()
             self._publish_status(stamp_ns)
