@@ -4,7 +4,8 @@ Each case records the run and checks, from the bag, what the loop did: a killed 
 valves go safe while the other muscle carries on and the restarted one rejoins; a stopped reference
 generator is held then ramped to the safe setpoint; a stalled simulator (/clock stops) trips the
 controllers' watchdogs and the loop resumes; bad messages at 1 kHz are rejected, counted and
-reported while every invariant holds; SIGTERM ends every node within 2 s.
+reported while every invariant holds; SIGTERM ends every node within 2 s; a stopped node tears its
+middleware down only under its DDS domain's teardown lock.
 """
 import signal
 import subprocess
