@@ -7,6 +7,7 @@ controllers' watchdogs and the loop resumes; bad messages at 1 kHz are rejected,
 reported while every invariant holds; SIGTERM ends every node within 2 s; a stopped node tears its
 middleware down only under its DDS domain's teardown lock.
 """
+import fcntl
 import signal
 import subprocess
 import sys
@@ -18,6 +19,7 @@ import pytest
 from pam_joint_control.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.bringup import CONTROLLER_NODES, Bringup, GraphSpec, NodeProcess
 from pam_joint_control.health import ERROR
+from pam_joint_control.node_runtime import TEARDOWN_LOCK_WAIT_S, teardown_lock_path
 from pam_joint_control.run_metrics import run_signals
 
 SUPPLY_PA = 400e3
@@ -288,17 +290,26 @@ raise SystemExit(run_node(StuckInShutdown))
 """
 
 
-def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(tmp_path, own_domain):
-    script, log_path = tmp_path / "stuck.py", tmp_path / "stuck.log"
-    script.write_text(STUCK_NODE)
-    bringup = Bringup(GraphSpec(log_dir=tmp_path / "logs"))
-    node = NodeProcess("stuck", "/", [sys.executable, str(script)], log_path)
+def _start_spinning_node(tmp_path, name: str, source: str):
+    """Run ``source`` (a node script that prints "spinning" once it spins) as a process, its output in
+    ``<name>.log``; return (command, process, log path) once it spins."""
+    script, log_path = tmp_path / f"{name}.py", tmp_path / f"{name}.log"
+    script.write_text(source)
+    command = [sys.executable, str(script)]
     with open(log_path, "w") as log:
-        node.process = subprocess.Popen(node.command, stdout=log, stderr=subprocess.STDOUT)
-    bringup.processes = [node]
+        process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 30.0
     while "spinning" not in log_path.read_text() and time.monotonic() < deadline:
         time.sleep(0.05)
+    return command, process, log_path
+
+
+def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(tmp_path, own_domain):
+    command, process, log_path = _start_spinning_node(tmp_path, "stuck", STUCK_NODE)
+    bringup = Bringup(GraphSpec(log_dir=tmp_path / "logs"))
+    node = NodeProcess("stuck", "/", command, log_path)
+    node.process = process
+    bringup.processes = [node]
     started = time.monotonic()
     codes = bringup.stop(grace_s=1.0)
     assert codes == {node.label: -signal.SIGKILL} and time.monotonic() - started < 5.0
@@ -325,16 +336,8 @@ raise SystemExit(run_node(Quiet))
 def test_a_node_tears_its_middleware_down_only_under_the_domain_teardown_lock(tmp_path, released_after_s):
     """One participant deleted at a time (node_runtime.one_middleware_teardown_at_a_time): a stopped node waits
     while another process holds this domain's teardown lock, and goes on by itself if the lock never comes."""
-    import fcntl
-
-    from pam_joint_control.node_runtime import TEARDOWN_LOCK_WAIT_S, teardown_lock_path
-    script, log_path = tmp_path / "quiet.py", tmp_path / "quiet.log"
-    script.write_text(QUIET_NODE)
-    with open(teardown_lock_path(), "a") as lock, open(log_path, "w") as log:
-        process = subprocess.Popen([sys.executable, str(script)], stdout=log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 30.0
-        while "spinning" not in log_path.read_text() and time.monotonic() < deadline:
-            time.sleep(0.05)
+    _, process, _ = _start_spinning_node(tmp_path, "quiet", QUIET_NODE)
+    with open(teardown_lock_path(), "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         process.send_signal(signal.SIGTERM)
         stopped = time.monotonic()
