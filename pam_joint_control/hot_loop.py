@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import functools
 import time
 
 from rclpy.callback_groups import CallbackGroup
@@ -52,12 +51,13 @@ class HotLoop:
         self.group = HotPath()
         self.subscriptions = []
         self.with_info = []
-        self.periodic = []          # [period_ns, next_due_ns, callback]
+        self.periodic = []          # [period_ns, next_due_ns, callback], added by every() or adopt()
+        self._periodic_due_ns = 0   # the earliest next_due_ns of them (0: not known)
         self.service_period_ns = int(service_period_s * 1e9)
         self.poll_period_ns = int(poll_period_s * 1e9) if poll_period_s else 0
         self.next_service_ns = 0    # kept across run() calls: the lockstep simulator calls run() every step
         self._wait_set = None
-        self._in_process = collections.deque()   # (subscription, with_info, message) routed in this process
+        self._in_process = collections.deque()   # (readers, message) routed in this process
         self._ready = None   # indices of the subscriptions the last wait found ready; None: not known, take all
         self._holding_handles = False
 
@@ -84,6 +84,7 @@ class HotLoop:
         self.with_info += other.with_info
         self.periodic += other.periodic
         other.subscriptions, other.with_info, other.periodic = [], [], []
+        self._periodic_due_ns = 0
         self._wait_set = None
         self._ready = None
 
@@ -97,40 +98,50 @@ class HotLoop:
         """
         readers = {}
         for subscription, with_info in zip(self.subscriptions, self.with_info):
-            readers.setdefault(subscription.topic_name, []).append((subscription, with_info))
+            # What delivering to this reader needs, read once: a property per message is not free.
+            readers.setdefault(subscription.topic_name, []).append(
+                (subscription.callback, subscription.raw, subscription.msg_type, with_info))
         routed = 0
         for node in nodes:
             for publisher in contract_publishers(node):
                 local = readers.get(publisher.topic_name)
                 if local:
-                    publisher.route_in_process(len(local), functools.partial(self._queue_in_process, local))
+                    publisher.route_in_process(len(local), self._queue_for(tuple(local)))
                     routed += 1
         return routed
 
-    def _queue_in_process(self, readers, message) -> None:
-        for subscription, with_info in readers:
-            self._in_process.append((subscription, with_info, message))
+    def _queue_for(self, readers: tuple):
+        """``deliver(message)`` for a publisher whose readers in this process are ``readers``: one queue entry
+        per message, whatever the number of readers."""
+        append = self._in_process.append
+
+        def deliver(message) -> None:
+            append((readers, message))
+        return deliver
 
     def _take_in_process(self) -> int:
         """Call the callbacks of the messages routed in this process, in order (they may route more)."""
         queue, taken = self._in_process, 0
-        data = decoded = None
         while queue:
-            subscription, with_info, message = queue.popleft()
-            if subscription.raw and not isinstance(message, bytes):
-                message = serialize_message(message)
-            elif not subscription.raw and isinstance(message, bytes):
-                # One message to several readers (each composed node's TimeSource reads the same /clock bytes):
-                # decoded once. They share the object, which those readers only read.
-                if message is not data or type(decoded) is not subscription.msg_type:
-                    data, decoded = message, deserialize_message(message, subscription.msg_type)
-                message = decoded
-            if with_info:
-                subscription.callback(message, {"received_timestamp": time.time_ns(),
-                                                "publication_sequence_number": None})
-            else:
-                subscription.callback(message)
-            taken += 1
+            readers, message = queue.popleft()
+            serialized = isinstance(message, bytes)
+            decoded = None
+            for callback, raw, msg_type, with_info in readers:
+                if raw == serialized:
+                    value = message
+                elif raw:
+                    value = serialize_message(message)
+                else:
+                    # One message to several readers (each composed node's TimeSource reads the same /clock
+                    # bytes): decoded once. They share the object, which those readers only read.
+                    if type(decoded) is not msg_type:
+                        decoded = deserialize_message(message, msg_type)
+                    value = decoded
+                if with_info:
+                    callback(value, {"received_timestamp": time.time_ns(), "publication_sequence_number": None})
+                else:
+                    callback(value)
+                taken += 1
         return taken
 
     def every(self, period_s: float, callback) -> int:
@@ -139,6 +150,7 @@ class HotLoop:
         period_ns = int(round(period_s * 1e9))
         first_due_ns = time.monotonic_ns() + period_ns
         self.periodic.append([period_ns, first_due_ns, callback])
+        self._periodic_due_ns = 0
         return first_due_ns
 
     def take_all(self) -> int:
@@ -206,39 +218,49 @@ class HotLoop:
         Returns True when ``until()`` became true, False otherwise.
         """
         deadline_ns = None if timeout_s is None else time.monotonic_ns() + int(timeout_s * 1e9)
-        context = self.node.context
+        if self._holding_handles:   # the lockstep simulator holds them across its steps: not again each step
+            return self._serve(executor, stop, until, deadline_ns)
         with self.holding_handles():
-            if not context.ok():
+            return self._serve(executor, stop, until, deadline_ns)
+
+    def _serve(self, executor, stop, until, deadline_ns) -> bool:
+        """run() with the handles held."""
+        # The rcl context's own check: its handle is held, so rclpy's lock and guard around it are not needed
+        # (in a composed lockstep graph they cost about a tenth of what the loop adds to a step).
+        context_ok = self.node.context.handle.ok
+        if not context_ok():
+            return False
+        while not stop.requested:
+            if until is not None and until():
+                return True
+            now_ns = time.monotonic_ns()
+            if deadline_ns is not None and now_ns >= deadline_ns:
                 return False
-            while not stop.requested:
-                if until is not None and until():
-                    return True
-                now_ns = time.monotonic_ns()
-                if deadline_ns is not None and now_ns >= deadline_ns:
-                    return False
-                if now_ns >= self.next_service_ns:
-                    executor.spin_once(timeout_sec=0.0)
-                    self.next_service_ns = now_ns + self.service_period_ns
-                # Only what the last wait found ready (a Python take per idle subscription is not free);
-                # anything that arrived since makes the next wait return at once. Before periodic callbacks
-                # everything waiting is taken, so a watchdog never calls missing what sits in the queue
-                # (after this whole machine stalled, say) and a real-time tick steps with the newest duties.
-                due = [entry for entry in self.periodic if now_ns >= entry[1]]
-                everything = self._ready is None or due
-                taken = self._take(range(len(self.subscriptions)) if everything else self._ready)
-                self._ready = ()
+            if now_ns >= self.next_service_ns:
+                executor.spin_once(timeout_sec=0.0)
+                self.next_service_ns = now_ns + self.service_period_ns
+            # Only what the last wait found ready (a Python take per idle subscription is not free);
+            # anything that arrived since makes the next wait return at once. Before periodic callbacks
+            # everything waiting is taken, so a watchdog never calls missing what sits in the queue
+            # (after this whole machine stalled, say) and a real-time tick steps with the newest duties.
+            due = [entry for entry in self.periodic if now_ns >= entry[1]] if now_ns >= self._periodic_due_ns else ()
+            everything = self._ready is None or due
+            taken = self._take(range(len(self.subscriptions)) if everything else self._ready)
+            self._ready = ()
+            if due:
                 for entry in due:
                     # The next grid point after now: periods fallen behind are skipped, the grid kept.
                     entry[1] += ((now_ns - entry[1]) // entry[0] + 1) * entry[0]
                     entry[2]()
-                if taken:
-                    continue
-                if not context.ok():   # before each wait, not each message: a wait lasts at most service_period_s
-                    return False
-                wake_ns = self.next_service_ns
-                for entry in self.periodic:
-                    wake_ns = min(wake_ns, entry[1])
-                if deadline_ns is not None:
-                    wake_ns = min(wake_ns, deadline_ns)
-                self._wait(wake_ns - time.monotonic_ns())
+                self._periodic_due_ns = 0
+            if not self._periodic_due_ns:
+                self._periodic_due_ns = min((entry[1] for entry in self.periodic), default=2 ** 63)
+            if taken:
+                continue
+            if not context_ok():   # before each wait, not each message: a wait lasts at most service_period_s
+                return False
+            wake_ns = min(self.next_service_ns, self._periodic_due_ns)
+            if deadline_ns is not None:
+                wake_ns = min(wake_ns, deadline_ns)
+            self._wait(wake_ns - time.monotonic_ns())
         return False

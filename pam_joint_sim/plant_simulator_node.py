@@ -188,6 +188,8 @@ class PlantSimulator(Node):
         latest, commanding = self.latest_duty_stamp_ns, self.commanding
 
         def arrived() -> bool:
+            if commanding[0] and commanding[1]:   # the usual case, asked once or twice a step
+                return latest[0] >= stamp_ns and latest[1] >= stamp_ns
             waited = [i for i in (0, 1) if commanding[i]] or [0, 1]
             done = [latest[i] >= stamp_ns for i in waited]
             return all(done) if any(commanding) else any(done)
