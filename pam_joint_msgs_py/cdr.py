@@ -49,24 +49,22 @@ class JointStateCodec:
         body = _string(body, joint_name)
         self.head = _pad(_pad(body, 4) + struct.pack("<I", 1), 8)[8:]      # ... position count, aligned
         self.between = struct.pack("<I", 1) + b"\0" * 4                   # next count, then align to 8
-        self.size = len(ENCAPSULATION) + 8 + len(self.head) + 3 * 8 + 2 * len(self.between)
-        self._double = struct.Struct("<d")
+        # The whole frame as one struct: encapsulation, stamp, head, position, between, velocity, between, effort.
+        self._frame = struct.Struct(f"<4siI{len(self.head)}sd{len(self.between)}sd{len(self.between)}sd")
+        self.size = self._frame.size
 
     def serialize(self, stamp_ns: int, position: float, velocity: float, effort: float) -> bytes:
-        d = self._double.pack
-        return (ENCAPSULATION + _STAMP.pack(*_stamp_fields(stamp_ns)) + self.head + d(position) + self.between
-                + d(velocity) + self.between + d(effort))
+        return self._frame.pack(ENCAPSULATION, *_stamp_fields(stamp_ns), self.head, position, self.between,
+                                velocity, self.between, effort)
 
     def parse(self, data: bytes):
         """(stamp_ns, position, velocity, effort) of the first joint of any serialized JointState (nan where
         a field is empty)."""
-        head = len(self.head)
-        if (len(data) == self.size and data[:4] == ENCAPSULATION and data[12:12 + head] == self.head
-                and data[20 + head:28 + head] == self.between and data[36 + head:44 + head] == self.between):
-            seconds, nanoseconds = _STAMP.unpack_from(data, 4)
-            unpack = self._double.unpack_from
-            return (_stamp_ns(seconds, nanoseconds), unpack(data, 12 + head)[0], unpack(data, 28 + head)[0],
-                    unpack(data, 44 + head)[0])
+        if len(data) == self.size:
+            encapsulation, seconds, nanoseconds, head, position, between, velocity, between_2, effort = (
+                self._frame.unpack(data))
+            if (encapsulation == ENCAPSULATION and head == self.head and between == between_2 == self.between):
+                return _stamp_ns(seconds, nanoseconds), position, velocity, effort
         from rclpy.serialization import deserialize_message
         from sensor_msgs.msg import JointState
         message = deserialize_message(data, JointState)

@@ -28,7 +28,8 @@ class LayoutError(ValueError):
 
 def _stamp_ns(seconds: float, nanoseconds: float) -> int:
     """The stamp fields as integer nanoseconds; LayoutError unless finite, non-negative, ns < 1e9."""
-    if not (math.isfinite(seconds) and math.isfinite(nanoseconds)) or seconds < 0 or not (0 <= nanoseconds < 1e9):
+    # NaN fails every comparison, so the bounds refuse non-finite fields too (cheaper than isfinite calls).
+    if not (0.0 <= seconds < math.inf and 0.0 <= nanoseconds < 1e9):
         raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
     return int(seconds) * 1_000_000_000 + int(nanoseconds)
 
@@ -58,14 +59,19 @@ class ArrayLayout:
     def _cdr_values(self) -> struct.Struct:
         return struct.Struct(f"<{len(self.fields)}d")
 
+    @cached_property
+    def _cdr_message(self) -> struct.Struct:
+        """The whole message: the prefix as one field, then the values (one pack instead of pack and join)."""
+        return struct.Struct(f"<{len(self._cdr_prefix)}s{len(self.fields)}d")
+
     def serialize(self, stamp_ns: int, values) -> bytes:
         """The serialized message :meth:`pack` would give, built directly (publish it raw).
 
         rclpy converts a message object to C before the middleware serializes it; handing it the
         bytes skips that, about a third of a publish's CPU here (test_topics checks the bytes).
         """
-        return self._cdr_prefix + self._cdr_values.pack(
-            float(stamp_ns // 1_000_000_000), float(stamp_ns % 1_000_000_000), *values)
+        return self._cdr_message.pack(self._cdr_prefix, float(stamp_ns // 1_000_000_000),
+                                      float(stamp_ns % 1_000_000_000), *values)
 
     def pack(self, stamp_ns: int, values) -> Float64MultiArray:
         """A message with the stamp [ns] and ``values`` (the fields after the stamp)."""
