@@ -29,6 +29,21 @@ def test_other_layout_or_length_is_refused():
         VALVE_DUTY_LAYOUT.unpack(message)
 
 
+@pytest.mark.parametrize("seconds, nanoseconds", [
+    (float("nan"), 0.0), (0.0, float("nan")), (float("inf"), 0.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 1e9)])
+def test_serialized_message_with_an_invalid_stamp_is_refused(seconds, nanoseconds):
+    """The bytes path (what the nodes subscribe to) checks the stamp as the message path does."""
+    message = VALVE_DUTY_LAYOUT.pack(0, (0.1, 0.0))
+    message.data = [seconds, nanoseconds, 0.1, 0.0]
+    with pytest.raises(LayoutError, match="stamp"):
+        VALVE_DUTY_LAYOUT.deserialize(serialize_message(message))
+
+
+def test_serialized_message_at_the_stamp_bounds_is_read():
+    for stamp_ns in (0, 999_999_999, 4_000_000_000 * 1_000_000_000 + 999_999_999):
+        assert VALVE_DUTY_LAYOUT.deserialize(VALVE_DUTY_LAYOUT.serialize(stamp_ns, (0.1, 0.0))) == (stamp_ns, (0.1, 0.0))
+
+
 def test_topic_names_are_relative_except_clock():
     names = [t.name for t in all_topics()]
     assert len(names) == len(set(names))
