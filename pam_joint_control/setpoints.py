@@ -2,7 +2,7 @@
 open-loop excitation of the valves (identification)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from pam_joint_control.references import make_reference, measurement_frequency_hz
 
@@ -11,8 +11,7 @@ SIGNALS_OF_MODE = {"torque_stiffness": ("torque", "stiffness"), "muscle_force": 
                    "open_loop": ("excitation_1", "excitation_2")}
 
 
-@dataclass(frozen=True)
-class JointSetpoint:
+class JointSetpoint(NamedTuple):
     """T_d [N m], dT_d/dt [N m/s], S_d [N m/rad], dS_d/dt [N m/(rad s)]."""
 
     torque_nm: float
@@ -21,16 +20,14 @@ class JointSetpoint:
     stiffness_rate_nm_per_rad_s: float
 
 
-@dataclass(frozen=True)
-class MuscleForceSetpoint:
+class MuscleForceSetpoint(NamedTuple):
     """F_d [N] and dF_d/dt [N/s] for both muscles (the Fig. 6 experiment drives one)."""
 
     forces_n: tuple
     force_rates_n_per_s: tuple
 
 
-@dataclass(frozen=True)
-class Excitation:
+class Excitation(NamedTuple):
     """Average-model input u of each muscle (eq 12, in [0, 1]) and the frequency each sample measures
     [Hz] (0 while settling); the open-loop drive of Fig. 5."""
 

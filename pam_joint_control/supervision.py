@@ -6,8 +6,6 @@ lockstep and real time.
 """
 from __future__ import annotations
 
-from dataclasses import fields, replace
-
 from pam_joint_control.references import quintic_blend
 
 SAFE_VALVE_STATES = ("hold", "vent")
@@ -49,12 +47,12 @@ FRESH, HOLDING, RAMPING_TO_SAFE, RECOVERING = "fresh", "holding", "ramping_to_sa
 
 
 def blend(start, end, weight: float, weight_rate_per_s: float):
-    """Field-wise blend of two setpoints of one dataclass type: values and (consistently) rates.
+    """Field-wise blend of two setpoints of one type (setpoints.py): values and (consistently) rates.
 
     Fields come in (value, rate) pairs as in JointSetpoint; tuples of values and tuples of rates
     (MuscleForceSetpoint) blend element-wise.
     """
-    names = [f.name for f in fields(start)]
+    names = start._fields
     result = {}
     for value_name, rate_name in zip(names[0::2], names[1::2]):
         a, b = getattr(start, value_name), getattr(end, value_name)
@@ -66,13 +64,13 @@ def blend(start, end, weight: float, weight_rate_per_s: float):
         else:
             result[value_name] = (1 - weight) * a + weight * b
             result[rate_name] = (1 - weight) * ra + weight * rb + (b - a) * weight_rate_per_s
-    return replace(start, **result)
+    return start._replace(**result)
 
 
 def still(setpoint):
     """The same setpoint with every rate set to zero (a held value does not move)."""
-    names = [f.name for f in fields(setpoint)]
-    return replace(setpoint, **{name: (tuple(0.0 for _ in getattr(setpoint, name))
+    names = setpoint._fields
+    return setpoint._replace(**{name: (tuple(0.0 for _ in getattr(setpoint, name))
                                        if isinstance(getattr(setpoint, name), tuple) else 0.0)
                                 for name in names[1::2]})
 
