@@ -255,7 +255,9 @@ class HotLoop:
                 self._periodic_due_ns = 0
             if not self._periodic_due_ns:
                 self._periodic_due_ns = min((entry[1] for entry in self.periodic), default=2 ** 63)
-            if taken:
+            # What the periodic callbacks routed in process (a composed real-time tick's sensors) is served
+            # now: waiting first left it queued until the next wake-up, up to a period later.
+            if taken or self._in_process:
                 continue
             if not context_ok():   # before each wait, not each message: a wait lasts at most service_period_s
                 return False

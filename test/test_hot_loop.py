@@ -75,3 +75,23 @@ def test_in_process_messages_reach_every_reader_decoded_once_per_message(node_an
     assert loop.run(executor, _Stop(), until=lambda: len(raw) == 2, timeout_s=5.0)
     assert decoded_a == decoded_b == [1_000, 2_000]
     assert raw == [serialize_clock(1_000), serialize_clock(2_000)]
+
+
+def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_waits(node_and_executor):
+    """A composed real-time tick publishes the sensors in process: their readers run at once, not at the
+    loop's next wake-up (a period later, which made a composed graph's duties late)."""
+    node, executor = node_and_executor
+    topic = muscle_topics(1)["valve_duty"]
+    received_at, published_at = [], []
+    loop = HotLoop(node, service_period_s=10.0)   # no executor spin to wake the loop meanwhile
+    loop.subscribe(topic, lambda _data: received_at.append(time.monotonic()), raw=True)
+    publisher = create_publisher(node, topic)
+    assert loop.connect_in_process([node]) == 1
+
+    def tick():
+        if not published_at:
+            published_at.append(time.monotonic())
+            publisher.publish(VALVE_DUTY_LAYOUT.serialize(1, (0.5, 0.0)))
+    loop.every(0.5, tick)
+    assert loop.run(executor, _Stop(), until=lambda: bool(received_at), timeout_s=5.0)
+    assert received_at[0] - published_at[0] < 0.25   # the next periodic wake-up is 0.5 s later
