@@ -33,7 +33,6 @@ from rclpy.signals import SignalHandlerOptions
 
 from pam_joint_control.node_runtime import (StopFlag, ack_budget_for, close_nodes, default_loopback_environment,
                                            dump_stacks_on_request, settle_garbage_collector)
-from pam_joint_msgs_py.topics import CLOCK
 
 NODE_CLASSES = {
     "pam_joint_control.reference_generator_node": "ReferenceGenerator",
@@ -42,7 +41,6 @@ NODE_CLASSES = {
     "pam_joint_sim.plant_simulator_node": "PlantSimulator",
 }
 SIMULATOR_MODULE = "pam_joint_sim.plant_simulator_node"
-SERVICE_PERIOD_S = 0.1
 
 
 def main(argv=None) -> int:
@@ -67,24 +65,13 @@ def main(argv=None) -> int:
         simulator = simulators[0] if simulators else None
         owner = simulator or nodes[0]
         executor = SingleThreadedExecutor()
-        # One executor over five nodes' services costs 0.4 ms a spin when idle here and 1.4 ms on average in a
-        # running lockstep graph (mostly rcl_wait on its ~40 entities, even with a zero timeout): spun every
-        # 10 ms it took 12 % of a composed lockstep run and made the 1 kHz real-time tick miss periods. Both
-        # modes spin it every 100 ms: a parameter change waits up to that long (the clocks no longer depend
-        # on it, see below).
-        owner.hot.service_period_ns = int(SERVICE_PERIOD_S * 1e9)
+        # The owner's loop serves every node: their hot-path subscriptions and periodic callbacks, and their
+        # clocks (serve_clock_of), so the executor is left with the five nodes' parameter services.
         for node in nodes:
             executor.add_node(node)
             if node is not owner:
                 owner.hot.adopt(node.hot)
-            # A use_sim_time node's clock follows /clock through its TimeSource's subscription, which the
-            # executor serves one callback per spin: five nodes' clocks then fell several hundred ms of
-            # simulated time behind a 7x-real-time lockstep, fresh stamps were refused as from the future
-            # and sensor watchdogs tripped. In the loop (and routed in process below) every clock follows
-            # each tick at once.
-            for subscription in node.subscriptions:
-                if subscription.topic_name == CLOCK.name:
-                    owner.hot.serve(subscription)
+            owner.hot.serve_clock_of(node)
         owner.hot.connect_in_process(nodes)
         settle_garbage_collector()
         if simulator:

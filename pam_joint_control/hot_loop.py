@@ -5,12 +5,13 @@ callback in a task on every message: about 0.15 ms of CPU per message here,
 more than the control law. The subscriptions of the control path join a
 callback group that the executor never runs (:class:`HotPath`); HotLoop
 waits on just those, takes every waiting message and calls its callback
-directly. The executor still serves parameter services, rosout and the
-use_sim_time clock every ``service_period_s``. Remapping, namespaces and
-introspection see ordinary subscriptions on the node. In a composed graph
-(all nodes in one process) :meth:`HotLoop.connect_in_process` also routes
-messages between those nodes without the middleware, and the loop serves
-every node's use_sim_time /clock subscription too (composed.py).
+directly. It also serves the node's use_sim_time /clock subscription
+(:meth:`HotLoop.serve_clock_of`), so the node's clock follows every tick;
+the executor serves parameter services and the rest every
+``service_period_s``. Remapping, namespaces and introspection see ordinary
+subscriptions on the node. In a composed graph (all nodes in one process)
+:meth:`HotLoop.connect_in_process` also routes messages between those nodes
+without the middleware, and one loop serves every node's /clock (composed.py).
 
 Measured in a two-process ping-pong on this machine: 104 us of CPU per hop
 against 250 us through SingleThreadedExecutor (see README, Performance).
@@ -27,6 +28,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from pam_joint_msgs_py import qos
 from pam_joint_msgs_py.endpoints import contract_publishers, create_subscription
+from pam_joint_msgs_py.topics import CLOCK
 
 
 class HotPath(CallbackGroup):
@@ -42,8 +44,16 @@ class HotPath(CallbackGroup):
         pass
 
 
+# How often the executor is spun beside the loop. A spin costs 0.12 ms of CPU on an idle smc node here, 0.4 ms
+# for a composed graph's five and 1.4 ms in a running one, mostly rcl_wait on every entity even with a zero
+# timeout: every 10 ms that was ~4 % of a separate-process lockstep graph's CPU and 12 % of a composed one's,
+# and it made a composed 1 kHz real-time tick miss periods. What it serves (parameter services) can wait this
+# long; the clock does not depend on it (serve_clock_of).
+SERVICE_PERIOD_S = 0.1
+
+
 class HotLoop:
-    def __init__(self, node, service_period_s: float = 0.01, poll_period_s: float | None = None):
+    def __init__(self, node, service_period_s: float = SERVICE_PERIOD_S, poll_period_s: float | None = None):
         """``poll_period_s``: instead of waking on every message, sleep this long between takes (for a
         node with no deadline, like the recorder: one wake-up per period instead of one per message,
         which on a 2-core machine leaves the CPU to the control chain; the middleware queues meanwhile)."""
@@ -76,6 +86,22 @@ class HotLoop:
         self.with_info.append(with_info)
         self._wait_set = None
         self._ready = None
+
+    def serve_clock_of(self, node) -> int:
+        """Serve ``node``'s use_sim_time /clock subscription (its TimeSource's) in this loop too; returns how many.
+
+        The executor runs one callback per spin: served only by it, every service period, a clock falls
+        behind a lockstep simulator (a composed graph at 7x real time had its nodes' clocks several hundred ms
+        of simulated time behind, refused fresh stamps as from the future and tripped sensor watchdogs). In
+        the loop a clock follows each tick at once. A TimeSource made later (use_sim_time set at run time)
+        is served by the executor only.
+        """
+        # Not a /clock subscription this loop serves already (the recorder records /clock in its own loop).
+        clocks = [subscription for subscription in node.subscriptions
+                  if subscription.topic_name == CLOCK.name and subscription not in self.subscriptions]
+        for subscription in clocks:
+            self.serve(subscription)
+        return len(clocks)
 
     def adopt(self, other: "HotLoop") -> None:
         """Serve ``other``'s subscriptions and periodic callbacks in this loop too (nodes composed in one

@@ -84,6 +84,8 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
         node = node_class()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        if hasattr(node, "hot"):
+            node.hot.serve_clock_of(node)
         settle_garbage_collector()
         if hasattr(node, "run"):
             code = node.run(executor, stop) or 0

@@ -5,6 +5,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
@@ -95,3 +96,34 @@ def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_wa
     loop.every(0.5, tick)
     assert loop.run(executor, _Stop(), until=lambda: bool(received_at), timeout_s=5.0)
     assert received_at[0] - published_at[0] < 0.25   # the next periodic wake-up is 0.5 s later
+
+
+def test_a_sim_time_clock_follows_each_tick_in_the_loop_not_at_the_executor_spin():
+    """serve_clock_of: the node's TimeSource subscription is served by the loop (the executor, spun every
+    service period, ran one callback per spin and let clocks fall behind); a /clock subscription the loop
+    serves already (the recorder's own) is not served twice."""
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("hot_loop_clock_test", context=context,
+                             parameter_overrides=[Parameter("use_sim_time", value=True)])
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        loop = HotLoop(node, service_period_s=10.0)   # the executor spins once, at the start
+        recorded = []
+        loop.subscribe(CLOCK, lambda data, _info: recorded.append(data), raw=True, with_info=True)
+        assert loop.serve_clock_of(node) == 1          # the TimeSource's, not the recorded one again
+        publisher = create_publisher(node, CLOCK)
+        deadline = time.monotonic() + 10.0
+        while publisher.get_subscription_count() < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        loop.run(executor, _Stop(), timeout_s=0.05)    # past the first spin
+        for stamp_ns in (3_000_000_000, 4_000_000_000):
+            publisher.publish(serialize_clock(stamp_ns))
+            assert loop.run(executor, _Stop(), until=lambda: node.get_clock().now().nanoseconds == stamp_ns,
+                            timeout_s=5.0)
+        assert len(recorded) == 2
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
