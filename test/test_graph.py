@@ -109,11 +109,13 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     # stamped grid origin + plant time, so a plant falling behind (2 s simulated in 2 s / (achieved rate /
     # 1 kHz), 0.3 s behind by the end before this was fixed) would show as a growing gap between when the
     # recorder got a sample and its stamp. One late tick at the very end, which a whole-run wall time
-    # counts, does not.
+    # counts, does not; nor does the recorder itself stalling while the run starts (a fresh clone's run saw it
+    # take the first 500 samples up to 0.45 s late, then catch up), so the first window starts at 0.5 s. A
+    # plant at 0.85 of wall time still shows: its gap grows by 0.2 s between the windows.
     assert summary["steps"] == 2000 and summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
     stamps, first = np.unique(truth.stamp_ns, return_index=True)
     gap_s = (truth.receive_ns[first] - stamps) * 1e-9
-    assert np.median(gap_s[-400:]) - np.median(gap_s[:400]) == pytest.approx(0.0, abs=0.05)
+    assert np.median(gap_s[-400:]) - np.median(gap_s[500:900]) == pytest.approx(0.0, abs=0.05)
     timing = summary["realtime"]   # periods: those with a commanding muscle (a watchdog trip leaves some out)
     assert 0 < timing["periods"] <= 2000
     assert timing["skipped_periods"] <= timing["late_periods"] <= timing["periods"]
