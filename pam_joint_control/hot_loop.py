@@ -71,7 +71,7 @@ class HotLoop:
         self._ready = None   # indices of the subscriptions the last wait found ready; None: not known, take all
         self._holding_handles = False
 
-    def subscribe(self, topic, callback, profile=qos.CONTROL_READER, raw: bool = False, with_info: bool = False):
+    def subscribe(self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False):
         """Subscribe to a contract Topic; ``callback(message)`` (or ``(message, info)``) runs in this loop.
 
         ``info`` is the middleware's dict (received_timestamp, publication_sequence_number, ...).

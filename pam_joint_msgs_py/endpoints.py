@@ -73,7 +73,7 @@ def contract_publishers(node) -> list:
     return getattr(node, "contract_publishers", [])
 
 
-def create_subscription(node, topic, callback, profile=qos.CONTROL_READER, raw: bool = False, callback_group=None):
+def create_subscription(node, topic, callback, profile=qos.CONTROL, raw: bool = False, callback_group=None):
     return node.create_subscription(topic.msg_type, topic.name, callback, profile, raw=raw,
                                     callback_group=callback_group,
                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))

@@ -6,13 +6,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 
 from pam_joint_control.hot_loop import HotLoop
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.cdr import serialize_clock
-from pam_joint_msgs_py import qos
-from pam_joint_msgs_py.topics import CLOCK, MUSCLE_SENSORS_LAYOUT, VALVE_DUTY_LAYOUT, muscle_topics
+from pam_joint_msgs_py.topics import CLOCK, VALVE_DUTY_LAYOUT, muscle_topics
 
 
 class _Stop:
@@ -129,25 +127,3 @@ def test_a_sim_time_clock_follows_each_tick_in_the_loop_not_at_the_executor_spin
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
-
-
-def test_the_loop_reads_a_best_effort_writer_and_ours_serve_a_reliable_reader(node_and_executor):
-    """The control loop's readers are best effort (qos.CONTROL_READER): a hardware driver publishing with the
-    sensor-data QoS reaches them, and our writers stay reliable for a recorder."""
-    node, executor = node_and_executor
-    topic = muscle_topics(1)["sensors"]
-    received = []
-    loop = HotLoop(node)
-    subscription = loop.subscribe(topic, received.append, raw=True)
-    driver = node.create_publisher(topic.msg_type, topic.name, qos_profile_sensor_data)
-    ours = create_publisher(node, topic)
-    recorder = node.create_subscription(topic.msg_type, topic.name, lambda _m: None, qos.RECORDING, raw=True)
-    deadline = time.monotonic() + 10.0
-    while (subscription.get_publisher_count() < 2 or ours.get_subscription_count() < 2) and time.monotonic() < deadline:
-        time.sleep(0.01)
-    assert subscription.get_publisher_count() == 2 and ours.get_subscription_count() == 2
-    assert driver.get_subscription_count() == 1   # the loop's reader; a reliable reader cannot take best effort
-    driver.publish(MUSCLE_SENSORS_LAYOUT.serialize(5, (2e5, 40.0)))
-    assert loop.run(executor, _Stop(), until=lambda: bool(received), timeout_s=5.0)
-    assert MUSCLE_SENSORS_LAYOUT.deserialize(received[0]) == (5, (2e5, 40.0))
-    node.destroy_subscription(recorder)
