@@ -252,7 +252,7 @@ class HotLoop:
     def _serve(self, executor, stop, until, deadline_ns) -> bool:
         """run() with the handles held."""
         # The rcl context's own check: its handle is held, so rclpy's lock and guard around it are not needed
-        # (in a composed lockstep graph they cost about a tenth of what the loop adds to a step).
+        # (rclpy's Context.ok was 2 % of a composed lockstep step in py-spy, called at every run()).
         context_ok = self.node.context.handle.ok
         if not context_ok():
             return False

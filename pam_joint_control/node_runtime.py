@@ -2,7 +2,8 @@
 
 rclpy's own signal handling is turned off so that SIGTERM (what process
 managers send) and SIGINT (Ctrl-C) take the same path: a flag the spin loop
-sees within ``poll_s``, after which the node's ``shutdown()`` runs (valves
+sees within ``poll_s`` (a HotLoop node's within its service period, 0.1 s, when
+no message wakes it sooner), after which the node's ``shutdown()`` runs (valves
 safe, bag closed), the node is destroyed and the context shut down (one process of the DDS domain at a
 time: one_middleware_teardown_at_a_time).
 """
