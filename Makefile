@@ -12,7 +12,7 @@ BENCH_STAMP   := $(VENV)/.bench-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 DEMO_DOMAIN_ID ?= 37
 
-.PHONY: setup demo test reproduce bench clean
+.PHONY: setup demo test test-fast lint reproduce bench docs clean
 
 $(RUNTIME_STAMP): requirements.txt setup.py
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if (3, 11) <= v <= (3, 13) else \
@@ -20,7 +20,7 @@ $(RUNTIME_STAMP): requirements.txt setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --no-compile -r requirements.txt
 	$(PIP) install --no-deps -e .
-	$(PY) -m pam_joint_control.compiled
+	$(PY) -m pam_joint_control.tooling.kernel_warmup
 	touch $(VENV)/COLCON_IGNORE $@
 
 $(DEV_STAMP): $(RUNTIME_STAMP) requirements-dev.txt
@@ -34,18 +34,30 @@ $(BENCH_STAMP): $(RUNTIME_STAMP) requirements-bench.txt
 setup: $(DEV_STAMP)
 
 demo: $(RUNTIME_STAMP)
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.demo $(ARGS)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.graph.demo $(ARGS)
 
 # The paper's experiments into runs/reproduce/ (REPORT.md, results.json, figures); about 5 min here.
 reproduce: $(RUNTIME_STAMP)
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.reproduce $(ARGS)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.experiments.reproduce $(ARGS)
 
 # Performance figures against their baselines, one invocation, into runs/bench/bench.json (about 2 min).
 bench: $(BENCH_STAMP)
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.benchmarks all $(ARGS)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.bench.benchmarks all $(ARGS)
 
+# Every test (unit, in-process ROS, real graphs).
 test: $(DEV_STAMP)
 	$(PY) -m pytest -q test $(ARGS)
+
+# The unit tests alone: no rclpy, no processes.
+test-fast: $(DEV_STAMP)
+	$(PY) -m pytest -q test/unit $(ARGS)
+
+lint: $(DEV_STAMP)
+	$(PY) -m ruff check .
+
+# The generated reference pages of docs/ (topics, parameters); a test checks they are current.
+docs: $(RUNTIME_STAMP)
+	$(PY) -m pam_joint_control.tooling.reference_tables
 
 clean:
 	rm -rf $(VENV) build install log runs .pytest_cache .hypothesis

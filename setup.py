@@ -1,14 +1,14 @@
 """ament_python package pam_joint; also installs with pip into a plain virtualenv."""
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = "pam_joint"
 
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=["pam_joint_control", "pam_joint_sim", "pam_joint_msgs_py"],
+    packages=find_packages(include=["pam_joint_control*", "pam_joint_sim*", "pam_joint_msgs_py*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -25,14 +25,14 @@ setup(
     python_requires=">=3.11",
     entry_points={
         "console_scripts": [
-            "reference_generator = pam_joint_control.reference_generator_node:main",
-            "allocator = pam_joint_control.allocator_node:main",
-            "smc = pam_joint_control.smc_node:main",
-            "plant_simulator = pam_joint_sim.plant_simulator_node:main",
-            "recorder = pam_joint_control.recorder_node:main",
-            "bringup = pam_joint_control.bringup:main",
-            "demo = pam_joint_control.demo:main",
-            "pam_joint_inspect = pam_joint_control.inspect_bag:main",
+            "reference_generator = pam_joint_control.nodes.reference_generator:main",
+            "allocator = pam_joint_control.nodes.allocator:main",
+            "smc = pam_joint_control.nodes.muscle_force_controller:main",
+            "plant_simulator = pam_joint_control.nodes.plant_simulator:main",
+            "recorder = pam_joint_control.nodes.recorder:main",
+            "bringup = pam_joint_control.graph.bringup:main",
+            "demo = pam_joint_control.graph.demo:main",
+            "pam_joint_inspect = pam_joint_control.analysis.inspector:main",
         ],
     },
 )

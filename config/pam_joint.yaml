@@ -1,7 +1,7 @@
 # pam_joint: the paper's Table I plus the working length and load we chose (README, "Model choices").
 # Layout: node name -> ros__parameters. "/**" applies to every node in any namespace;
 # "/**/<node>" to that node in any namespace, so one file serves several namespaced joints.
-# Units are SI and in each parameter's name; `python -m pam_joint_control.node_parameters` lists them all.
+# Units are SI and in each parameter's name; `python -m pam_joint_control.schema.node_parameters` lists them all.
 
 /**:
   ros__parameters:

@@ -5,27 +5,23 @@ evaluate the setpoint at t_k, allocate, run both force loops, hold the duties
 for one control period. The setpoints are evaluated ahead (they depend on time
 only) and the sensor noise drawn ahead in one block from the plant's stream
 (the same numbers the plant node draws four at a time); the loop itself is one
-kernel (pam_joint_control.compiled) calling the plant, allocator and force-loop
+kernel (pam_joint_control.core.kernels) calling the plant, allocator and force-loop
 kernels, so with numba it runs in machine code, without it in Python.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from pam_joint_control.allocator import target_inputs, target_values
-from pam_joint_control.compiled import kernel
-from pam_joint_control.metrics import joint_tracking_metrics
-from pam_joint_control.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
-from pam_joint_control.muscle_controller import force_loop_update
-from pam_joint_control.node_parameters import force_loop_from, geometry_from
-from pam_joint_control.setpoints import SetpointGenerator
-from pam_joint_sim.plant import JointPlant, PlantParameters, plant_step, read_sensors, sanitized_duties, true_state
+from pam_joint_control.core.allocator import target_inputs, target_values
+from pam_joint_control.core.kernels import kernel
+from pam_joint_control.core.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
+from pam_joint_control.core.force_loop import force_loop_update
+from pam_joint_control.schema.node_parameters import force_loop_from, geometry_from
+from pam_joint_control.core.setpoint_generator import SetpointGenerator
+from pam_joint_sim.plant import JointPlant, PlantParameters, plant_step, read_sensors, safe_valve_duties, true_state
 
 # The closed loop's columns, in the order closed_loop_steps records them.
 CLOSED_LOOP_COLUMNS = ("torque_ref", "true_torque_nm", "measured_torque_nm", "stiffness_ref",
@@ -68,7 +64,7 @@ def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: b
                                       target_2[2], target_2[3], sensors.pressures_pa[1], sensors.forces_n[1]))
         duties = plant_state[0].duties
         for i in range(2):
-            inlet, exhaust, _ = sanitized_duties(commands[i].inlet_duty, commands[i].exhaust_duty)
+            inlet, exhaust, _ = safe_valve_duties(commands[i].inlet_duty, commands[i].exhaust_duty)
             duties[i, 0], duties[i, 1] = inlet, exhaust
         lengths = muscle_lengths(sensors.angle_rad, geometry)
         time_s[k] = sensors.time_s
@@ -154,8 +150,8 @@ def run_open_loop(plant_params: PlantParameters, controller: dict, generator: Se
 def resolved_parameters(config_path, overrides: dict | None = None) -> tuple[dict, dict, dict]:
     """(reference_generator, smc_1, plant_simulator) values the nodes would read from ``config_path``,
     updated by {node: {param: value}}."""
-    from pam_joint_control.config_file import parameters_for
-    from pam_joint_control.node_parameters import REFERENCE_GENERATOR, SMC
+    from pam_joint_control.schema.config_file import parameters_for
+    from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, SMC
     from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
     overrides = overrides or {}
     return (parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
@@ -174,33 +170,3 @@ def run_from_config(config_path, duration_s: float, overrides: dict | None = Non
                              duration_s)
     return run_closed_loop(plant_parameters_from(plant), controller, SetpointGenerator(reference["mode"], reference),
                            duration_s)
-
-
-def joint_metrics(result: BatchResult, settle_s: float, pwm_period_s: float) -> dict:
-    """The torque and stiffness metrics of a batch run, computed as for a recorded run."""
-    return joint_tracking_metrics(result.time_s, result.columns, settle_s, pwm_period_s)
-
-
-def main(argv=None) -> int:
-    from pam_joint_control.bringup import DEFAULT_CONFIG, SCENARIOS, parse_overrides
-    parser = argparse.ArgumentParser(description="Closed loop without ROS, on the nodes' YAML parameters.")
-    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
-    parser.add_argument("--scenario", choices=["fig7_torque_stiffness"], default="fig7_torque_stiffness")
-    parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
-    parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
-    arguments = parser.parse_args(argv)
-    overrides = parse_overrides(arguments.set)
-    for node, values in SCENARIOS[arguments.scenario].items():
-        overrides.setdefault(node, {}).update(values)
-    if arguments.duty_map:
-        overrides.setdefault("smc_1", {})["duty_map"] = arguments.duty_map
-    result = run_from_config(arguments.config, arguments.duration, overrides)
-    metrics = joint_metrics(result, 1.0, 1.0 / 400.0)
-    metrics["batch_rtf"] = arguments.duration / result.wall_s
-    print(json.dumps(metrics, indent=2))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -19,8 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pam_joint_control.compiled import kernel, record, records, scalar_fields
-from pam_joint_control.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
+from pam_joint_control.core.kernels import kernel, record, records, scalar_fields
+from pam_joint_control.core.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
                                       muscle_lengths, muscle_stiffness)
 from pam_joint_sim.pneumatics import (START_PA, MusclePneumatics, advance_pressure, buffer_sizes,
                                       latch_pwm_period, open_fractions, pneumatics_constant_fields,
@@ -31,7 +31,7 @@ class LoadParameters(NamedTuple):
     """What the joint drives. The defaults stand for a spring-loaded test rig.
 
     A 6.8 N m torque on a bare inertia spins the joint into its stops
-    (DESIGN.md 2.5); a preloaded spring to ground (20 N m/rad, rest angle
+    (docs/design.md 2.5); a preloaded spring to ground (20 N m/rad, rest angle
     -0.34 rad) balances the Fig. 7 offset torque near theta = 0, so the joint
     moves freely by about +-0.05 rad under the +-1 N m sine.
     """
@@ -156,7 +156,7 @@ DUTY_REASONS = ("", "non-finite duty", "both valves commanded open", "duty outsi
 
 
 @kernel
-def sanitized_duties(inlet: float, exhaust: float):
+def safe_valve_duties(inlet: float, exhaust: float):
     """Valve-driver safety: finite, in [0, 1], never both valves open; (inlet, exhaust, DUTY_* verdict).
 
     A non-finite duty, or both non-zero, is rejected: both valves close
@@ -172,9 +172,9 @@ def sanitized_duties(inlet: float, exhaust: float):
     return clamped_inlet, clamped_exhaust, verdict
 
 
-def sanitize_duties(inlet: float, exhaust: float) -> DutyCheck:
-    """sanitized_duties with its verdict in words (rejected_reason, empty when accepted)."""
-    clamped_inlet, clamped_exhaust, verdict = sanitized_duties(float(inlet), float(exhaust))
+def check_valve_duties(inlet: float, exhaust: float) -> DutyCheck:
+    """safe_valve_duties with its verdict in words (rejected_reason, empty when accepted)."""
+    clamped_inlet, clamped_exhaust, verdict = safe_valve_duties(float(inlet), float(exhaust))
     return DutyCheck(clamped_inlet, clamped_exhaust, DUTY_REASONS[verdict])
 
 
@@ -367,7 +367,7 @@ class JointPlant:
 
     def set_duties(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""
-        check = sanitize_duties(inlet, exhaust)
+        check = check_valve_duties(inlet, exhaust)
         self._duties[muscle_index] = (check.inlet, check.exhaust)
         return check
 

@@ -7,7 +7,7 @@ opening and closing delays shift each commanded edge; a pulse shorter than
 the net delay never opens the valve, as on the bench.
 
 The state of any number of muscles is one structured record (pneumatics_state)
-and the functions that advance it are kernels (pam_joint_control.compiled), so
+and the functions that advance it are kernels (pam_joint_control.core.kernels), so
 that the plant node and the compiled batch loop run the same code; they read
 their constants from a record too (pneumatics_constants). A record of any
 layout that has these fields will do: the plant's holds its joint beside them.
@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pam_joint_control.compiled import kernel, record, records
+from pam_joint_control.core.kernels import kernel, record, records
 
 INLET, EXHAUST = 0, 1
 # valve_flags[muscle, valve, ...]: what was last commanded, what the valve physically is, pending transitions.

@@ -5,8 +5,8 @@ Plant values carry a ``plant_`` prefix so that the controller's shared model
 """
 from __future__ import annotations
 
-from pam_joint_control.muscle import MuscleGeometry
-from pam_joint_control.parameters import ParameterSchema, ParameterSpec as P
+from pam_joint_control.core.muscle import MuscleGeometry
+from pam_joint_control.schema.parameters import ParameterSchema, ParameterSpec as P
 from pam_joint_sim.plant import LoadParameters, PlantParameters, SensorParameters
 
 CLOCK_MODES = ("lockstep", "realtime")

@@ -1,16 +1,20 @@
 """Every ROS graph a test starts stays on loopback, in a DDS domain no other test session uses.
 
+Tests live in three folders, each a marker: unit/ (no rclpy, no processes; make test-fast), ros/
+(rclpy in process, or processes that are not a graph) and graph/ (real graphs).
+
 The domain is claimed with an exclusive lock on /tmp/pam_joint_test_domain_<id>.lock,
 held for the whole session, so two sessions on one machine never share one.
 """
 import fcntl
 import os
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
 # Hypothesis' per-example deadline is a timing assertion, and the first example of a test may include
-# compiling a kernel (pam_joint_control.compiled); timings belong to the benchmarks.
+# compiling a kernel (pam_joint_control.core.kernels); timings belong to the benchmarks.
 settings.register_profile("pam_joint", deadline=None)
 settings.load_profile("pam_joint")
 
@@ -34,10 +38,18 @@ def _claim_domain() -> int:
 os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
 
 
+def pytest_collection_modifyitems(items):
+    """Each test is marked by its folder: unit, ros or graph (setup.cfg registers them)."""
+    for item in items:
+        folder = Path(item.path).parent.name
+        if folder in ("unit", "ros", "graph"):
+            item.add_marker(folder)
+
+
 def pytest_sessionstart(session):
     """Compile the kernels (or load them from the cache) once, before any test or node process needs them:
     node processes started in parallel would otherwise each compile them at once."""
-    from pam_joint_control.compiled import ensure_compiled
+    from pam_joint_control.tooling.kernel_warmup import ensure_compiled
     ensure_compiled()
 
 
@@ -60,7 +72,7 @@ def own_domain(monkeypatch) -> int:
 @pytest.fixture(scope="session")
 def demo_run(tmp_path_factory):
     """A shortened `make demo` (3 s simulated): the real graph in lockstep, recorded, scored and plotted."""
-    from pam_joint_control import demo
+    from pam_joint_control.graph import demo
     out = tmp_path_factory.mktemp("demo") / "run"
     assert demo.main(["--duration", str(DEMO_DURATION_S), "--out", str(out)]) == 0
     return out

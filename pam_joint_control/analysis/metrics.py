@@ -1,0 +1,75 @@
+"""Tracking metrics of a run, from time series alone (no ROS, no plant).
+
+RMS of (actual - reference) after a settling time, over a whole number of PWM
+periods, and as a percentage of the reference's amplitude ((max - min)/2 in
+the window).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from pam_joint_control.analysis.identification import sine_component
+
+
+def evaluation_window(time_s, settle_s: float, pwm_period_s: float):
+    """Boolean mask of samples in [settle_s, settle_s + N pwm periods), N as large as the data allows."""
+    time_s = np.asarray(time_s, dtype=float)
+    if time_s.size == 0:
+        return np.zeros(0, dtype=bool)
+    whole_periods = np.floor((time_s[-1] - settle_s) / pwm_period_s + 1e-9)
+    end_s = settle_s + max(whole_periods, 0.0) * pwm_period_s
+    return (time_s >= settle_s - 1e-12) & (time_s < end_s - 1e-12)
+
+
+def rms_error(reference, actual, mask) -> float:
+    """sqrt(mean((actual - reference)^2)) over the masked samples."""
+    error = np.asarray(actual, dtype=float)[mask] - np.asarray(reference, dtype=float)[mask]
+    return float(np.sqrt(np.mean(error * error))) if error.size else float("nan")
+
+
+def amplitude(reference, mask) -> float:
+    """(max - min) / 2 of the reference in the window."""
+    values = np.asarray(reference, dtype=float)[mask]
+    return float(0.5 * (values.max() - values.min())) if values.size else float("nan")
+
+
+def tracking_metrics(name: str, unit_suffix: str, time_s, reference, actual, settle_s: float,
+                     pwm_period_s: float, suffix: str = "") -> dict:
+    """``<name>_rms_error_<unit_suffix><suffix>`` and ``<name>_rms_error_pct<suffix>``."""
+    mask = evaluation_window(time_s, settle_s, pwm_period_s)
+    error = rms_error(reference, actual, mask)
+    reference_amplitude = amplitude(reference, mask)
+    percent = 100.0 * error / reference_amplitude if reference_amplitude > 0.0 else float("nan")
+    return {f"{name}_rms_error_{unit_suffix}{suffix}": error, f"{name}_rms_error_pct{suffix}": percent}
+
+
+def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s: float) -> dict:
+    """Torque and stiffness tracking, true and ``_measured``, from signals named as RunSignals names them.
+
+    Keys read: ``torque_ref``, ``true_torque_nm``, ``measured_torque_nm`` and the same for
+    ``stiffness`` with unit ``nm_per_rad``. The bag scorer and the batch loop both use this.
+    """
+    metrics = {}
+    for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
+        reference = signals[f"{name}_ref"]
+        metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"true_{name}_{unit}"], settle_s,
+                                        pwm_period_s))
+        metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"measured_{name}_{unit}"], settle_s,
+                                        pwm_period_s, "_measured"))
+    return metrics
+
+
+def tracking_phase_lag(time_s, reference, actual, frequency_hz: float, settle_s: float, pwm_period_s: float):
+    """(phase lag [deg], gain) of ``actual`` behind ``reference`` at ``frequency_hz``, over the metrics window
+    (positive lag: actual comes later)."""
+    mask = evaluation_window(time_s, settle_s, pwm_period_s)
+    t = np.asarray(time_s)[mask]
+    response = (sine_component(t, np.asarray(actual)[mask], frequency_hz)
+                / sine_component(t, np.asarray(reference)[mask], frequency_hz))
+    return -float(np.degrees(np.angle(response))), float(abs(response))
+
+
+def joint_metrics(result, settle_s: float, pwm_period_s: float) -> dict:
+    """The torque and stiffness metrics of a batch run (pam_joint_sim.batch.BatchResult: ``time_s`` and
+    ``columns``), computed as for a recorded run."""
+    return joint_tracking_metrics(result.time_s, result.columns, settle_s, pwm_period_s)

@@ -1,0 +1,43 @@
+"""The values that pass between the stages of the loop: what the reference generator publishes (joint or
+per-muscle setpoints with their rates, or the open-loop excitation of the valves for identification) and
+what the allocator asks of each muscle."""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+SETPOINT_MODES = ("torque_stiffness", "muscle_force", "open_loop")
+SIGNALS_OF_MODE = {"torque_stiffness": ("torque", "stiffness"), "muscle_force": ("force_1", "force_2"),
+                   "open_loop": ("excitation_1", "excitation_2")}
+
+
+class JointSetpoint(NamedTuple):
+    """T_d [N m], dT_d/dt [N m/s], S_d [N m/rad], dS_d/dt [N m/(rad s)]."""
+
+    torque_nm: float
+    torque_rate_nm_per_s: float
+    stiffness_nm_per_rad: float
+    stiffness_rate_nm_per_rad_s: float
+
+
+class MuscleForceSetpoint(NamedTuple):
+    """F_d [N] and dF_d/dt [N/s] for both muscles (the Fig. 6 experiment drives one)."""
+
+    forces_n: tuple
+    force_rates_n_per_s: tuple
+
+
+class Excitation(NamedTuple):
+    """Average-model input u of each muscle (eq 12, in [0, 1]) and the frequency each sample measures
+    [Hz] (0 while settling); the open-loop drive of Fig. 5."""
+
+    control_inputs: tuple
+    frequencies_hz: tuple
+
+
+class MuscleTarget(NamedTuple):
+    """What the allocator asks of one muscle."""
+
+    force_n: float
+    pressure_pa: float
+    pressure_rate_pa_per_s: float
+    length_m: float

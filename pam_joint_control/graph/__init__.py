@@ -1,0 +1,2 @@
+"""Running a whole graph: the bringup (one process per node), the composed layouts, the batch loop
+from the command line and the demo."""

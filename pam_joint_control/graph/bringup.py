@@ -1,0 +1,432 @@
+"""Start a whole pam_joint graph, one process per node, as ``ros2 launch`` would, and stop it cleanly.
+
+Needs neither ros2cli nor launch. Each node runs as ``python -m <module>
+--ros-args ...`` with the YAML config, its name, namespace and overrides;
+its output goes to ``<log_dir>/<namespace>_<node>.log``. On Ctrl-C or
+SIGTERM, or when the simulator finishes a lockstep run of fixed duration,
+the controllers get SIGINT first, then the recorder (so it drains and closes
+the bag), then anything still alive after a grace period is killed. Children
+also get SIGTERM if this process dies (PR_SET_PDEATHSIG), so none is orphaned.
+
+    python -m pam_joint_control.graph.bringup --duration 10 --record runs/x/bag
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pam_joint_control.ros.node_runtime import default_loopback_environment
+from pam_joint_control.schema.config_file import default_config
+from pam_joint_control.schema.scenarios import SCENARIOS
+
+CONTROLLER_NODES = (
+    ("reference_generator", "pam_joint_control.nodes.reference_generator"),
+    ("allocator", "pam_joint_control.nodes.allocator"),
+    ("smc_1", "pam_joint_control.nodes.muscle_force_controller"),
+    ("smc_2", "pam_joint_control.nodes.muscle_force_controller"),
+)
+SIMULATOR = ("plant_simulator", "pam_joint_control.nodes.plant_simulator")
+RECORDER = ("recorder", "pam_joint_control.nodes.recorder")
+COMPOSED = "composed"
+CONTROLLERS = "controllers"
+
+
+def _format_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"   # a single-quoted YAML string, whatever it contains
+    return str(value)
+
+
+def _die_with_parent() -> None:
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+# The recorder runs at a lower CPU priority (set before it starts, so its DDS threads inherit it):
+# on a saturated machine the control loop goes first and the recorder catches up in the gaps.
+# The writers' history (1000 samples, 1 s at 1 kHz; pam_joint_msgs_py/qos.py) bounds how far
+# behind it may fall without losing a message; it counts sequence-number gaps, and the tests count
+# every message of every step. (SCHED_IDLE was tried and measured a better recording ratio, but it
+# also starves the recorder's discovery threads: in a fresh-clone test run a writer had not yet
+# matched it when the simulator started, and the first setpoints were missing from the bag.)
+RECORDER_NICENESS = 10
+STACK_DUMP_WAIT_S = 0.5   # for a node's stacks to reach its log before it is killed
+
+
+def _recorder_preexec() -> None:
+    _die_with_parent()
+    os.nice(RECORDER_NICENESS)
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    namespace: str
+    command: list
+    log_path: Path
+    process: subprocess.Popen | None = None
+    ros_args: list = field(default_factory=list)   # what follows the module in ``command``
+
+    @property
+    def label(self) -> str:
+        return f"{self.namespace.rstrip('/')}/{self.name}"
+
+
+@dataclass
+class GraphSpec:
+    """What to start. ``overrides`` maps node name -> {parameter: value}."""
+
+    config: Path = field(default_factory=default_config)
+    clock_mode: str = "lockstep"
+    duration_s: float = 0.0
+    scenario: str = "fig7_torque_stiffness"
+    duty_map: str | None = None
+    record: Path | None = None
+    joints: int = 1
+    namespace: str = ""
+    log_dir: Path = Path("runs/latest/logs")
+    overrides: dict = field(default_factory=dict)
+    composed: bool = False   # every node of a joint in one process (composed.py); the recorder stays apart
+    # The controller stack (reference generator, allocator, both smc) in one process, the simulator in its
+    # own: the layout of a real robot, a hardware driver beside one controller process.
+    controllers_composed: bool = False
+
+    def namespaces(self) -> list:
+        if self.joints == 1:
+            return ["/" + self.namespace.strip("/")]
+        base = self.namespace.strip("/")
+        return [f"/{base}/joint_{k + 1}".replace("//", "/") if base else f"/joint_{k + 1}"
+                for k in range(self.joints)]
+
+
+class Bringup:
+    def __init__(self, spec: GraphSpec, env: dict | None = None):
+        if spec.scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {spec.scenario!r}; choose from {sorted(SCENARIOS)}")
+        if spec.composed and spec.controllers_composed:
+            raise ValueError("composed (every node in one process) or controllers_composed, not both")
+        if spec.clock_mode == "lockstep" and spec.joints != 1:
+            raise ValueError("lockstep owns /clock: run one joint per ROS_DOMAIN_ID, or use --clock-mode realtime")
+        self.spec = spec
+        default_loopback_environment()
+        self.env = dict(os.environ if env is None else env)
+        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.env["PYTHONUNBUFFERED"] = "1"
+        self.processes: list[NodeProcess] = []
+
+    def _parameters(self, node: str) -> dict:
+        spec = self.spec
+        values = {}
+        for source in (SCENARIOS[spec.scenario], spec.overrides):
+            values.update(source.get(node, {}))
+        sim_time = spec.clock_mode == "lockstep"
+        if node == SIMULATOR[0]:
+            values.setdefault("clock_mode", spec.clock_mode)
+            values.setdefault("duration_s", float(spec.duration_s))
+            values.setdefault("min_subscribers", 2 if spec.record else 1)
+            # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep the
+            # reference generator, which publishes one setpoint per sample.
+            values.setdefault("min_joint_states_subscribers",
+                              (not self._open_loop()) + bool(spec.record) + sim_time)
+        else:
+            values.setdefault("use_sim_time", sim_time)
+        if node.startswith("smc_"):
+            values.setdefault("muscle_index", int(node[-1]))
+            if spec.duty_map:
+                values.setdefault("duty_map", spec.duty_map)
+        return values
+
+    def _open_loop(self) -> bool:
+        return self._parameters("reference_generator").get("mode") == "open_loop"
+
+    def _controller_nodes(self) -> list:
+        """The controller nodes of this scenario: open loop needs no allocator."""
+        return [(name, module) for name, module in CONTROLLER_NODES
+                if not (name == "allocator" and self._open_loop())]
+
+    def _controller_topics(self) -> list:
+        """Topics the controller nodes publish in this scenario."""
+        if self._open_loop():
+            return [f"muscle_{index}/{leaf}" for index in (1, 2) for leaf in ("excitation", "valve_duty")]
+        mode = self._parameters("reference_generator").get("mode", "torque_stiffness")
+        topics = ["joint_setpoint" if mode == "torque_stiffness" else "muscle_force_setpoint"]
+        for index in (1, 2):
+            topics += [f"muscle_{index}/target", f"muscle_{index}/valve_duty"]
+            if self._parameters(f"smc_{index}").get("publish_controller_state"):
+                topics.append(f"muscle_{index}/controller_state")
+        return topics
+
+    def _node(self, name: str, module: str, namespace: str, extra: dict | None = None) -> NodeProcess:
+        values = self._parameters(name)
+        values.update(extra or {})
+        label = namespace.strip("/").replace("/", "_") or "root"
+        if isinstance(values.get("summary_path"), str):   # one summary file per joint
+            values["summary_path"] = values["summary_path"].replace("{namespace}", label)
+        # Overrides go in a node-specific file after the package YAML: rcl ranks a `-p` override like a
+        # `/**` entry, below the YAML's `/**/<node>` sections, so `-p` would silently lose to them.
+        overrides = self.spec.log_dir / f"{label}_{name}.params.yaml"
+        overrides.parent.mkdir(parents=True, exist_ok=True)
+        lines = [f"/**/{name}:", "  ros__parameters:"]
+        lines += [f"    {key}: {_format_value(value)}" for key, value in values.items()]
+        overrides.write_text("\n".join(lines) + "\n")
+        ros_args = ["--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
+                    "--params-file", str(self.spec.config), "--params-file", str(overrides)]
+        return NodeProcess(name, namespace, [sys.executable, "-m", module, *ros_args],
+                           self.spec.log_dir / f"{label}_{name}.log", ros_args=ros_args)
+
+    def _composed(self, namespace: str, with_simulator: bool = True) -> NodeProcess:
+        """One process holding the joint's controllers, and the simulator unless not ``with_simulator``
+        (composed.py)."""
+        label = namespace.strip("/").replace("/", "_") or "root"
+        name = COMPOSED if with_simulator else CONTROLLERS
+        nodes = (*self._controller_nodes(), SIMULATOR) if with_simulator else self._controller_nodes()
+        entries = [{"module": module, "ros_args": self._node(node, module, namespace).ros_args}
+                   for node, module in nodes]
+        nodes_file = self.spec.log_dir / f"{label}_{name}.json"
+        nodes_file.write_text(json.dumps(entries, indent=2))
+        return NodeProcess(name, namespace, [sys.executable, "-m", "pam_joint_control.graph.composed", str(nodes_file)],
+                           self.spec.log_dir / f"{label}_{name}.log")
+
+    def _launch(self, node: NodeProcess) -> None:
+        node.log_path.parent.mkdir(parents=True, exist_ok=True)
+        log = open(node.log_path, "w")
+        preexec = _recorder_preexec if node.name == RECORDER[0] else _die_with_parent
+        node.process = subprocess.Popen(node.command, stdout=log, stderr=subprocess.STDOUT, env=self.env,
+                                        start_new_session=True, preexec_fn=preexec)
+        log.close()
+        self.processes.append(node)
+
+    def start(self) -> None:
+        """Recorders and controllers at once; each simulator once its recorder matched every publisher."""
+        from pam_joint_control.tooling.kernel_warmup import ensure_compiled
+        ensure_compiled()   # once, here, not in every node process at the same time
+        spec = self.spec
+        recorders = {}
+        for namespace in spec.namespaces():
+            if spec.record is not None:
+                bag = spec.record if spec.joints == 1 else spec.record / namespace.strip("/").replace("/", "_")
+                description = {"scenario": spec.scenario, "clock_mode": spec.clock_mode,
+                               "duty_map": spec.duty_map or "averaging", "namespace": namespace,
+                               "duration_s": spec.duration_s}
+                recorders[namespace] = self._node(*RECORDER, namespace, {
+                    "bag_path": str(bag), "run_description": json.dumps(description),
+                    "wait_for_publishers": ",".join(self._controller_topics())})
+                self._launch(recorders[namespace])
+            if spec.composed:
+                continue
+            if spec.controllers_composed:
+                self._launch(self._composed(namespace, with_simulator=False))
+                continue
+            for name, module in self._controller_nodes():
+                self._launch(self._node(name, module, namespace))
+        for namespace in spec.namespaces():
+            if namespace in recorders and not spec.composed:
+                # Volatile topics: a message sent before the recorder matched its publisher is lost.
+                self._wait_for_line(recorders[namespace], "publishers matched", 60.0)
+            # Composed, the recorder cannot see the controllers before their process starts; the simulator
+            # waits for its subscribers (min_subscribers) instead.
+            self._launch(self._composed(namespace) if spec.composed else self._node(*SIMULATOR, namespace))
+
+    def _wait_for_line(self, node: NodeProcess, text: str, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if node.process.poll() is not None:
+                raise RuntimeError(f"{node.label} exited with {node.process.returncode}: "
+                                   f"{self.tail(node)}")
+            if text in node.log_path.read_text(errors="replace"):
+                return
+            time.sleep(0.05)
+        raise RuntimeError(f"{node.label} not ready after {timeout_s} s")
+
+    @staticmethod
+    def tail(node: NodeProcess, lines: int = 5) -> str:
+        try:
+            content = [line for line in node.log_path.read_text(errors="replace").splitlines()
+                       if "bootstrap" not in line]
+        except OSError:
+            return ""
+        return " | ".join(content[-lines:])
+
+    def simulators(self):
+        return [p for p in self.processes if p.name in (SIMULATOR[0], COMPOSED)]
+
+    def wait(self, stop_requested=lambda: False, poll_s: float = 0.1) -> str:
+        """Block until every simulator ended, a node died, or ``stop_requested()``; say which."""
+        while True:
+            if stop_requested():
+                return "stop requested"
+            for node in self.processes:
+                code = node.process.poll()
+                if code is not None and (node.name not in (SIMULATOR[0], COMPOSED) or code != 0):
+                    return f"{node.label} exited with {code}: {self.tail(node)}"
+            if self.simulators() and all(p.process.poll() == 0 for p in self.simulators()):
+                return "finished"
+            time.sleep(poll_s)
+
+    def stop(self, grace_s: float = 5.0) -> dict:
+        """SIGINT controllers and simulators, then recorders; kill what outlives the grace period."""
+        first = [p for p in self.processes if p.name != RECORDER[0]]
+        last = [p for p in self.processes if p.name == RECORDER[0]]
+        for group in (first, last):
+            for node in group:
+                if node.process.poll() is None:
+                    node.process.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + grace_s
+            for node in group:
+                try:
+                    node.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
+                except subprocess.TimeoutExpired:
+                    print(f"bringup: {node.label} outlived the {grace_s} s grace period; its stacks are in its "
+                          "log", file=sys.stderr)
+                    node.process.send_signal(signal.SIGUSR1)   # node_runtime.dump_stacks_on_request
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        node.process.wait(timeout=STACK_DUMP_WAIT_S)
+                    node.process.kill()
+                    node.process.wait()
+        return {node.label: node.process.returncode for node in self.processes}
+
+
+# Parameters rclpy declares on every node itself (not in our schemas).
+RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def node_schema(node: str):
+    """The declared parameters of one of the graph's nodes by its name (smc_1, plant_simulator, recorder,
+    ...), or None for a name the bringup does not start."""
+    from pam_joint_control.schema.node_parameters import ALLOCATOR, RECORDER, REFERENCE_GENERATOR, SMC
+    from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
+    schemas = {"reference_generator": REFERENCE_GENERATOR, "allocator": ALLOCATOR, "smc_1": SMC, "smc_2": SMC,
+               SIMULATOR[0]: PLANT_SIMULATOR, "recorder": RECORDER}
+    return schemas.get(node)
+
+
+def parse_overrides(items) -> dict:
+    """'node:param=value' strings into {node: {param: value}}, values as YAML scalars, checked against the
+    node's declared parameters before anything starts (a node would only log the rejection and run on
+    its default). A whole number for a float parameter (rate_hz=200) becomes that float, as rcl would
+    not convert it."""
+    from ruamel.yaml import YAML
+    overrides: dict = {}
+    for item in items or []:
+        try:
+            target, text = item.split("=", 1)
+            node, parameter = target.split(":", 1)
+        except ValueError:
+            raise SystemExit(f"--set {item!r}: expected node:parameter=value")
+        value = YAML(typ="safe").load(text)
+        schema = node_schema(node)
+        if schema is not None and parameter not in RCLPY_PARAMETERS and not parameter.startswith("qos_overrides."):
+            problem = schema.check(parameter, value)
+            if problem:
+                raise SystemExit(f"--set {item!r}: {problem}")
+            if schema.specs[parameter].value_type is float:
+                value = float(value)
+        overrides.setdefault(node, {})[parameter] = value
+    return overrides
+
+
+def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--config", type=Path, default=None, help="parameter YAML (default: the package's)")
+    parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--duration", type=float, default=0.0, help="simulated seconds (0: until Ctrl-C)")
+    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="fig7_torque_stiffness")
+    parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
+    parser.add_argument("--joints", type=int, default=1, help="joints side by side, each in its own namespace")
+    parser.add_argument("--namespace", default="", help="namespace of the joint (or prefix of joint_<k>)")
+    parser.add_argument("--log-dir", type=Path, default=Path("runs/latest/logs"))
+    parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
+    layout = parser.add_mutually_exclusive_group()
+    layout.add_argument("--composed", action="store_true", help="each joint's nodes in one process (the "
+                        "recorder apart)")
+    layout.add_argument("--composed-controllers", action="store_true", help="each joint's controller nodes in "
+                        "one process, the simulator in its own (as a hardware driver would be)")
+    return parser
+
+
+def spec_from_arguments(arguments) -> GraphSpec:
+    return GraphSpec(config=arguments.config or default_config(), clock_mode=arguments.clock_mode, duration_s=arguments.duration,
+                     scenario=arguments.scenario, duty_map=arguments.duty_map,
+                     record=getattr(arguments, "record", None), joints=arguments.joints,
+                     namespace=arguments.namespace, log_dir=arguments.log_dir,
+                     overrides=parse_overrides(arguments.set), composed=arguments.composed,
+                     controllers_composed=arguments.composed_controllers)
+
+
+class SignalFlag:
+    """While entered, SIGINT and SIGTERM only raise this flag; the previous handlers come back on exit."""
+
+    def __init__(self):
+        self.raised = False
+        self._previous = {}
+
+    def __enter__(self):
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            self._previous[signum] = signal.signal(signum, self)
+        return self
+
+    def __exit__(self, *_):
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+
+    def __call__(self, *_):
+        self.raised = True
+
+
+def run_graph(spec: GraphSpec) -> tuple[str, dict]:
+    """Start the graph, wait for the end or a signal, stop it; (reason, exit codes)."""
+    with SignalFlag() as flag:
+        bringup = Bringup(spec)
+        try:
+            bringup.start()
+            reason = bringup.wait(lambda: flag.raised)
+        except RuntimeError as error:
+            reason = str(error)
+        finally:
+            codes = bringup.stop()
+    return reason, codes
+
+
+def run_to_end(spec: GraphSpec) -> None:
+    """Run a graph of fixed duration to its end; RuntimeError naming the reason unless every node exited 0."""
+    reason, codes = run_graph(spec)
+    if reason != "finished" or any(code not in (0, None) for code in codes.values()):
+        raise RuntimeError(f"the graph ({spec.scenario}, {spec.clock_mode}) did not finish cleanly: {reason}; "
+                           f"exit codes {codes}")
+
+
+def main(argv=None) -> int:
+    parser = argument_parser()
+    parser.add_argument("--record", type=Path, default=None, help="record every topic to this bag folder")
+    arguments = parser.parse_args(argv)
+    try:
+        spec = spec_from_arguments(arguments)
+        print(f"bringup: {spec.joints} joint(s), {spec.clock_mode}, scenario {spec.scenario}, logs in {spec.log_dir}")
+        reason, codes = run_graph(spec)
+    except ValueError as error:
+        print(f"bringup: {error}", file=sys.stderr)
+        return 2
+    print(f"bringup: {reason}")
+    failed = {label: code for label, code in codes.items() if code not in (0, None)}
+    for label, code in failed.items():
+        print(f"bringup: {label} exited with {code}", file=sys.stderr)
+    return 0 if reason in ("finished", "stop requested") and not failed else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

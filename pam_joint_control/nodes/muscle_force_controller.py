@@ -1,0 +1,196 @@
+"""smc: the sliding-mode force controller of one muscle, publishing its two valves' duty cycles.
+
+Which muscle is the read-only parameter ``muscle_index`` (1 or 2); run one
+process per muscle, e.g. ``ros2 run pam_joint smc --ros-args -r __node:=smc_2
+-p muscle_index:=2``. One step per target; the target and the muscle's
+sensors (pressure and force, one message) must carry the same stamp in
+lockstep, and on the wall clock a step waits for its target's sample
+(input_sync). ``control_law`` pid runs
+the PID baseline in its place; open_loop steps on ``muscle_<i>/excitation``
+instead of the target and applies its u through the same duty map
+(identification).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.node import Node
+
+from pam_joint_control.ros.diagnostics import DiagnosticsReporter
+from pam_joint_control.core.health import ERROR, STALE, WARN, Health
+from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
+from pam_joint_control.core.setpoints import MuscleTarget
+from pam_joint_control.schema.node_parameters import SMC, force_loop_from
+from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.core.supervision import Watchdog, safe_duties
+from pam_joint_control.ros.hot_loop import HotLoop
+from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_msgs_py.topics import muscle_topics
+
+
+# A hardware driver may stamp the pressure sensors and the encoder a little apart: within half of the
+# paper's 1 ms control period they count as one sample.
+SAME_SAMPLE_TOLERANCE_NS = 500_000
+
+
+class MuscleForceController(Node):
+    def __init__(self, cli_args=None):
+        super().__init__("smc", cli_args=cli_args)
+        self.params = DeclaredParameters(self, SMC, on_change=self._configure)
+        self.loop = None
+        self._configure(())
+        # Load the compiled kernels (up to a second) now, not at the first control step.
+        spare = force_loop_from(self.params.values)
+        spare.update(0.0, MuscleTarget(0.0, 0.0, 0.0, 0.2), 0.0, 0.0)
+        spare.open_loop(0.0, 0.0)
+        self.rejections = RejectionLog(self.get_logger())
+        self.steps = 0
+        self.saturated_steps = 0
+        self.previous_stamp_ns = None
+        self.topics = muscle_topics(self.params["muscle_index"])
+        exact = bool(self.get_parameter("use_sim_time").value)
+        self.open_loop = self.params["control_law"] == "open_loop"
+        command_input = "excitation" if self.open_loop else "target"
+        # The target comes from the same sample as the sensors (one allocator hop later): on the wall clock a
+        # step waits for that sample's sensors if the target overtook them. The excitation has its own clock.
+        self.inputs = StampedInputs((command_input, "sensors"), trigger=command_input, exact=exact,
+                                    same_instant=() if self.open_loop else ("sensors",),
+                                    same_instant_tolerance_ns=SAME_SAMPLE_TOLERANCE_NS)
+        self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
+        self.state_publisher = (create_publisher(self, self.topics["controller_state"])
+                                if self.params["publish_controller_state"] else None)
+        self.cached_duty = None
+        self.hot = HotLoop(self)
+        if self.open_loop:
+            self.hot.subscribe(self.topics["excitation"], self._on_excitation, raw=True)
+        else:
+            self.hot.subscribe(self.topics["target"], self._on_target, raw=True)
+        self.hot.subscribe(self.topics["sensors"], self._on_sensors, raw=True)
+        self.sensor_watchdog = Watchdog(self.params["sensor_timeout_s"])
+        self.health = Health()
+        self.saturated_at_last_report = 0
+        self.steps_at_last_report = 0
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.hot.every(0.01, self._watch_sensors)
+
+    def _configure(self, changed) -> None:
+        """(Re)build the force loop from the parameters, keeping the integral (bumpless)."""
+        values = self.params.values
+        if "sensor_timeout_s" in changed:
+            self.sensor_watchdog.timeout_s = values["sensor_timeout_s"]
+        integral = self.loop.law.integral_pa if self.loop is not None else 0.0
+        self.loop = force_loop_from(values)
+        self.loop.law.integral_pa = integral
+
+    def _on_target(self, data: bytes) -> None:
+        unpacked = self.rejections.decode(self.topics["target"], data)
+        if unpacked is not None:
+            stamp_ns, (force, pressure, pressure_rate, length, _projected) = unpacked
+            self._offer("target", stamp_ns, MuscleTarget(force, pressure, pressure_rate, length))
+
+    def _on_excitation(self, data: bytes) -> None:
+        unpacked = self.rejections.decode(self.topics["excitation"], data)
+        if unpacked is not None:
+            stamp_ns, (control_input, _frequency) = unpacked
+            self._offer("excitation", stamp_ns, control_input)
+
+    def _on_sensors(self, data: bytes) -> None:
+        topic = self.topics["sensors"].name
+        unpacked = self.rejections.decode(self.topics["sensors"], data)
+        if unpacked is None:
+            return
+        stamp_ns, (pressure, force) = unpacked
+        supply = self.params["supply_pressure_pa"]
+        if not math.isfinite(pressure) or not (-0.5 * supply <= pressure <= 2.0 * supply):
+            self.rejections.reject(topic, "pressure not finite or far outside [0, supply]")
+            return
+        if self.sensor_watchdog.feed(time.monotonic()):
+            self.get_logger().info("sensor data back: control resumed")
+            self.health.clear("sensor_watchdog")
+            self.diagnostics.publish_if_changed()
+        self._offer("sensors", stamp_ns, (pressure, force))
+
+    def _offer(self, name: str, stamp_ns: int, value) -> None:
+        if self.rejections.from_the_future_of(name, stamp_ns, self.get_clock()):
+            return
+        result = self.inputs.offer(name, stamp_ns, value)
+        if result.verdict == NEW:
+            self._step(result.stamp_ns, result.values)
+        elif result.verdict == REPEAT and self.cached_duty is not None:
+            self.duty_publisher.publish(self.cached_duty)
+        elif result.verdict == OUT_OF_ORDER:
+            self.rejections.reject(name, "stamp older than the last one")
+
+    def _step(self, stamp_ns: int, values: dict) -> None:
+        if self.sensor_watchdog.tripped and not self.inputs.exact:
+            # Pressure readings stopped (another input may still arrive): no step on stale data; the
+            # integral stays frozen until fresh pressure readings return. In lockstep a step only runs
+            # on the sensors of its own stamp, never stale: there the watchdog trips when the simulator
+            # waits for this very step (a slow allocator), and refusing it would lose the step.
+            self._publish_safe()
+            return
+        dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
+        self.previous_stamp_ns = stamp_ns
+        pressure, force = values["sensors"]
+        if self.open_loop:
+            command = self.loop.open_loop(values["excitation"], pressure)
+        else:
+            command = self.loop.update(dt_s, values["target"], pressure, force)
+        duty = self.topics["valve_duty"].layout.serialize(stamp_ns, (command.inlet_duty, command.exhaust_duty))
+        self.duty_publisher.publish(duty)
+        self.cached_duty = duty
+        law = command.law
+        if self.state_publisher is not None and self.state_publisher.subscription_count():   # analysis only
+            self.state_publisher.publish(self.topics["controller_state"].layout.serialize(
+                stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
+                           self.loop.law.integral_pa)))
+        self.steps += 1
+        self.saturated_steps += law.saturated
+
+    def _publish_safe(self) -> None:
+        stamp_ns = self.previous_stamp_ns or 0
+        self.duty_publisher.publish(self.topics["valve_duty"].layout.serialize(
+            stamp_ns, safe_duties(self.params["safe_valve_state"])))
+
+    def _watch_sensors(self) -> None:
+        if self.sensor_watchdog.check(time.monotonic()):
+            state = self.params["safe_valve_state"]
+            self._publish_safe()
+            self.get_logger().error(f"no sensor data for {self.sensor_watchdog.timeout_s} s: valves to {state}")
+            self.health.set("sensor_watchdog", ERROR, f"sensor watchdog tripped: valves {state}")
+            self.diagnostics.publish_if_changed()
+
+    def _refresh_health(self) -> None:
+        h = self.health
+        h.counters.update(steps=self.steps, saturated_steps=self.saturated_steps,
+                          watchdog_trips=self.sensor_watchdog.trips, integral_pa=round(self.loop.law.integral_pa, 3),
+                          waits_for_own_sensors=self.inputs.same_instant_waits,
+                          ran_without_own_sensors=self.inputs.same_instant_given_up)
+        self.rejections.report(h)
+        steps = self.steps - self.steps_at_last_report
+        saturated = self.saturated_steps - self.saturated_at_last_report
+        self.steps_at_last_report, self.saturated_at_last_report = self.steps, self.saturated_steps
+        if saturated:
+            h.set("saturated", WARN, f"control input saturated in {saturated} of {steps} steps")
+        else:
+            h.clear("saturated")
+        if self.sensor_watchdog.last_fed_s is None:
+            h.set("no_data", STALE, "no sensor data yet")
+        else:
+            h.clear("no_data")
+
+    def shutdown(self) -> None:
+        self._publish_safe()   # leave the valves safe for a driver that applies every command
+        self.get_logger().info(f"smc muscle {self.params['muscle_index']}: {self.steps} steps, "
+                               f"{self.saturated_steps} saturated, {self.rejections.total} messages rejected")
+
+
+def main(args=None) -> int:
+    return run_node(MuscleForceController, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

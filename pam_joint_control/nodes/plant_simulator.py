@@ -1,0 +1,334 @@
+"""plant_simulator: valves, muscles, joint, encoder and sensors; the node a hardware driver replaces.
+
+It consumes what a valve driver would (per-muscle inlet/exhaust duty) and
+publishes what real sensors would (encoder JointState; each muscle's pressure
+and load cell force, sampled together), plus its true state and counters on topics of their own.
+
+clock_mode lockstep: it owns /clock (a tick every clock_period_s of simulated
+time) and advances one control period only when both muscles' duties for the
+current step have arrived. A step whose
+duties do not come within lockstep_timeout_s is re-sent once (a lost
+message), then counted as a timeout; the silent muscle's valves go to the safe
+state and lockstep goes on without it until its controller sends again.
+clock_mode realtime: a wall-clock timer steps the plant with the latest duties.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+from rclpy.node import Node
+
+from pam_joint_control.ros.diagnostics import DiagnosticsReporter
+from pam_joint_control.core.health import ERROR, WARN, Health
+from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.core.supervision import safe_duties
+from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.hot_loop import HotLoop
+from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
+from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, MUSCLE_SENSORS_LAYOUT, PLANT_STATUS, TRUE_STATE, LayoutError,
+                                      muscle_topics)
+from pam_joint_sim.command_timing import CommandTiming, periods_elapsed
+from pam_joint_sim.plant import JointPlant
+from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
+
+_STATUS_PERIOD_NS = 100_000_000   # counters every 0.1 s of simulated time
+_STARTUP_RESEND_S = 0.2
+
+
+class PlantSimulator(Node):
+    def __init__(self, cli_args=None):
+        super().__init__("plant_simulator", cli_args=cli_args)
+        self.params = DeclaredParameters(self, PLANT_SIMULATOR)
+        self.plant = JointPlant(plant_parameters_from(self.params.values))
+        # Load the compiled kernels (up to a second) now, on a spare plant, not at the first step.
+        spare = JointPlant(self.plant.params)
+        spare.set_duties(0, 0.0, 0.0)
+        spare.step()
+        spare.read_sensors()
+        spare.true_state()
+        self.lockstep = self.params["clock_mode"] == "lockstep"
+        self.rejections = RejectionLog(self.get_logger())
+        self.lockstep_timeouts = 0
+        self.rejected_duty_commands = 0
+        self.both_open_commands = 0
+        self.steps = 0
+        self.geometry = self.plant.geometry
+        self.muscle_topics = [muscle_topics(i) for i in (1, 2)]
+        self.latest_duty_stamp_ns = [-1, -1]
+        self.clock_publisher = create_publisher(self, CLOCK) if self.lockstep else None
+        self.clock_period_ns = int(round(self.params["clock_period_s"] * 1e9))
+        self.joint_publisher = create_publisher(self, JOINT_STATES)
+        self.sensor_publishers = [create_publisher(self, t["sensors"]) for t in self.muscle_topics]
+        self.truth_publisher = create_publisher(self, TRUE_STATE)
+        self.status_publisher = create_publisher(self, PLANT_STATUS)
+        self.hot = HotLoop(self)
+        self.duty_subscriptions = [
+            self.hot.subscribe(t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True)
+            for i, t in enumerate(self.muscle_topics)]
+        self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
+        self.wall_origin_ns = None
+        self.realtime_origin_ns = 0   # time.monotonic_ns() at which the first real-time sample is due
+        self.finished = False
+        self.stepping_started = None
+        self.stepping_ended = None
+        self.sent_step = None   # (stamp_ns, [(publisher, bytes)]) of the last step published
+        self.timing = CommandTiming(self.params["control_period_s"])   # real time: sensor-to-duty latency
+        self.commanding = [True, True]      # False: that muscle's valves are in the safe state
+        self.last_duty_wall = [None, None]
+        self.command_watchdog_trips = 0
+        self.last_timeout_wall = -1e9
+        self.health = Health()
+        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+
+    # -- duties in -------------------------------------------------------------------------
+    def _on_duty(self, index: int, data: bytes) -> None:
+        topic = self.muscle_topics[index]["valve_duty"]
+        try:
+            stamp_ns, (inlet, exhaust) = topic.layout.deserialize(data)
+        except LayoutError as error:   # non-finite duties are not rejected here: check_valve_duties closes the valves
+            self.rejections.reject(topic.name, str(error))
+            self.rejected_duty_commands += 1
+            return
+        now_ns = self.plant.time_ns if self.lockstep else self.get_clock().now().nanoseconds
+        if self.rejections.from_the_future(topic.name, stamp_ns, now_ns):
+            self.rejected_duty_commands += 1
+            return
+        if stamp_ns <= self.latest_duty_stamp_ns[index]:
+            # A re-send of a step already applied (identical), or a controller's own watchdog output
+            # for it: the command that stands is the newest by stamp; this driver has its own watchdog.
+            return
+        if not self.lockstep:
+            self.timing.duty_arrived(stamp_ns, index, time.monotonic())
+        check = self.plant.set_duties(index, inlet, exhaust)
+        if check.rejected_reason:
+            self.rejections.reject(topic.name, check.rejected_reason)
+            self.rejected_duty_commands += 1
+            self.both_open_commands += check.rejected_reason == "both valves commanded open"
+        self.latest_duty_stamp_ns[index] = stamp_ns
+        self.last_duty_wall[index] = time.monotonic()
+        if not self.commanding[index]:
+            self.commanding[index] = True
+            self.get_logger().info(f"muscle {index + 1}: commands back, valves under control again")
+            self.health.clear(f"muscle_{index + 1}_safe")
+            self.diagnostics.publish_if_changed()
+
+    def _go_safe(self, index: int, why: str) -> None:
+        """Valve-driver watchdog: this muscle's valves to the safe state until its commands return."""
+        if not self.commanding[index]:
+            return
+        state = self.params["safe_valve_state"]
+        self.commanding[index] = False
+        self.command_watchdog_trips += 1
+        self.plant.set_duties(index, *safe_duties(state))
+        self.get_logger().error(f"muscle {index + 1}: {why}: valves {state}")
+        self.health.set(f"muscle_{index + 1}_safe", ERROR, f"muscle {index + 1} without commands: valves {state}")
+        self.diagnostics.publish_if_changed()
+
+    # -- sensors out -----------------------------------------------------------------------
+    def _publish_step(self, stamp_ns: int) -> None:
+        """Sample the sensors once for this stamp and publish; a re-send of the same stamp repeats the bytes.
+
+        Sampling again would draw new noise and shift the noise stream, so a run that needed a
+        re-send (slow discovery at start-up, a lost message) would no longer be deterministic.
+        """
+        if self.sent_step is not None and self.sent_step[0] == stamp_ns:
+            for publisher, data in self.sent_step[1]:
+                publisher.publish(data)
+            return
+        outgoing = []
+        if self.clock_publisher is not None and stamp_ns % self.clock_period_ns < self.plant.step_ns:
+            outgoing.append((self.clock_publisher, serialize_clock(stamp_ns)))
+        readings = self.plant.read_sensors()
+        effort = self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])
+        outgoing.append((self.joint_publisher, self.joint_state_codec.serialize(
+            stamp_ns, readings.angle_rad, readings.velocity_rad_per_s, effort)))
+        for i in range(2):
+            outgoing.append((self.sensor_publishers[i], MUSCLE_SENSORS_LAYOUT.serialize(
+                stamp_ns, (readings.pressures_pa[i], readings.forces_n[i]))))
+        if self.truth_publisher.subscription_count():   # analysis only: nothing built for no reader
+            truth = self.plant.true_state()
+            outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
+                truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
+                truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions))))
+        for publisher, data in outgoing:
+            publisher.publish(data)
+        self.sent_step = (stamp_ns, outgoing)
+
+    def _publish_status(self, stamp_ns: int) -> None:
+        self.status_publisher.publish(PLANT_STATUS.layout.serialize(stamp_ns, (
+            float(self.steps), float(self.lockstep_timeouts), float(self.rejected_duty_commands),
+            float(self.both_open_commands), float(self.plant.both_open_steps), self.plant.max_pressure_pa,
+            float(self.finished), float(not self.commanding[0]), float(not self.commanding[1]),
+            float(self.command_watchdog_trips))))
+
+    def _advance(self, stamp_ns: int) -> None:
+        self.plant.step()
+        self.steps += 1
+        if self.plant.time_ns % _STATUS_PERIOD_NS < self.plant.step_ns:
+            self._publish_status(stamp_ns)
+
+    # -- lockstep --------------------------------------------------------------------------
+    def _wait_for_graph(self, executor, stop) -> bool:
+        """Before step 0: every duty topic has a publisher, every sensor topic its subscribers."""
+        deadline = time.monotonic() + self.params["startup_timeout_s"]
+        needed = self.params["min_subscribers"]
+        joint_needed = self.params["min_joint_states_subscribers"]
+        required = [(self.joint_publisher, needed if joint_needed < 0 else joint_needed)]
+        required += [(p, needed) for p in self.sensor_publishers]
+        def ready() -> bool:
+            return (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
+                    and all(p.get_subscription_count() >= count for p, count in required))
+        return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
+
+    def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
+        """Until every commanding muscle sent its duties for ``stamp_ns`` (if none does: any muscle)."""
+        latest, commanding = self.latest_duty_stamp_ns, self.commanding
+
+        def arrived() -> bool:
+            if commanding[0] and commanding[1]:   # the usual case, asked once or twice a step
+                return latest[0] >= stamp_ns and latest[1] >= stamp_ns
+            waited = [i for i in (0, 1) if commanding[i]] or [0, 1]
+            done = [latest[i] >= stamp_ns for i in waited]
+            return all(done) if any(commanding) else any(done)
+        return self.hot.run(executor, stop, until=arrived, timeout_s=timeout_s)
+
+    def run(self, executor, stop) -> int:
+        # Both modes: start only once the controllers (and a recorder, if asked) are connected.
+        if not self._wait_for_graph(executor, stop):
+            if not stop.requested:
+                self.get_logger().error("controllers did not appear within startup_timeout_s")
+                return 2
+            return 0
+        if not self.lockstep:
+            self.stepping_started = time.monotonic()
+            self.get_logger().info("graph connected: real-time stepping started")
+            self.realtime_origin_ns = self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
+            self.hot.run(executor, stop, until=lambda: self.finished)
+            return 0
+        self.stepping_started = time.monotonic()
+        self.get_logger().info("graph connected: lockstep stepping started")
+        with self.hot.holding_handles():   # the loop runs in one piece per step: hold its handles throughout
+            early_exit = self._run_lockstep(executor, stop)
+        if early_exit is not None:
+            return early_exit
+        self.finished = True
+        self.stepping_ended = time.monotonic()
+        self._publish_status(self.plant.time_ns)
+        return 0
+
+    def _run_lockstep(self, executor, stop) -> int | None:
+        """Step until the duration or a stop (None); before the first step closed, the exit code instead:
+        2 if it never did within startup_timeout_s, 0 if stopped meanwhile."""
+        duration_ns = int(round(self.params["duration_s"] * 1e9))
+        timeout_s = self.params["lockstep_timeout_s"]
+        startup_deadline = time.monotonic() + self.params["startup_timeout_s"]
+        while not stop.requested:
+            stamp_ns = self.plant.time_ns
+            self._publish_step(stamp_ns)
+            if duration_ns and stamp_ns >= duration_ns:
+                # The last sensors out: stay until their duties come back (the step closes as every other
+                # does), so no controller is stopped with them unread and no reader loses them to this
+                # process ending while the middleware still delivers.
+                self._wait_for_duties(executor, stop, stamp_ns, timeout_s)
+                break
+            if self.steps == 0:
+                # Discovery between the other nodes may still be under way: re-send step 0 until it closes.
+                while not self._wait_for_duties(executor, stop, stamp_ns, _STARTUP_RESEND_S):
+                    if stop.requested:
+                        return 0   # asked to stop while the graph was still connecting: a clean stop
+                    if time.monotonic() > startup_deadline:
+                        self.get_logger().error("first lockstep step never closed within startup_timeout_s")
+                        return 2
+                    self._publish_step(stamp_ns)
+            elif not self._wait_for_duties(executor, stop, stamp_ns, timeout_s):
+                if stop.requested:
+                    break
+                self._publish_step(stamp_ns)   # one re-send, in case a message was lost
+                if not self._wait_for_duties(executor, stop, stamp_ns, timeout_s) and not stop.requested:
+                    self.lockstep_timeouts += 1
+                    self.last_timeout_wall = time.monotonic()
+                    for i in (0, 1):
+                        if self.commanding[i] and self.latest_duty_stamp_ns[i] < stamp_ns:
+                            self._go_safe(i, f"no duties for t={stamp_ns * 1e-9:.3f} s within "
+                                             f"{2 * timeout_s:g} s (lockstep goes on without it)")
+            self._advance(stamp_ns)
+        return None
+
+    # -- real time -------------------------------------------------------------------------
+    def _on_realtime_tick(self) -> None:
+        """Keep the plant on the wall clock: step every control period that has passed (a late tick catches
+        up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid."""
+        now_ns = time.monotonic_ns()
+        now = now_ns * 1e-9
+        due_steps = periods_elapsed(now_ns, self.realtime_origin_ns, self.plant.step_ns)
+        if self.wall_origin_ns is None:
+            # Wall time of the grid's origin: the samples' stamps are origin + plant time, on the 1 ms grid.
+            self.wall_origin_ns = self.get_clock().now().nanoseconds - due_steps * self.plant.step_ns
+            self.last_duty_wall = [now, now]   # arm the command watchdogs
+        first_sample = self.sent_step is None
+        if not first_sample and due_steps <= self.steps:
+            return   # this period's sensors are already out
+        timeout_s = self.params["command_timeout_s"]
+        for i in (0, 1):
+            if self.commanding[i] and now - self.last_duty_wall[i] > timeout_s:
+                self._go_safe(i, f"no duty command for {timeout_s:g} s")
+        awaited = [i for i in (0, 1) if self.commanding[i]]
+        duration_ns = int(round(self.params["duration_s"] * 1e9))
+        missed = 0
+        while self.steps < due_steps and not (duration_ns and self.plant.time_ns >= duration_ns):
+            self._advance(self.wall_origin_ns + self.plant.time_ns)
+            missed += 1
+        unsampled = missed if first_sample else missed - 1   # the periods passed without a sample of their own
+        if awaited and unsampled > 0:
+            self.timing.skipped(unsampled)
+        stamp_ns = self.wall_origin_ns + self.plant.time_ns
+        self._publish_step(stamp_ns)
+        last = bool(duration_ns) and self.plant.time_ns >= duration_ns
+        # The last sample closes the run: no period follows it for a duty to act in, so it is not scored (it
+        # was, as one period too many, whenever the summary came a period after it).
+        self.timing.sensors_sent(stamp_ns, time.monotonic(), () if last else awaited)
+        if last:
+            self.finished = True
+            self.stepping_ended = time.monotonic()
+            self._publish_status(stamp_ns)
+
+    def _refresh_health(self) -> None:
+        h = self.health
+        h.counters.update(steps=self.steps, simulated_s=round(self.plant.time_s, 3),
+                          lockstep_timeouts=self.lockstep_timeouts, command_watchdog_trips=self.command_watchdog_trips,
+                          rejected_duty_commands=self.rejected_duty_commands,
+                          max_pressure_kpa=round(self.plant.max_pressure_pa / 1e3, 2))
+        self.rejections.report(h)
+        if time.monotonic() - self.last_timeout_wall <= 1.0:
+            h.set("lockstep_timeout", WARN, "lockstep step timed out in the last second")
+        else:
+            h.clear("lockstep_timeout")
+
+    def shutdown(self) -> None:
+        wall_s = (self.stepping_ended or time.monotonic()) - self.stepping_started if self.stepping_started else 0.0
+        if self.params["summary_path"]:
+            summary = {"steps": self.steps, "simulated_s": self.plant.time_s, "stepping_wall_s": wall_s,
+                       "lockstep_timeouts": self.lockstep_timeouts,
+                       "rejected_duty_commands": self.rejected_duty_commands,
+                       "max_pressure_pa": self.plant.max_pressure_pa, "clock_mode": self.params["clock_mode"],
+                       "final_pressures_pa": [m.pressure_pa for m in self.plant.muscles],
+                       "final_angle_rad": self.plant.angle_rad}
+            if not self.lockstep:
+                summary["realtime"] = self.timing.summary(time.monotonic(), wall_s)
+            with open(self.params["summary_path"], "w") as handle:
+                json.dump(summary, handle, indent=2)
+        self.get_logger().info(
+            f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
+            f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "
+            f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa")
+
+
+def main(args=None) -> int:
+    return run_node(PlantSimulator, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

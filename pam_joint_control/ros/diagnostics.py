@@ -1,0 +1,47 @@
+"""rclpy glue: publish a node's Health on /diagnostics at 1 Hz and whenever its summary changes."""
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from pam_joint_control.core.health import Health
+from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_msgs_py.topics import DIAGNOSTICS
+
+
+class DiagnosticsReporter:
+    def __init__(self, node, hot_loop, health: Health, refresh=None, period_s: float = 1.0):
+        """``refresh()`` (optional) updates conditions and counters just before each publish."""
+        self.node = node
+        self.health = health
+        self.refresh = refresh
+        self.publisher = create_publisher(node, DIAGNOSTICS)
+        self.name = node.get_fully_qualified_name()
+        self.last_summary = None
+        self.last_publish = 0.0
+        hot_loop.every(period_s, self.publish)
+
+    def publish(self) -> None:
+        if self.refresh is not None:
+            self.refresh()
+        level, message = self.health.summary()
+        status = DiagnosticStatus()
+        status.level = bytes([level])
+        status.name = self.name
+        status.message = message
+        status.hardware_id = "pam_joint"
+        status.values = [KeyValue(key=key, value=str(value)) for key, value in self.health.counters.items()]
+        status.values += [KeyValue(key=f"condition.{key}", value=text)
+                          for key, (_, text) in self.health.conditions.items()]
+        array = DiagnosticArray()
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        array.status = [status]
+        self.publisher.publish(array)
+        self.last_summary = (level, message)
+        self.last_publish = time.monotonic()
+
+    def publish_if_changed(self) -> None:
+        """Call after a condition changed: publishes at once if the summary differs from the last one."""
+        if self.health.summary() != self.last_summary:
+            self.publish()

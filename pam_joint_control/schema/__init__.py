@@ -1,0 +1,2 @@
+"""Parameters declared once: each node's schema (type, default, bounds, unit, description), the YAML
+reader that resolves them as rcl does, and the named scenarios. No rclpy."""

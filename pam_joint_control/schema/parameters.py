@@ -1,0 +1,102 @@
+"""Parameters declared once: type, default, range, unit, description; validation derived from it.
+
+The rclpy glue (declared_parameters.py) declares ROS parameters from these specs
+and rejects invalid sets with the reason :meth:`ParameterSpec.check` gives;
+the README's parameter tables are printed from the same specs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter. The type is the default's type (bool, int, float or str).
+
+    Attributes:
+        minimum, maximum: inclusive bounds for numbers (None: unbounded).
+        choices: allowed values for strings (empty: any).
+        read_only: fixed once the node runs (topology, geometry).
+    """
+
+    name: str
+    default: object
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple = ()
+    read_only: bool = False
+
+    @property
+    def value_type(self) -> type:
+        return type(self.default)
+
+    def allowed(self) -> str:
+        """The allowed range or set, in words."""
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.value_type is bool:
+            return "true or false"
+        low = "-inf" if self.minimum is None else f"{self.minimum:g}"
+        high = "inf" if self.maximum is None else f"{self.maximum:g}"
+        return f"[{low}, {high}]"
+
+    def check(self, value) -> str:
+        """'' if ``value`` is acceptable, else the reason, naming parameter, value and range."""
+        expected = self.value_type
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
+            return f"{self.name}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
+        if expected in (int, float):
+            if not math.isfinite(value):
+                return f"{self.name}={value!r} is not finite; allowed {self.allowed()} {self.unit}".rstrip()
+            if (self.minimum is not None and value < self.minimum) or (
+                    self.maximum is not None and value > self.maximum):
+                return f"{self.name}={value!r} outside {self.allowed()} {self.unit}".rstrip()
+        if self.choices and value not in self.choices:
+            return f"{self.name}={value!r} is not {self.allowed()}"
+        return ""
+
+
+class ParameterSchema:
+    """An ordered set of specs for one node."""
+
+    def __init__(self, *groups):
+        self.specs = {}
+        for group in groups:
+            for spec in group:
+                self.specs[spec.name] = spec
+
+    def __iter__(self):
+        return iter(self.specs.values())
+
+    def __contains__(self, name) -> bool:
+        return name in self.specs
+
+    def defaults(self) -> dict:
+        return {spec.name: spec.default for spec in self}
+
+    def check(self, name: str, value) -> str:
+        spec = self.specs.get(name)
+        return f"unknown parameter {name!r}" if spec is None else spec.check(value)
+
+    def resolve(self, overrides: dict) -> dict:
+        """Defaults updated by ``overrides``; raises ValueError listing every invalid entry."""
+        values = self.defaults()
+        problems = [self.check(name, value) for name, value in overrides.items()]
+        problems = [p for p in problems if p]
+        if problems:
+            raise ValueError("; ".join(problems))
+        for name, value in overrides.items():
+            values[name] = float(value) if self.specs[name].value_type is float else value
+        return values
+
+    def markdown_table(self) -> str:
+        lines = ["| parameter | default | unit | range | live | description |", "|---|---|---|---|---|---|"]
+        for spec in self:
+            lines.append(f"| `{spec.name}` | `{spec.default!r}` | {spec.unit or '-'} | {spec.allowed()} | "
+                         f"{'no' if spec.read_only else 'yes'} | {spec.description} |")
+        return "\n".join(lines)

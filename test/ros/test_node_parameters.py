@@ -1,0 +1,56 @@
+"""A running node refuses an invalid parameter with a reason and keeps the old value (in-process rclpy)."""
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+from pam_joint_control.nodes.muscle_force_controller import MuscleForceController
+
+
+@pytest.fixture
+def smc_node():
+    rclpy.init(args=["--ros-args", "-r", "__node:=smc_test", "-p", "switching_gain:=5.0"])
+    node = MuscleForceController()
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def test_invalid_startup_value_is_rejected_and_default_kept(smc_node):
+    assert smc_node.params["switching_gain"] == 0.1
+    assert smc_node.params.rejections == 1
+
+
+def test_live_change_validated_and_applied_between_steps(smc_node):
+    result = smc_node.set_parameters([Parameter("switching_gain", value=1.5)])[0]
+    assert not result.successful   # rclpy's range check (from our descriptor) or ours: both name it all
+    assert "switching_gain" in result.reason and "1.5" in result.reason and "1.0" in result.reason
+    assert smc_node.loop.law.gains.switching_gain == 0.1
+    smc_node.loop.law.integral_pa = 123.0
+    assert smc_node.set_parameters([Parameter("switching_gain", value=0.2)])[0].successful
+    assert smc_node.loop.law.gains.switching_gain == 0.2
+    assert smc_node.loop.constants["switching_gain"][0] == 0.2   # what the compiled loop reads
+    assert smc_node.loop.law.integral_pa == 123.0          # bumpless: the integral survives the rebuild
+    assert not smc_node.set_parameters([Parameter("muscle_index", value=2)])[0].successful   # read-only
+    result = smc_node.set_parameters([Parameter("duty_map", value="bang_bang")])[0]
+    assert not result.successful and "duty_map='bang_bang' is not one of" in result.reason
+    assert smc_node.params["duty_map"] == "averaging"
+
+
+def test_simulator_resends_a_step_byte_for_byte_without_new_noise():
+    """A lockstep re-send must not draw new sensor noise, or the run would depend on timing."""
+    from pam_joint_control.nodes.plant_simulator import PlantSimulator
+    rclpy.init(args=["--ros-args", "-r", "__node:=plant_simulator_test"])
+    try:
+        node = PlantSimulator()
+        node._publish_step(0)
+        first = [data for _, data in node.sent_step[1]]
+        drawn = node.plant.noise_samples_drawn
+        node._publish_step(0)
+        assert node.plant.noise_samples_drawn == drawn == 1
+        assert [data for _, data in node.sent_step[1]] == first
+        node.plant.step()
+        node._publish_step(node.plant.time_ns)
+        assert node.plant.noise_samples_drawn == drawn + 1
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
