@@ -1,4 +1,5 @@
 """ament_python package pam_joint; also installs with pip into a plain virtualenv."""
+
 from glob import glob
 
 from setuptools import find_packages, setup

@@ -9,11 +9,12 @@ the stamp and the numbers in known places. ``serialize`` fills the frame;
 frame_id, more joints, big endian) through rclpy, so every valid message is
 accepted. test_topics.py checks both against rclpy's own serialization.
 """
+
 from __future__ import annotations
 
 import struct
 
-ENCAPSULATION = b"\x00\x01\x00\x00"   # CDR little endian, no options
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian, no options
 _STAMP = struct.Struct("<iI")
 
 
@@ -47,29 +48,61 @@ class JointStateCodec:
         body = _string(b"\0" * 8, frame_id)
         body = _pad(body, 4) + struct.pack("<I", 1)
         body = _string(body, joint_name)
-        self.head = _pad(_pad(body, 4) + struct.pack("<I", 1), 8)[8:]      # ... position count, aligned
-        self.between = struct.pack("<I", 1) + b"\0" * 4                   # next count, then align to 8
+        self.head = _pad(_pad(body, 4) + struct.pack("<I", 1), 8)[
+            8:
+        ]  # ... position count, aligned
+        self.between = struct.pack("<I", 1) + b"\0" * 4  # next count, then align to 8
         # The whole frame as one struct: encapsulation, stamp, head, position, between, velocity, between, effort.
-        self._frame = struct.Struct(f"<4siI{len(self.head)}sd{len(self.between)}sd{len(self.between)}sd")
+        self._frame = struct.Struct(
+            f"<4siI{len(self.head)}sd{len(self.between)}sd{len(self.between)}sd"
+        )
         self.size = self._frame.size
 
     def serialize(self, stamp_ns: int, position: float, velocity: float, effort: float) -> bytes:
-        return self._frame.pack(ENCAPSULATION, *_stamp_fields(stamp_ns), self.head, position, self.between,
-                                velocity, self.between, effort)
+        return self._frame.pack(
+            ENCAPSULATION,
+            *_stamp_fields(stamp_ns),
+            self.head,
+            position,
+            self.between,
+            velocity,
+            self.between,
+            effort,
+        )
 
     def parse(self, data: bytes):
         """(stamp_ns, position, velocity, effort) of the first joint of any serialized JointState (nan where
-        a field is empty)."""
+        a field is empty).
+        """
         if len(data) == self.size:
-            encapsulation, seconds, nanoseconds, head, position, between, velocity, between_2, effort = (
-                self._frame.unpack(data))
-            if (encapsulation == ENCAPSULATION and head == self.head and between == between_2 == self.between):
+            (
+                encapsulation,
+                seconds,
+                nanoseconds,
+                head,
+                position,
+                between,
+                velocity,
+                between_2,
+                effort,
+            ) = self._frame.unpack(data)
+            if (
+                encapsulation == ENCAPSULATION
+                and head == self.head
+                and between == between_2 == self.between
+            ):
                 return _stamp_ns(seconds, nanoseconds), position, velocity, effort
         from rclpy.serialization import deserialize_message
         from sensor_msgs.msg import JointState
+
         message = deserialize_message(data, JointState)
 
         def first(values):
             return float(values[0]) if len(values) else float("nan")
-        return (_stamp_ns(message.header.stamp.sec, message.header.stamp.nanosec), first(message.position),
-                first(message.velocity), first(message.effort))
+
+        return (
+            _stamp_ns(message.header.stamp.sec, message.header.stamp.nanosec),
+            first(message.position),
+            first(message.velocity),
+            first(message.effort),
+        )

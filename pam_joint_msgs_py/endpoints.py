@@ -8,6 +8,7 @@ mismatches cannot arise between our nodes, and the hot loop skips them.
 Publishers come wrapped in :class:`ContractPublisher`, which a composed graph
 (all nodes in one process) can short-cut to the subscribers in that process.
 """
+
 from __future__ import annotations
 
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -52,7 +53,7 @@ class ContractPublisher:
             if self.subscription_count() <= self._local_readers:
                 self._deliver(message)
                 return
-            self._deliver = None   # a reader outside: the middleware from now on
+            self._deliver = None  # a reader outside: the middleware from now on
         self.publisher.publish(message)
 
     def __getattr__(self, name):
@@ -60,8 +61,14 @@ class ContractPublisher:
 
 
 def create_publisher(node, topic, profile=qos.CONTROL) -> ContractPublisher:
-    publisher = ContractPublisher(node.create_publisher(
-        topic.msg_type, topic.name, profile, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)))
+    publisher = ContractPublisher(
+        node.create_publisher(
+            topic.msg_type,
+            topic.name,
+            profile,
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False),
+        )
+    )
     if not hasattr(node, "contract_publishers"):
         node.contract_publishers = []
     node.contract_publishers.append(publisher)
@@ -73,7 +80,15 @@ def contract_publishers(node) -> list:
     return getattr(node, "contract_publishers", [])
 
 
-def create_subscription(node, topic, callback, profile=qos.CONTROL, raw: bool = False, callback_group=None):
-    return node.create_subscription(topic.msg_type, topic.name, callback, profile, raw=raw,
-                                    callback_group=callback_group,
-                                    event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+def create_subscription(
+    node, topic, callback, profile=qos.CONTROL, raw: bool = False, callback_group=None
+):
+    return node.create_subscription(
+        topic.msg_type,
+        topic.name,
+        callback,
+        profile,
+        raw=raw,
+        callback_group=callback_group,
+        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+    )

@@ -7,6 +7,7 @@ dimension whose label lists the fields, e.g.
 ``stamp_sec,stamp_nanosec,inlet_duty,exhaust_duty``. ``unpack`` checks size
 and label, so a message of another layout is rejected, never misread.
 """
+
 from __future__ import annotations
 
 import math
@@ -52,7 +53,7 @@ class ArrayLayout:
         body = struct.pack("<II", 1, len(label)) + label
         body += b"\0" * (-len(body) % 4)
         body += struct.pack("<IIII", len(self.fields), len(self.fields), 0, len(self.fields))
-        body += b"\0" * (-len(body) % 8)   # float64 aligns to 8 from the start of the body
+        body += b"\0" * (-len(body) % 8)  # float64 aligns to 8 from the start of the body
         return b"\x00\x01\x00\x00" + body
 
     @cached_property
@@ -70,8 +71,12 @@ class ArrayLayout:
         rclpy converts a message object to C before the middleware serializes it; handing it the
         bytes skips that, about a third of a publish's CPU here (test_topics checks the bytes).
         """
-        return self._cdr_message.pack(self._cdr_prefix, float(stamp_ns // 1_000_000_000),
-                                      float(stamp_ns % 1_000_000_000), *values)
+        return self._cdr_message.pack(
+            self._cdr_prefix,
+            float(stamp_ns // 1_000_000_000),
+            float(stamp_ns % 1_000_000_000),
+            *values,
+        )
 
     def pack(self, stamp_ns: int, values) -> Float64MultiArray:
         """A message with the stamp [ns] and ``values`` (the fields after the stamp)."""
@@ -88,13 +93,14 @@ class ArrayLayout:
         """(stamp_ns, values after the stamp); raises LayoutError on a layout mismatch."""
         data = message.data
         if len(data) != len(self.fields):
-            raise LayoutError(f"expected {len(self.fields)} values ({self.label}), got {len(data)}")
+            raise LayoutError(
+                f"expected {len(self.fields)} values ({self.label}), got {len(data)}"
+            )
         dims = message.layout.dim
         if len(dims) != 1 or dims[0].label != self.label:
             got = dims[0].label if dims else "no dimension"
             raise LayoutError(f"layout label {got!r} is not {self.label!r}")
         return _stamp_ns(data[0], data[1]), tuple(data[2:])
-
 
     def deserialize(self, data: bytes):
         """(stamp_ns, values) from a serialized message (subscribe with raw=True); LayoutError if not ours.
@@ -105,11 +111,14 @@ class ArrayLayout:
         prefix = self._cdr_prefix
         if len(data) != len(prefix) + self._cdr_values.size or not data.startswith(prefix):
             from rclpy.serialization import deserialize_message
+
             try:
                 message = deserialize_message(data, Float64MultiArray)
-            except Exception as error:   # not even a Float64MultiArray
+            except Exception as error:  # not even a Float64MultiArray
                 raise LayoutError(f"not a Float64MultiArray: {error}") from error
-            return self.unpack(message)   # raises the precise LayoutError (or accepts big-endian CDR)
+            return self.unpack(
+                message
+            )  # raises the precise LayoutError (or accepts big-endian CDR)
         values = self._cdr_values.unpack_from(data, len(prefix))
         return _stamp_ns(values[0], values[1]), values[2:]
 
@@ -120,26 +129,63 @@ def _layout(*fields_and_units) -> ArrayLayout:
     return ArrayLayout(fields, units)
 
 
-JOINT_SETPOINT_LAYOUT = _layout(("torque_nm", "N m"), ("torque_rate_nm_per_s", "N m/s"),
-                                ("stiffness_nm_per_rad", "N m/rad"), ("stiffness_rate_nm_per_rad_s", "N m/(rad s)"))
-MUSCLE_FORCE_SETPOINT_LAYOUT = _layout(("force_1_n", "N"), ("force_1_rate_n_per_s", "N/s"),
-                                       ("force_2_n", "N"), ("force_2_rate_n_per_s", "N/s"))
-MUSCLE_TARGET_LAYOUT = _layout(("force_n", "N"), ("pressure_pa", "Pa"), ("pressure_rate_pa_per_s", "Pa/s"),
-                               ("length_m", "m"), ("projected", "0/1"))
+JOINT_SETPOINT_LAYOUT = _layout(
+    ("torque_nm", "N m"),
+    ("torque_rate_nm_per_s", "N m/s"),
+    ("stiffness_nm_per_rad", "N m/rad"),
+    ("stiffness_rate_nm_per_rad_s", "N m/(rad s)"),
+)
+MUSCLE_FORCE_SETPOINT_LAYOUT = _layout(
+    ("force_1_n", "N"),
+    ("force_1_rate_n_per_s", "N/s"),
+    ("force_2_n", "N"),
+    ("force_2_rate_n_per_s", "N/s"),
+)
+MUSCLE_TARGET_LAYOUT = _layout(
+    ("force_n", "N"),
+    ("pressure_pa", "Pa"),
+    ("pressure_rate_pa_per_s", "Pa/s"),
+    ("length_m", "m"),
+    ("projected", "0/1"),
+)
 MUSCLE_SENSORS_LAYOUT = _layout(("pressure_pa", "Pa"), ("force_n", "N"))
 EXCITATION_LAYOUT = _layout(("control_input", "0..1"), ("frequency_hz", "Hz"))
 VALVE_DUTY_LAYOUT = _layout(("inlet_duty", "0..1"), ("exhaust_duty", "0..1"))
-CONTROLLER_STATE_LAYOUT = _layout(("control_input", "0..1"), ("equivalent_input", "0..1"),
-                                  ("switching_input", "duty"), ("surface_pa", "Pa"), ("integral_pa", "Pa"))
+CONTROLLER_STATE_LAYOUT = _layout(
+    ("control_input", "0..1"),
+    ("equivalent_input", "0..1"),
+    ("switching_input", "duty"),
+    ("surface_pa", "Pa"),
+    ("integral_pa", "Pa"),
+)
 TRUE_STATE_LAYOUT = _layout(
-    ("angle_rad", "rad"), ("velocity_rad_per_s", "rad/s"), ("pressure_1_pa", "Pa"), ("pressure_2_pa", "Pa"),
-    ("force_1_n", "N"), ("force_2_n", "N"), ("length_1_m", "m"), ("length_2_m", "m"), ("torque_nm", "N m"),
-    ("stiffness_nm_per_rad", "N m/rad"), ("inlet_1_open", "fraction"), ("exhaust_1_open", "fraction"),
-    ("inlet_2_open", "fraction"), ("exhaust_2_open", "fraction"))
+    ("angle_rad", "rad"),
+    ("velocity_rad_per_s", "rad/s"),
+    ("pressure_1_pa", "Pa"),
+    ("pressure_2_pa", "Pa"),
+    ("force_1_n", "N"),
+    ("force_2_n", "N"),
+    ("length_1_m", "m"),
+    ("length_2_m", "m"),
+    ("torque_nm", "N m"),
+    ("stiffness_nm_per_rad", "N m/rad"),
+    ("inlet_1_open", "fraction"),
+    ("exhaust_1_open", "fraction"),
+    ("inlet_2_open", "fraction"),
+    ("exhaust_2_open", "fraction"),
+)
 PLANT_STATUS_LAYOUT = _layout(
-    ("steps", "count"), ("lockstep_timeouts", "count"), ("rejected_duty_commands", "count"),
-    ("both_open_commands", "count"), ("both_open_physical_steps", "count"), ("max_pressure_pa", "Pa"),
-    ("finished", "0/1"), ("muscle_1_safe", "0/1"), ("muscle_2_safe", "0/1"), ("command_watchdog_trips", "count"))
+    ("steps", "count"),
+    ("lockstep_timeouts", "count"),
+    ("rejected_duty_commands", "count"),
+    ("both_open_commands", "count"),
+    ("both_open_physical_steps", "count"),
+    ("max_pressure_pa", "Pa"),
+    ("finished", "0/1"),
+    ("muscle_1_safe", "0/1"),
+    ("muscle_2_safe", "0/1"),
+    ("command_watchdog_trips", "count"),
+)
 
 
 @dataclass(frozen=True)
@@ -160,55 +206,132 @@ def muscle_topic(muscle_index: int, leaf: str) -> str:
     return f"muscle_{muscle_index}/{leaf}"
 
 
-CLOCK = Topic("/clock", Clock, "rosgraph_msgs/msg/Clock", "plant_simulator (lockstep)", "all (use_sim_time)",
-              "simulated time, one tick per clock_period_s (10 ms; the steps go by stamps)")
-JOINT_STATES = Topic("joint_states", JointState, "sensor_msgs/msg/JointState", "plant_simulator",
-                     "allocator, reference_generator (lockstep)",
-                     "encoder angle [rad], its difference quotient [rad/s], torque from the load cells [N m]")
-JOINT_SETPOINT = Topic("joint_setpoint", Float64MultiArray, "std_msgs/msg/Float64MultiArray",
-                       "reference_generator", "allocator", "torque and stiffness setpoint with rates",
-                       JOINT_SETPOINT_LAYOUT)
-MUSCLE_FORCE_SETPOINT = Topic("muscle_force_setpoint", Float64MultiArray, "std_msgs/msg/Float64MultiArray",
-                              "reference_generator", "allocator", "per-muscle force setpoint with rates (Fig. 6)",
-                              MUSCLE_FORCE_SETPOINT_LAYOUT)
-TRUE_STATE = Topic("plant/true_state", Float64MultiArray, "std_msgs/msg/Float64MultiArray", "plant_simulator",
-                   "analysis only",
-                   "noise-free plant state; valve fractions over the last period; sent only while subscribed",
-                   TRUE_STATE_LAYOUT)
+CLOCK = Topic(
+    "/clock",
+    Clock,
+    "rosgraph_msgs/msg/Clock",
+    "plant_simulator (lockstep)",
+    "all (use_sim_time)",
+    "simulated time, one tick per clock_period_s (10 ms; the steps go by stamps)",
+)
+JOINT_STATES = Topic(
+    "joint_states",
+    JointState,
+    "sensor_msgs/msg/JointState",
+    "plant_simulator",
+    "allocator, reference_generator (lockstep)",
+    "encoder angle [rad], its difference quotient [rad/s], torque from the load cells [N m]",
+)
+JOINT_SETPOINT = Topic(
+    "joint_setpoint",
+    Float64MultiArray,
+    "std_msgs/msg/Float64MultiArray",
+    "reference_generator",
+    "allocator",
+    "torque and stiffness setpoint with rates",
+    JOINT_SETPOINT_LAYOUT,
+)
+MUSCLE_FORCE_SETPOINT = Topic(
+    "muscle_force_setpoint",
+    Float64MultiArray,
+    "std_msgs/msg/Float64MultiArray",
+    "reference_generator",
+    "allocator",
+    "per-muscle force setpoint with rates (Fig. 6)",
+    MUSCLE_FORCE_SETPOINT_LAYOUT,
+)
+TRUE_STATE = Topic(
+    "plant/true_state",
+    Float64MultiArray,
+    "std_msgs/msg/Float64MultiArray",
+    "plant_simulator",
+    "analysis only",
+    "noise-free plant state; valve fractions over the last period; sent only while subscribed",
+    TRUE_STATE_LAYOUT,
+)
 
-DIAGNOSTICS = Topic("/diagnostics", DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", "every node",
-                    "recorder, operators", "health: OK, WARN, ERROR or STALE with counters, at 1 Hz and on change")
-PLANT_STATUS = Topic("plant/status", Float64MultiArray, "std_msgs/msg/Float64MultiArray", "plant_simulator",
-                     "analysis, bringup", "simulator counters at 10 Hz of simulated time and at the end",
-                     PLANT_STATUS_LAYOUT)
+DIAGNOSTICS = Topic(
+    "/diagnostics",
+    DiagnosticArray,
+    "diagnostic_msgs/msg/DiagnosticArray",
+    "every node",
+    "recorder, operators",
+    "health: OK, WARN, ERROR or STALE with counters, at 1 Hz and on change",
+)
+PLANT_STATUS = Topic(
+    "plant/status",
+    Float64MultiArray,
+    "std_msgs/msg/Float64MultiArray",
+    "plant_simulator",
+    "analysis, bringup",
+    "simulator counters at 10 Hz of simulated time and at the end",
+    PLANT_STATUS_LAYOUT,
+)
 
 
 def muscle_topics(muscle_index: int) -> dict:
     """The per-muscle topics of muscle 1 or 2, keyed by leaf name."""
     return {
-        "sensors": Topic(muscle_topic(muscle_index, "sensors"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
-                         "plant_simulator", f"smc_{muscle_index}",
-                         "the muscle's gauge pressure sensor and load cell, sampled together", MUSCLE_SENSORS_LAYOUT),
-        "target": Topic(muscle_topic(muscle_index, "target"), Float64MultiArray, "std_msgs/msg/Float64MultiArray",
-                        "allocator", f"smc_{muscle_index}", "force and pressure target (eq 11), pressure rate",
-                        MUSCLE_TARGET_LAYOUT),
-        "excitation": Topic(muscle_topic(muscle_index, "excitation"), Float64MultiArray,
-                            "std_msgs/msg/Float64MultiArray", "reference_generator (open_loop)",
-                            f"smc_{muscle_index} (open_loop)", "average-model input u (eq 12) driven open loop "
-                            "and the sweep frequency it measures (0: settling); identification, Fig. 5",
-                            EXCITATION_LAYOUT),
-        "valve_duty": Topic(muscle_topic(muscle_index, "valve_duty"), Float64MultiArray,
-                            "std_msgs/msg/Float64MultiArray", f"smc_{muscle_index}", "plant_simulator",
-                            "inlet and exhaust valve duty cycles, never both > 0", VALVE_DUTY_LAYOUT),
-        "controller_state": Topic(muscle_topic(muscle_index, "controller_state"), Float64MultiArray,
-                                  "std_msgs/msg/Float64MultiArray", f"smc_{muscle_index}", "analysis only",
-                                  "sliding-mode law internals (eq 14'-19); sent only while subscribed", CONTROLLER_STATE_LAYOUT),
+        "sensors": Topic(
+            muscle_topic(muscle_index, "sensors"),
+            Float64MultiArray,
+            "std_msgs/msg/Float64MultiArray",
+            "plant_simulator",
+            f"smc_{muscle_index}",
+            "the muscle's gauge pressure sensor and load cell, sampled together",
+            MUSCLE_SENSORS_LAYOUT,
+        ),
+        "target": Topic(
+            muscle_topic(muscle_index, "target"),
+            Float64MultiArray,
+            "std_msgs/msg/Float64MultiArray",
+            "allocator",
+            f"smc_{muscle_index}",
+            "force and pressure target (eq 11), pressure rate",
+            MUSCLE_TARGET_LAYOUT,
+        ),
+        "excitation": Topic(
+            muscle_topic(muscle_index, "excitation"),
+            Float64MultiArray,
+            "std_msgs/msg/Float64MultiArray",
+            "reference_generator (open_loop)",
+            f"smc_{muscle_index} (open_loop)",
+            "average-model input u (eq 12) driven open loop "
+            "and the sweep frequency it measures (0: settling); identification, Fig. 5",
+            EXCITATION_LAYOUT,
+        ),
+        "valve_duty": Topic(
+            muscle_topic(muscle_index, "valve_duty"),
+            Float64MultiArray,
+            "std_msgs/msg/Float64MultiArray",
+            f"smc_{muscle_index}",
+            "plant_simulator",
+            "inlet and exhaust valve duty cycles, never both > 0",
+            VALVE_DUTY_LAYOUT,
+        ),
+        "controller_state": Topic(
+            muscle_topic(muscle_index, "controller_state"),
+            Float64MultiArray,
+            "std_msgs/msg/Float64MultiArray",
+            f"smc_{muscle_index}",
+            "analysis only",
+            "sliding-mode law internals (eq 14'-19); sent only while subscribed",
+            CONTROLLER_STATE_LAYOUT,
+        ),
     }
 
 
 def all_topics() -> list:
     """Every topic of one joint's graph, /clock included."""
-    topics = [CLOCK, DIAGNOSTICS, JOINT_STATES, JOINT_SETPOINT, MUSCLE_FORCE_SETPOINT, TRUE_STATE, PLANT_STATUS]
+    topics = [
+        CLOCK,
+        DIAGNOSTICS,
+        JOINT_STATES,
+        JOINT_SETPOINT,
+        MUSCLE_FORCE_SETPOINT,
+        TRUE_STATE,
+        PLANT_STATUS,
+    ]
     for index in (1, 2):
         topics.extend(muscle_topics(index).values())
     return topics
@@ -221,7 +344,9 @@ def markdown_table() -> str:
         if topic.layout is not None:
             fields = [f"{f} [{u}]" for f, u in zip(topic.layout.fields, topic.layout.units)][2:]
             content += ": " + ", ".join(fields)
-        lines.append(f"| `{topic.name}` | {topic.type_name} | {topic.publisher} | {topic.subscribers} | {content} |")
+        lines.append(
+            f"| `{topic.name}` | {topic.type_name} | {topic.publisher} | {topic.subscribers} | {content} |"
+        )
     return "\n".join(lines)
 
 

@@ -8,6 +8,7 @@ only) and the sensor noise drawn ahead in one block from the plant's stream
 kernel (pam_joint_control.core.kernels) calling the plant, allocator and force-loop
 kernels, so with numba it runs in machine code, without it in Python.
 """
+
 from __future__ import annotations
 
 import time
@@ -16,17 +17,47 @@ from dataclasses import dataclass
 import numpy as np
 
 from pam_joint_control.core.allocator import target_inputs, target_values
-from pam_joint_control.core.kernels import kernel
-from pam_joint_control.core.muscle import joint_stiffness, joint_torque, muscle_lengths, muscle_stiffness
 from pam_joint_control.core.force_loop import force_loop_update
-from pam_joint_control.schema.node_parameters import force_loop_from, geometry_from
+from pam_joint_control.core.kernels import kernel
+from pam_joint_control.core.muscle import (
+    joint_stiffness,
+    joint_torque,
+    muscle_lengths,
+    muscle_stiffness,
+)
 from pam_joint_control.core.setpoint_generator import SetpointGenerator
-from pam_joint_sim.plant import JointPlant, PlantParameters, plant_step, read_sensors, safe_valve_duties, true_state
+from pam_joint_control.schema.node_parameters import force_loop_from, geometry_from
+from pam_joint_sim.plant import (
+    JointPlant,
+    PlantParameters,
+    plant_step,
+    read_sensors,
+    safe_valve_duties,
+    true_state,
+)
 
 # The closed loop's columns, in the order closed_loop_steps records them.
-CLOSED_LOOP_COLUMNS = ("torque_ref", "true_torque_nm", "measured_torque_nm", "stiffness_ref",
-                       "true_stiffness_nm_per_rad", "measured_stiffness_nm_per_rad", "p1", "p2", "p1_ref", "p2_ref",
-                       "f1", "f2", "f1_ref", "f2_ref", "angle", "inlet_1", "exhaust_1", "inlet_2", "exhaust_2")
+CLOSED_LOOP_COLUMNS = (
+    "torque_ref",
+    "true_torque_nm",
+    "measured_torque_nm",
+    "stiffness_ref",
+    "true_stiffness_nm_per_rad",
+    "measured_stiffness_nm_per_rad",
+    "p1",
+    "p2",
+    "p1_ref",
+    "p2_ref",
+    "f1",
+    "f2",
+    "f1_ref",
+    "f2_ref",
+    "angle",
+    "inlet_1",
+    "exhaust_1",
+    "inlet_2",
+    "exhaust_2",
+)
 
 
 @dataclass
@@ -38,8 +69,19 @@ class BatchResult:
 
 
 @kernel
-def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: bool, noise, supply_pa: float,
-                      geometry, force_loop_constants, law_states, time_s, columns) -> int:
+def closed_loop_steps(
+    plant_state,
+    plant_constants,
+    setpoints,
+    joint_setpoint: bool,
+    noise,
+    supply_pa: float,
+    geometry,
+    force_loop_constants,
+    law_states,
+    time_s,
+    columns,
+) -> int:
     """Run the closed loop for len(time_s) samples, recording each into ``time_s`` and ``columns``
     (CLOSED_LOOP_COLUMNS by row); return how many steps the allocator projected.
 
@@ -54,28 +96,72 @@ def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: b
     for k in range(samples):
         sensors = read_sensors(plant_state, plant_constants, noise[k])
         truth = true_state(plant_state, plant_constants)
-        target_1, target_2, projected = target_values(joint_setpoint, setpoints[k, 0], setpoints[k, 1],
-                                                      setpoints[k, 2], setpoints[k, 3], sensors.angle_rad,
-                                                      supply_pa, geometry)
+        target_1, target_2, projected = target_values(
+            joint_setpoint,
+            setpoints[k, 0],
+            setpoints[k, 1],
+            setpoints[k, 2],
+            setpoints[k, 3],
+            sensors.angle_rad,
+            supply_pa,
+            geometry,
+        )
         projected_steps += projected
-        commands = (force_loop_update(force_loop_constants, law_states[0], dt if k else 0.0, target_1[0], target_1[1],
-                                      target_1[2], target_1[3], sensors.pressures_pa[0], sensors.forces_n[0]),
-                    force_loop_update(force_loop_constants, law_states[1], dt if k else 0.0, target_2[0], target_2[1],
-                                      target_2[2], target_2[3], sensors.pressures_pa[1], sensors.forces_n[1]))
+        commands = (
+            force_loop_update(
+                force_loop_constants,
+                law_states[0],
+                dt if k else 0.0,
+                target_1[0],
+                target_1[1],
+                target_1[2],
+                target_1[3],
+                sensors.pressures_pa[0],
+                sensors.forces_n[0],
+            ),
+            force_loop_update(
+                force_loop_constants,
+                law_states[1],
+                dt if k else 0.0,
+                target_2[0],
+                target_2[1],
+                target_2[2],
+                target_2[3],
+                sensors.pressures_pa[1],
+                sensors.forces_n[1],
+            ),
+        )
         duties = plant_state[0].duties
         for i in range(2):
             inlet, exhaust, _ = safe_valve_duties(commands[i].inlet_duty, commands[i].exhaust_duty)
             duties[i, 0], duties[i, 1] = inlet, exhaust
         lengths = muscle_lengths(sensors.angle_rad, geometry)
         time_s[k] = sensors.time_s
-        row = (setpoints[k, 0] if joint_setpoint else 0.0, truth.torque_nm,
-               joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry),
-               setpoints[k, 2] if joint_setpoint else 0.0, truth.stiffness_nm_per_rad,
-               joint_stiffness(muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
-                               muscle_stiffness(sensors.pressures_pa[1], lengths[1], geometry), geometry),
-               truth.pressures_pa[0], truth.pressures_pa[1], target_1[1], target_2[1],
-               truth.forces_n[0], truth.forces_n[1], target_1[0], target_2[0], truth.angle_rad,
-               commands[0].inlet_duty, commands[0].exhaust_duty, commands[1].inlet_duty, commands[1].exhaust_duty)
+        row = (
+            setpoints[k, 0] if joint_setpoint else 0.0,
+            truth.torque_nm,
+            joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry),
+            setpoints[k, 2] if joint_setpoint else 0.0,
+            truth.stiffness_nm_per_rad,
+            joint_stiffness(
+                muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
+                muscle_stiffness(sensors.pressures_pa[1], lengths[1], geometry),
+                geometry,
+            ),
+            truth.pressures_pa[0],
+            truth.pressures_pa[1],
+            target_1[1],
+            target_2[1],
+            truth.forces_n[0],
+            truth.forces_n[1],
+            target_1[0],
+            target_2[0],
+            truth.angle_rad,
+            commands[0].inlet_duty,
+            commands[0].exhaust_duty,
+            commands[1].inlet_duty,
+            commands[1].exhaust_duty,
+        )
         for j in range(len(row)):
             columns[j, k] = row[j]
         if k < samples - 1:
@@ -85,7 +171,8 @@ def closed_loop_steps(plant_state, plant_constants, setpoints, joint_setpoint: b
 
 def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, bool]:
     """(float64[len(times_s), 4] of the setpoints at those times as allocator.target_values takes them,
-    whether they are joint setpoints)."""
+    whether they are joint setpoints).
+    """
     values = np.zeros((len(times_s), 4))
     joint = True
     for k, t in enumerate(times_s):
@@ -93,42 +180,75 @@ def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, 
     return values, joint
 
 
-def run_closed_loop(plant_params: PlantParameters, controller: dict, generator: SetpointGenerator,
-                    duration_s: float) -> BatchResult:
+def run_closed_loop(
+    plant_params: PlantParameters,
+    controller: dict,
+    generator: SetpointGenerator,
+    duration_s: float,
+) -> BatchResult:
     """``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map, valve
     timing and the controller's model of the muscles, which the allocator shares. ``wall_s`` is the loop's
-    own time, setpoints and noise included."""
+    own time, setpoints and noise included.
+    """
     if controller["control_law"] == "open_loop" or generator.mode == "open_loop":
-        raise ValueError("open loop is run_open_loop's; run_closed_loop needs a control law and setpoints")
+        raise ValueError(
+            "open loop is run_open_loop's; run_closed_loop needs a control law and setpoints"
+        )
     geometry = geometry_from(controller)
     plant = JointPlant(plant_params)
     loop = force_loop_from(controller)
     steps = int(round(duration_s / plant_params.control_period_s))
     started = time.perf_counter()
-    sample_times_s = [k * plant.step_ns * 1e-9 for k in range(steps + 1)]   # the plant's clock, exactly
+    sample_times_s = [
+        k * plant.step_ns * 1e-9 for k in range(steps + 1)
+    ]  # the plant's clock, exactly
     setpoints, joint_setpoint = setpoint_values(generator, sample_times_s)
-    noise = (plant.rng.standard_normal((steps + 1, 4)) if plant_params.sensors.noise_enabled
-             else np.zeros((steps + 1, 4)))
+    noise = (
+        plant.rng.standard_normal((steps + 1, 4))
+        if plant_params.sensors.noise_enabled
+        else np.zeros((steps + 1, 4))
+    )
     time_s, columns = np.zeros(steps + 1), np.zeros((len(CLOSED_LOOP_COLUMNS), steps + 1))
     law_states = np.stack([loop.law.state, loop.law.state.copy()])
-    projected_steps = closed_loop_steps(plant.state, plant.constants, setpoints, joint_setpoint, noise,
-                                        float(controller["supply_pressure_pa"]), geometry, loop.constants,
-                                        law_states, time_s, columns)
+    projected_steps = closed_loop_steps(
+        plant.state,
+        plant.constants,
+        setpoints,
+        joint_setpoint,
+        noise,
+        float(controller["supply_pressure_pa"]),
+        geometry,
+        loop.constants,
+        law_states,
+        time_s,
+        columns,
+    )
     wall_s = time.perf_counter() - started
-    return BatchResult(time_s, dict(zip(CLOSED_LOOP_COLUMNS, columns)), wall_s, int(projected_steps))
+    return BatchResult(
+        time_s, dict(zip(CLOSED_LOOP_COLUMNS, columns)), wall_s, int(projected_steps)
+    )
 
 
-def run_open_loop(plant_params: PlantParameters, controller: dict, generator: SetpointGenerator,
-                  duration_s: float) -> BatchResult:
+def run_open_loop(
+    plant_params: PlantParameters,
+    controller: dict,
+    generator: SetpointGenerator,
+    duration_s: float,
+) -> BatchResult:
     """The identification drive without ROS: each muscle's excitation u through its loop's open_loop (the
     smc nodes in control_law open_loop). Columns per muscle i: u_i, frequency_i (what the sample measures),
-    pressure_i, force_i (sensors)."""
+    pressure_i, force_i (sensors).
+    """
     if generator.mode != "open_loop":
         raise ValueError("run_open_loop needs the reference generator's open_loop mode")
     plant = JointPlant(plant_params)
     loops = [force_loop_from(controller) for _ in range(2)]
     steps = int(round(duration_s / plant_params.control_period_s))
-    columns = {f"{name}_{i}": np.zeros(steps + 1) for name in ("u", "frequency", "pressure", "force") for i in (1, 2)}
+    columns = {
+        f"{name}_{i}": np.zeros(steps + 1)
+        for name in ("u", "frequency", "pressure", "force")
+        for i in (1, 2)
+    }
     time_s = np.zeros(steps + 1)
     start = time.perf_counter()
     for k in range(steps + 1):
@@ -149,24 +269,44 @@ def run_open_loop(plant_params: PlantParameters, controller: dict, generator: Se
 
 def resolved_parameters(config_path, overrides: dict | None = None) -> tuple[dict, dict, dict]:
     """(reference_generator, smc_1, plant_simulator) values the nodes would read from ``config_path``,
-    updated by {node: {param: value}}."""
+    updated by {node: {param: value}}.
+    """
     from pam_joint_control.schema.config_file import parameters_for
     from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, SMC
     from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
+
     overrides = overrides or {}
-    return (parameters_for("reference_generator", REFERENCE_GENERATOR, config_path,
-                           overrides.get("reference_generator")),
-            parameters_for("smc_1", SMC, config_path, overrides.get("smc_1")),
-            parameters_for("plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator")))
+    return (
+        parameters_for(
+            "reference_generator",
+            REFERENCE_GENERATOR,
+            config_path,
+            overrides.get("reference_generator"),
+        ),
+        parameters_for("smc_1", SMC, config_path, overrides.get("smc_1")),
+        parameters_for(
+            "plant_simulator", PLANT_SIMULATOR, config_path, overrides.get("plant_simulator")
+        ),
+    )
 
 
 def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
     """The closed loop (or, for reference mode open_loop, the open-loop drive) on the values the nodes
-    would read from ``config_path`` (+ {node: {param: value}})."""
+    would read from ``config_path`` (+ {node: {param: value}}).
+    """
     from pam_joint_sim.simulator_parameters import plant_parameters_from
+
     reference, controller, plant = resolved_parameters(config_path, overrides)
     if reference["mode"] == "open_loop":
-        return run_open_loop(plant_parameters_from(plant), controller, SetpointGenerator("open_loop", reference),
-                             duration_s)
-    return run_closed_loop(plant_parameters_from(plant), controller, SetpointGenerator(reference["mode"], reference),
-                           duration_s)
+        return run_open_loop(
+            plant_parameters_from(plant),
+            controller,
+            SetpointGenerator("open_loop", reference),
+            duration_s,
+        )
+    return run_closed_loop(
+        plant_parameters_from(plant),
+        controller,
+        SetpointGenerator(reference["mode"], reference),
+        duration_s,
+    )

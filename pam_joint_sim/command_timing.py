@@ -2,13 +2,15 @@
 
 No rclpy: the simulator calls it with stamps and monotonic times; benchmarks read its summary.
 """
+
 from __future__ import annotations
 
 
 def periods_elapsed(now_ns: int, origin_ns: int, period_ns: int) -> int:
     """Whole control periods from the grid's origin (a sample due at ``origin_ns``) to ``now_ns``: the
     number of the latest period that has begun. A tick that wakes late still counts the period it
-    belongs to; only a wake-up a whole period late reveals a period without a sample."""
+    belongs to; only a wake-up a whole period late reveals a period without a sample.
+    """
     return (now_ns - origin_ns) // period_ns
 
 
@@ -24,7 +26,7 @@ class CommandTiming:
     def __init__(self, control_period_s: float, horizon_s: float = 0.1):
         self.period_s = control_period_s
         self.horizon_s = horizon_s
-        self.pending = {}        # stamp_ns -> [sent monotonic s, {muscle index: latency s}, awaited indices]
+        self.pending = {}  # stamp_ns -> [sent monotonic s, {muscle index: latency s}, awaited indices]
         self.latencies_s = []
         self.periods = 0
         self.late_periods = 0
@@ -62,14 +64,27 @@ class CommandTiming:
 
     def summary(self, now_s: float, wall_s: float) -> dict:
         """Periods (skipped ones included), late periods and their fraction, latency p50/p99/max [ms],
-        measured periods per wall second."""
+        measured periods per wall second.
+        """
         self._score(now_s - self.period_s)
         latencies = sorted(self.latencies_s)
 
         def percentile(q: float) -> float | None:
-            return latencies[min(int(q * len(latencies)), len(latencies) - 1)] * 1e3 if latencies else None
-        return {"periods": self.periods, "late_periods": self.late_periods, "skipped_periods": self.skipped_periods,
-                "late_fraction": self.late_periods / self.periods if self.periods else None,
-                "latency_p50_ms": percentile(0.5), "latency_p99_ms": percentile(0.99),
-                "latency_max_ms": latencies[-1] * 1e3 if latencies else None,
-                "achieved_rate_hz": (self.periods - self.skipped_periods) / wall_s if wall_s > 0 else None}
+            return (
+                latencies[min(int(q * len(latencies)), len(latencies) - 1)] * 1e3
+                if latencies
+                else None
+            )
+
+        return {
+            "periods": self.periods,
+            "late_periods": self.late_periods,
+            "skipped_periods": self.skipped_periods,
+            "late_fraction": self.late_periods / self.periods if self.periods else None,
+            "latency_p50_ms": percentile(0.5),
+            "latency_p99_ms": percentile(0.99),
+            "latency_max_ms": latencies[-1] * 1e3 if latencies else None,
+            "achieved_rate_hz": (self.periods - self.skipped_periods) / wall_s
+            if wall_s > 0
+            else None,
+        }

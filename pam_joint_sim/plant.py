@@ -11,6 +11,7 @@ exact pressure trajectory inside the period. The joint does not feed back on
 the pressures (eq 4 neglects the volume change), so the pressure is exact and
 only the joint carries an integration error of RK4 order.
 """
+
 from __future__ import annotations
 
 import math
@@ -20,11 +21,25 @@ from typing import NamedTuple
 import numpy as np
 
 from pam_joint_control.core.kernels import kernel, record, records, scalar_fields
-from pam_joint_control.core.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
-                                      muscle_lengths, muscle_stiffness)
-from pam_joint_sim.pneumatics import (START_PA, MusclePneumatics, advance_pressure, buffer_sizes,
-                                      latch_pwm_period, open_fractions, pneumatics_constant_fields,
-                                      pneumatics_state_fields, pressure_at)
+from pam_joint_control.core.muscle import (
+    MuscleGeometry,
+    joint_stiffness,
+    joint_torque,
+    muscle_force,
+    muscle_lengths,
+    muscle_stiffness,
+)
+from pam_joint_sim.pneumatics import (
+    START_PA,
+    MusclePneumatics,
+    advance_pressure,
+    buffer_sizes,
+    latch_pwm_period,
+    open_fractions,
+    pneumatics_constant_fields,
+    pneumatics_state_fields,
+    pressure_at,
+)
 
 
 class LoadParameters(NamedTuple):
@@ -83,18 +98,29 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
     """The record (compiled.record) the plant kernels read: the pneumatics' constants
     (pneumatics_constant_fields), the geometry's and the load's fields under their own names, the sensor
     deviations, and the clock: step_ns (control period) and pwm_period_ns [ns], joint_substeps,
-    control_period_s, encoder_resolution_rad."""
+    control_period_s, encoder_resolution_rad.
+    """
     sensors = params.sensors
-    pneumatics = pneumatics_constant_fields(params.supply_pressure_pa, params.fill_time_constant_s,
-                                            params.vent_time_constant_s, params.valve_open_delay_s,
-                                            params.valve_close_delay_s)
+    pneumatics = pneumatics_constant_fields(
+        params.supply_pressure_pa,
+        params.fill_time_constant_s,
+        params.vent_time_constant_s,
+        params.valve_open_delay_s,
+        params.valve_close_delay_s,
+    )
     sensing_and_clock = {
-        "pressure_noise_std_pa": float(sensors.pressure_noise_std_pa), "force_noise_std_n": float(sensors.force_noise_std_n),
-        "noise_enabled": bool(sensors.noise_enabled), "step_ns": int(round(params.control_period_s * 1e9)),
-        "pwm_period_ns": int(round(1e9 / params.pwm_frequency_hz)), "joint_substeps": int(params.joint_substeps),
+        "pressure_noise_std_pa": float(sensors.pressure_noise_std_pa),
+        "force_noise_std_n": float(sensors.force_noise_std_n),
+        "noise_enabled": bool(sensors.noise_enabled),
+        "step_ns": int(round(params.control_period_s * 1e9)),
+        "pwm_period_ns": int(round(1e9 / params.pwm_frequency_hz)),
+        "joint_substeps": int(params.joint_substeps),
         "control_period_s": float(params.control_period_s),
-        "encoder_resolution_rad": 2.0 * math.pi / sensors.encoder_counts_per_rev}
-    return record(pneumatics, scalar_fields(params.geometry), scalar_fields(params.load), sensing_and_clock)
+        "encoder_resolution_rad": 2.0 * math.pi / sensors.encoder_counts_per_rev,
+    }
+    return record(
+        pneumatics, scalar_fields(params.geometry), scalar_fields(params.load), sensing_and_clock
+    )
 
 
 # The plant's state record: both muscles' pneumatics (pneumatics_state_fields) and
@@ -106,14 +132,22 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
 #   max_pressure_pa: the highest pressure so far [Pa].
 def plant_state_dtype(params: PlantParameters) -> np.dtype:
     """The plant state layout (PLANT_STATE_FIELDS, below) with the pneumatics' buffers sized for this plant's periods."""
-    sizes = buffer_sizes(params.control_period_s, 1.0 / params.pwm_frequency_hz,
-                         max(params.valve_open_delay_s, params.valve_close_delay_s))
+    sizes = buffer_sizes(
+        params.control_period_s,
+        1.0 / params.pwm_frequency_hz,
+        max(params.valve_open_delay_s, params.valve_close_delay_s),
+    )
     return np.dtype(pneumatics_state_fields(2, sizes) + PLANT_STATE_FIELDS)
 
 
 PLANT_STATE_FIELDS = [
-    ("joint", np.float64, (3,)), ("clock_ns", np.int64, (2,)), ("duties", np.float64, (2, 2)),
-    ("valve_open_fractions", np.float64, (4,)), ("both_open_steps", np.int64), ("max_pressure_pa", np.float64)]
+    ("joint", np.float64, (3,)),
+    ("clock_ns", np.int64, (2,)),
+    ("duties", np.float64, (2, 2)),
+    ("valve_open_fractions", np.float64, (4,)),
+    ("both_open_steps", np.int64),
+    ("max_pressure_pa", np.float64),
+]
 ANGLE, VELOCITY, ENCODER_ANGLE = 0, 1, 2
 TIME, NEXT_PWM = 0, 1
 
@@ -129,7 +163,7 @@ class TrueState(NamedTuple):
     lengths_m: tuple
     torque_nm: float
     stiffness_nm_per_rad: float
-    valve_open_fractions: tuple   # (inlet 1, exhaust 1, inlet 2, exhaust 2) over the last period
+    valve_open_fractions: tuple  # (inlet 1, exhaust 1, inlet 2, exhaust 2) over the last period
 
 
 class SensorReadings(NamedTuple):
@@ -168,7 +202,9 @@ def safe_valve_duties(inlet: float, exhaust: float):
         return 0.0, 0.0, BOTH_VALVES_OPEN
     clamped_inlet = min(max(inlet, 0.0), 1.0)
     clamped_exhaust = min(max(exhaust, 0.0), 1.0)
-    verdict = DUTY_ACCEPTED if (clamped_inlet == inlet and clamped_exhaust == exhaust) else DUTY_CLAMPED
+    verdict = (
+        DUTY_ACCEPTED if (clamped_inlet == inlet and clamped_exhaust == exhaust) else DUTY_CLAMPED
+    )
     return clamped_inlet, clamped_exhaust, verdict
 
 
@@ -181,34 +217,50 @@ def check_valve_duties(inlet: float, exhaust: float) -> DutyCheck:
 @kernel
 def external_torque(load, angle: float, velocity: float) -> float:
     """Torque of the load on the joint [N m]: friction, spring, offset, gravity and the end stops. ``load``:
-    anything with LoadParameters' fields (the plant's constants record)."""
-    torque = (-load.viscous_friction_nm_s_per_rad * velocity
-              - load.spring_stiffness_nm_per_rad * (angle - load.spring_rest_angle_rad)
-              - load.offset_torque_nm - load.gravity_torque_nm * math.sin(angle))
+    anything with LoadParameters' fields (the plant's constants record).
+    """
+    torque = (
+        -load.viscous_friction_nm_s_per_rad * velocity
+        - load.spring_stiffness_nm_per_rad * (angle - load.spring_rest_angle_rad)
+        - load.offset_torque_nm
+        - load.gravity_torque_nm * math.sin(angle)
+    )
     if angle > load.upper_limit_rad:
-        torque -= (load.end_stop_stiffness_nm_per_rad * (angle - load.upper_limit_rad)
-                   + load.end_stop_damping_nm_s_per_rad * max(velocity, 0.0))
+        torque -= load.end_stop_stiffness_nm_per_rad * (
+            angle - load.upper_limit_rad
+        ) + load.end_stop_damping_nm_s_per_rad * max(velocity, 0.0)
     elif angle < load.lower_limit_rad:
-        torque -= (load.end_stop_stiffness_nm_per_rad * (angle - load.lower_limit_rad)
-                   + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0))
+        torque -= load.end_stop_stiffness_nm_per_rad * (
+            angle - load.lower_limit_rad
+        ) + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0)
     return torque
 
 
 @kernel
-def joint_acceleration(constants, flexor_pressure_pa: float, extensor_pressure_pa: float, angle: float,
-                       velocity: float) -> float:
+def joint_acceleration(
+    constants,
+    flexor_pressure_pa: float,
+    extensor_pressure_pa: float,
+    angle: float,
+    velocity: float,
+) -> float:
     """J theta'' from eq 1 and 5 and the load [rad/s^2]; ``constants``: the plant's record element, which
-    has the geometry's and the load's fields."""
+    has the geometry's and the load's fields.
+    """
     length_1, length_2 = muscle_lengths(angle, constants)
-    torque = joint_torque(muscle_force(flexor_pressure_pa, length_1, constants),
-                          muscle_force(extensor_pressure_pa, length_2, constants), constants)
+    torque = joint_torque(
+        muscle_force(flexor_pressure_pa, length_1, constants),
+        muscle_force(extensor_pressure_pa, length_2, constants),
+        constants,
+    )
     return (torque + external_torque(constants, angle, velocity)) / constants.inertia_kg_m2
 
 
 @kernel
 def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
     """Classic RK4 over [start_s, end_s] in joint_substeps steps on the exact pressures of the interval, each
-    stage time's pressures looked up once (RK4 asks for t + h/2 twice)."""
+    stage time's pressures looked up once (RK4 asks for t + h/2 twice).
+    """
     pneumatics, joint, c = state, state[0].joint, constants[0]
     substeps = c.joint_substeps
     h = (end_s - start_s) / substeps
@@ -216,7 +268,10 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
     for i in range(substeps):
         t = start_s + i * h
         p1_start, p2_start = pressure_at(pneumatics, 0, t), pressure_at(pneumatics, 1, t)
-        p1_mid, p2_mid = pressure_at(pneumatics, 0, t + 0.5 * h), pressure_at(pneumatics, 1, t + 0.5 * h)
+        p1_mid, p2_mid = (
+            pressure_at(pneumatics, 0, t + 0.5 * h),
+            pressure_at(pneumatics, 1, t + 0.5 * h),
+        )
         p1_end, p2_end = pressure_at(pneumatics, 0, t + h), pressure_at(pneumatics, 1, t + h)
         k1v, k1a = velocity, joint_acceleration(c, p1_start, p2_start, angle, velocity)
         k2v = velocity + 0.5 * h * k1a
@@ -234,7 +289,8 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
 def plant_step(state, constants) -> None:
     """Advance one control period with the duties held; PWM periods start on an integer-nanosecond grid and
     latch the duties held at that instant. ``state``: a one-element plant_state_dtype array; ``constants``: the
-    plant_constants record."""
+    plant_constants record.
+    """
     s, c = state[0], constants[0]
     clock = s.clock_ns
     start_ns, end_ns = clock[TIME], clock[TIME] + c.step_ns
@@ -242,7 +298,15 @@ def plant_step(state, constants) -> None:
     while clock[NEXT_PWM] < end_ns:
         latch_s = clock[NEXT_PWM] * 1e-9
         for muscle in range(2):
-            latch_pwm_period(state, muscle, constants, latch_s, period_s, s.duties[muscle, 0], s.duties[muscle, 1])
+            latch_pwm_period(
+                state,
+                muscle,
+                constants,
+                latch_s,
+                period_s,
+                s.duties[muscle, 0],
+                s.duties[muscle, 1],
+            )
         clock[NEXT_PWM] += c.pwm_period_ns
     start_s, end_s = start_ns * 1e-9, end_ns * 1e-9
     both_open = False
@@ -269,13 +333,27 @@ def true_state(state, constants) -> TrueState:
     angle = s.joint[ANGLE]
     pressures = (s.pressure_pa[0], s.pressure_pa[1])
     lengths = muscle_lengths(angle, geometry)
-    forces = (muscle_force(pressures[0], lengths[0], geometry), muscle_force(pressures[1], lengths[1], geometry))
-    stiffness = joint_stiffness(muscle_stiffness(pressures[0], lengths[0], geometry),
-                                muscle_stiffness(pressures[1], lengths[1], geometry), geometry)
+    forces = (
+        muscle_force(pressures[0], lengths[0], geometry),
+        muscle_force(pressures[1], lengths[1], geometry),
+    )
+    stiffness = joint_stiffness(
+        muscle_stiffness(pressures[0], lengths[0], geometry),
+        muscle_stiffness(pressures[1], lengths[1], geometry),
+        geometry,
+    )
     fractions = s.valve_open_fractions
-    return TrueState(s.clock_ns[TIME] * 1e-9, angle, s.joint[VELOCITY], pressures, forces, lengths,
-                     joint_torque(forces[0], forces[1], geometry), stiffness,
-                     (fractions[0], fractions[1], fractions[2], fractions[3]))
+    return TrueState(
+        s.clock_ns[TIME] * 1e-9,
+        angle,
+        s.joint[VELOCITY],
+        pressures,
+        forces,
+        lengths,
+        joint_torque(forces[0], forces[1], geometry),
+        stiffness,
+        (fractions[0], fractions[1], fractions[2], fractions[3]),
+    )
 
 
 @kernel
@@ -287,7 +365,8 @@ def encoder_angle(angle_rad: float, resolution_rad: float) -> float:
 @kernel
 def read_sensors(state, constants, noise) -> SensorReadings:
     """Sample the encoder, the pressure sensors and the load cells. ``noise``: four standard normal draws
-    (pressure 1, pressure 2, force 1, force 2), scaled here by the sensors' deviations when noise is on."""
+    (pressure 1, pressure 2, force 1, force 2), scaled here by the sensors' deviations when noise is on.
+    """
     joint, sensors = state[0].joint, constants[0]
     truth = true_state(state, constants)
     angle = encoder_angle(joint[ANGLE], sensors.encoder_resolution_rad)
@@ -295,9 +374,14 @@ def read_sensors(state, constants, noise) -> SensorReadings:
     joint[ENCODER_ANGLE] = angle
     pressures, forces = truth.pressures_pa, truth.forces_n
     if sensors.noise_enabled:
-        pressures = (pressures[0] + sensors.pressure_noise_std_pa * noise[0],
-                     pressures[1] + sensors.pressure_noise_std_pa * noise[1])
-        forces = (forces[0] + sensors.force_noise_std_n * noise[2], forces[1] + sensors.force_noise_std_n * noise[3])
+        pressures = (
+            pressures[0] + sensors.pressure_noise_std_pa * noise[0],
+            pressures[1] + sensors.pressure_noise_std_pa * noise[1],
+        )
+        forces = (
+            forces[0] + sensors.force_noise_std_n * noise[2],
+            forces[1] + sensors.force_noise_std_n * noise[3],
+        )
     return SensorReadings(truth.time_s, angle, velocity, pressures, forces)
 
 
@@ -307,7 +391,11 @@ def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarra
     load = params.load
     angle = float(load.locked_angle_rad if load.locked else params.initial_angle_rad)
     state["pressure_pa"][0] = params.initial_pressures_pa
-    state["joint"][0] = (angle, 0.0, encoder_angle(angle, float(constants["encoder_resolution_rad"][0])))
+    state["joint"][0] = (
+        angle,
+        0.0,
+        encoder_angle(angle, float(constants["encoder_resolution_rad"][0])),
+    )
     state["max_pressure_pa"][0] = max(params.initial_pressures_pa)
     return state
 
@@ -394,7 +482,10 @@ class JointPlant:
         if not self.params.sensors.noise_enabled:
             return NO_NOISE
         if self._noise_row == len(self._noise_block):
-            self._noise_block, self._noise_row = self.rng.standard_normal((NOISE_BLOCK_SAMPLES, 4)), 0
+            self._noise_block, self._noise_row = (
+                self.rng.standard_normal((NOISE_BLOCK_SAMPLES, 4)),
+                0,
+            )
         self._noise_row += 1
         self._noise_samples += 1
         return self._noise_block[self._noise_row - 1]

@@ -13,6 +13,7 @@ their constants from a record too (pneumatics_constants). A record of any
 layout that has these fields will do: the plant's holds its joint beside them.
 MusclePneumatics is one muscle's object view.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,7 +30,9 @@ COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING = 0, 1, 2
 # pending transitions and an interval's segments; overflowing one is a bug and raises.
 
 
-def buffer_sizes(interval_s: float, pwm_period_s: float, longest_delay_s: float) -> tuple[int, int]:
+def buffer_sizes(
+    interval_s: float, pwm_period_s: float, longest_delay_s: float
+) -> tuple[int, int]:
     """(pending transitions per valve, segments per interval) for advancing over intervals up to
     ``interval_s`` [s] with PWM periods of ``pwm_period_s`` and valve delays up to ``longest_delay_s``.
 
@@ -45,12 +48,21 @@ def buffer_sizes(interval_s: float, pwm_period_s: float, longest_delay_s: float)
 START_S, END_S, START_PA, FINAL_PA, RATE_PER_S, INLET_OPEN, EXHAUST_OPEN = range(7)
 
 
-def pneumatics_constant_fields(supply_pa: float, fill_time_constant_s: float, vent_time_constant_s: float,
-                               open_delay_s: float, close_delay_s: float) -> dict:
+def pneumatics_constant_fields(
+    supply_pa: float,
+    fill_time_constant_s: float,
+    vent_time_constant_s: float,
+    open_delay_s: float,
+    close_delay_s: float,
+) -> dict:
     """The constants the pneumatics kernels read: supply [Pa], eq 4's time constants [s], valve delays [s]."""
-    return {"supply_pa": float(supply_pa), "fill_time_constant_s": float(fill_time_constant_s),
-            "vent_time_constant_s": float(vent_time_constant_s), "open_delay_s": float(open_delay_s),
-            "close_delay_s": float(close_delay_s)}
+    return {
+        "supply_pa": float(supply_pa),
+        "fill_time_constant_s": float(fill_time_constant_s),
+        "vent_time_constant_s": float(vent_time_constant_s),
+        "open_delay_s": float(open_delay_s),
+        "close_delay_s": float(close_delay_s),
+    }
 
 
 def pneumatics_state_fields(muscles: int, sizes: tuple[int, int]) -> list:
@@ -65,9 +77,13 @@ def pneumatics_state_fields(muscles: int, sizes: tuple[int, int]) -> list:
     segment_count: int64[muscles].
     """
     queue, segments = sizes
-    return [("pressure_pa", np.float64, (muscles,)), ("valve_flags", np.int64, (muscles, 2, 3)),
-            ("pending", np.float64, (muscles, 2, queue, 2)),
-            ("segments", np.float64, (muscles, segments, 7)), ("segment_count", np.int64, (muscles,))]
+    return [
+        ("pressure_pa", np.float64, (muscles,)),
+        ("valve_flags", np.int64, (muscles, 2, 3)),
+        ("pending", np.float64, (muscles, 2, queue, 2)),
+        ("segments", np.float64, (muscles, segments, 7)),
+        ("segment_count", np.int64, (muscles,)),
+    ]
 
 
 class PressureSegment(NamedTuple):
@@ -84,12 +100,19 @@ class PressureSegment(NamedTuple):
     @classmethod
     def from_row(cls, row) -> "PressureSegment":
         """The segment a row of a state's ``segments`` holds (START_S ... EXHAUST_OPEN)."""
-        return cls(*(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN]))
+        return cls(
+            *(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN])
+        )
 
 
 @kernel
-def segment_dynamics(inlet_open: bool, exhaust_open: bool, supply_pa: float,
-                     fill_time_constant_s: float, vent_time_constant_s: float):
+def segment_dynamics(
+    inlet_open: bool,
+    exhaust_open: bool,
+    supply_pa: float,
+    fill_time_constant_s: float,
+    vent_time_constant_s: float,
+):
     """(final pressure [Pa], rate [1/s]) of eq 4 for one valve state.
 
     Fill: dP/dt = (Ps - P)/tau_fill; vent: dP/dt = -P/tau_vent; hold: 0;
@@ -104,7 +127,9 @@ def segment_dynamics(inlet_open: bool, exhaust_open: bool, supply_pa: float,
 
 
 @kernel
-def exponential_pressure(start_pa: float, final_pa: float, rate_per_s: float, elapsed_s: float) -> float:
+def exponential_pressure(
+    start_pa: float, final_pa: float, rate_per_s: float, elapsed_s: float
+) -> float:
     """Eq 4's solution ``elapsed_s`` into a segment that started at ``start_pa`` [Pa]."""
     if rate_per_s == 0.0:
         return start_pa
@@ -112,10 +137,13 @@ def exponential_pressure(start_pa: float, final_pa: float, rate_per_s: float, el
 
 
 @kernel
-def command_valve(state, muscle: int, valve: int, time_s: float, want_open: bool, constants) -> None:
+def command_valve(
+    state, muscle: int, valve: int, time_s: float, want_open: bool, constants
+) -> None:
     """Commanded edge of a valve at ``time_s`` [s], delayed into a physical transition; no-op if the command
     does not change. ``state``, ``constants``: one-element records (pneumatics_state_fields,
-    pneumatics_constant_fields)."""
+    pneumatics_constant_fields).
+    """
     s, c = state[0], constants[0]
     flags = s.valve_flags[muscle, valve]
     if want_open == (flags[COMMANDED_OPEN] == 1):
@@ -132,15 +160,24 @@ def command_valve(state, muscle: int, valve: int, time_s: float, want_open: bool
     if count == 0 and want_open == (flags[PHYSICALLY_OPEN] == 1):
         return
     if count == queue.shape[0]:
-        raise RuntimeError("pneumatics: valve transition queue full (state sized for shorter intervals)")
+        raise RuntimeError(
+            "pneumatics: valve transition queue full (state sized for shorter intervals)"
+        )
     queue[count, 0] = physical_time
     queue[count, 1] = 1.0 if want_open else 0.0
     flags[PENDING] = count + 1
 
 
 @kernel
-def latch_pwm_period(state, muscle: int, constants, start_s: float, period_s: float, inlet_duty: float,
-                     exhaust_duty: float) -> None:
+def latch_pwm_period(
+    state,
+    muscle: int,
+    constants,
+    start_s: float,
+    period_s: float,
+    inlet_duty: float,
+    exhaust_duty: float,
+) -> None:
     """Command both valves of a muscle for one PWM period starting at ``start_s`` (duties in [0, 1])."""
     for valve in range(2):
         duty = inlet_duty if valve == INLET else exhaust_duty
@@ -153,16 +190,21 @@ def latch_pwm_period(state, muscle: int, constants, start_s: float, period_s: fl
 
 
 @kernel
-def _append_segment(state, muscle: int, constants, start_s: float, end_s: float, start_pa: float) -> float:
+def _append_segment(
+    state, muscle: int, constants, start_s: float, end_s: float, start_pa: float
+) -> float:
     """Add the segment [start_s, end_s] at the valves' present physical state; return its end pressure."""
     s, c = state[0], constants[0]
     count = s.segment_count[muscle]
     if count == s.segments.shape[1]:
-        raise RuntimeError("pneumatics: too many valve transitions in one interval (state sized for shorter ones)")
+        raise RuntimeError(
+            "pneumatics: too many valve transitions in one interval (state sized for shorter ones)"
+        )
     inlet_open = s.valve_flags[muscle, INLET, PHYSICALLY_OPEN] == 1
     exhaust_open = s.valve_flags[muscle, EXHAUST, PHYSICALLY_OPEN] == 1
-    final, rate = segment_dynamics(inlet_open, exhaust_open, c.supply_pa, c.fill_time_constant_s,
-                                   c.vent_time_constant_s)
+    final, rate = segment_dynamics(
+        inlet_open, exhaust_open, c.supply_pa, c.fill_time_constant_s, c.vent_time_constant_s
+    )
     segment = s.segments[muscle, count]
     segment[START_S], segment[END_S], segment[START_PA] = start_s, end_s, start_pa
     segment[FINAL_PA], segment[RATE_PER_S] = final, rate
@@ -187,7 +229,8 @@ def _pop_transition(state, muscle: int, valve: int) -> None:
 def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float) -> None:
     """Integrate a muscle's pressure exactly from ``start_s`` to ``end_s`` [s], splitting at every physical
     valve transition up to ``end_s`` (an inlet transition before an exhaust one at the same instant); the
-    segments are left in the state's ``segments``."""
+    segments are left in the state's ``segments``.
+    """
     s = state[0]
     flags, pending = s.valve_flags[muscle], s.pending[muscle]
     s.segment_count[muscle] = 0
@@ -197,8 +240,11 @@ def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float
         exhaust_due = flags[EXHAUST, PENDING] > 0 and pending[EXHAUST, 0, 0] <= end_s
         if not (inlet_due or exhaust_due):
             break
-        valve = INLET if inlet_due and (not exhaust_due or pending[INLET, 0, 0] <= pending[EXHAUST, 0, 0]) \
+        valve = (
+            INLET
+            if inlet_due and (not exhaust_due or pending[INLET, 0, 0] <= pending[EXHAUST, 0, 0])
             else EXHAUST
+        )
         event_time = pending[valve, 0, 0]
         if event_time > time_s:
             pressure = _append_segment(state, muscle, constants, time_s, event_time, pressure)
@@ -207,7 +253,9 @@ def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float
     if end_s > time_s:
         pressure = _append_segment(state, muscle, constants, time_s, end_s, pressure)
     elif s.segment_count[muscle] == 0:
-        _append_segment(state, muscle, constants, start_s, end_s, pressure)   # an empty interval: pressure kept
+        _append_segment(
+            state, muscle, constants, start_s, end_s, pressure
+        )  # an empty interval: pressure kept
     s.pressure_pa[muscle] = pressure
 
 
@@ -218,8 +266,12 @@ def pressure_at(state, muscle: int, time_s: float) -> float:
     for j in range(s.segment_count[muscle]):
         segment = s.segments[muscle, j]
         if time_s <= segment[END_S]:
-            return exponential_pressure(segment[START_PA], segment[FINAL_PA], segment[RATE_PER_S],
-                                        time_s - segment[START_S])
+            return exponential_pressure(
+                segment[START_PA],
+                segment[FINAL_PA],
+                segment[RATE_PER_S],
+                time_s - segment[START_S],
+            )
     return s.pressure_pa[muscle]
 
 
@@ -245,15 +297,28 @@ def open_fractions(state, muscle: int):
 
 class MusclePneumatics:
     """A muscle's inlet and exhaust valves and its gauge pressure [Pa]: one muscle of a pneumatics record,
-    its own or (``view``) a plant's."""
+    its own or (``view``) a plant's.
+    """
 
-    def __init__(self, supply_pa: float, fill_time_constant_s: float, vent_time_constant_s: float,
-                 open_delay_s: float, close_delay_s: float, initial_pressure_pa: float = 0.0,
-                 longest_interval_s: float = 0.01, pwm_period_s: float = 1e-3):
+    def __init__(
+        self,
+        supply_pa: float,
+        fill_time_constant_s: float,
+        vent_time_constant_s: float,
+        open_delay_s: float,
+        close_delay_s: float,
+        initial_pressure_pa: float = 0.0,
+        longest_interval_s: float = 0.01,
+        pwm_period_s: float = 1e-3,
+    ):
         """``longest_interval_s``, ``pwm_period_s``: the longest interval it will be advanced over and the
-        shortest PWM period it will be driven with (they size its buffers)."""
-        self.constants = record(pneumatics_constant_fields(supply_pa, fill_time_constant_s, vent_time_constant_s,
-                                                           open_delay_s, close_delay_s))
+        shortest PWM period it will be driven with (they size its buffers).
+        """
+        self.constants = record(
+            pneumatics_constant_fields(
+                supply_pa, fill_time_constant_s, vent_time_constant_s, open_delay_s, close_delay_s
+            )
+        )
         sizes = buffer_sizes(longest_interval_s, pwm_period_s, max(open_delay_s, close_delay_s))
         self.state = records(np.zeros(1, np.dtype(pneumatics_state_fields(1, sizes))))
         self.state["pressure_pa"][0, 0] = initial_pressure_pa
@@ -271,17 +336,31 @@ class MusclePneumatics:
 
     def command_valve(self, valve: int, time_s: float, want_open: bool) -> None:
         """One commanded edge of a valve (INLET or EXHAUST) at ``time_s`` [s]."""
-        command_valve(self.state, self.index, valve, float(time_s), bool(want_open), self.constants)
+        command_valve(
+            self.state, self.index, valve, float(time_s), bool(want_open), self.constants
+        )
 
     def pending_transitions(self, valve: int) -> list:
         """The valve's future physical transitions as (time_s, opens)."""
         count = self.state["valve_flags"][0, self.index, valve, PENDING]
-        return [(float(t), bool(opens)) for t, opens in self.state["pending"][0, self.index, valve, :count]]
+        return [
+            (float(t), bool(opens))
+            for t, opens in self.state["pending"][0, self.index, valve, :count]
+        ]
 
-    def latch_pwm_period(self, start_s: float, period_s: float, inlet_duty: float, exhaust_duty: float) -> None:
+    def latch_pwm_period(
+        self, start_s: float, period_s: float, inlet_duty: float, exhaust_duty: float
+    ) -> None:
         """Command both valves for one PWM period starting at ``start_s`` (duties in [0, 1])."""
-        latch_pwm_period(self.state, self.index, self.constants, float(start_s), float(period_s),
-                         float(inlet_duty), float(exhaust_duty))
+        latch_pwm_period(
+            self.state,
+            self.index,
+            self.constants,
+            float(start_s),
+            float(period_s),
+            float(inlet_duty),
+            float(exhaust_duty),
+        )
 
     def advance(self, start_s: float, end_s: float) -> None:
         """Integrate the pressure exactly from ``start_s`` to ``end_s`` (its segments: ``segments``)."""
@@ -290,7 +369,7 @@ class MusclePneumatics:
     @property
     def segments(self) -> list:
         """The last advanced interval's PressureSegments."""
-        rows = self.state["segments"][0, self.index, :self.state["segment_count"][0, self.index]]
+        rows = self.state["segments"][0, self.index, : self.state["segment_count"][0, self.index]]
         return [PressureSegment.from_row(row) for row in rows]
 
     def pressure_at(self, time_s: float) -> float:

@@ -6,6 +6,7 @@ Tests live in three folders, each a marker: unit/ (no rclpy, no processes; make 
 The domain is claimed with an exclusive lock on /tmp/pam_joint_test_domain_<id>.lock,
 held for the whole session, so two sessions on one machine never share one.
 """
+
 import fcntl
 import os
 from pathlib import Path
@@ -19,11 +20,11 @@ settings.register_profile("pam_joint", deadline=None)
 settings.load_profile("pam_joint")
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-_DOMAIN_LOCKS = []   # held until the session ends: no domain is used twice in it
+_DOMAIN_LOCKS = []  # held until the session ends: no domain is used twice in it
 
 
 def _claim_domain() -> int:
-    for domain in range(120, 232 - 1):   # 120-231: above the usual 0-101 range users pick by hand
+    for domain in range(120, 232 - 1):  # 120-231: above the usual 0-101 range users pick by hand
         handle = open(f"/tmp/pam_joint_test_domain_{domain}.lock", "w")
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -48,8 +49,10 @@ def pytest_collection_modifyitems(items):
 
 def pytest_sessionstart(session):
     """Compile the kernels (or load them from the cache) once, before any test or node process needs them:
-    node processes started in parallel would otherwise each compile them at once."""
+    node processes started in parallel would otherwise each compile them at once.
+    """
     from pam_joint_control.tooling.kernel_warmup import ensure_compiled
+
     ensure_compiled()
 
 
@@ -63,7 +66,8 @@ def own_domain(monkeypatch) -> int:
     """A DDS domain for this test alone, for a test that SIGKILLs a node. Fast DDS's shared memory, left
     behind by a process killed mid-run, can stall other participants of the same domain, then and later
     (eProsima/Fast-DDS#1144, #5469), so such a test must not share its domain with the tests after it.
-    Nodes the test starts inherit it from the environment."""
+    Nodes the test starts inherit it from the environment.
+    """
     domain = _claim_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     return domain
@@ -73,6 +77,7 @@ def own_domain(monkeypatch) -> int:
 def demo_run(tmp_path_factory):
     """A shortened `make demo` (3 s simulated): the real graph in lockstep, recorded, scored and plotted."""
     from pam_joint_control.graph import demo
+
     out = tmp_path_factory.mktemp("demo") / "run"
     assert demo.main(["--duration", str(DEMO_DURATION_S), "--out", str(out)]) == 0
     return out

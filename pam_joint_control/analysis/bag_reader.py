@@ -5,6 +5,7 @@ float64 sequence is the message's tail, and its length is fixed by the
 topic's layout, so no per-message deserialisation is needed. Other types go
 through the rosbags typestore.
 """
+
 from __future__ import annotations
 
 import json
@@ -41,14 +42,20 @@ class TopicSeries:
 class BagContents:
     path: Path
     storage: str = ""
-    topics: dict = field(default_factory=dict)     # resolved name -> TopicSeries
-    types: dict = field(default_factory=dict)      # resolved name -> type name
+    topics: dict = field(default_factory=dict)  # resolved name -> TopicSeries
+    types: dict = field(default_factory=dict)  # resolved name -> type name
     description: dict = field(default_factory=dict)
     namespace: str = "/"
-    malformed: dict = field(default_factory=dict)   # resolved name -> messages not of the contract's layout
+    malformed: dict = field(
+        default_factory=dict
+    )  # resolved name -> messages not of the contract's layout
 
     def resolve(self, relative_name: str) -> str:
-        return relative_name if relative_name.startswith("/") else self.namespace.rstrip("/") + "/" + relative_name
+        return (
+            relative_name
+            if relative_name.startswith("/")
+            else self.namespace.rstrip("/") + "/" + relative_name
+        )
 
     def has(self, relative_name: str) -> bool:
         name = self.resolve(relative_name)
@@ -57,14 +64,21 @@ class BagContents:
     def series(self, relative_name: str) -> TopicSeries:
         name = self.resolve(relative_name)
         if name not in self.topics or self.topics[name].stamp_ns.size == 0:
-            raise BagError(f"{self.path}: topic {name} missing from the bag (not a pam_joint run of this kind?)")
+            raise BagError(
+                f"{self.path}: topic {name} missing from the bag (not a pam_joint run of this kind?)"
+            )
         return self.topics[name]
 
 
 def _metadata(path: Path) -> dict:
     from ruamel.yaml import YAML
+
     try:
-        return YAML(typ="safe").load((path / "metadata.yaml").read_text()).get("rosbag2_bagfile_information", {})
+        return (
+            YAML(typ="safe")
+            .load((path / "metadata.yaml").read_text())
+            .get("rosbag2_bagfile_information", {})
+        )
     except Exception as error:
         raise BagError(f"{path}: metadata.yaml is not rosbag2 metadata: {error}") from error
 
@@ -74,7 +88,9 @@ def _run_description(path: Path) -> dict:
     try:
         return json.loads(custom.get(RUN_DESCRIPTION_KEY, "{}"))
     except json.JSONDecodeError as error:
-        raise BagError(f"{path}: custom data {RUN_DESCRIPTION_KEY} is not JSON: {error}") from error
+        raise BagError(
+            f"{path}: custom data {RUN_DESCRIPTION_KEY} is not JSON: {error}"
+        ) from error
 
 
 def _storage_of(path: Path) -> str:
@@ -99,10 +115,12 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
     try:
         reader = Reader(path)
         reader.open()
-    except Exception as error:   # rosbags raises several types for a damaged bag
+    except Exception as error:  # rosbags raises several types for a damaged bag
         raise BagError(f"{path}: cannot open bag: {error}") from error
     contents = BagContents(path, description=_run_description(path), storage=_storage_of(path))
-    contents.namespace = contents.description.get("namespace") or _namespace_of([c.topic for c in reader.connections])
+    contents.namespace = contents.description.get("namespace") or _namespace_of(
+        [c.topic for c in reader.connections]
+    )
     typestore = get_typestore(Stores.ROS2_JAZZY)
     contract = {t.name: t for t in all_topics()}
     wanted_relative = set(relative_topics) if relative_topics is not None else set(contract)
@@ -111,15 +129,24 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
         if name == "/clock":
             return name
         prefix = contents.namespace.rstrip("/") + "/"
-        return name[len(prefix):] if name.startswith(prefix) else name
+        return name[len(prefix) :] if name.startswith(prefix) else name
 
     connections = [c for c in reader.connections if relative(c.topic) in wanted_relative]
     raw = {c.topic: ([], []) for c in connections}
-    messages = reader.messages(connections=connections) if connections else []   # [] would mean "all"
+    messages = (
+        reader.messages(connections=connections) if connections else []
+    )  # [] would mean "all"
     if progress:
         from tqdm import tqdm
-        messages = tqdm(messages, total=sum(c.msgcount for c in connections), unit="msg", desc=f"reading {path.name}",
-                        leave=False, mininterval=0.5)
+
+        messages = tqdm(
+            messages,
+            total=sum(c.msgcount for c in connections),
+            unit="msg",
+            desc=f"reading {path.name}",
+            leave=False,
+            mininterval=0.5,
+        )
     for connection, timestamp, data in messages:
         times, payloads = raw[connection.topic]
         times.append(timestamp)
@@ -135,16 +162,24 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
             # publisher) is left out and counted in ``malformed``.
             width = len(topic.layout.fields)
             prefix = topic.layout._cdr_prefix
-            good = [i for i, p in enumerate(payloads) if len(p) == len(prefix) + 8 * width and p.startswith(prefix)]
+            good = [
+                i
+                for i, p in enumerate(payloads)
+                if len(p) == len(prefix) + 8 * width and p.startswith(prefix)
+            ]
             if len(good) < len(payloads):
                 contents.malformed[connection.topic] = len(payloads) - len(good)
-            values = np.array([np.frombuffer(payloads[i], dtype="<f8", offset=len(prefix)) for i in good]).reshape(
-                -1, width)
+            values = np.array(
+                [np.frombuffer(payloads[i], dtype="<f8", offset=len(prefix)) for i in good]
+            ).reshape(-1, width)
             stamps = values[:, 0].astype(np.int64) * 1_000_000_000 + values[:, 1].astype(np.int64)
-            contents.topics[connection.topic] = TopicSeries(receive[good], stamps, values[:, 2:],
-                                                            topic.layout.fields[2:])
+            contents.topics[connection.topic] = TopicSeries(
+                receive[good], stamps, values[:, 2:], topic.layout.fields[2:]
+            )
         else:
-            contents.topics[connection.topic] = _decode(connection.msgtype, receive, payloads, typestore)
+            contents.topics[connection.topic] = _decode(
+                connection.msgtype, receive, payloads, typestore
+            )
     return contents
 
 
@@ -152,8 +187,12 @@ def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> Top
     messages = [typestore.deserialize_cdr(p, msgtype) for p in payloads]
     if msgtype == "sensor_msgs/msg/JointState":
         stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
-        values = [tuple(float(a[0]) if len(a) else float("nan") for a in (m.position, m.velocity, m.effort))
-                  for m in messages]
+        values = [
+            tuple(
+                float(a[0]) if len(a) else float("nan") for a in (m.position, m.velocity, m.effort)
+            )
+            for m in messages
+        ]
         fields = ("position", "velocity", "effort")
     elif msgtype == "rosgraph_msgs/msg/Clock":
         stamps = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in messages]
@@ -161,8 +200,12 @@ def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> Top
         fields = ()
     else:
         stamps, values, fields = [0] * len(messages), [() for _ in messages], ()
-    return TopicSeries(receive, np.asarray(stamps, dtype=np.int64),
-                       np.asarray(values, dtype=float).reshape(len(messages), len(fields)), fields)
+    return TopicSeries(
+        receive,
+        np.asarray(stamps, dtype=np.int64),
+        np.asarray(values, dtype=float).reshape(len(messages), len(fields)),
+        fields,
+    )
 
 
 @dataclass
@@ -183,12 +226,25 @@ def read_diagnostics(path) -> list:
     reader.open()
     try:
         connections = [c for c in reader.connections if c.topic == "/diagnostics"]
-        for connection, timestamp, data in (reader.messages(connections=connections) if connections else []):
+        for connection, timestamp, data in (
+            reader.messages(connections=connections) if connections else []
+        ):
             array = typestore.deserialize_cdr(data, connection.msgtype)
             for status in array.status:
-                level = status.level if isinstance(status.level, int) else int.from_bytes(bytes(status.level), "little")
-                records.append(DiagnosticRecord(timestamp, status.name, level, status.message,
-                                                {kv.key: kv.value for kv in status.values}))
+                level = (
+                    status.level
+                    if isinstance(status.level, int)
+                    else int.from_bytes(bytes(status.level), "little")
+                )
+                records.append(
+                    DiagnosticRecord(
+                        timestamp,
+                        status.name,
+                        level,
+                        status.message,
+                        {kv.key: kv.value for kv in status.values},
+                    )
+                )
     finally:
         reader.close()
     return sorted(records, key=lambda r: r.receive_ns)

@@ -6,6 +6,7 @@ reach: at a joint angle, the pair's (T, S) set is the image of the pressure box
 0 <= P1, P2 <= Ps under the linear map of eq 9, a parallelogram whose corners
 are the box's.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -13,21 +14,33 @@ from dataclasses import dataclass
 import numpy as np
 
 from pam_joint_control.core.allocator import allocate_pressures
-from pam_joint_control.core.muscle import (MuscleGeometry, joint_stiffness, joint_torque, muscle_force,
-                                      muscle_lengths, muscle_stiffness)
+from pam_joint_control.core.muscle import (
+    MuscleGeometry,
+    joint_stiffness,
+    joint_torque,
+    muscle_force,
+    muscle_lengths,
+    muscle_stiffness,
+)
 
 
-def muscle_torque_and_stiffness(muscle: int, joint_angle_rad: float, pressure_pa: float,
-                                geometry: MuscleGeometry):
+def muscle_torque_and_stiffness(
+    muscle: int, joint_angle_rad: float, pressure_pa: float, geometry: MuscleGeometry
+):
     """Joint torque [N m] (flexor positive, extensor negative) and joint stiffness [N m/rad] one muscle
-    (1 or 2) gives alone at an angle [rad] and pressure [Pa] (eq 1, 3, 5, 6)."""
+    (1 or 2) gives alone at an angle [rad] and pressure [Pa] (eq 1, 3, 5, 6).
+    """
     length = muscle_lengths(joint_angle_rad, geometry)[muscle - 1]
     force = muscle_force(pressure_pa, length, geometry)
-    torque = joint_torque(force, 0.0, geometry) if muscle == 1 else joint_torque(0.0, force, geometry)
+    torque = (
+        joint_torque(force, 0.0, geometry) if muscle == 1 else joint_torque(0.0, force, geometry)
+    )
     return torque, joint_stiffness(muscle_stiffness(pressure_pa, length, geometry), 0.0, geometry)
 
 
-def pair_region_corners(joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry) -> np.ndarray:
+def pair_region_corners(
+    joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry
+) -> np.ndarray:
     """(T, S) of the pressure box's corners (0,0), (Ps,0), (Ps,Ps), (0,Ps), in order round the region."""
     corners = []
     for p1, p2 in ((0.0, 0.0), (supply_pa, 0.0), (supply_pa, supply_pa), (0.0, supply_pa)):
@@ -40,7 +53,8 @@ def pair_region_corners(joint_angle_rad: float, supply_pa: float, geometry: Musc
 @dataclass(frozen=True)
 class JointRange:
     """Per angle [rad]: the torque range [N m] (one muscle at supply, the other empty) and the largest
-    stiffness [N m/rad] (both at supply); the smallest stiffness is 0 (both empty)."""
+    stiffness [N m/rad] (both at supply); the smallest stiffness is 0 (both empty).
+    """
 
     angles_rad: np.ndarray
     torque_min_nm: np.ndarray
@@ -50,27 +64,32 @@ class JointRange:
 
 def joint_range(angles_rad, supply_pa: float, geometry: MuscleGeometry) -> JointRange:
     corners = np.array([pair_region_corners(angle, supply_pa, geometry) for angle in angles_rad])
-    return JointRange(np.asarray(angles_rad, dtype=float), corners[:, 3, 0], corners[:, 1, 0], corners[:, 2, 1])
+    return JointRange(
+        np.asarray(angles_rad, dtype=float), corners[:, 3, 0], corners[:, 1, 0], corners[:, 2, 1]
+    )
 
 
 @dataclass(frozen=True)
 class ProfileCheck:
     """How a (T, S, angle) trajectory sits in the feasible set: samples the allocator had to project,
     and the lowest pressure margin min(P, Ps - P) of the allocated pressures over both muscles [Pa]
-    (0 where a sample was projected onto the box edge)."""
+    (0 where a sample was projected onto the box edge).
+    """
 
     samples: int
     projected_samples: int
     min_pressure_margin_pa: float
 
 
-def check_profile(torques_nm, stiffnesses_nm_per_rad, angles_rad, supply_pa: float,
-                  geometry: MuscleGeometry) -> ProfileCheck:
+def check_profile(
+    torques_nm, stiffnesses_nm_per_rad, angles_rad, supply_pa: float, geometry: MuscleGeometry
+) -> ProfileCheck:
     """Run the allocator on each sample; count projections and the closest approach to the box edges."""
     projected, margin = 0, np.inf
     for torque, stiffness, angle in zip(torques_nm, stiffnesses_nm_per_rad, angles_rad):
         pressures, torque_clamped, stiffness_clamped = allocate_pressures(
-            torque, stiffness, muscle_lengths(angle, geometry), supply_pa, geometry)
+            torque, stiffness, muscle_lengths(angle, geometry), supply_pa, geometry
+        )
         projected += int(torque_clamped or stiffness_clamped)
         for pressure in pressures:
             margin = min(margin, pressure, supply_pa - pressure)

@@ -16,6 +16,7 @@ tau from the magnitudes is not passed on to the delay.
 
 Pure numpy; reading a bag is in identify_bag.py.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,7 +30,7 @@ class FrequencyResponse:
     """G(j 2 pi f) of one output at each measured frequency."""
 
     frequencies_hz: np.ndarray
-    response: np.ndarray          # complex, output unit per input unit
+    response: np.ndarray  # complex, output unit per input unit
 
     @property
     def magnitude(self) -> np.ndarray:
@@ -43,7 +44,8 @@ class FrequencyResponse:
 @dataclass(frozen=True)
 class FirstOrderPlusDelay:
     """K exp(-theta s)/(tau s + 1): gain [output/input], time constant [s], delay [s], and the fit's
-    RMS relative error over the measured points (|G_fit - G| / |G|)."""
+    RMS relative error over the measured points (|G_fit - G| / |G|).
+    """
 
     gain: float
     time_constant_s: float
@@ -52,7 +54,11 @@ class FirstOrderPlusDelay:
 
     def response(self, frequencies_hz) -> np.ndarray:
         omega = 2.0 * np.pi * np.asarray(frequencies_hz, dtype=float)
-        return self.gain * np.exp(-1j * omega * self.delay_s) / (1j * omega * self.time_constant_s + 1.0)
+        return (
+            self.gain
+            * np.exp(-1j * omega * self.delay_s)
+            / (1j * omega * self.time_constant_s + 1.0)
+        )
 
 
 def sine_component(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float) -> complex:
@@ -66,8 +72,9 @@ def sine_component(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float) 
     return complex(coefficients[0], coefficients[1])
 
 
-def frequency_response(time_s, excitation, output, measured_frequency_hz,
-                       min_samples: int = 50) -> FrequencyResponse:
+def frequency_response(
+    time_s, excitation, output, measured_frequency_hz, min_samples: int = 50
+) -> FrequencyResponse:
     """G = output/excitation at each frequency named in ``measured_frequency_hz`` (0: not measured).
 
     Arguments are per-sample arrays on one time base [s]; frequencies with fewer than
@@ -103,9 +110,9 @@ def fit_first_order_plus_delay(measured: FrequencyResponse) -> FirstOrderPlusDel
     omega = 2.0 * np.pi * measured.frequencies_hz
     magnitude = measured.magnitude
     # Weight by |G|^2 so that every point counts by its relative error, not by |G|^-2.
-    weight = magnitude ** 2
-    basis = np.column_stack([np.ones_like(omega), omega ** 2]) * weight[:, None]
-    inverse_gain_squared, lag_term = np.linalg.lstsq(basis, weight / magnitude ** 2, rcond=None)[0]
+    weight = magnitude**2
+    basis = np.column_stack([np.ones_like(omega), omega**2]) * weight[:, None]
+    inverse_gain_squared, lag_term = np.linalg.lstsq(basis, weight / magnitude**2, rcond=None)[0]
     if inverse_gain_squared <= 0.0 or lag_term < 0.0:
         raise ValueError("the magnitudes are not those of a first-order lag")
     gain = 1.0 / math.sqrt(inverse_gain_squared)
@@ -114,24 +121,42 @@ def fit_first_order_plus_delay(measured: FrequencyResponse) -> FirstOrderPlusDel
     delay = float(-np.sum(excess_phase * omega) / np.sum(omega * omega))
     gain, time_constant, delay = _refine(measured, gain, time_constant, delay)
     if delay < 0.0:
-        raise ValueError(f"the fitted delay is negative ({delay * 1e3:.3f} ms): the response leads, which no "
-                         "first-order-plus-delay system does (was u realised by the averaging duty map?)")
+        raise ValueError(
+            f"the fitted delay is negative ({delay * 1e3:.3f} ms): the response leads, which no "
+            "first-order-plus-delay system does (was u realised by the averaging duty map?)"
+        )
     model = FirstOrderPlusDelay(gain, time_constant, delay, 0.0)
     error = np.abs(model.response(measured.frequencies_hz) - measured.response) / magnitude
-    return FirstOrderPlusDelay(gain, time_constant, delay, float(np.sqrt(np.mean(error ** 2))))
+    return FirstOrderPlusDelay(gain, time_constant, delay, float(np.sqrt(np.mean(error**2))))
 
 
-def _refine(measured: FrequencyResponse, gain: float, time_constant: float, delay: float, iterations: int = 20):
+def _refine(
+    measured: FrequencyResponse,
+    gain: float,
+    time_constant: float,
+    delay: float,
+    iterations: int = 20,
+):
     """Gauss-Newton on the relative complex error (G_model - G)/|G| over (K, tau, theta)."""
     omega = 2.0 * np.pi * measured.frequencies_hz
     scale = np.abs(measured.response)
     for _ in range(iterations):
         model = gain * np.exp(-1j * omega * delay) / (1j * omega * time_constant + 1.0)
         residual = (model - measured.response) / scale
-        jacobian = np.column_stack([model / gain, -1j * omega * model / (1j * omega * time_constant + 1.0),
-                                    -1j * omega * model]) / scale[:, None]
+        jacobian = (
+            np.column_stack(
+                [
+                    model / gain,
+                    -1j * omega * model / (1j * omega * time_constant + 1.0),
+                    -1j * omega * model,
+                ]
+            )
+            / scale[:, None]
+        )
         real_jacobian = np.vstack([jacobian.real, jacobian.imag])
-        step = np.linalg.lstsq(real_jacobian, -np.concatenate([residual.real, residual.imag]), rcond=None)[0]
+        step = np.linalg.lstsq(
+            real_jacobian, -np.concatenate([residual.real, residual.imag]), rcond=None
+        )[0]
         gain, time_constant, delay = gain + step[0], time_constant + step[1], delay + step[2]
         if abs(step[1]) < 1e-12 * max(time_constant, 1e-9) and abs(step[2]) < 1e-12:
             break
@@ -151,8 +176,11 @@ class Identification:
 
     def summary(self) -> dict:
         """Every number, SI units, for JSON and tables."""
-        result = {"muscle": self.muscle, "control_period_s": self.control_period_s,
-                  "frequencies_hz": self.pressure.frequencies_hz.tolist()}
+        result = {
+            "muscle": self.muscle,
+            "control_period_s": self.control_period_s,
+            "frequencies_hz": self.pressure.frequencies_hz.tolist(),
+        }
         for name, fit in (("pressure", self.pressure_fit), ("force", self.force_fit)):
             result[f"{name}_gain"] = fit.gain
             result[f"{name}_time_constant_s"] = fit.time_constant_s
@@ -161,8 +189,9 @@ class Identification:
         return result
 
 
-def identify_signals(time_s, control_input, measured_frequency_hz, pressure_pa, force_n,
-                     muscle: int = 1) -> Identification:
+def identify_signals(
+    time_s, control_input, measured_frequency_hz, pressure_pa, force_n, muscle: int = 1
+) -> Identification:
     """Responses of pressure and force to u (eq 12's input, in [0, 1]) and their first-order-plus-delay fits.
 
     Per-sample arrays on one time base [s]; ``measured_frequency_hz`` as the excitation publishes it (0 while
@@ -171,12 +200,15 @@ def identify_signals(time_s, control_input, measured_frequency_hz, pressure_pa, 
     """
     control_input = np.asarray(control_input, dtype=float)
     if control_input.min() < 0.0 or control_input.max() > 1.0:
-        raise ValueError(f"the excitation u spans [{control_input.min():.3f}, {control_input.max():.3f}], outside "
-                         "[0, 1]: the drive clipped it; lower its offset or amplitude")
+        raise ValueError(
+            f"the excitation u spans [{control_input.min():.3f}, {control_input.max():.3f}], outside "
+            "[0, 1]: the drive clipped it; lower its offset or amplitude"
+        )
     time_s = np.asarray(time_s, dtype=float)
     period_s = float(np.median(np.diff(time_s)))
-    responses = [frequency_response(time_s, control_input, output, measured_frequency_hz)
-                 for output in (pressure_pa, force_n)]
+    responses = [
+        frequency_response(time_s, control_input, output, measured_frequency_hz)
+        for output in (pressure_pa, force_n)
+    ]
     fits = [fit_first_order_plus_delay(response) for response in responses]
     return Identification(muscle, period_s, responses[0], responses[1], fits[0], fits[1])
-

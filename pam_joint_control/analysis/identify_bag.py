@@ -10,6 +10,7 @@ the loop's own share (a command computed at t_k waits for the next PWM period
 start and acts through the pulse's trailing edge). ``make reproduce`` measures
 that share on the simulator with delay-free valves and subtracts it.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,10 +40,18 @@ def identify_run(bag: BagContents, muscle: int = 1) -> Identification:
     force = _on_stamps(sensors, "force_n", stamps)
     usable = np.isfinite(pressure) & np.isfinite(force) & np.isfinite(control_input)
     if not usable.any():
-        raise BagError(f"{bag.path}: no stamp of muscle_{muscle}/excitation has its pressure and force")
+        raise BagError(
+            f"{bag.path}: no stamp of muscle_{muscle}/excitation has its pressure and force"
+        )
     time_s = (stamps - stamps[0]) * 1e-9
     try:
-        return identify_signals(time_s[usable], control_input[usable], measured_frequency[usable],
-                                pressure[usable], force[usable], muscle)
+        return identify_signals(
+            time_s[usable],
+            control_input[usable],
+            measured_frequency[usable],
+            pressure[usable],
+            force[usable],
+            muscle,
+        )
     except ValueError as error:
         raise BagError(f"{bag.path}: {error}") from error

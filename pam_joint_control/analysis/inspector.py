@@ -11,6 +11,7 @@
 Bad input (not a bag, a bag of another graph, a missing topic) is one line on
 stderr and exit status 2, never a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -65,10 +66,14 @@ def command_metrics(arguments) -> int:
 
 def command_plot(arguments) -> int:
     from tqdm import tqdm
+
     from pam_joint_control.analysis.plots import run_figures, write_figures
+
     run = run_signals(read_bag(arguments.bag, progress=True))
     out = Path(arguments.out) if arguments.out else Path(arguments.bag).resolve().parent
-    with tqdm(total=len(run_figures(run)), unit="figure", desc="plotting", leave=False) as progress:
+    with tqdm(
+        total=len(run_figures(run)), unit="figure", desc="plotting", leave=False
+    ) as progress:
         paths = write_figures(run, out, progress)
     for path in paths:
         print(path)
@@ -85,13 +90,20 @@ def command_export(arguments) -> int:
             writer = csv.writer(handle)
             writer.writerow(["receive_time_s", "stamp_s", *series.fields])
             for receive, stamp, row in zip(series.receive_ns, series.stamp_ns, series.values):
-                writer.writerow([f"{receive * 1e-9:.9f}", f"{stamp * 1e-9:.9f}", *(repr(float(v)) for v in row)])
+                writer.writerow(
+                    [
+                        f"{receive * 1e-9:.9f}",
+                        f"{stamp * 1e-9:.9f}",
+                        *(repr(float(v)) for v in row),
+                    ]
+                )
         print(path)
     return 0
 
 
 def command_compare(arguments) -> int:
     from pam_joint_control.analysis.plots import figure_comparison
+
     bags = [Path(b) for b in arguments.bags]
     labels = [str(b) for b in bags]
     if len(set(labels)) != len(labels):
@@ -101,8 +113,12 @@ def command_compare(arguments) -> int:
         bag = read_bag(path, progress=True)
         runs[label], metrics[label] = run_signals(bag), run_metrics(bag)
     keys = list(dict.fromkeys(k for m in metrics.values() for k in m))
-    print(format_table([(k, *(_shown(metrics[label].get(k, "-")) for label in labels)) for k in keys],
-                       ("metric", *labels)))
+    print(
+        format_table(
+            [(k, *(_shown(metrics[label].get(k, "-")) for label in labels)) for k in keys],
+            ("metric", *labels),
+        )
+    )
     out = Path(arguments.out) if arguments.out else Path(".")
     out.mkdir(parents=True, exist_ok=True)
     figure = figure_comparison(runs)
@@ -114,19 +130,32 @@ def command_compare(arguments) -> int:
 
 def command_identify(arguments) -> int:
     import matplotlib.pyplot as plt
+
     from pam_joint_control.analysis.identify_bag import identify_run
     from pam_joint_control.analysis.report_figures import DPI, figure_bode
+
     result = identify_run(read_bag(arguments.bag, progress=True), arguments.muscle)
     summary = result.summary()
     rows = []
     for name, unit in (("pressure", "Pa/u"), ("force", "N/u")):
-        rows.append((name, f"{summary[f'{name}_gain']:.5g} {unit}", f"{summary[f'{name}_time_constant_s'] * 1e3:.2f}",
-                     f"{summary[f'{name}_delay_s'] * 1e3:.3f}", f"{100 * summary[f'{name}_fit_rms_relative_error']:.2f} %"))
-    print(f"muscle {result.muscle}: {len(summary['frequencies_hz'])} frequencies "
-          f"{min(summary['frequencies_hz']):.3g}-{max(summary['frequencies_hz']):.3g} Hz, "
-          f"control period {result.control_period_s * 1e3:.3g} ms")
+        rows.append(
+            (
+                name,
+                f"{summary[f'{name}_gain']:.5g} {unit}",
+                f"{summary[f'{name}_time_constant_s'] * 1e3:.2f}",
+                f"{summary[f'{name}_delay_s'] * 1e3:.3f}",
+                f"{100 * summary[f'{name}_fit_rms_relative_error']:.2f} %",
+            )
+        )
+    print(
+        f"muscle {result.muscle}: {len(summary['frequencies_hz'])} frequencies "
+        f"{min(summary['frequencies_hz']):.3g}-{max(summary['frequencies_hz']):.3g} Hz, "
+        f"control period {result.control_period_s * 1e3:.3g} ms"
+    )
     print(format_table(rows, ("output", "gain K", "tau [ms]", "delay [ms]", "fit error")))
-    print("the delay includes the loop's own share (PWM latching), about 0.6 ms at 1 kHz control and 400 Hz PWM")
+    print(
+        "the delay includes the loop's own share (PWM latching), about 0.6 ms at 1 kHz control and 400 Hz PWM"
+    )
     out = Path(arguments.out) if arguments.out else Path(arguments.bag).resolve().parent
     out.mkdir(parents=True, exist_ok=True)
     (out / "identification.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -139,9 +168,12 @@ def command_identify(arguments) -> int:
 
 
 def argument_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pam_joint_inspect", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="\n".join(__doc__.splitlines()[2:]))
+    parser = argparse.ArgumentParser(
+        prog="pam_joint_inspect",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n".join(__doc__.splitlines()[2:]),
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     info = commands.add_parser("info", help="topics, types, counts, rates, duration, storage")
     info.add_argument("bag", type=Path)
@@ -162,12 +194,20 @@ def argument_parser() -> argparse.ArgumentParser:
     compare.add_argument("bags", type=Path, nargs="+", metavar="BAG")
     compare.add_argument("--out", type=Path, help="folder for comparison.png (default: here)")
     compare.set_defaults(run=command_compare)
-    identify = commands.add_parser("identify", help="frequency response and first-order-plus-delay fit of an "
-                                   "open-loop stepped-sine run (scenario fig5_identification)")
+    identify = commands.add_parser(
+        "identify",
+        help="frequency response and first-order-plus-delay fit of an "
+        "open-loop stepped-sine run (scenario fig5_identification)",
+    )
     identify.add_argument("bag", type=Path)
-    identify.add_argument("--muscle", type=int, choices=(1, 2), default=1, help="the muscle that was excited")
-    identify.add_argument("--out", type=Path, help="folder for identification.json and the Bode PNG "
-                          "(default: beside the bag)")
+    identify.add_argument(
+        "--muscle", type=int, choices=(1, 2), default=1, help="the muscle that was excited"
+    )
+    identify.add_argument(
+        "--out",
+        type=Path,
+        help="folder for identification.json and the Bode PNG (default: beside the bag)",
+    )
     identify.set_defaults(run=command_identify)
     return parser
 
@@ -179,7 +219,14 @@ def main(argv=None) -> int:
         return 2
     try:
         return arguments.run(arguments)
-    except (BagError, FileNotFoundError, NotADirectoryError, PermissionError, KeyError, ValueError) as error:
+    except (
+        BagError,
+        FileNotFoundError,
+        NotADirectoryError,
+        PermissionError,
+        KeyError,
+        ValueError,
+    ) as error:
         print(f"pam_joint_inspect {arguments.command}: {error}", file=sys.stderr)
         return 2
 

@@ -4,6 +4,7 @@ RMS of (actual - reference) after a settling time, over a whole number of PWM
 periods, and as a percentage of the reference's amplitude ((max - min)/2 in
 the window).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -33,14 +34,25 @@ def amplitude(reference, mask) -> float:
     return float(0.5 * (values.max() - values.min())) if values.size else float("nan")
 
 
-def tracking_metrics(name: str, unit_suffix: str, time_s, reference, actual, settle_s: float,
-                     pwm_period_s: float, suffix: str = "") -> dict:
+def tracking_metrics(
+    name: str,
+    unit_suffix: str,
+    time_s,
+    reference,
+    actual,
+    settle_s: float,
+    pwm_period_s: float,
+    suffix: str = "",
+) -> dict:
     """``<name>_rms_error_<unit_suffix><suffix>`` and ``<name>_rms_error_pct<suffix>``."""
     mask = evaluation_window(time_s, settle_s, pwm_period_s)
     error = rms_error(reference, actual, mask)
     reference_amplitude = amplitude(reference, mask)
     percent = 100.0 * error / reference_amplitude if reference_amplitude > 0.0 else float("nan")
-    return {f"{name}_rms_error_{unit_suffix}{suffix}": error, f"{name}_rms_error_pct{suffix}": percent}
+    return {
+        f"{name}_rms_error_{unit_suffix}{suffix}": error,
+        f"{name}_rms_error_pct{suffix}": percent,
+    }
 
 
 def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s: float) -> dict:
@@ -52,24 +64,48 @@ def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s:
     metrics = {}
     for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
         reference = signals[f"{name}_ref"]
-        metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"true_{name}_{unit}"], settle_s,
-                                        pwm_period_s))
-        metrics.update(tracking_metrics(name, unit, time_s, reference, signals[f"measured_{name}_{unit}"], settle_s,
-                                        pwm_period_s, "_measured"))
+        metrics.update(
+            tracking_metrics(
+                name,
+                unit,
+                time_s,
+                reference,
+                signals[f"true_{name}_{unit}"],
+                settle_s,
+                pwm_period_s,
+            )
+        )
+        metrics.update(
+            tracking_metrics(
+                name,
+                unit,
+                time_s,
+                reference,
+                signals[f"measured_{name}_{unit}"],
+                settle_s,
+                pwm_period_s,
+                "_measured",
+            )
+        )
     return metrics
 
 
-def tracking_phase_lag(time_s, reference, actual, frequency_hz: float, settle_s: float, pwm_period_s: float):
+def tracking_phase_lag(
+    time_s, reference, actual, frequency_hz: float, settle_s: float, pwm_period_s: float
+):
     """(phase lag [deg], gain) of ``actual`` behind ``reference`` at ``frequency_hz``, over the metrics window
-    (positive lag: actual comes later)."""
+    (positive lag: actual comes later).
+    """
     mask = evaluation_window(time_s, settle_s, pwm_period_s)
     t = np.asarray(time_s)[mask]
-    response = (sine_component(t, np.asarray(actual)[mask], frequency_hz)
-                / sine_component(t, np.asarray(reference)[mask], frequency_hz))
+    response = sine_component(t, np.asarray(actual)[mask], frequency_hz) / sine_component(
+        t, np.asarray(reference)[mask], frequency_hz
+    )
     return -float(np.degrees(np.angle(response))), float(abs(response))
 
 
 def joint_metrics(result, settle_s: float, pwm_period_s: float) -> dict:
     """The torque and stiffness metrics of a batch run (pam_joint_sim.batch.BatchResult: ``time_s`` and
-    ``columns``), computed as for a recorded run."""
+    ``columns``), computed as for a recorded run.
+    """
     return joint_tracking_metrics(result.time_s, result.columns, settle_s, pwm_period_s)

@@ -3,6 +3,7 @@
 Each ``figure_*`` returns a Figure drawn from RunSignals, so a caller (or a
 test) can inspect the plotted data before ``write_figures`` saves PNGs.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,7 +12,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
-
 import numpy as np  # noqa: E402
 
 from pam_joint_control.analysis.run_metrics import SETTLE_S, RunSignals  # noqa: E402
@@ -22,12 +22,16 @@ DPI = 100
 
 def _title(run: RunSignals, what: str) -> str:
     d = run.description
-    return (f"{what}: {d.get('scenario', '?')}, duty map {d.get('duty_map', '?')}, {d.get('clock_mode', '?')}, "
-            f"Ps {d['model']['supply_pressure_pa'] / 1e3:.0f} kPa, L0 {d['model']['working_length_m']:.3f} m")
+    return (
+        f"{what}: {d.get('scenario', '?')}, duty map {d.get('duty_map', '?')}, {d.get('clock_mode', '?')}, "
+        f"Ps {d['model']['supply_pressure_pa'] / 1e3:.0f} kPa, L0 {d['model']['working_length_m']:.3f} m"
+    )
 
 
 def _new(rows: int, run: RunSignals, what: str):
-    figure, axes = plt.subplots(rows, 1, figsize=FIGURE_SIZE_IN, dpi=DPI, sharex=True, squeeze=False)
+    figure, axes = plt.subplots(
+        rows, 1, figsize=FIGURE_SIZE_IN, dpi=DPI, sharex=True, squeeze=False
+    )
     figure.suptitle(_title(run, what), fontsize=10)
     axes = axes[:, 0]
     axes[-1].set_xlabel("time [s]")
@@ -41,12 +45,15 @@ def _focus_after_settling(axis, time_s, *series) -> None:
 
 def _focus_lines_after_settling(axis, lines) -> None:
     """_focus_after_settling for lines of (time_s, values) that need not share their time axis (runs on the
-    wall clock have as many samples as their simulator took)."""
+    wall clock have as many samples as their simulator took).
+    """
     lines = [(t, v) for t, v in lines if len(t)]
     if not lines:
         return
     start = min(float(np.asarray(t)[0]) for t, _ in lines)
-    axis.axvspan(start, SETTLE_S, color="0.93", zorder=0, label=f"settling ({SETTLE_S:g} s, not scored)")
+    axis.axvspan(
+        start, SETTLE_S, color="0.93", zorder=0, label=f"settling ({SETTLE_S:g} s, not scored)"
+    )
     settled = [np.asarray(v)[np.asarray(t) >= SETTLE_S] for t, v in lines]
     if any(part.size for part in settled):
         values = np.concatenate(settled)
@@ -59,15 +66,22 @@ def figure_torque_stiffness(run: RunSignals):
     """As the paper's Fig. 7: torque and stiffness, reference vs true vs measured, errors below."""
     s, t = run.signals, run.time_s
     figure, axes = _new(4, run, "Torque and stiffness")
-    for row, (name, unit, label) in enumerate((("torque", "nm", "torque [N m]"),
-                                                ("stiffness", "nm_per_rad", "stiffness [N m/rad]"))):
-        reference, true, measured = s[f"{name}_ref"], s[f"true_{name}_{unit}"], s[f"measured_{name}_{unit}"]
+    for row, (name, unit, label) in enumerate(
+        (("torque", "nm", "torque [N m]"), ("stiffness", "nm_per_rad", "stiffness [N m/rad]"))
+    ):
+        reference, true, measured = (
+            s[f"{name}_ref"],
+            s[f"true_{name}_{unit}"],
+            s[f"measured_{name}_{unit}"],
+        )
         axes[row].plot(t, measured, color="0.7", lw=0.6, label="measured (sensors)")
         axes[row].plot(t, reference, "k--", lw=1.0, label="reference")
         axes[row].plot(t, true, "C0", lw=1.0, label="true (plant)")
         axes[row].set_ylabel(label)
         axes[row].legend(loc="upper right", fontsize=8)
-        axes[row + 2].plot(t, measured - reference, color="0.7", lw=0.6, label="measured - reference")
+        axes[row + 2].plot(
+            t, measured - reference, color="0.7", lw=0.6, label="measured - reference"
+        )
         axes[row + 2].plot(t, true - reference, "C3", lw=1.0, label="true - reference")
         _focus_after_settling(axes[row + 2], t, measured - reference, true - reference)
         axes[row + 2].set_ylabel(f"{name} error [{label.split('[')[1]}")
@@ -81,9 +95,19 @@ def _per_muscle(run: RunSignals, what: str, quantity: str, unit: str, scale: flo
     figure, axes = _new(2, run, what)
     signal_unit = "pa" if quantity == "pressure" else "n"
     for i, axis in zip((1, 2), axes):
-        axis.plot(t, s[f"measured_{quantity}_{i}_{signal_unit}"] / scale, color="0.7", lw=0.6, label=sensor)
-        axis.plot(t, s[f"target_{quantity}_{i}"] / scale, "k--", lw=1.0, label="target (allocator)")
-        axis.plot(t, s[f"true_{quantity}_{i}_{signal_unit}"] / scale, "C0", lw=1.0, label="true (plant)")
+        axis.plot(
+            t,
+            s[f"measured_{quantity}_{i}_{signal_unit}"] / scale,
+            color="0.7",
+            lw=0.6,
+            label=sensor,
+        )
+        axis.plot(
+            t, s[f"target_{quantity}_{i}"] / scale, "k--", lw=1.0, label="target (allocator)"
+        )
+        axis.plot(
+            t, s[f"true_{quantity}_{i}_{signal_unit}"] / scale, "C0", lw=1.0, label="true (plant)"
+        )
         axis.set_ylabel(f"muscle {i} {quantity} [{unit}]")
         axis.legend(loc="upper right", fontsize=8)
     return figure
@@ -126,8 +150,14 @@ def run_figures(run: RunSignals) -> dict:
     figures = {}
     if run.joint_mode:
         figures["torque_stiffness"] = figure_torque_stiffness
-    figures.update({"forces": figure_forces, "pressures": figure_pressures, "valve_duties": figure_duties,
-                    "joint_angle": figure_angle})
+    figures.update(
+        {
+            "forces": figure_forces,
+            "pressures": figure_pressures,
+            "valve_duties": figure_duties,
+            "joint_angle": figure_angle,
+        }
+    )
     return figures
 
 
@@ -153,7 +183,7 @@ def figure_comparison(runs: dict):
     first = runs[names[0]]
     joint = all(run.joint_mode for run in runs.values())
     figure, axes = _new(2 if joint else 1, first, "Comparison of " + " vs ".join(names))
-    for order, (name, run) in enumerate(runs.items()):   # the first run listed is drawn on top
+    for order, (name, run) in enumerate(runs.items()):  # the first run listed is drawn on top
         s, t = run.signals, run.time_s
         style = {"lw": 0.8, "label": name, "zorder": len(runs) - order}
         if joint:
@@ -163,7 +193,9 @@ def figure_comparison(runs: dict):
             reference = s.get("force_1_ref", s["target_force_1"])
             axes[0].plot(t, s["true_force_1_n"] - reference, **style)
     for axis in axes:
-        _focus_lines_after_settling(axis, [(line.get_xdata(), line.get_ydata()) for line in axis.get_lines()])
+        _focus_lines_after_settling(
+            axis, [(line.get_xdata(), line.get_ydata()) for line in axis.get_lines()]
+        )
     if joint:
         axes[0].set_ylabel("torque error [N m]")
         axes[1].set_ylabel("stiffness error [N m/rad]")

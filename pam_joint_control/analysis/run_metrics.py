@@ -8,6 +8,7 @@ sensors (load cells for torque; pressure sensors and encoder-derived lengths
 for stiffness), each against the setpoint at the same stamp, after
 ``settle_s`` over a whole number of PWM periods (metrics.evaluation_window).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -43,7 +44,11 @@ def _on_stamps(series, column: str, stamps_ns: np.ndarray) -> np.ndarray:
     publisher sent, which the nodes rejected) are left out.
     """
     values = series.column(column)
-    keep = np.isfinite(values) & (series.stamp_ns >= stamps_ns[0]) & (series.stamp_ns <= stamps_ns[-1])
+    keep = (
+        np.isfinite(values)
+        & (series.stamp_ns >= stamps_ns[0])
+        & (series.stamp_ns <= stamps_ns[-1])
+    )
     if not keep.any():
         raise BagError(f"no usable samples of {column} in the run's time span")
     stamps, values = series.stamp_ns[keep], values[keep]
@@ -57,7 +62,9 @@ def run_signals(bag: BagContents) -> RunSignals:
     geometry = geometry_from(model)
     truth = bag.series("plant/true_state")
     if truth.stamp_ns.size < 2:
-        raise BagError(f"{bag.path}: plant/true_state has {truth.stamp_ns.size} messages; nothing to evaluate")
+        raise BagError(
+            f"{bag.path}: plant/true_state has {truth.stamp_ns.size} messages; nothing to evaluate"
+        )
     order = np.argsort(truth.stamp_ns, kind="stable")
     stamps = truth.stamp_ns[order]
     run = RunSignals((stamps - stamps[0]) * 1e-9, dict(bag.description, model=model))
@@ -79,7 +86,9 @@ def run_signals(bag: BagContents) -> RunSignals:
         s[f"exhaust_duty_{i}"] = _on_stamps(duty, "exhaust_duty", stamps)
     s["measured_stiffness_nm_per_rad"] = joint_stiffness(
         muscle_stiffness(s["measured_pressure_1_pa"], s["target_length_1"], geometry),
-        muscle_stiffness(s["measured_pressure_2_pa"], s["target_length_2"], geometry), geometry)
+        muscle_stiffness(s["measured_pressure_2_pa"], s["target_length_2"], geometry),
+        geometry,
+    )
     if bag.has("joint_setpoint"):
         setpoint = bag.series("joint_setpoint")
         s["torque_ref"] = _on_stamps(setpoint, "torque_nm", stamps)
@@ -94,7 +103,9 @@ def run_signals(bag: BagContents) -> RunSignals:
     return run
 
 
-def run_metrics(bag: BagContents, settle_s: float = SETTLE_S, pwm_period_s: float = PWM_PERIOD_S) -> dict:
+def run_metrics(
+    bag: BagContents, settle_s: float = SETTLE_S, pwm_period_s: float = PWM_PERIOD_S
+) -> dict:
     run = run_signals(bag)
     description, s, t, counters = run.description, run.signals, run.time_s, run.counters
     metrics = {
@@ -106,17 +117,35 @@ def run_metrics(bag: BagContents, settle_s: float = SETTLE_S, pwm_period_s: floa
         "wall_s": run.receive_span_s,
         "settle_s": settle_s,
     }
-    metrics["real_time_factor"] = metrics["duration_s"] / metrics["wall_s"] if metrics["wall_s"] > 0 else float("nan")
+    metrics["real_time_factor"] = (
+        metrics["duration_s"] / metrics["wall_s"] if metrics["wall_s"] > 0 else float("nan")
+    )
     if run.joint_mode:
         metrics.update(joint_tracking_metrics(t, s, settle_s, pwm_period_s))
     else:
         reference = s.get("force_1_ref", s["target_force_1"])
-        metrics.update(tracking_metrics("force_1", "n", t, reference, s["true_force_1_n"], settle_s, pwm_period_s))
-        metrics.update(tracking_metrics("force_1", "n", t, reference, s["measured_force_1_n"], settle_s,
-                                        pwm_period_s, "_measured"))
+        metrics.update(
+            tracking_metrics(
+                "force_1", "n", t, reference, s["true_force_1_n"], settle_s, pwm_period_s
+            )
+        )
+        metrics.update(
+            tracking_metrics(
+                "force_1",
+                "n",
+                t,
+                reference,
+                s["measured_force_1_n"],
+                settle_s,
+                pwm_period_s,
+                "_measured",
+            )
+        )
     metrics["max_pressure_kpa"] = float(counters["max_pressure_pa"]) / 1e3
     metrics["supply_pressure_kpa"] = float(description["model"]["supply_pressure_pa"]) / 1e3
-    metrics["valves_both_open_steps"] = int(counters["both_open_commands"] + counters["both_open_physical_steps"])
+    metrics["valves_both_open_steps"] = int(
+        counters["both_open_commands"] + counters["both_open_physical_steps"]
+    )
     metrics["rejected_duty_commands"] = int(counters["rejected_duty_commands"])
     metrics["lockstep_timeouts"] = int(counters["lockstep_timeouts"])
     return metrics

@@ -1,2 +1,3 @@
 """Performance measurement (make bench): benchmarks, the middleware floors they compare against and
-the reference solver of the plant."""
+the reference solver of the plant.
+"""

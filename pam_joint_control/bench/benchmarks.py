@@ -22,24 +22,24 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   batch_rtf              the same core closed loop without ROS, simulated over wall seconds
   plant_speedup_vs_solve_ivp, plant_max_rel_error   exact pneumatics against solve_ivp (needs scipy)
 """
+
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import tempfile
-from pathlib import Path
-
 import os
 import signal
+import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
-from pam_joint_control.graph.bringup import GraphSpec, run_to_end
-from pam_joint_control.schema.config_file import default_config
 from pam_joint_control.bench.floor_ring import FLOOR_LAYOUTS
+from pam_joint_control.graph.bringup import GraphSpec, run_to_end
 from pam_joint_control.ros.node_runtime import default_loopback_environment
+from pam_joint_control.schema.config_file import default_config
 from pam_joint_sim.command_timing import periods_elapsed
 
 
@@ -47,8 +47,13 @@ def lockstep_rtf(duration_s: float, record: bool, folder: Path, composed: bool =
     """Simulated seconds per stepping wall second of the real graph in lockstep (from the simulator)."""
     folder.mkdir(parents=True, exist_ok=True)
     summary = folder / "summary.json"
-    spec = GraphSpec(duration_s=duration_s, record=folder / "bag" if record else None, log_dir=folder / "logs",
-                     overrides={"plant_simulator": {"summary_path": str(summary)}}, composed=composed)
+    spec = GraphSpec(
+        duration_s=duration_s,
+        record=folder / "bag" if record else None,
+        log_dir=folder / "logs",
+        overrides={"plant_simulator": {"summary_path": str(summary)}},
+        composed=composed,
+    )
     run_to_end(spec)
     result = json.loads(summary.read_text())
     return result["simulated_s"] / result["stepping_wall_s"]
@@ -60,8 +65,13 @@ def bench_recording(duration_s: float, repeats: int) -> dict:
         for k in range(repeats):
             off.append(lockstep_rtf(duration_s, False, Path(scratch) / f"off_{k}"))
             on.append(lockstep_rtf(duration_s, True, Path(scratch) / f"on_{k}"))
-    result = {"duration_s": duration_s, "repeats": repeats, "rtf_recorder_off": off, "rtf_recorder_on": on,
-              "ratio_on_over_off": statistics.median(on) / statistics.median(off)}
+    result = {
+        "duration_s": duration_s,
+        "repeats": repeats,
+        "rtf_recorder_off": off,
+        "rtf_recorder_on": on,
+        "ratio_on_over_off": statistics.median(on) / statistics.median(off),
+    }
     return result
 
 
@@ -73,12 +83,30 @@ def floor_laps_per_s(duration_s: float, folder: Path, layout: str = "graph") -> 
     processes = []
     try:
         for name, role, inputs, outputs in FLOOR_LAYOUTS[layout]:
-            command = [sys.executable, "-m", "pam_joint_control.bench.floor_ring", "--ros-args", "-r",
-                       f"__node:=floor_{name}", "-p", f"role:={role}", "-p", f"inputs:=[{','.join(inputs)}]",
-                       "-p", f"outputs:=[{','.join(outputs)}]", "-p", f"duration_s:={float(duration_s)}",
-                       "-p", f"summary_path:={summary}"]
+            command = [
+                sys.executable,
+                "-m",
+                "pam_joint_control.bench.floor_ring",
+                "--ros-args",
+                "-r",
+                f"__node:=floor_{name}",
+                "-p",
+                f"role:={role}",
+                "-p",
+                f"inputs:=[{','.join(inputs)}]",
+                "-p",
+                f"outputs:=[{','.join(outputs)}]",
+                "-p",
+                f"duration_s:={float(duration_s)}",
+                "-p",
+                f"summary_path:={summary}",
+            ]
             log = open(folder / f"floor_{name}.log", "w")
-            processes.append(subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ)))
+            processes.append(
+                subprocess.Popen(
+                    command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ)
+                )
+            )
             log.close()
         head = processes[0]
         head.wait(timeout=duration_s + 90.0)
@@ -96,27 +124,44 @@ def floor_laps_per_s(duration_s: float, folder: Path, layout: str = "graph") -> 
     return result["laps"] / result["wall_s"]
 
 
-def realtime_run(duration_s: float, folder: Path, joints: int = 1, composed: bool = False,
-                 controllers_composed: bool = False) -> list:
+def realtime_run(
+    duration_s: float,
+    folder: Path,
+    joints: int = 1,
+    composed: bool = False,
+    controllers_composed: bool = False,
+) -> list:
     """The graph on the wall clock at 1 kHz, no recorder, separate processes (or composed, or the controllers
-    composed beside the simulator): each simulator's timing."""
+    composed beside the simulator): each simulator's timing.
+    """
     folder.mkdir(parents=True, exist_ok=True)
-    spec = GraphSpec(clock_mode="realtime", duration_s=duration_s, joints=joints, log_dir=folder / "logs",
-                     overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}},
-                     composed=composed, controllers_composed=controllers_composed)
+    spec = GraphSpec(
+        clock_mode="realtime",
+        duration_s=duration_s,
+        joints=joints,
+        log_dir=folder / "logs",
+        overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}},
+        composed=composed,
+        controllers_composed=controllers_composed,
+    )
     run_to_end(spec)
-    return [json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))]
+    return [
+        json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))
+    ]
 
 
-REALTIME_LATE_LIMIT = 0.01   # the issue's bound on late periods at 1 kHz
-NEAR_FLOOR_MARGIN = 0.02   # late-period fraction allowed above the bare loop's for the "near floor" joint count
+REALTIME_LATE_LIMIT = 0.01  # the issue's bound on late periods at 1 kHz
+NEAR_FLOOR_MARGIN = (
+    0.02  # late-period fraction allowed above the bare loop's for the "near floor" joint count
+)
 
 
 def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
     """The machine's own floor under the real-time figures: a bare loop that sleeps to each 1 kHz deadline
     and does nothing else, scored by the simulator's rule (periods_elapsed: a wake-up a whole period late
     leaves a period without a sample). On a virtual machine whose host takes the CPU away for
-    milliseconds at a time, no program on it can do better."""
+    milliseconds at a time, no program on it can do better.
+    """
     period_ns = int(round(period_s * 1e9))
     periods = max(int(duration_s / period_s), 1)
     origin_ns = time.monotonic_ns() + period_ns
@@ -130,19 +175,25 @@ def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
         done = min(max(periods_elapsed(now_ns, origin_ns, period_ns), done + 1), periods - 1)
         sampled += 1
     latenesses.sort()
-    return {"timer_floor_missed_fraction": (periods - sampled) / periods,
-            "timer_floor_wake_late_p99_ms": latenesses[int(0.99 * (len(latenesses) - 1))] * 1e-6}
+    return {
+        "timer_floor_missed_fraction": (periods - sampled) / periods,
+        "timer_floor_wake_late_p99_ms": latenesses[int(0.99 * (len(latenesses) - 1))] * 1e-6,
+    }
 
 
-def worst_late_fraction_by_joints(duration_s: float, folder: Path, stop_at: float, max_joints: int = 4,
-                                  composed: bool = False) -> dict:
+def worst_late_fraction_by_joints(
+    duration_s: float, folder: Path, stop_at: float, max_joints: int = 4, composed: bool = False
+) -> dict:
     """{joints: late fraction of the worst joint} for 1, 2, ... joints side by side (each a full graph,
-    namespaced), up to the first count whose worst joint reaches ``stop_at``."""
+    namespaced), up to the first count whose worst joint reaches ``stop_at``.
+    """
     tried = {}
     suffix = "_composed" if composed else ""
     for joints in range(1, max_joints + 1):
         timings = realtime_run(duration_s, folder / f"joints{suffix}_{joints}", joints, composed)
-        tried[joints] = max(t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings)
+        tried[joints] = max(
+            t["late_fraction"] if t["late_fraction"] is not None else 1.0 for t in timings
+        )
         if tried[joints] >= stop_at:
             break
     return tried
@@ -164,7 +215,10 @@ def _fraction(part: int, whole: int) -> float | None:
 
 def batch_rtf(duration_s: float) -> float:
     from pam_joint_sim.batch import run_from_config
-    run_from_config(default_config(), 0.01)   # compile the kernels or load them from the cache: not the loop's cost
+
+    run_from_config(
+        default_config(), 0.01
+    )  # compile the kernels or load them from the cache: not the loop's cost
     result = run_from_config(default_config(), duration_s)
     return duration_s / result.wall_s
 
@@ -172,11 +226,14 @@ def batch_rtf(duration_s: float) -> float:
 def plant_comparison() -> dict:
     try:
         from pam_joint_control.bench.plant_reference import compare_with_solve_ivp
+
         comparison = compare_with_solve_ivp(1.0)
     except ImportError as error:
         return {"plant_speedup_vs_solve_ivp": None, "plant_max_rel_error": None, "why": str(error)}
-    return {"plant_speedup_vs_solve_ivp": comparison.speedup,
-            "plant_max_rel_error": comparison.max_relative_difference}
+    return {
+        "plant_speedup_vs_solve_ivp": comparison.speedup,
+        "plant_max_rel_error": comparison.max_relative_difference,
+    }
 
 
 def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
@@ -185,56 +242,86 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
     with tempfile.TemporaryDirectory(prefix="pam_joint_bench_") as scratch:
         scratch = Path(scratch)
         floor, ring3 = [], []
-        for k in range(repeats):   # alternated, so drift hits both alike
+        for k in range(repeats):  # alternated, so drift hits both alike
             floor.append(floor_laps_per_s(duration_s, scratch / f"floor_{k}"))
             ring3.append(floor_laps_per_s(duration_s, scratch / f"ring3_{k}", layout="ring3"))
         recording = bench_recording(duration_s, repeats)
-        composed = [lockstep_rtf(duration_s, False, scratch / f"composed_{k}", composed=True)
-                    for k in range(repeats)]
+        composed = [
+            lockstep_rtf(duration_s, False, scratch / f"composed_{k}", composed=True)
+            for k in range(repeats)
+        ]
         floor_timer = timer_floor(duration_s)
         realtime = realtime_run(duration_s, scratch / "realtime")[0]
-        realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[0]
-        realtime_controllers = realtime_run(duration_s, scratch / "realtime_controllers",
-                                            controllers_composed=True)[0]
+        realtime_composed = realtime_run(duration_s, scratch / "realtime_composed", composed=True)[
+            0
+        ]
+        realtime_controllers = realtime_run(
+            duration_s, scratch / "realtime_controllers", controllers_composed=True
+        )[0]
         separate = worst_late_fraction_by_joints(duration_s, scratch, stop_at=REALTIME_LATE_LIMIT)
         # Below the machine's own floor no count can pass 1 %: also how many composed joints stay within two
         # points of what a bare sleep loop achieves. One sweep to the wider limit answers both.
-        near_floor = max(floor_timer["timer_floor_missed_fraction"] + NEAR_FLOOR_MARGIN, REALTIME_LATE_LIMIT)
-        composed_joints = worst_late_fraction_by_joints(duration_s, scratch, stop_at=near_floor, composed=True)
-        joints = {"joints_realtime_1khz": most_joints_under(separate, REALTIME_LATE_LIMIT),
-                  "worst_late_fraction_by_joints": separate,
-                  "joints_realtime_1khz_composed": most_joints_under(composed_joints, REALTIME_LATE_LIMIT),
-                  "joints_realtime_1khz_composed_near_floor": most_joints_under(composed_joints, near_floor),
-                  "worst_late_fraction_by_joints_composed": composed_joints,
-                  "near_floor_late_limit": near_floor}
-    steps_per_s = [rtf / 1e-3 for rtf in recording["rtf_recorder_off"]]   # 1 kHz: one step per simulated ms
+        near_floor = max(
+            floor_timer["timer_floor_missed_fraction"] + NEAR_FLOOR_MARGIN, REALTIME_LATE_LIMIT
+        )
+        composed_joints = worst_late_fraction_by_joints(
+            duration_s, scratch, stop_at=near_floor, composed=True
+        )
+        joints = {
+            "joints_realtime_1khz": most_joints_under(separate, REALTIME_LATE_LIMIT),
+            "worst_late_fraction_by_joints": separate,
+            "joints_realtime_1khz_composed": most_joints_under(
+                composed_joints, REALTIME_LATE_LIMIT
+            ),
+            "joints_realtime_1khz_composed_near_floor": most_joints_under(
+                composed_joints, near_floor
+            ),
+            "worst_late_fraction_by_joints_composed": composed_joints,
+            "near_floor_late_limit": near_floor,
+        }
+    steps_per_s = [
+        rtf / 1e-3 for rtf in recording["rtf_recorder_off"]
+    ]  # 1 kHz: one step per simulated ms
     figures = {
-        "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": sys.platform,
-                    "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")},
-        "duration_s": duration_s, "repeats": repeats,
-        "floor_laps_per_s": statistics.median(floor), "floor_runs": floor,
-        "ring3_laps_per_s": statistics.median(ring3), "ring3_runs": ring3,
-        "lockstep_steps_per_s": statistics.median(steps_per_s), "lockstep_runs": steps_per_s,
-        "recording_rtf_off": recording["rtf_recorder_off"], "recording_rtf_on": recording["rtf_recorder_on"],
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": sys.version.split()[0],
+            "platform": sys.platform,
+            "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        },
+        "duration_s": duration_s,
+        "repeats": repeats,
+        "floor_laps_per_s": statistics.median(floor),
+        "floor_runs": floor,
+        "ring3_laps_per_s": statistics.median(ring3),
+        "ring3_runs": ring3,
+        "lockstep_steps_per_s": statistics.median(steps_per_s),
+        "lockstep_runs": steps_per_s,
+        "recording_rtf_off": recording["rtf_recorder_off"],
+        "recording_rtf_on": recording["rtf_recorder_on"],
         "recording_ratio": recording["ratio_on_over_off"],
         **floor_timer,
         "realtime_achieved_rate_hz": realtime["achieved_rate_hz"],
         "realtime_skipped_fraction": _fraction(realtime["skipped_periods"], realtime["periods"]),
         "realtime_late_fraction": realtime["late_fraction"],
-        "realtime_latency_p50_ms": realtime["latency_p50_ms"], "realtime_latency_p99_ms": realtime["latency_p99_ms"],
+        "realtime_latency_p50_ms": realtime["latency_p50_ms"],
+        "realtime_latency_p99_ms": realtime["latency_p99_ms"],
         "realtime_composed_achieved_rate_hz": realtime_composed["achieved_rate_hz"],
         "realtime_composed_late_fraction": realtime_composed["late_fraction"],
-        "realtime_composed_skipped_fraction": _fraction(realtime_composed["skipped_periods"],
-                                                        realtime_composed["periods"]),
+        "realtime_composed_skipped_fraction": _fraction(
+            realtime_composed["skipped_periods"], realtime_composed["periods"]
+        ),
         "realtime_composed_latency_p50_ms": realtime_composed["latency_p50_ms"],
         "realtime_composed_latency_p99_ms": realtime_composed["latency_p99_ms"],
         "realtime_controllers_composed_late_fraction": realtime_controllers["late_fraction"],
-        "realtime_controllers_composed_skipped_fraction": _fraction(realtime_controllers["skipped_periods"],
-                                                                    realtime_controllers["periods"]),
+        "realtime_controllers_composed_skipped_fraction": _fraction(
+            realtime_controllers["skipped_periods"], realtime_controllers["periods"]
+        ),
         "realtime_controllers_composed_latency_p50_ms": realtime_controllers["latency_p50_ms"],
         "realtime_controllers_composed_latency_p99_ms": realtime_controllers["latency_p99_ms"],
         **joints,
-        "lockstep_rtf_composed": statistics.median(composed), "composed_runs": composed,
+        "lockstep_rtf_composed": statistics.median(composed),
+        "composed_runs": composed,
         "batch_rtf": batch_rtf(duration_s),
         **plant_comparison(),
     }
@@ -249,33 +336,100 @@ BENCH_ROWS = (
     ("floor_laps_per_s", "bare floor of the graph's layout, 5 processes, laps/s", "baseline", ""),
     ("ring3_laps_per_s", "bare ring of 3 processes, one message a hop, laps/s", "baseline", ""),
     ("lockstep_steps_per_s", "real graph, lockstep, steps/s", "", ""),
-    ("lockstep_vs_floor", "graph / its floor", ">= 0.67", "lockstep_steps_per_s / floor_laps_per_s"),
+    (
+        "lockstep_vs_floor",
+        "graph / its floor",
+        ">= 0.67",
+        "lockstep_steps_per_s / floor_laps_per_s",
+    ),
     ("lockstep_vs_ring3", "graph / 3-process ring", "", "lockstep_steps_per_s / ring3_laps_per_s"),
     ("lockstep_rtf", "lockstep real-time factor (1 kHz steps)", ">= 1.0", ""),
-    ("recording_ratio", "lockstep RTF, recorder on / off", ">= 0.8", "same invocation, alternated"),
+    (
+        "recording_ratio",
+        "lockstep RTF, recorder on / off",
+        ">= 0.8",
+        "same invocation, alternated",
+    ),
     ("lockstep_rtf_composed", "lockstep, all nodes in one process and loop", ">= 10", ""),
-    ("timer_floor_missed_fraction", "bare 1 kHz sleep loop: periods it woke too late for", "baseline", ""),
-    ("timer_floor_wake_late_p99_ms", "bare 1 kHz sleep loop: wake-up lateness p99 [ms]", "baseline", ""),
+    (
+        "timer_floor_missed_fraction",
+        "bare 1 kHz sleep loop: periods it woke too late for",
+        "baseline",
+        "",
+    ),
+    (
+        "timer_floor_wake_late_p99_ms",
+        "bare 1 kHz sleep loop: wake-up lateness p99 [ms]",
+        "baseline",
+        "",
+    ),
     ("realtime_achieved_rate_hz", "real time, sampled control periods per second", "1000", ""),
-    ("realtime_late_fraction", "real time, periods whose duty came > 1 ms late or never", "< 0.01", ""),
+    (
+        "realtime_late_fraction",
+        "real time, periods whose duty came > 1 ms late or never",
+        "< 0.01",
+        "",
+    ),
     ("realtime_skipped_fraction", "real time, periods the simulator stepped unsampled", "", ""),
     ("realtime_latency_p50_ms", "real time, sensor-to-duty latency p50 [ms]", "", ""),
     ("realtime_latency_p99_ms", "real time, sensor-to-duty latency p99 [ms]", "< 2", ""),
     ("joints_realtime_1khz", "joints side by side at 1 kHz with < 1 % late", "", ""),
-    ("realtime_composed_achieved_rate_hz", "real time composed: control periods per second", "1000", ""),
-    ("realtime_composed_late_fraction", "real time composed: periods with a late duty", "< 0.01", ""),
-    ("realtime_composed_skipped_fraction", "real time composed: periods stepped unsampled", "", ""),
+    (
+        "realtime_composed_achieved_rate_hz",
+        "real time composed: control periods per second",
+        "1000",
+        "",
+    ),
+    (
+        "realtime_composed_late_fraction",
+        "real time composed: periods with a late duty",
+        "< 0.01",
+        "",
+    ),
+    (
+        "realtime_composed_skipped_fraction",
+        "real time composed: periods stepped unsampled",
+        "",
+        "",
+    ),
     ("realtime_composed_latency_p99_ms", "real time composed: latency p99 [ms]", "< 2", ""),
-    ("realtime_controllers_composed_late_fraction", "real time, controllers in one process, simulator apart: "
-     "late periods", "< 0.01", ""),
-    ("realtime_controllers_composed_skipped_fraction", "real time, controllers in one process: periods stepped "
-     "unsampled", "", ""),
-    ("realtime_controllers_composed_latency_p99_ms", "real time, controllers in one process: latency p99 [ms]",
-     "< 2", ""),
-    ("joints_realtime_1khz_composed", "composed joints side by side at 1 kHz with < 1 % late", "", ""),
-    ("joints_realtime_1khz_composed_near_floor", "composed joints with late periods < floor + 2 points", "", ""),
+    (
+        "realtime_controllers_composed_late_fraction",
+        "real time, controllers in one process, simulator apart: late periods",
+        "< 0.01",
+        "",
+    ),
+    (
+        "realtime_controllers_composed_skipped_fraction",
+        "real time, controllers in one process: periods stepped unsampled",
+        "",
+        "",
+    ),
+    (
+        "realtime_controllers_composed_latency_p99_ms",
+        "real time, controllers in one process: latency p99 [ms]",
+        "< 2",
+        "",
+    ),
+    (
+        "joints_realtime_1khz_composed",
+        "composed joints side by side at 1 kHz with < 1 % late",
+        "",
+        "",
+    ),
+    (
+        "joints_realtime_1khz_composed_near_floor",
+        "composed joints with late periods < floor + 2 points",
+        "",
+        "",
+    ),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
-    ("plant_speedup_vs_solve_ivp", "exact pneumatics vs solve_ivp DOP853", ">= 20", "same process"),
+    (
+        "plant_speedup_vs_solve_ivp",
+        "exact pneumatics vs solve_ivp DOP853",
+        ">= 20",
+        "same process",
+    ),
     ("plant_max_rel_error", "largest relative difference to solve_ivp", "<= 1e-6", ""),
 )
 
@@ -295,7 +449,9 @@ def main(argv=None) -> int:
     recording = commands.add_parser("recording", help="lockstep RTF with the recorder on vs off")
     recording.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run")
     recording.add_argument("--repeats", type=int, default=2)
-    everything = commands.add_parser("all", help="every figure, a table and bench.json (make bench)")
+    everything = commands.add_parser(
+        "all", help="every figure, a table and bench.json (make bench)"
+    )
     everything.add_argument("--duration", type=float, default=5.0, help="seconds per run")
     everything.add_argument("--repeats", type=int, default=2)
     everything.add_argument("--out", type=Path, default=Path("runs/bench"))
@@ -306,8 +462,12 @@ def main(argv=None) -> int:
         print(f"wrote {arguments.out / 'bench.json'}")
         return 0
     result = bench_recording(arguments.duration, arguments.repeats)
-    print(f"lockstep RTF, recorder off: {', '.join(f'{x:.3f}' for x in result['rtf_recorder_off'])}")
-    print(f"lockstep RTF, recorder on:  {', '.join(f'{x:.3f}' for x in result['rtf_recorder_on'])}")
+    print(
+        f"lockstep RTF, recorder off: {', '.join(f'{x:.3f}' for x in result['rtf_recorder_off'])}"
+    )
+    print(
+        f"lockstep RTF, recorder on:  {', '.join(f'{x:.3f}' for x in result['rtf_recorder_on'])}"
+    )
     print(f"ratio on/off (medians):     {result['ratio_on_over_off']:.3f}")
     return 0
 

@@ -18,6 +18,7 @@ never crosses it.
 
     python -m pam_joint_control.bench.floor_ring --ros-args -p role:=relay -p inputs:="[a]" -p outputs:="[b]"
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,29 +32,56 @@ from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, VALVE_DUTY_LAYOUT, Topic, muscle_topics
+from pam_joint_msgs_py.topics import (
+    JOINT_SETPOINT,
+    JOINT_STATES,
+    VALVE_DUTY_LAYOUT,
+    Topic,
+    muscle_topics,
+)
 
 FLOOR_NAMESPACE = "floor/"
 
 
 def _ring_topic(name: str) -> Topic:
-    return Topic(name, Float64MultiArray, "std_msgs/msg/Float64MultiArray", "floor_ring", "floor_ring",
-                 "benchmark ring hop", VALVE_DUTY_LAYOUT)
+    return Topic(
+        name,
+        Float64MultiArray,
+        "std_msgs/msg/Float64MultiArray",
+        "floor_ring",
+        "floor_ring",
+        "benchmark ring hop",
+        VALVE_DUTY_LAYOUT,
+    )
 
 
 # What a floor may carry: the real graph's step topics, and the three hops of ring3.
-FLOOR_TOPICS = {topic.name: topic for topic in (
-    JOINT_STATES, JOINT_SETPOINT, *(muscle_topics(i)[leaf] for i in (1, 2) for leaf in ("sensors", "target",
-                                                                                          "valve_duty")),
-    *(_ring_topic(f"ring_{hop}") for hop in "abc"))}
+FLOOR_TOPICS = {
+    topic.name: topic
+    for topic in (
+        JOINT_STATES,
+        JOINT_SETPOINT,
+        *(muscle_topics(i)[leaf] for i in (1, 2) for leaf in ("sensors", "target", "valve_duty")),
+        *(_ring_topic(f"ring_{hop}") for hop in "abc"),
+    )
+}
 
 # (node name, role, inputs, outputs) per process.
 FLOOR_LAYOUTS = {
     "graph": (
-        ("plant_simulator", "head", ("muscle_1/valve_duty", "muscle_2/valve_duty"),
-         ("joint_states", "muscle_1/sensors", "muscle_2/sensors")),
+        (
+            "plant_simulator",
+            "head",
+            ("muscle_1/valve_duty", "muscle_2/valve_duty"),
+            ("joint_states", "muscle_1/sensors", "muscle_2/sensors"),
+        ),
         ("reference_generator", "relay", ("joint_states",), ("joint_setpoint",)),
-        ("allocator", "relay", ("joint_states", "joint_setpoint"), ("muscle_1/target", "muscle_2/target")),
+        (
+            "allocator",
+            "relay",
+            ("joint_states", "joint_setpoint"),
+            ("muscle_1/target", "muscle_2/target"),
+        ),
         ("smc_1", "relay", ("muscle_1/sensors", "muscle_1/target"), ("muscle_1/valve_duty",)),
         ("smc_2", "relay", ("muscle_2/sensors", "muscle_2/target"), ("muscle_2/valve_duty",)),
     ),
@@ -71,12 +99,12 @@ class StampCodec:
     def __init__(self, topic: Topic):
         if topic.msg_type is Float64MultiArray:
             zeros = (0.0,) * (len(topic.layout.fields) - 2)
-            self.serialize = lambda stamp_ns: topic.layout.serialize(stamp_ns, zeros)   # noqa: E731
-            self.stamp_of = lambda data: topic.layout.deserialize(data)[0]   # noqa: E731
+            self.serialize = lambda stamp_ns: topic.layout.serialize(stamp_ns, zeros)  # noqa: E731
+            self.stamp_of = lambda data: topic.layout.deserialize(data)[0]  # noqa: E731
         else:
             codec = JointStateCodec("", "joint")
-            self.serialize = lambda stamp_ns: codec.serialize(stamp_ns, 0.0, 0.0, 0.0)   # noqa: E731
-            self.stamp_of = lambda data: codec.parse(data)[0]   # noqa: E731
+            self.serialize = lambda stamp_ns: codec.serialize(stamp_ns, 0.0, 0.0, 0.0)  # noqa: E731
+            self.stamp_of = lambda data: codec.parse(data)[0]  # noqa: E731
 
 
 class FloorRing(Node):
@@ -88,15 +116,21 @@ class FloorRing(Node):
         inputs = self.declare_parameter("inputs", ["a"]).value
         outputs = self.declare_parameter("outputs", ["b"]).value
         self.hot = HotLoop(self)
-        self.outputs = [(create_publisher(self, self._floor_topic(name)), StampCodec(FLOOR_TOPICS[name]))
-                        for name in outputs]
+        self.outputs = [
+            (create_publisher(self, self._floor_topic(name)), StampCodec(FLOOR_TOPICS[name]))
+            for name in outputs
+        ]
         self.subscriptions_in = []
         for index, name in enumerate(inputs):
             codec = StampCodec(FLOOR_TOPICS[name])
-            self.subscriptions_in.append(self.hot.subscribe(
-                self._floor_topic(name), lambda data, index=index, codec=codec: self._on_input(index, codec, data),
-                raw=True))
-        self.latest_ns = [-1] * len(inputs)   # the newest stamp each input brought
+            self.subscriptions_in.append(
+                self.hot.subscribe(
+                    self._floor_topic(name),
+                    lambda data, index=index, codec=codec: self._on_input(index, codec, data),
+                    raw=True,
+                )
+            )
+        self.latest_ns = [-1] * len(inputs)  # the newest stamp each input brought
         self.published_ns = -1
 
     @staticmethod
@@ -121,21 +155,25 @@ class FloorRing(Node):
         if self.role == "relay":
             self.hot.run(executor, stop)
             return 0
-        connected = lambda: (all(p.get_subscription_count() > 0 for p, _ in self.outputs)   # noqa: E731
-                             and all(s.get_publisher_count() > 0 for s in self.subscriptions_in))
+        connected = lambda: (
+            all(p.get_subscription_count() > 0 for p, _ in self.outputs)  # noqa: E731
+            and all(s.get_publisher_count() > 0 for s in self.subscriptions_in)
+        )
         if not self.hot.run(executor, stop, until=connected, timeout_s=60.0):
             return 2
         # Lap 0 waits for the relays to discover one another; re-sent until it comes back.
         while not stop.requested and min(self.latest_ns) < 0:
             self.publish(0)
             self.hot.run(executor, stop, until=lambda: min(self.latest_ns) >= 0, timeout_s=0.2)
-        self.hot.run(executor, stop, timeout_s=0.3)   # let the re-sent lap 0s come home
+        self.hot.run(executor, stop, timeout_s=0.3)  # let the re-sent lap 0s come home
         laps = 0
         started = time.monotonic()
         while not stop.requested and time.monotonic() - started < self.duration_s:
             stamp_ns = (laps + 1) * 1_000_000
             self.publish(stamp_ns)
-            if not self.hot.run(executor, stop, until=lambda: min(self.latest_ns) >= stamp_ns, timeout_s=1.0):
+            if not self.hot.run(
+                executor, stop, until=lambda: min(self.latest_ns) >= stamp_ns, timeout_s=1.0
+            ):
                 break
             laps += 1
         wall_s = time.monotonic() - started

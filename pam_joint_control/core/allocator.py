@@ -12,6 +12,7 @@ wanted one, restricted to the box 0 <= P <= Ps, is the exact eq 9 solution
 whenever that is feasible, and otherwise the projection with the stated
 priority: **torque first** (clamped to what the box can give), then stiffness.
 """
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,7 @@ from dataclasses import dataclass
 
 from pam_joint_control.core.kernels import kernel
 from pam_joint_control.core.muscle import MuscleGeometry, force_per_pressure, muscle_lengths
-from pam_joint_control.core.setpoints import MuscleTarget
-from pam_joint_control.core.setpoints import JointSetpoint
+from pam_joint_control.core.setpoints import JointSetpoint, MuscleTarget
 
 _EPS = 1e-12
 # |dPd/dt| is clamped to this many supply pressures per second: far beyond what any valve can do
@@ -72,8 +72,13 @@ def _all_finite(values) -> bool:
 
 
 @kernel
-def allocate_pressures(torque_nm: float, stiffness_nm_per_rad: float, lengths_m,
-                       supply_pa: float, geometry: MuscleGeometry):
+def allocate_pressures(
+    torque_nm: float,
+    stiffness_nm_per_rad: float,
+    lengths_m,
+    supply_pa: float,
+    geometry: MuscleGeometry,
+):
     """Solve eq 9 for (P1d, P2d) in [0, supply]^2, torque first.
 
     Args:
@@ -94,7 +99,7 @@ def allocate_pressures(torque_nm: float, stiffness_nm_per_rad: float, lengths_m,
     torque_min = -r * phi_2 * supply_pa
     torque_reachable = min(max(torque_nm, torque_min), torque_max)
     torque_clamped = abs(torque_reachable - torque_nm) > 1e-9 * max(1.0, abs(torque_nm))
-    per_radius = torque_reachable / r   # phi1 P1 - phi2 P2 on the torque line
+    per_radius = torque_reachable / r  # phi1 P1 - phi2 P2 on the torque line
 
     if phi_1 <= _EPS and phi_2 <= _EPS:
         # No muscle can pull: torque is zero whatever the pressures; use equal
@@ -116,22 +121,30 @@ def allocate_pressures(torque_nm: float, stiffness_nm_per_rad: float, lengths_m,
     if direction_2 > _EPS:
         t_low = max(t_low, (0.0 - base_2) / direction_2)
         t_high = min(t_high, (supply_pa - base_2) / direction_2)
-    if t_low > t_high:   # only by rounding, torque_reachable lies on the box
+    if t_low > t_high:  # only by rounding, torque_reachable lies on the box
         t_low = t_high = 0.5 * (t_low + t_high)
 
     stiffness_at_base = c * (length_1 * base_1 + length_2 * base_2)
     stiffness_per_t = c * (length_1 * direction_1 + length_2 * direction_2)
     t_wanted = (stiffness_nm_per_rad - stiffness_at_base) / stiffness_per_t
     t_chosen = min(max(t_wanted, t_low), t_high)
-    stiffness_clamped = abs(t_chosen - t_wanted) * stiffness_per_t > 1e-9 * max(1.0, abs(stiffness_nm_per_rad))
-    pressures = (min(max(base_1 + t_chosen * direction_1, 0.0), supply_pa),
-                 min(max(base_2 + t_chosen * direction_2, 0.0), supply_pa))
+    stiffness_clamped = abs(t_chosen - t_wanted) * stiffness_per_t > 1e-9 * max(
+        1.0, abs(stiffness_nm_per_rad)
+    )
+    pressures = (
+        min(max(base_1 + t_chosen * direction_1, 0.0), supply_pa),
+        min(max(base_2 + t_chosen * direction_2, 0.0), supply_pa),
+    )
     return pressures, torque_clamped, stiffness_clamped
 
 
 @kernel
-def pressure_rates_for_setpoint_rates(torque_rate_nm_per_s: float, stiffness_rate_nm_per_rad_s: float,
-                                      lengths_m, geometry: MuscleGeometry):
+def pressure_rates_for_setpoint_rates(
+    torque_rate_nm_per_s: float,
+    stiffness_rate_nm_per_rad_s: float,
+    lengths_m,
+    geometry: MuscleGeometry,
+):
     """dPd/dt from the setpoint rates at fixed lengths, eq 9 differentiated [Pa/s].
 
     The lengths' own rate (dQ/dt) is left out on purpose: it needs the joint
@@ -148,8 +161,10 @@ def pressure_rates_for_setpoint_rates(torque_rate_nm_per_s: float, stiffness_rat
         return 0.0, 0.0
     torque_term = torque_rate_nm_per_s / r
     stiffness_term = stiffness_rate_nm_per_rad_s / c
-    return ((length_2 * torque_term + phi_2 * stiffness_term) / determinant,
-            (phi_1 * stiffness_term - length_1 * torque_term) / determinant)
+    return (
+        (length_2 * torque_term + phi_2 * stiffness_term) / determinant,
+        (phi_1 * stiffness_term - length_1 * torque_term) / determinant,
+    )
 
 
 @kernel
@@ -160,19 +175,36 @@ def _limited_rate(rate: float, rate_limit: float) -> float:
 
 
 @kernel
-def allocation_values(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad: float,
-                      stiffness_rate_nm_per_rad_s: float, joint_angle_rad: float, supply_pa: float,
-                      geometry: MuscleGeometry):
+def allocation_values(
+    torque_nm: float,
+    torque_rate_nm_per_s: float,
+    stiffness_nm_per_rad: float,
+    stiffness_rate_nm_per_rad_s: float,
+    joint_angle_rad: float,
+    supply_pa: float,
+    geometry: MuscleGeometry,
+):
     """:func:`allocate` as plain numbers (what the compiled batch loop calls): ((P1d, P2d), (dP1d/dt,
-    dP2d/dt), (F1d, F2d), (L1, L2), torque_nm, stiffness_nm_per_rad, torque_clamped, stiffness_clamped)."""
-    if not _all_finite((torque_nm, torque_rate_nm_per_s, stiffness_nm_per_rad, stiffness_rate_nm_per_rad_s,
-                        joint_angle_rad, supply_pa)):
+    dP2d/dt), (F1d, F2d), (L1, L2), torque_nm, stiffness_nm_per_rad, torque_clamped, stiffness_clamped).
+    """
+    if not _all_finite(
+        (
+            torque_nm,
+            torque_rate_nm_per_s,
+            stiffness_nm_per_rad,
+            stiffness_rate_nm_per_rad_s,
+            joint_angle_rad,
+            supply_pa,
+        )
+    ):
         raise ValueError("allocate: non-finite setpoint, angle or supply")
     lengths = muscle_lengths(joint_angle_rad, geometry)
     pressures, torque_clamped, stiffness_clamped = allocate_pressures(
-        torque_nm, stiffness_nm_per_rad, lengths, supply_pa, geometry)
-    rate_1, rate_2 = pressure_rates_for_setpoint_rates(torque_rate_nm_per_s, stiffness_rate_nm_per_rad_s,
-                                                       lengths, geometry)
+        torque_nm, stiffness_nm_per_rad, lengths, supply_pa, geometry
+    )
+    rate_1, rate_2 = pressure_rates_for_setpoint_rates(
+        torque_rate_nm_per_s, stiffness_rate_nm_per_rad_s, lengths, geometry
+    )
     if torque_clamped or stiffness_clamped:
         if pressures[0] <= 0.0 or pressures[0] >= supply_pa:
             rate_1 = 0.0
@@ -180,17 +212,33 @@ def allocation_values(torque_nm: float, torque_rate_nm_per_s: float, stiffness_n
             rate_2 = 0.0
     rate_limit = MAX_RATE_SUPPLIES_PER_S * supply_pa
     rates = (_limited_rate(rate_1, rate_limit), _limited_rate(rate_2, rate_limit))
-    forces = (max(force_per_pressure(lengths[0], geometry), 0.0) * pressures[0],
-              max(force_per_pressure(lengths[1], geometry), 0.0) * pressures[1])
+    forces = (
+        max(force_per_pressure(lengths[0], geometry), 0.0) * pressures[0],
+        max(force_per_pressure(lengths[1], geometry), 0.0) * pressures[1],
+    )
     r = geometry.pulley_radius_m
     c = _stiffness_coefficient(geometry)
-    return (pressures, rates, forces, lengths, r * (forces[0] - forces[1]),
-            c * (lengths[0] * pressures[0] + lengths[1] * pressures[1]), torque_clamped, stiffness_clamped)
+    return (
+        pressures,
+        rates,
+        forces,
+        lengths,
+        r * (forces[0] - forces[1]),
+        c * (lengths[0] * pressures[0] + lengths[1] * pressures[1]),
+        torque_clamped,
+        stiffness_clamped,
+    )
 
 
-def allocate(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad: float,
-             stiffness_rate_nm_per_rad_s: float, joint_angle_rad: float, supply_pa: float,
-             geometry: MuscleGeometry) -> Allocation:
+def allocate(
+    torque_nm: float,
+    torque_rate_nm_per_s: float,
+    stiffness_nm_per_rad: float,
+    stiffness_rate_nm_per_rad_s: float,
+    joint_angle_rad: float,
+    supply_pa: float,
+    geometry: MuscleGeometry,
+) -> Allocation:
     """Per-muscle force and pressure targets for a torque/stiffness setpoint (eq 7-11).
 
     Args:
@@ -203,14 +251,27 @@ def allocate(torque_nm: float, torque_rate_nm_per_s: float, stiffness_nm_per_rad
     Raises:
         ValueError: if any argument is not finite (the nodes reject such input before this).
     """
-    return Allocation(*allocation_values(float(torque_nm), float(torque_rate_nm_per_s), float(stiffness_nm_per_rad),
-                                         float(stiffness_rate_nm_per_rad_s), float(joint_angle_rad), float(supply_pa),
-                                         geometry))
+    return Allocation(
+        *allocation_values(
+            float(torque_nm),
+            float(torque_rate_nm_per_s),
+            float(stiffness_nm_per_rad),
+            float(stiffness_rate_nm_per_rad_s),
+            float(joint_angle_rad),
+            float(supply_pa),
+            geometry,
+        )
+    )
 
 
 @kernel
-def muscle_force_targets(force_n: float, force_rate_n_per_s: float, length_m: float,
-                         supply_pa: float, geometry: MuscleGeometry):
+def muscle_force_targets(
+    force_n: float,
+    force_rate_n_per_s: float,
+    length_m: float,
+    supply_pa: float,
+    geometry: MuscleGeometry,
+):
     """Pressure target and its rate for a direct force setpoint (Fig. 6 mode).
 
     Returns (force_n, pressure_pa, pressure_rate_pa_per_s, clamped): the force
@@ -230,8 +291,16 @@ def muscle_force_targets(force_n: float, force_rate_n_per_s: float, length_m: fl
 
 
 @kernel
-def target_values(joint_setpoint: bool, first: float, second: float, third: float, fourth: float,
-                  joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry):
+def target_values(
+    joint_setpoint: bool,
+    first: float,
+    second: float,
+    third: float,
+    fourth: float,
+    joint_angle_rad: float,
+    supply_pa: float,
+    geometry: MuscleGeometry,
+):
     """Both muscles' targets as plain numbers, for either kind of setpoint.
 
     Args:
@@ -241,28 +310,46 @@ def target_values(joint_setpoint: bool, first: float, second: float, third: floa
         ((F1d, P1d, dP1d/dt, L1), (F2d, P2d, dP2d/dt, L2), projected)
     """
     if joint_setpoint:
-        pressures, rates, forces, lengths, _, _, torque_clamped, stiffness_clamped = allocation_values(
-            first, second, third, fourth, joint_angle_rad, supply_pa, geometry)
-        return ((forces[0], pressures[0], rates[0], lengths[0]), (forces[1], pressures[1], rates[1], lengths[1]),
-                torque_clamped or stiffness_clamped)
+        pressures, rates, forces, lengths, _, _, torque_clamped, stiffness_clamped = (
+            allocation_values(first, second, third, fourth, joint_angle_rad, supply_pa, geometry)
+        )
+        return (
+            (forces[0], pressures[0], rates[0], lengths[0]),
+            (forces[1], pressures[1], rates[1], lengths[1]),
+            torque_clamped or stiffness_clamped,
+        )
     length_1, length_2 = muscle_lengths(joint_angle_rad, geometry)
-    force_1, pressure_1, rate_1, clamped_1 = muscle_force_targets(first, third, length_1, supply_pa, geometry)
-    force_2, pressure_2, rate_2, clamped_2 = muscle_force_targets(second, fourth, length_2, supply_pa, geometry)
-    return ((force_1, pressure_1, rate_1, length_1), (force_2, pressure_2, rate_2, length_2),
-            clamped_1 or clamped_2)
+    force_1, pressure_1, rate_1, clamped_1 = muscle_force_targets(
+        first, third, length_1, supply_pa, geometry
+    )
+    force_2, pressure_2, rate_2, clamped_2 = muscle_force_targets(
+        second, fourth, length_2, supply_pa, geometry
+    )
+    return (
+        (force_1, pressure_1, rate_1, length_1),
+        (force_2, pressure_2, rate_2, length_2),
+        clamped_1 or clamped_2,
+    )
 
 
 def target_inputs(setpoint):
     """(joint_setpoint, (first, second, third, fourth)): a JointSetpoint or MuscleForceSetpoint as
-    target_values takes it."""
+    target_values takes it.
+    """
     if isinstance(setpoint, JointSetpoint):
-        return True, (float(setpoint.torque_nm), float(setpoint.torque_rate_nm_per_s),
-                      float(setpoint.stiffness_nm_per_rad), float(setpoint.stiffness_rate_nm_per_rad_s))
+        return True, (
+            float(setpoint.torque_nm),
+            float(setpoint.torque_rate_nm_per_s),
+            float(setpoint.stiffness_nm_per_rad),
+            float(setpoint.stiffness_rate_nm_per_rad_s),
+        )
     forces, rates = setpoint.forces_n, setpoint.force_rates_n_per_s
     return False, (float(forces[0]), float(forces[1]), float(rates[0]), float(rates[1]))
 
 
-def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry):
+def targets_for_setpoint(
+    setpoint, joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry
+):
     """Both muscles' targets for either kind of setpoint, and whether it was projected.
 
     Args:
@@ -272,6 +359,7 @@ def targets_for_setpoint(setpoint, joint_angle_rad: float, supply_pa: float, geo
         (MuscleTarget for muscle 1, MuscleTarget for muscle 2, projected: bool)
     """
     joint_setpoint, values = target_inputs(setpoint)
-    first, second, projected = target_values(joint_setpoint, *values, float(joint_angle_rad), float(supply_pa),
-                                             geometry)
+    first, second, projected = target_values(
+        joint_setpoint, *values, float(joint_angle_rad), float(supply_pa), geometry
+    )
     return MuscleTarget(*first), MuscleTarget(*second), projected

@@ -4,6 +4,7 @@ The average model (paper eq 12) is dP/dt = (-P + Ps u) / tau with u in [0, 1].
 Two maps turn u into (inlet duty, exhaust duty); at most one of the two is
 ever non-zero, so the valves of one muscle are never both commanded open.
 """
+
 from __future__ import annotations
 
 import math
@@ -12,8 +13,9 @@ from pam_joint_control.core.kernels import kernel
 
 
 @kernel
-def average_pressure_rate(pressure_pa: float, control_input: float, supply_pa: float,
-                          time_constant_s: float) -> float:
+def average_pressure_rate(
+    pressure_pa: float, control_input: float, supply_pa: float, time_constant_s: float
+) -> float:
     """dP/dt of the average valve-muscle model, eq 12 [Pa/s]."""
     return (supply_pa * control_input - pressure_pa) / time_constant_s
 
@@ -65,7 +67,9 @@ DUTY_MAP_CODES = {"paper": PAPER_MAP, "averaging": AVERAGING_MAP}
 
 
 @kernel
-def duty_map_by_code(duty_map_code: int, control_input: float, pressure_pa: float, supply_pa: float):
+def duty_map_by_code(
+    duty_map_code: int, control_input: float, pressure_pa: float, supply_pa: float
+):
     """(inlet, exhaust) duty of the map numbered ``duty_map_code`` (DUTY_MAP_CODES)."""
     if duty_map_code == PAPER_MAP:
         return paper_duty_map(control_input, pressure_pa, supply_pa)
@@ -75,8 +79,9 @@ def duty_map_by_code(duty_map_code: int, control_input: float, pressure_pa: floa
 
 
 @kernel
-def compensate_valve_delays(duty: float, open_delay_s: float, close_delay_s: float,
-                            pwm_period_s: float) -> float:
+def compensate_valve_delays(
+    duty: float, open_delay_s: float, close_delay_s: float, pwm_period_s: float
+) -> float:
     """Lengthen a non-zero duty by the valve's net dead time.
 
     A valve commanded open for d T opens open_delay late and closes

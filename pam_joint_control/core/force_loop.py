@@ -4,19 +4,30 @@ compensation; and the same duty map and compensation driven open loop (identific
 ``force_loop_update`` and ``open_loop_command`` are kernels (kernels.py): the nodes' MuscleForceLoop and
 the compiled batch loop run the same code.
 """
+
 from __future__ import annotations
 
 import math
 from typing import NamedTuple
 
+from pam_joint_control.core.duty_maps import (
+    DUTY_MAP_CODES,
+    DUTY_MAPS,
+    compensate_valve_delays,
+    duty_map_by_code,
+)
 from pam_joint_control.core.kernels import kernel, record, scalar_fields
-from pam_joint_control.core.duty_maps import DUTY_MAP_CODES, DUTY_MAPS, compensate_valve_delays, duty_map_by_code
 from pam_joint_control.core.muscle import MuscleGeometry, force_per_pressure
-from pam_joint_control.core.setpoints import MuscleTarget
 from pam_joint_control.core.pid import PidForceController, PidGains, pid_update
-from pam_joint_control.core.sliding_mode import (FILTERED_ERROR, INTEGRAL, SlidingModeForceController, SlidingModeGains,
-                                            SlidingModeOutput, sliding_mode_update)
-
+from pam_joint_control.core.setpoints import MuscleTarget
+from pam_joint_control.core.sliding_mode import (
+    FILTERED_ERROR,
+    INTEGRAL,
+    SlidingModeForceController,
+    SlidingModeGains,
+    SlidingModeOutput,
+    sliding_mode_update,
+)
 
 # Floor on phi(L) in the law: near full contraction phi -> 0 and the weighted
 # force error would blow up; 1e-5 m^2 is 0.4 % of phi at the working length.
@@ -46,31 +57,54 @@ class ValveCommand(NamedTuple):
 
 
 @kernel
-def valve_duties(duty_map_code: int, valves, control_input: float, pressure_pa: float, supply_pa: float):
+def valve_duties(
+    duty_map_code: int, valves, control_input: float, pressure_pa: float, supply_pa: float
+):
     """(inlet, exhaust) duty for u in [0, 1] at the measured pressure [Pa]: duty map, then compensation.
-    ``valves``: anything with ValveTimingModel's fields."""
+    ``valves``: anything with ValveTimingModel's fields.
+    """
     inlet, exhaust = duty_map_by_code(duty_map_code, control_input, pressure_pa, supply_pa)
     if valves.compensate_delays:
-        inlet = compensate_valve_delays(inlet, valves.open_delay_s, valves.close_delay_s, valves.pwm_period_s)
-        exhaust = compensate_valve_delays(exhaust, valves.open_delay_s, valves.close_delay_s, valves.pwm_period_s)
+        inlet = compensate_valve_delays(
+            inlet, valves.open_delay_s, valves.close_delay_s, valves.pwm_period_s
+        )
+        exhaust = compensate_valve_delays(
+            exhaust, valves.open_delay_s, valves.close_delay_s, valves.pwm_period_s
+        )
     if not (math.isfinite(inlet) and math.isfinite(exhaust)):
-        inlet = exhaust = 0.0   # hold the air; never pass a non-finite duty on
+        inlet = exhaust = 0.0  # hold the air; never pass a non-finite duty on
     return inlet, exhaust
 
 
 def force_loop_constants(gains, duty_map: str, valves: ValveTimingModel, geometry: MuscleGeometry):
     """The record (compiled.record) force_loop_update reads: law_code and duty_map_code, the law's gains
-    under their own names (the other law's fields zero), the valve timing's and the geometry's fields."""
+    under their own names (the other law's fields zero), the valve timing's and the geometry's fields.
+    """
     law_code = SLIDING_MODE_LAW if isinstance(gains, SlidingModeGains) else PID_LAW
-    law_gains = {**dict.fromkeys(SlidingModeGains._fields + PidGains._fields, 0.0), **scalar_fields(gains)}
-    return record({"law_code": law_code, "duty_map_code": DUTY_MAP_CODES[duty_map]}, law_gains,
-                  scalar_fields(valves), scalar_fields(geometry))
+    law_gains = {
+        **dict.fromkeys(SlidingModeGains._fields + PidGains._fields, 0.0),
+        **scalar_fields(gains),
+    }
+    return record(
+        {"law_code": law_code, "duty_map_code": DUTY_MAP_CODES[duty_map]},
+        law_gains,
+        scalar_fields(valves),
+        scalar_fields(geometry),
+    )
 
 
 @kernel
-def force_loop_update(constants, law_state, dt_s: float, force_target_n: float, pressure_target_pa: float,
-                      pressure_target_rate_pa_per_s: float, length_m: float, pressure_pa: float,
-                      force_n: float) -> ValveCommand:
+def force_loop_update(
+    constants,
+    law_state,
+    dt_s: float,
+    force_target_n: float,
+    pressure_target_pa: float,
+    pressure_target_rate_pa_per_s: float,
+    length_m: float,
+    pressure_pa: float,
+    force_n: float,
+) -> ValveCommand:
     """Duties for this control step from the target (a MuscleTarget's fields) and the measured pressure [Pa]
     and force [N].
 
@@ -79,27 +113,58 @@ def force_loop_update(constants, law_state, dt_s: float, force_target_n: float, 
     the law, gives the hold command (both valves closed) and leaves the state untouched, so one bad sample
     can neither open a valve nor poison the integral.
     """
-    if not (math.isfinite(dt_s) and math.isfinite(force_target_n) and math.isfinite(pressure_target_pa)
-            and math.isfinite(pressure_target_rate_pa_per_s) and math.isfinite(length_m)
-            and math.isfinite(pressure_pa) and math.isfinite(force_n)):
+    if not (
+        math.isfinite(dt_s)
+        and math.isfinite(force_target_n)
+        and math.isfinite(pressure_target_pa)
+        and math.isfinite(pressure_target_rate_pa_per_s)
+        and math.isfinite(length_m)
+        and math.isfinite(pressure_pa)
+        and math.isfinite(force_n)
+    ):
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
-    c = constants[0]   # has the fields of the law's gains, of ValveTimingModel and of MuscleGeometry
+    c = constants[
+        0
+    ]  # has the fields of the law's gains, of ValveTimingModel and of MuscleGeometry
     phi = max(force_per_pressure(length_m, c), MIN_FORCE_PER_PRESSURE_M2)
     integral, filtered_error = law_state[INTEGRAL], law_state[FILTERED_ERROR]
     if c.law_code == SLIDING_MODE_LAW:
-        law = sliding_mode_update(c, law_state, dt_s, force_target_n, pressure_target_pa,
-                                  pressure_target_rate_pa_per_s, phi, pressure_pa, force_n)
+        law = sliding_mode_update(
+            c,
+            law_state,
+            dt_s,
+            force_target_n,
+            pressure_target_pa,
+            pressure_target_rate_pa_per_s,
+            phi,
+            pressure_pa,
+            force_n,
+        )
     else:
-        law = pid_update(c, law_state, dt_s, force_target_n, pressure_target_pa, pressure_target_rate_pa_per_s,
-                         phi, pressure_pa, force_n)
+        law = pid_update(
+            c,
+            law_state,
+            dt_s,
+            force_target_n,
+            pressure_target_pa,
+            pressure_target_rate_pa_per_s,
+            phi,
+            pressure_pa,
+            force_n,
+        )
     # Finite inputs can still overflow the law's arithmetic (a reading of 1e307 Pa gives inf - inf, or inf
     # times a zero dt): the same hold, and the state as it was. (A NaN filtered error means "not yet set".)
-    if not (math.isfinite(law.control_input) and math.isfinite(law_state[INTEGRAL])
-            and not math.isinf(law_state[FILTERED_ERROR])
-            and (math.isnan(filtered_error) or not math.isnan(law_state[FILTERED_ERROR]))):
+    if not (
+        math.isfinite(law.control_input)
+        and math.isfinite(law_state[INTEGRAL])
+        and not math.isinf(law_state[FILTERED_ERROR])
+        and (math.isnan(filtered_error) or not math.isnan(law_state[FILTERED_ERROR]))
+    ):
         law_state[INTEGRAL], law_state[FILTERED_ERROR] = integral, filtered_error
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
-    inlet, exhaust = valve_duties(c.duty_map_code, c, law.control_input, pressure_pa, c.supply_pressure_pa)
+    inlet, exhaust = valve_duties(
+        c.duty_map_code, c, law.control_input, pressure_pa, c.supply_pressure_pa
+    )
     return ValveCommand(inlet, exhaust, law)
 
 
@@ -130,8 +195,13 @@ def control_law_for(gains):
 class MuscleForceLoop:
     """Force control of one muscle whose output is valve duties (law chosen by the type of ``gains``)."""
 
-    def __init__(self, gains, geometry: MuscleGeometry, duty_map: str = "averaging",
-                 valves: ValveTimingModel = ValveTimingModel()):
+    def __init__(
+        self,
+        gains,
+        geometry: MuscleGeometry,
+        duty_map: str = "averaging",
+        valves: ValveTimingModel = ValveTimingModel(),
+    ):
         if duty_map not in DUTY_MAPS:
             raise ValueError(f"duty_map {duty_map!r} not in {tuple(DUTY_MAPS)}")
         self.law = control_law_for(gains)
@@ -139,11 +209,21 @@ class MuscleForceLoop:
         self.valves = valves
         self.constants = force_loop_constants(gains, duty_map, valves, geometry)
 
-    def update(self, dt_s: float, target: MuscleTarget, pressure_pa: float, force_n: float) -> ValveCommand:
+    def update(
+        self, dt_s: float, target: MuscleTarget, pressure_pa: float, force_n: float
+    ) -> ValveCommand:
         """Duties for this control step (force_loop_update)."""
-        return force_loop_update(self.constants, self.law.state, float(dt_s), float(target.force_n),
-                                 float(target.pressure_pa), float(target.pressure_rate_pa_per_s),
-                                 float(target.length_m), float(pressure_pa), float(force_n))
+        return force_loop_update(
+            self.constants,
+            self.law.state,
+            float(dt_s),
+            float(target.force_n),
+            float(target.pressure_pa),
+            float(target.pressure_rate_pa_per_s),
+            float(target.length_m),
+            float(pressure_pa),
+            float(force_n),
+        )
 
     def open_loop(self, control_input: float, pressure_pa: float) -> ValveCommand:
         """Duties for a given average-model input u without any law (open_loop_command)."""

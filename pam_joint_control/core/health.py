@@ -3,6 +3,7 @@
 The diagnostics glue turns this into diagnostic_msgs/DiagnosticStatus; the
 levels are the same numbers (OK 0, WARN 1, ERROR 2, STALE 3).
 """
+
 from __future__ import annotations
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -11,8 +12,8 @@ LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
 
 class Health:
     def __init__(self):
-        self.conditions = {}     # key -> (level, message)
-        self.counters = {}       # name -> number
+        self.conditions = {}  # key -> (level, message)
+        self.counters = {}  # name -> number
 
     def set(self, key: str, level: int, message: str) -> None:
         self.conditions[key] = (level, message)
@@ -25,4 +26,6 @@ class Health:
         if not self.conditions:
             return OK, "ok"
         worst = max(level for level, _ in self.conditions.values())
-        return worst, "; ".join(message for level, message in self.conditions.values() if level == worst)
+        return worst, "; ".join(
+            message for level, message in self.conditions.values() if level == worst
+        )

@@ -23,6 +23,7 @@ Two rules, chosen by the clock, not by the node:
 
 A message older than the one already held is refused (counted by caller).
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -42,11 +43,13 @@ class SyncResult(NamedTuple):
     values: dict | None = None
 
 
-_WAIT = SyncResult(WAIT)   # the commonest verdict, made once (an offer runs per input message)
+_WAIT = SyncResult(WAIT)  # the commonest verdict, made once (an offer runs per input message)
 
 
 class StampedInputs:
-    def __init__(self, names, trigger: str, exact: bool, same_instant=(), same_instant_tolerance_ns: int = 0):
+    def __init__(
+        self, names, trigger: str, exact: bool, same_instant=(), same_instant_tolerance_ns: int = 0
+    ):
         if trigger not in names:
             raise ValueError(f"trigger {trigger!r} not among inputs {names}")
         if trigger in same_instant or not set(same_instant) <= set(names):
@@ -57,12 +60,18 @@ class StampedInputs:
         self.same_instant = tuple(same_instant)
         self.same_instant_tolerance_ns = same_instant_tolerance_ns
         self.latest = {name: None for name in self.names}
-        self.recent = {name: {} for name in self.names}   # exact: stamp -> value, oldest first, at most BACKLOG
+        self.recent = {
+            name: {} for name in self.names
+        }  # exact: stamp -> value, oldest first, at most BACKLOG
         self.last_step_ns = -1
-        self.waiting_ns = None     # wall clock: the trigger stamp a step waits on for its same-instant inputs
-        self.lagging = False       # a same-instant input fell a trigger behind: do not wait for it
-        self.same_instant_waits = 0       # steps that waited for a same-instant input (diagnostics)
-        self.same_instant_given_up = 0    # waits that the next trigger ended: that step ran without it
+        self.waiting_ns = (
+            None  # wall clock: the trigger stamp a step waits on for its same-instant inputs
+        )
+        self.lagging = False  # a same-instant input fell a trigger behind: do not wait for it
+        self.same_instant_waits = 0  # steps that waited for a same-instant input (diagnostics)
+        self.same_instant_given_up = (
+            0  # waits that the next trigger ended: that step ran without it
+        )
 
     def mark_done(self, stamp_ns: int) -> None:
         """A step for ``stamp_ns`` ran without this rule (a watchdog went on without an input)."""
@@ -75,11 +84,16 @@ class StampedInputs:
 
     def all_pending(self) -> list:
         """Every (stamp_ns, value) of the trigger input newer than the last step, oldest first (exact mode:
-        the backlog; on the wall clock only the newest counts)."""
+        the backlog; on the wall clock only the newest counts).
+        """
         if not self.exact:
             held = self.pending()
             return [] if held is None else [held]
-        return [(stamp, value) for stamp, value in self.recent[self.trigger].items() if stamp > self.last_step_ns]
+        return [
+            (stamp, value)
+            for stamp, value in self.recent[self.trigger].items()
+            if stamp > self.last_step_ns
+        ]
 
     def offer(self, name: str, stamp_ns: int, value) -> SyncResult:
         held = self.latest[name]
@@ -102,7 +116,7 @@ class StampedInputs:
                 self.same_instant_waits += 1
                 return _WAIT
             if behind and self.waiting_ns is not None:
-                self.lagging = True    # what it waited for never came before this trigger
+                self.lagging = True  # what it waited for never came before this trigger
                 self.same_instant_given_up += 1
             self.waiting_ns = None
             step_ns = stamp_ns
@@ -118,7 +132,7 @@ class StampedInputs:
     def _offer_exact(self, name: str, stamp_ns: int, value) -> SyncResult:
         """The step of ``stamp_ns`` once every input holds that stamp (among its recent ones)."""
         recent = self.recent[name]
-        recent[stamp_ns] = value   # a re-send replaces its own entry
+        recent[stamp_ns] = value  # a re-send replaces its own entry
         if len(recent) > BACKLOG:
             del recent[next(iter(recent))]
         values = {}

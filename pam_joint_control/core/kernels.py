@@ -13,6 +13,7 @@ inlined from other files, and an index written by an older version can fail to l
 of a version compiles everything once: tooling/kernel_warmup.py does it before a bringup starts its nodes
 and during ``make setup``.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -21,7 +22,9 @@ from pathlib import Path
 
 try:
     import numba
-except ImportError:   # numba is a runtime dependency; a ROS install without it runs the same code uncompiled
+except (
+    ImportError
+):  # numba is a runtime dependency; a ROS install without it runs the same code uncompiled
     numba = None
 
 JIT_ENABLED = numba is not None and os.environ.get("PAM_JOINT_JIT", "1") != "0"
@@ -35,27 +38,38 @@ KERNEL_PACKAGES = ("pam_joint_control", "pam_joint_sim")
 def kernel_source_files() -> list:
     """Every module, in every subfolder of the kernel packages, that defines kernels, and this one."""
     this = Path(__file__).resolve()
-    return [path for package in KERNEL_PACKAGES for path in sorted((SOURCE_ROOT / package).rglob("*.py"))
-            if path.resolve() == this or b"@kernel" in path.read_bytes()]
+    return [
+        path
+        for package in KERNEL_PACKAGES
+        for path in sorted((SOURCE_ROOT / package).rglob("*.py"))
+        if path.resolve() == this or b"@kernel" in path.read_bytes()
+    ]
 
 
 def _kernel_sources_digest() -> str:
     """A digest of the kernel source files, each named by its path below SOURCE_ROOT: a kernel that moves
-    to another folder, or a callee in another file that changes, gets a new cache folder."""
+    to another folder, or a callee in another file that changes, gets a new cache folder.
+    """
     digest = hashlib.sha1()
     for path in kernel_source_files():
-        digest.update(path.relative_to(SOURCE_ROOT).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+        digest.update(
+            path.relative_to(SOURCE_ROOT).as_posix().encode() + b"\0" + path.read_bytes() + b"\0"
+        )
     return digest.hexdigest()[:16]
 
 
 def _writable_cache_root():
     """The first of PAM_JOINT_KERNEL_CACHE, the user's cache folder and the temporary folder that can be
-    written, or None (then nothing is cached: each process compiles for itself)."""
+    written, or None (then nothing is cached: each process compiles for itself).
+    """
     import tempfile
+
     candidates = [os.environ.get("PAM_JOINT_KERNEL_CACHE")]
     try:
-        candidates.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pam_joint")
-    except (RuntimeError, KeyError):   # no home folder to be found
+        candidates.append(
+            Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pam_joint"
+        )
+    except (RuntimeError, KeyError):  # no home folder to be found
         pass
     candidates.append(Path(tempfile.gettempdir()) / f"pam_joint-{os.getuid()}")
     for root in filter(None, candidates):
@@ -69,7 +83,9 @@ def _writable_cache_root():
 
 
 KERNEL_CACHE_ROOT = _writable_cache_root() if JIT_ENABLED else None
-KERNEL_CACHE_DIR = KERNEL_CACHE_ROOT / f"kernels-{_kernel_sources_digest()}" if KERNEL_CACHE_ROOT else None
+KERNEL_CACHE_DIR = (
+    KERNEL_CACHE_ROOT / f"kernels-{_kernel_sources_digest()}" if KERNEL_CACHE_ROOT else None
+)
 # Marks a cache folder compiled for this install (numba keeps one subfolder per source folder); touched on
 # every use, so tooling.kernel_warmup.prune_old_caches can tell a cache still in use.
 WARM_MARKER = f"warm-{hashlib.sha1(str(SOURCE_ROOT).encode()).hexdigest()[:12]}"
@@ -77,7 +93,8 @@ WARM_MARKER = f"warm-{hashlib.sha1(str(SOURCE_ROOT).encode()).hexdigest()[:12]}"
 
 def kernel(function):
     """Compile ``function`` (nopython, cached in KERNEL_CACHE_DIR) when JIT is enabled, else return it
-    unchanged."""
+    unchanged.
+    """
     if not JIT_ENABLED:
         return function
     # error_model="numpy": a division by zero gives inf/nan as in numpy instead of raising (interpreted,
@@ -98,14 +115,19 @@ def kernel(function):
 def records(array):
     """A structured array as kernels take it: itself when compiled (numba reads its elements' fields as
     attributes), else its np.recarray view (whose elements do the same in Python; numba would pass one
-    about ten times slower)."""
+    about ten times slower).
+    """
     import numpy as np
+
     return array if JIT_ENABLED else array.view(np.recarray)
 
 
 def scalar_fields(values) -> dict:
     """A NamedTuple's fields as record scalars: a bool stays a bool, a number becomes a float."""
-    return {name: value if isinstance(value, bool) else float(value) for name, value in values._asdict().items()}
+    return {
+        name: value if isinstance(value, bool) else float(value)
+        for name, value in values._asdict().items()
+    }
 
 
 def record(*groups: dict):
@@ -116,6 +138,7 @@ def record(*groups: dict):
     NamedTuple of the same scalars costs several (numba types each field on every call).
     """
     import numpy as np
+
     fields = {}
     for group in groups:
         clash = fields.keys() & group.keys()
@@ -123,7 +146,9 @@ def record(*groups: dict):
             raise ValueError(f"record: {sorted(clash)} given twice")
         fields.update(group)
     shadowed = sorted(name for name in fields if hasattr(np.record, name))
-    if shadowed:   # uncompiled, a field is read as an attribute of np.record, which has these already
+    if (
+        shadowed
+    ):  # uncompiled, a field is read as an attribute of np.record, which has these already
         raise ValueError(f"record: {shadowed} would be hidden by np.record's own attributes")
     dtype = np.dtype([(name, np.asarray(value).dtype) for name, value in fields.items()])
     return records(np.array([tuple(fields.values())], dtype=dtype))

@@ -9,6 +9,7 @@ except where they clamp (documented), which uses builtin ``max`` for speed
 on the scalar hot path. They are kernels (kernels.py): the compiled batch
 loop, the allocator and the plant call them from machine code.
 """
+
 from __future__ import annotations
 
 import math
@@ -66,7 +67,7 @@ def muscle_force(pressure_pa: float, length_m: float, geometry: MuscleGeometry) 
 
 @kernel
 def stiffness_per_pressure(length_m, geometry: MuscleGeometry):
-    """k / P = 3 L / (2 pi n^2), eq 3 with dP/dL neglected [N/(m Pa)]."""
+    """K / P = 3 L / (2 pi n^2), eq 3 with dP/dL neglected [N/(m Pa)]."""
     n = geometry.braid_turns
     return 3.0 * length_m / (2.0 * math.pi * n * n)
 
@@ -91,7 +92,9 @@ def joint_torque(flexor_force_n, extensor_force_n, geometry: MuscleGeometry):
 
 
 @kernel
-def joint_stiffness(flexor_stiffness_n_per_m, extensor_stiffness_n_per_m, geometry: MuscleGeometry):
+def joint_stiffness(
+    flexor_stiffness_n_per_m, extensor_stiffness_n_per_m, geometry: MuscleGeometry
+):
     """S = r^2 (k1 + k2), eq 6 [N m/rad]."""
     r = geometry.pulley_radius_m
     return r * r * (flexor_stiffness_n_per_m + extensor_stiffness_n_per_m)
@@ -101,8 +104,14 @@ def joint_stiffness(flexor_stiffness_n_per_m, extensor_stiffness_n_per_m, geomet
 def joint_torque_and_stiffness(pressures_pa, joint_angle_rad, geometry: MuscleGeometry):
     """Joint torque [N m] and stiffness [N m/rad] from both pressures [Pa] and the angle [rad]."""
     length_1, length_2 = muscle_lengths(joint_angle_rad, geometry)
-    torque = joint_torque(muscle_force(pressures_pa[0], length_1, geometry),
-                          muscle_force(pressures_pa[1], length_2, geometry), geometry)
-    stiffness = joint_stiffness(muscle_stiffness(pressures_pa[0], length_1, geometry),
-                                muscle_stiffness(pressures_pa[1], length_2, geometry), geometry)
+    torque = joint_torque(
+        muscle_force(pressures_pa[0], length_1, geometry),
+        muscle_force(pressures_pa[1], length_2, geometry),
+        geometry,
+    )
+    stiffness = joint_stiffness(
+        muscle_stiffness(pressures_pa[0], length_1, geometry),
+        muscle_stiffness(pressures_pa[1], length_2, geometry),
+        geometry,
+    )
     return torque, stiffness

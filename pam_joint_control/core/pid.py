@@ -14,13 +14,19 @@ the baseline stronger than a bare PID; it is the fairest comparison we know.
 It returns the same output record as the sliding-mode law (equivalent_input
 holds the feed-forward, switching_input the PID term, surface_pa the error).
 """
+
 from __future__ import annotations
 
 import math
 from typing import NamedTuple
 
 from pam_joint_control.core.kernels import kernel
-from pam_joint_control.core.sliding_mode import FILTERED_ERROR, INTEGRAL, ForceLaw, SlidingModeOutput
+from pam_joint_control.core.sliding_mode import (
+    FILTERED_ERROR,
+    INTEGRAL,
+    ForceLaw,
+    SlidingModeOutput,
+)
 
 DERIVATIVE_FILTER_RATIO = 10.0
 
@@ -28,7 +34,8 @@ DERIVATIVE_FILTER_RATIO = 10.0
 class PidGains(NamedTuple):
     """Attributes: supply_pressure_pa Ps [Pa]; proportional_gain_per_pa Kp [duty/Pa];
     integral_time_s T_i [s] (0: no integral); derivative_time_s T_d [s] (0: no derivative);
-    max_step_s: longest dt integrated in one step [s]."""
+    max_step_s: longest dt integrated in one step [s].
+    """
 
     supply_pressure_pa: float = 400e3
     proportional_gain_per_pa: float = 1e-5
@@ -38,11 +45,20 @@ class PidGains(NamedTuple):
 
 
 @kernel
-def pid_update(gains: PidGains, state, dt_s: float, force_target_n: float, pressure_target_pa: float,
-               pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
-               pressure_pa: float, force_n: float) -> SlidingModeOutput:
-    """u from the force error; ``state`` (sliding_mode.new_law_state) holds integral e/T_i dt [Pa] and the
-    filtered error [Pa], updated in place. Same arguments as sliding_mode_update; the rate is unused."""
+def pid_update(
+    gains: PidGains,
+    state,
+    dt_s: float,
+    force_target_n: float,
+    pressure_target_pa: float,
+    pressure_target_rate_pa_per_s: float,
+    force_per_pressure_m2: float,
+    pressure_pa: float,
+    force_n: float,
+) -> SlidingModeOutput:
+    """U from the force error; ``state`` (sliding_mode.new_law_state) holds integral e/T_i dt [Pa] and the
+    filtered error [Pa], updated in place. Same arguments as sliding_mode_update; the rate is unused.
+    """
     g = gains
     dt = min(max(dt_s, 0.0), g.max_step_s)
     error = (force_target_n - force_n) / force_per_pressure_m2
@@ -52,12 +68,16 @@ def pid_update(gains: PidGains, state, dt_s: float, force_target_n: float, press
             state[FILTERED_ERROR] = error
         filter_time_s = g.derivative_time_s / DERIVATIVE_FILTER_RATIO
         previous = state[FILTERED_ERROR]
-        state[FILTERED_ERROR] += (error - previous) * (dt / (filter_time_s + dt) if dt > 0.0 else 0.0)
+        state[FILTERED_ERROR] += (error - previous) * (
+            dt / (filter_time_s + dt) if dt > 0.0 else 0.0
+        )
         derivative = (state[FILTERED_ERROR] - previous) / dt if dt > 0.0 else 0.0
     feedforward = pressure_target_pa / g.supply_pressure_pa
     if g.integral_time_s <= 0.0:
-        state[INTEGRAL] = 0.0   # "no integral" also drops what a previous T_i accumulated
-    feedback = g.proportional_gain_per_pa * (error + state[INTEGRAL] + g.derivative_time_s * derivative)
+        state[INTEGRAL] = 0.0  # "no integral" also drops what a previous T_i accumulated
+    feedback = g.proportional_gain_per_pa * (
+        error + state[INTEGRAL] + g.derivative_time_s * derivative
+    )
     raw = feedforward + feedback
     control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
     saturated = control != raw
@@ -69,12 +89,28 @@ def pid_update(gains: PidGains, state, dt_s: float, force_target_n: float, press
 
 class PidForceController(ForceLaw):
     """u from the force error; holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the
-    filtered error [Pa]."""
+    filtered error [Pa].
+    """
 
-    def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
-               pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
-               pressure_pa: float, force_n: float) -> SlidingModeOutput:
+    def update(
+        self,
+        dt_s: float,
+        force_target_n: float,
+        pressure_target_pa: float,
+        pressure_target_rate_pa_per_s: float,
+        force_per_pressure_m2: float,
+        pressure_pa: float,
+        force_n: float,
+    ) -> SlidingModeOutput:
         """Same arguments as SlidingModeForceController.update (units there); the rate is unused."""
-        return pid_update(self.gains, self.state, float(dt_s), float(force_target_n), float(pressure_target_pa),
-                          float(pressure_target_rate_pa_per_s), float(force_per_pressure_m2), float(pressure_pa),
-                          float(force_n))
+        return pid_update(
+            self.gains,
+            self.state,
+            float(dt_s),
+            float(force_target_n),
+            float(pressure_target_pa),
+            float(pressure_target_rate_pa_per_s),
+            float(force_per_pressure_m2),
+            float(pressure_pa),
+            float(force_n),
+        )

@@ -4,6 +4,7 @@ Every reference has ``value(t)`` and ``rate(t)`` (t in seconds); the rate
 feeds the dPd/dt term of the sliding-mode law, so it is exact, not a finite
 difference.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,7 +38,9 @@ class Sine:
     phase_rad: float = 0.0
 
     def value(self, t_s: float) -> float:
-        return self.offset + self.amplitude * math.sin(2.0 * math.pi * self.frequency_hz * t_s + self.phase_rad)
+        return self.offset + self.amplitude * math.sin(
+            2.0 * math.pi * self.frequency_hz * t_s + self.phase_rad
+        )
 
     def rate(self, t_s: float) -> float:
         omega = 2.0 * math.pi * self.frequency_hz
@@ -117,19 +120,32 @@ class SteppedSine:
     are raised to it (a zero from the parameters must not stall the generator).
     """
 
-    def __init__(self, offset: float, amplitude: float, start_frequency_hz: float, end_frequency_hz: float,
-                 steps: int, start_s: float = 0.5, settle_s: float = 0.5, min_measure_s: float = 2.0):
+    def __init__(
+        self,
+        offset: float,
+        amplitude: float,
+        start_frequency_hz: float,
+        end_frequency_hz: float,
+        steps: int,
+        start_s: float = 0.5,
+        settle_s: float = 0.5,
+        min_measure_s: float = 2.0,
+    ):
         start_frequency_hz = max(start_frequency_hz, MIN_SWEEP_FREQUENCY_HZ)
         end_frequency_hz = max(end_frequency_hz, MIN_SWEEP_FREQUENCY_HZ)
         steps = max(int(steps), 1)
         self.offset, self.amplitude = offset, amplitude
-        ratio = (end_frequency_hz / start_frequency_hz) ** (1.0 / (steps - 1)) if steps > 1 else 1.0
+        ratio = (
+            (end_frequency_hz / start_frequency_hz) ** (1.0 / (steps - 1)) if steps > 1 else 1.0
+        )
         self.steps = []
         t = start_s
         for k in range(steps):
-            frequency = start_frequency_hz * ratio ** k
+            frequency = start_frequency_hz * ratio**k
             periods = max(1, math.ceil(min_measure_s * frequency - 1e-9))
-            self.steps.append(SweepStep(frequency, t, t + settle_s, t + settle_s + periods / frequency))
+            self.steps.append(
+                SweepStep(frequency, t, t + settle_s, t + settle_s + periods / frequency)
+            )
             t = self.steps[-1].end_s
 
     @property
@@ -146,7 +162,9 @@ class SteppedSine:
         step = self._step_at(t_s)
         if step is None:
             return self.offset
-        return self.offset + self.amplitude * math.sin(2.0 * math.pi * step.frequency_hz * (t_s - step.start_s))
+        return self.offset + self.amplitude * math.sin(
+            2.0 * math.pi * step.frequency_hz * (t_s - step.start_s)
+        )
 
     def rate(self, t_s: float) -> float:
         step = self._step_at(t_s)
@@ -162,7 +180,8 @@ class SteppedSine:
 
 def measurement_frequency_hz(reference, t_s: float) -> float:
     """The frequency a sample at ``t_s`` measures [Hz]: a sine's own, a stepped sine's current step's
-    outside its settling, else 0 (no steady sinusoid to measure)."""
+    outside its settling, else 0 (no steady sinusoid to measure).
+    """
     if isinstance(reference, Sine):
         return reference.frequency_hz
     if isinstance(reference, SteppedSine):
@@ -173,9 +192,18 @@ def measurement_frequency_hz(reference, t_s: float) -> float:
 REFERENCE_KINDS = ("constant", "sine", "smooth_step", "chirp", "stepped_sine")
 
 
-def make_reference(kind: str, offset: float, amplitude: float, frequency_hz: float,
-                   end_frequency_hz: float = 0.0, start_s: float = 0.0, duration_s: float = 1.0,
-                   sweep_steps: int = 9, sweep_settle_s: float = 0.5, sweep_min_measure_s: float = 2.0):
+def make_reference(
+    kind: str,
+    offset: float,
+    amplitude: float,
+    frequency_hz: float,
+    end_frequency_hz: float = 0.0,
+    start_s: float = 0.0,
+    duration_s: float = 1.0,
+    sweep_steps: int = 9,
+    sweep_settle_s: float = 0.5,
+    sweep_min_measure_s: float = 2.0,
+):
     """Build a reference from the generator's flat parameters.
 
     constant: offset. sine: offset + amplitude sin(2 pi f t).
@@ -185,8 +213,16 @@ def make_reference(kind: str, offset: float, amplitude: float, frequency_hz: flo
     (SteppedSine).
     """
     if kind == "stepped_sine":
-        return SteppedSine(offset, amplitude, frequency_hz, end_frequency_hz, sweep_steps, start_s,
-                           sweep_settle_s, sweep_min_measure_s)
+        return SteppedSine(
+            offset,
+            amplitude,
+            frequency_hz,
+            end_frequency_hz,
+            sweep_steps,
+            start_s,
+            sweep_settle_s,
+            sweep_min_measure_s,
+        )
     if kind == "constant":
         return Constant(offset)
     if kind == "sine":

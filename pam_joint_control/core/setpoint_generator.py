@@ -1,9 +1,15 @@
 """The reference generator's core: the configured references evaluated at a time, as setpoints."""
+
 from __future__ import annotations
 
 from pam_joint_control.core.references import make_reference, measurement_frequency_hz
-from pam_joint_control.core.setpoints import (SETPOINT_MODES, SIGNALS_OF_MODE, Excitation, JointSetpoint,
-                                              MuscleForceSetpoint)
+from pam_joint_control.core.setpoints import (
+    SETPOINT_MODES,
+    SIGNALS_OF_MODE,
+    Excitation,
+    JointSetpoint,
+    MuscleForceSetpoint,
+)
 
 
 class SetpointGenerator:
@@ -19,19 +25,36 @@ class SetpointGenerator:
         if mode not in SETPOINT_MODES:
             raise ValueError(f"mode {mode!r} not in {SETPOINT_MODES}")
         self.mode = mode
-        self.references = [make_reference(config[f"{name}_kind"], config[f"{name}_offset"],
-                                          config[f"{name}_amplitude"], config[f"{name}_frequency_hz"],
-                                          config["end_frequency_hz"], config["start_s"], config["duration_s"],
-                                          config["sweep_steps"], config["sweep_settle_s"],
-                                          config["sweep_min_measure_s"])
-                           for name in SIGNALS_OF_MODE[mode]]
+        self.references = [
+            make_reference(
+                config[f"{name}_kind"],
+                config[f"{name}_offset"],
+                config[f"{name}_amplitude"],
+                config[f"{name}_frequency_hz"],
+                config["end_frequency_hz"],
+                config["start_s"],
+                config["duration_s"],
+                config["sweep_steps"],
+                config["sweep_settle_s"],
+                config["sweep_min_measure_s"],
+            )
+            for name in SIGNALS_OF_MODE[mode]
+        ]
 
     def at(self, time_s: float):
         first, second = self.references
         if self.mode == "torque_stiffness":
-            return JointSetpoint(first.value(time_s), first.rate(time_s), second.value(time_s), second.rate(time_s))
+            return JointSetpoint(
+                first.value(time_s), first.rate(time_s), second.value(time_s), second.rate(time_s)
+            )
         if self.mode == "open_loop":
-            return Excitation((first.value(time_s), second.value(time_s)),
-                              (measurement_frequency_hz(first, time_s), measurement_frequency_hz(second, time_s)))
-        return MuscleForceSetpoint((first.value(time_s), second.value(time_s)),
-                                   (first.rate(time_s), second.rate(time_s)))
+            return Excitation(
+                (first.value(time_s), second.value(time_s)),
+                (
+                    measurement_frequency_hz(first, time_s),
+                    measurement_frequency_hz(second, time_s),
+                ),
+            )
+        return MuscleForceSetpoint(
+            (first.value(time_s), second.value(time_s)), (first.rate(time_s), second.rate(time_s))
+        )

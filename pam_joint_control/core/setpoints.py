@@ -1,13 +1,18 @@
 """The values that pass between the stages of the loop: what the reference generator publishes (joint or
 per-muscle setpoints with their rates, or the open-loop excitation of the valves for identification) and
-what the allocator asks of each muscle."""
+what the allocator asks of each muscle.
+"""
+
 from __future__ import annotations
 
 from typing import NamedTuple
 
 SETPOINT_MODES = ("torque_stiffness", "muscle_force", "open_loop")
-SIGNALS_OF_MODE = {"torque_stiffness": ("torque", "stiffness"), "muscle_force": ("force_1", "force_2"),
-                   "open_loop": ("excitation_1", "excitation_2")}
+SIGNALS_OF_MODE = {
+    "torque_stiffness": ("torque", "stiffness"),
+    "muscle_force": ("force_1", "force_2"),
+    "open_loop": ("excitation_1", "excitation_2"),
+}
 
 
 class JointSetpoint(NamedTuple):
@@ -28,7 +33,8 @@ class MuscleForceSetpoint(NamedTuple):
 
 class Excitation(NamedTuple):
     """Average-model input u of each muscle (eq 12, in [0, 1]) and the frequency each sample measures
-    [Hz] (0 while settling); the open-loop drive of Fig. 5."""
+    [Hz] (0 while settling); the open-loop drive of Fig. 5.
+    """
 
     control_inputs: tuple
     frequencies_hz: tuple

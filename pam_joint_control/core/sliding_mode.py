@@ -21,6 +21,7 @@ pressure unit: with gains and signals written in kPa (phi in N/kPa, Y per kPa)
 the law gives the same duty as in Pa (tested). The paper's unweighted
 surface would not pass that test.
 """
+
 from __future__ import annotations
 
 import math
@@ -70,9 +71,17 @@ class SlidingModeOutput(NamedTuple):
 
 
 @kernel
-def sliding_mode_update(gains: SlidingModeGains, state, dt_s: float, force_target_n: float,
-                        pressure_target_pa: float, pressure_target_rate_pa_per_s: float,
-                        force_per_pressure_m2: float, pressure_pa: float, force_n: float) -> SlidingModeOutput:
+def sliding_mode_update(
+    gains: SlidingModeGains,
+    state,
+    dt_s: float,
+    force_target_n: float,
+    pressure_target_pa: float,
+    pressure_target_rate_pa_per_s: float,
+    force_per_pressure_m2: float,
+    pressure_pa: float,
+    force_n: float,
+) -> SlidingModeOutput:
     """Eq 14'-19: advance the integral (``state[INTEGRAL]``, in place) by dt and return the control input u.
 
     Args:
@@ -85,11 +94,14 @@ def sliding_mode_update(gains: SlidingModeGains, state, dt_s: float, force_targe
     """
     g = gains
     dt = min(max(dt_s, 0.0), g.max_step_s)
-    force_error_as_pressure = (force_target_n - force_n) / (force_per_pressure_m2 * g.integral_time_s)
+    force_error_as_pressure = (force_target_n - force_n) / (
+        force_per_pressure_m2 * g.integral_time_s
+    )
 
     surface = (pressure_target_pa - pressure_pa) + state[INTEGRAL]
     equivalent = (g.time_constant_s / g.supply_pressure_pa) * (
-        pressure_target_rate_pa_per_s + pressure_pa / g.time_constant_s + force_error_as_pressure)
+        pressure_target_rate_pa_per_s + pressure_pa / g.time_constant_s + force_error_as_pressure
+    )
     switching = g.switching_gain * math.tanh(g.smoothing_factor_per_pa * surface)
     raw = equivalent + switching
     control = 0.0 if raw < 0.0 else (1.0 if raw > 1.0 else raw)
@@ -103,7 +115,8 @@ def sliding_mode_update(gains: SlidingModeGains, state, dt_s: float, force_targe
 
 class ForceLaw:
     """What a force law holds: its gains and its state (new_law_state), whose integral [Pa] is readable and
-    settable (a rebuilt law keeps it: bumpless)."""
+    settable (a rebuilt law keeps it: bumpless).
+    """
 
     def __init__(self, gains):
         self.gains = gains
@@ -121,10 +134,25 @@ class ForceLaw:
 class SlidingModeForceController(ForceLaw):
     """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
 
-    def update(self, dt_s: float, force_target_n: float, pressure_target_pa: float,
-               pressure_target_rate_pa_per_s: float, force_per_pressure_m2: float,
-               pressure_pa: float, force_n: float) -> SlidingModeOutput:
+    def update(
+        self,
+        dt_s: float,
+        force_target_n: float,
+        pressure_target_pa: float,
+        pressure_target_rate_pa_per_s: float,
+        force_per_pressure_m2: float,
+        pressure_pa: float,
+        force_n: float,
+    ) -> SlidingModeOutput:
         """Advance the integral by dt and return the control input u (arguments: sliding_mode_update)."""
-        return sliding_mode_update(self.gains, self.state, float(dt_s), float(force_target_n),
-                                   float(pressure_target_pa), float(pressure_target_rate_pa_per_s),
-                                   float(force_per_pressure_m2), float(pressure_pa), float(force_n))
+        return sliding_mode_update(
+            self.gains,
+            self.state,
+            float(dt_s),
+            float(force_target_n),
+            float(pressure_target_pa),
+            float(pressure_target_rate_pa_per_s),
+            float(force_per_pressure_m2),
+            float(pressure_pa),
+            float(force_n),
+        )

@@ -4,6 +4,7 @@ Times are seconds on whatever clock the caller uses (wall for watchdogs of
 message arrival, stamps for the setpoint's age), so the same code serves
 lockstep and real time.
 """
+
 from __future__ import annotations
 
 from pam_joint_control.core.references import quintic_blend
@@ -59,8 +60,10 @@ def blend(start, end, weight: float, weight_rate_per_s: float):
         ra, rb = getattr(start, rate_name), getattr(end, rate_name)
         if isinstance(a, tuple):
             result[value_name] = tuple((1 - weight) * x + weight * y for x, y in zip(a, b))
-            result[rate_name] = tuple((1 - weight) * rx + weight * ry + (y - x) * weight_rate_per_s
-                                      for x, y, rx, ry in zip(a, b, ra, rb))
+            result[rate_name] = tuple(
+                (1 - weight) * rx + weight * ry + (y - x) * weight_rate_per_s
+                for x, y, rx, ry in zip(a, b, ra, rb)
+            )
         else:
             result[value_name] = (1 - weight) * a + weight * b
             result[rate_name] = (1 - weight) * ra + weight * rb + (b - a) * weight_rate_per_s
@@ -70,9 +73,16 @@ def blend(start, end, weight: float, weight_rate_per_s: float):
 def still(setpoint):
     """The same setpoint with every rate set to zero (a held value does not move)."""
     names = setpoint._fields
-    return setpoint._replace(**{name: (tuple(0.0 for _ in getattr(setpoint, name))
-                                       if isinstance(getattr(setpoint, name), tuple) else 0.0)
-                                for name in names[1::2]})
+    return setpoint._replace(
+        **{
+            name: (
+                tuple(0.0 for _ in getattr(setpoint, name))
+                if isinstance(getattr(setpoint, name), tuple)
+                else 0.0
+            )
+            for name in names[1::2]
+        }
+    )
 
 
 class SetpointSupervisor:
@@ -91,7 +101,7 @@ class SetpointSupervisor:
         self.state = FRESH
         self.last_output = None
         self.stale_from = None
-        self.stale_stamp_s = 0.0   # stamp of the setpoint that went stale: the outage began there
+        self.stale_stamp_s = 0.0  # stamp of the setpoint that went stale: the outage began there
         self.recover_from = None
         self.recover_start_s = 0.0
         self.recover_s = self.ramp_s
@@ -112,15 +122,21 @@ class SetpointSupervisor:
                 self.recover_s = min(self.ramp_s, max(now_s - self.stale_stamp_s, 1e-3))
             output, self.state = setpoint, FRESH
             if self.recover_from is not None:
-                weight, weight_rate = quintic_blend((now_s - self.recover_start_s) / self.recover_s)
+                weight, weight_rate = quintic_blend(
+                    (now_s - self.recover_start_s) / self.recover_s
+                )
                 if weight < 1.0:
-                    output = blend(self.recover_from, setpoint, weight, weight_rate / self.recover_s)
+                    output = blend(
+                        self.recover_from, setpoint, weight, weight_rate / self.recover_s
+                    )
                     self.state = RECOVERING
                 else:
                     self.recover_from = None
         else:
             if self.state not in (HOLDING, RAMPING_TO_SAFE):
-                self.stale_from = still(self.last_output if self.last_output is not None else setpoint)
+                self.stale_from = still(
+                    self.last_output if self.last_output is not None else setpoint
+                )
                 self.recover_from = None
                 self.stale_stamp_s = setpoint_time_s
             weight, weight_rate = quintic_blend((age - self.timeout_s - self.hold_s) / self.ramp_s)

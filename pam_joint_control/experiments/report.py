@@ -1,4 +1,5 @@
 """REPORT.md of ``make reproduce``: the figures and tables of results.json, in Markdown."""
+
 from __future__ import annotations
 
 import platform
@@ -7,7 +8,12 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from pam_joint_control.analysis.report_figures import DPI, figure_bandwidth, figure_bode, figure_feasibility
+from pam_joint_control.analysis.report_figures import (
+    DPI,
+    figure_bandwidth,
+    figure_bode,
+    figure_feasibility,
+)
 
 
 def _table(headers, rows) -> str:
@@ -28,26 +34,50 @@ def _pct(value: float) -> str:
 
 def _verdict(rows: list, plants: list) -> str:
     """Which law wins on which plant (averaging map, torque + stiffness error), in words."""
-    total = {(r["controller"], r["plant"]): r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"]
-             for r in rows if r["duty_map"] == "averaging"}
+    total = {
+        (r["controller"], r["plant"]): r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"]
+        for r in rows
+        if r["duty_map"] == "averaging"
+    }
     wins = [p for p in plants if total[("sliding mode", p)] < total[("PID", p)]]
     losses = [p for p in plants if p not in wins]
-    text = ("With the averaging map, the sliding-mode law has the lower torque + stiffness error on: "
-            + (", ".join(f"{p} ({total[('sliding mode', p)]:.2f} vs {total[('PID', p)]:.2f} %)" for p in wins) or "none"))
+    text = (
+        "With the averaging map, the sliding-mode law has the lower torque + stiffness error on: "
+        + (
+            ", ".join(
+                f"{p} ({total[('sliding mode', p)]:.2f} vs {total[('PID', p)]:.2f} %)"
+                for p in wins
+            )
+            or "none"
+        )
+    )
     if losses:
-        text += ("; PID has it on: " + ", ".join(f"{p} ({total[('PID', p)]:.2f} vs {total[('sliding mode', p)]:.2f} %)"
-                                                 for p in losses))
+        text += "; PID has it on: " + ", ".join(
+            f"{p} ({total[('PID', p)]:.2f} vs {total[('sliding mode', p)]:.2f} %)" for p in losses
+        )
     return text + "."
 
 
-def write_report(out: Path, results: dict, identified, profile: dict, geometry, model: dict) -> Path:
+def write_report(
+    out: Path, results: dict, identified, profile: dict, geometry, model: dict
+) -> Path:
     """Draw the report's own figures into ``out`` and write ``out/REPORT.md``; return its path."""
-    feasibility_png = _save(figure_feasibility(geometry, model["supply_pressure_pa"], np.linspace(-0.6, 0.6, 121),
-                                               profile), out / "feasibility.png")
+    feasibility_png = _save(
+        figure_feasibility(
+            geometry, model["supply_pressure_pa"], np.linspace(-0.6, 0.6, 121), profile
+        ),
+        out / "feasibility.png",
+    )
     ident = results["identification"]
-    bode_png = _save(figure_bode(identified, f"Identification of muscle 1 (Fig. 5): open-loop stepped-sine u = "
-                                 f"{ident['excitation_offset']:g} +- {ident['excitation_amplitude']:g}, joint locked "
-                                 "at 0 rad, from the bag"), out / "identification_bode.png")
+    bode_png = _save(
+        figure_bode(
+            identified,
+            f"Identification of muscle 1 (Fig. 5): open-loop stepped-sine u = "
+            f"{ident['excitation_offset']:g} +- {ident['excitation_amplitude']:g}, joint locked "
+            "at 0 rad, from the bag",
+        ),
+        out / "identification_bode.png",
+    )
     bandwidth_png = _save(figure_bandwidth(results["bandwidth"]), out / "bandwidth.png")
     fig7, fig6 = results["torque_stiffness"], results["force_tracking"]
     feasible = results["feasibility"]
@@ -76,9 +106,22 @@ def write_report(out: Path, results: dict, identified, profile: dict, geometry, 
         "image of the pressure box under eq 9, with the Fig. 7 reference on it. The same functions as the "
         "allocator's; the check runs the allocator itself on every sample of the Fig. 7 run:",
         "",
-        _table(("samples", "projected by the allocator", "closest pressure to 0 or Ps", "joint angle range"),
-               [(feasible["samples"], feasible["projected_samples"], f"{feasible['min_pressure_margin_kpa']:.1f} kPa",
-                 f"{feasible['angle_range_rad'][0]:+.3f} to {feasible['angle_range_rad'][1]:+.3f} rad")]),
+        _table(
+            (
+                "samples",
+                "projected by the allocator",
+                "closest pressure to 0 or Ps",
+                "joint angle range",
+            ),
+            [
+                (
+                    feasible["samples"],
+                    feasible["projected_samples"],
+                    f"{feasible['min_pressure_margin_kpa']:.1f} kPa",
+                    f"{feasible['angle_range_rad'][0]:+.3f} to {feasible['angle_range_rad'][1]:+.3f} rad",
+                )
+            ],
+        ),
         "",
         "## 2. Identification (Fig. 5)",
         "",
@@ -100,14 +143,37 @@ def write_report(out: Path, results: dict, identified, profile: dict, geometry, 
         f"{ident['configured_valve_delay_s'] * 1e3:.3f} ms). The batch run of the nominal drive gives "
         f"{'exactly the same fit as' if ident['batch_equals_graph'] else 'a different fit from'} the graph.",
         "",
-        _table(("output", "gain K", "tau fitted", "tau configured", "error", "delay fitted", "loop's share",
-                "valve delay", "configured", "error", "fit RMS error"),
-               [(name, f"{ident[f'{name}_gain']:.4g} {unit}", f"{ident[f'{name}_time_constant_s'] * 1e3:.2f} ms",
-                 f"{ident['configured_time_constant_s'] * 1e3:.2f} ms", _pct(ident[f"{name}_time_constant_error_pct"]),
-                 f"{ident[f'{name}_delay_s'] * 1e3:.3f} ms", f"{ident[f'{name}_loop_delay_s'] * 1e3:.3f} ms",
-                 f"{ident[f'{name}_valve_delay_s'] * 1e3:.3f} ms", f"{ident['configured_valve_delay_s'] * 1e3:.3f} ms",
-                 _pct(ident[f"{name}_valve_delay_error_pct"]), _pct(100 * ident[f"{name}_fit_rms_relative_error"]))
-                for name, unit in (("pressure", "Pa"), ("force", "N"))]),
+        _table(
+            (
+                "output",
+                "gain K",
+                "tau fitted",
+                "tau configured",
+                "error",
+                "delay fitted",
+                "loop's share",
+                "valve delay",
+                "configured",
+                "error",
+                "fit RMS error",
+            ),
+            [
+                (
+                    name,
+                    f"{ident[f'{name}_gain']:.4g} {unit}",
+                    f"{ident[f'{name}_time_constant_s'] * 1e3:.2f} ms",
+                    f"{ident['configured_time_constant_s'] * 1e3:.2f} ms",
+                    _pct(ident[f"{name}_time_constant_error_pct"]),
+                    f"{ident[f'{name}_delay_s'] * 1e3:.3f} ms",
+                    f"{ident[f'{name}_loop_delay_s'] * 1e3:.3f} ms",
+                    f"{ident[f'{name}_valve_delay_s'] * 1e3:.3f} ms",
+                    f"{ident['configured_valve_delay_s'] * 1e3:.3f} ms",
+                    _pct(ident[f"{name}_valve_delay_error_pct"]),
+                    _pct(100 * ident[f"{name}_fit_rms_relative_error"]),
+                )
+                for name, unit in (("pressure", "Pa"), ("force", "N"))
+            ],
+        ),
         "",
         "Limits: the loop's share grows with the excitation amplitude (a larger duty moves the closing edge "
         "further into the period) and with the PWM period, so measure it with the same drive; and the "
@@ -150,36 +216,74 @@ def write_report(out: Path, results: dict, identified, profile: dict, geometry, 
         f"stiffness RMS error % over {tuning['pid']['duration_s']:.0f} s (all rows in results.json); both "
         "then face the mismatched plants with those gains.",
         "",
-        _table(("law", "grid", "chosen", "objective", "config/pam_joint.yaml"), [
-            (law, f"{len(tuning[law]['grid'])} sets of " + ", ".join(tuning[law]["gains"]),
-             ", ".join(f"{name} {value:g}" for name, value in tuning[law]["gains"].items()),
-             _pct(min(row["objective_pct"] for row in tuning[law]["grid"])),
-             "same" if tuning[law]["gains"] == tuning[law]["config_values"] else
-             ", ".join(f"{name} {value:g}" for name, value in tuning[law]["config_values"].items()))
-            for law in tuning]),
+        _table(
+            ("law", "grid", "chosen", "objective", "config/pam_joint.yaml"),
+            [
+                (
+                    law,
+                    f"{len(tuning[law]['grid'])} sets of " + ", ".join(tuning[law]["gains"]),
+                    ", ".join(f"{name} {value:g}" for name, value in tuning[law]["gains"].items()),
+                    _pct(min(row["objective_pct"] for row in tuning[law]["grid"])),
+                    "same"
+                    if tuning[law]["gains"] == tuning[law]["config_values"]
+                    else ", ".join(
+                        f"{name} {value:g}" for name, value in tuning[law]["config_values"].items()
+                    ),
+                )
+                for law in tuning
+            ],
+        ),
         "",
         "Torque / stiffness RMS error, % of amplitude:",
         "",
     ]
     plants = list(dict.fromkeys(row["plant"] for row in results["baselines"]))
-    combos = list(dict.fromkeys((row["controller"], row["duty_map"]) for row in results["baselines"]))
+    combos = list(
+        dict.fromkeys((row["controller"], row["duty_map"]) for row in results["baselines"])
+    )
     cells = {(r["controller"], r["duty_map"], r["plant"]): r for r in results["baselines"]}
-    lines.append(_table(("controller", "duty map", *plants), [
-        (controller, duty_map, *(f"{cells[(controller, duty_map, p)]['torque_rms_error_pct']:.2f} / "
-                                 f"{cells[(controller, duty_map, p)]['stiffness_rms_error_pct']:.2f}" for p in plants))
-        for controller, duty_map in combos]))
+    lines.append(
+        _table(
+            ("controller", "duty map", *plants),
+            [
+                (
+                    controller,
+                    duty_map,
+                    *(
+                        f"{cells[(controller, duty_map, p)]['torque_rms_error_pct']:.2f} / "
+                        f"{cells[(controller, duty_map, p)]['stiffness_rms_error_pct']:.2f}"
+                        for p in plants
+                    ),
+                )
+                for controller, duty_map in combos
+            ],
+        )
+    )
     lines += ["", _verdict(results["baselines"], plants)]
     lines += [
         "",
         f"Mean of torque + stiffness error over the {len(plants) - 1} mismatched plants:",
         "",
-        _table(("", "averaging map", "paper's map (eq 13)"), [
-            ("sliding mode", _pct(summary["mismatch_mean_error_pct_sliding_mode_averaging"]),
-             _pct(summary["mismatch_mean_error_pct_sliding_mode_paper"])),
-            ("PID", _pct(summary["mismatch_mean_error_pct_pid_averaging"]),
-             _pct(summary["mismatch_mean_error_pct_pid_paper"])),
-            ("PID / sliding mode", f"{summary['pid_over_sliding_mode_mismatch_averaging']:.2f}x",
-             f"{summary['pid_over_sliding_mode_mismatch_paper']:.2f}x")]),
+        _table(
+            ("", "averaging map", "paper's map (eq 13)"),
+            [
+                (
+                    "sliding mode",
+                    _pct(summary["mismatch_mean_error_pct_sliding_mode_averaging"]),
+                    _pct(summary["mismatch_mean_error_pct_sliding_mode_paper"]),
+                ),
+                (
+                    "PID",
+                    _pct(summary["mismatch_mean_error_pct_pid_averaging"]),
+                    _pct(summary["mismatch_mean_error_pct_pid_paper"]),
+                ),
+                (
+                    "PID / sliding mode",
+                    f"{summary['pid_over_sliding_mode_mismatch_averaging']:.2f}x",
+                    f"{summary['pid_over_sliding_mode_mismatch_paper']:.2f}x",
+                ),
+            ],
+        ),
         "",
         f"The paper's map over the exact one (ratio of errors, >1: the exact map is better): sliding mode "
         f"{summary['paper_over_averaging_nominal_sliding_mode']:.2f}x nominal, "
@@ -195,13 +299,26 @@ def write_report(out: Path, results: dict, identified, profile: dict, geometry, 
         f"held at {reference['stiffness_offset']:g} N m/rad, nominal plant, batch loop. Phase "
         "lag of the true torque behind the reference at the reference frequency.",
         "",
-        _table(("controller", "frequency", "torque RMS error", "phase lag", "gain"), [
-            (row["controller"], f"{row['frequency_hz']:g} Hz", _pct(row["torque_rms_error_pct"]),
-             f"{row['torque_phase_lag_deg']:.2f} deg", f"{row['torque_gain']:.3f}") for row in results["bandwidth"]]),
+        _table(
+            ("controller", "frequency", "torque RMS error", "phase lag", "gain"),
+            [
+                (
+                    row["controller"],
+                    f"{row['frequency_hz']:g} Hz",
+                    _pct(row["torque_rms_error_pct"]),
+                    f"{row['torque_phase_lag_deg']:.2f} deg",
+                    f"{row['torque_gain']:.3f}",
+                )
+                for row in results["bandwidth"]
+            ],
+        ),
         "",
         "## Timings",
         "",
-        _table(("step", "wall time"), [(name, f"{seconds:.1f} s") for name, seconds in results["timings_s"].items()]),
+        _table(
+            ("step", "wall time"),
+            [(name, f"{seconds:.1f} s") for name, seconds in results["timings_s"].items()],
+        ),
         "",
     ]
     path = out / "REPORT.md"

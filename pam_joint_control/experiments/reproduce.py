@@ -15,6 +15,7 @@ Writes ``<out>/REPORT.md`` (figures and tables), ``<out>/results.json``
 Experiments 5 and 6 use the ROS-free batch loop (the same core objects the nodes run).
 ``--quick`` shortens every experiment (for the test suite); its numbers are not the report's.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,17 +31,22 @@ from pathlib import Path
 import numpy as np
 
 from pam_joint_control.analysis.bag_reader import read_bag
-from pam_joint_control.graph.bringup import GraphSpec, run_to_end
-from pam_joint_control.schema.config_file import default_config, parameters_for
-from pam_joint_control.schema.scenarios import SCENARIOS
-from pam_joint_control.graph.demo import run_and_score
 from pam_joint_control.analysis.feasibility import check_profile
 from pam_joint_control.analysis.identification import identify_signals
 from pam_joint_control.analysis.identify_bag import identify_run
 from pam_joint_control.analysis.metrics import joint_metrics, tracking_phase_lag
-from pam_joint_control.schema.node_parameters import ALLOCATOR, REFERENCE_GENERATOR, SMC, geometry_from
-from pam_joint_control.core.setpoint_generator import SetpointGenerator
 from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S, SETTLE_S, run_signals
+from pam_joint_control.core.setpoint_generator import SetpointGenerator
+from pam_joint_control.graph.bringup import GraphSpec, run_to_end
+from pam_joint_control.graph.demo import run_and_score
+from pam_joint_control.schema.config_file import default_config, parameters_for
+from pam_joint_control.schema.node_parameters import (
+    ALLOCATOR,
+    REFERENCE_GENERATOR,
+    SMC,
+    geometry_from,
+)
+from pam_joint_control.schema.scenarios import SCENARIOS
 from pam_joint_sim.batch import run_from_config
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
 
@@ -51,10 +57,18 @@ PLANTS = {
     "tau +30%": {"plant_fill_time_constant_s": 0.13, "plant_vent_time_constant_s": 0.13},
     "tau -30%": {"plant_fill_time_constant_s": 0.07, "plant_vent_time_constant_s": 0.07},
     "valve delay 3 ms": {"plant_valve_open_delay_s": 0.003, "plant_valve_close_delay_s": 0.003},
-    "tau +30%, 3 ms": {"plant_fill_time_constant_s": 0.13, "plant_vent_time_constant_s": 0.13,
-                       "plant_valve_open_delay_s": 0.003, "plant_valve_close_delay_s": 0.003},
-    "tau -30%, 3 ms": {"plant_fill_time_constant_s": 0.07, "plant_vent_time_constant_s": 0.07,
-                       "plant_valve_open_delay_s": 0.003, "plant_valve_close_delay_s": 0.003},
+    "tau +30%, 3 ms": {
+        "plant_fill_time_constant_s": 0.13,
+        "plant_vent_time_constant_s": 0.13,
+        "plant_valve_open_delay_s": 0.003,
+        "plant_valve_close_delay_s": 0.003,
+    },
+    "tau -30%, 3 ms": {
+        "plant_fill_time_constant_s": 0.07,
+        "plant_vent_time_constant_s": 0.07,
+        "plant_valve_open_delay_s": 0.003,
+        "plant_valve_close_delay_s": 0.003,
+    },
 }
 CONTROLLERS = {"sliding mode": "sliding_mode", "PID": "pid"}
 DUTY_MAPS = ("averaging", "paper")
@@ -64,11 +78,15 @@ BANDWIDTH_FREQUENCIES_HZ = (0.5, 1.5, 3.0, 5.0)
 # Table I's 0.1: lambda and Y trade off, only their product matters inside the boundary layer).
 # PID: Kp [duty/Pa], T_i [s], T_d [s].
 TUNING_GRIDS = {
-    "sliding_mode": {"smoothing_factor_per_pa": (2.5e-5, 5e-5, 1e-4, 2e-4, 4e-4),
-                     "integral_time_s": (0.01, 0.02, 0.05, 0.1, 0.2)},
-    "pid": {"pid_proportional_gain_per_pa": (5e-6, 1e-5, 2e-5, 4e-5, 8e-5),
-            "pid_integral_time_s": (0.002, 0.005, 0.01, 0.02, 0.05),
-            "pid_derivative_time_s": (0.0, 0.002)},
+    "sliding_mode": {
+        "smoothing_factor_per_pa": (2.5e-5, 5e-5, 1e-4, 2e-4, 4e-4),
+        "integral_time_s": (0.01, 0.02, 0.05, 0.1, 0.2),
+    },
+    "pid": {
+        "pid_proportional_gain_per_pa": (5e-6, 1e-5, 2e-5, 4e-5, 8e-5),
+        "pid_integral_time_s": (0.002, 0.005, 0.01, 0.02, 0.05),
+        "pid_derivative_time_s": (0.0, 0.002),
+    },
 }
 
 
@@ -86,23 +104,51 @@ class Plan:
 
 
 FULL = Plan(sweep={}, tuning_grids=TUNING_GRIDS)
-QUICK = Plan(fig7_s=2.0, fig6_s=2.0, batch_s=2.0, tuning_s=2.0,
-             sweep={"excitation_1_frequency_hz": 0.5, "end_frequency_hz": 5.0, "sweep_steps": 3, "sweep_min_measure_s": 1.0},
-             tuning_grids={"sliding_mode": {"integral_time_s": (0.02, 0.05)},
-                           "pid": {"pid_proportional_gain_per_pa": (1e-5, 2e-5), "pid_integral_time_s": (0.005,)}},
-             bandwidth_hz=(1.5, 5.0))
+QUICK = Plan(
+    fig7_s=2.0,
+    fig6_s=2.0,
+    batch_s=2.0,
+    tuning_s=2.0,
+    sweep={
+        "excitation_1_frequency_hz": 0.5,
+        "end_frequency_hz": 5.0,
+        "sweep_steps": 3,
+        "sweep_min_measure_s": 1.0,
+    },
+    tuning_grids={
+        "sliding_mode": {"integral_time_s": (0.02, 0.05)},
+        "pid": {"pid_proportional_gain_per_pa": (1e-5, 2e-5), "pid_integral_time_s": (0.005,)},
+    },
+    bandwidth_hz=(1.5, 5.0),
+)
 
 
-def batch_run(config: Path, duration_s: float, controller: dict, plant: dict | None = None,
-              reference: dict | None = None) -> dict:
+def batch_run(
+    config: Path,
+    duration_s: float,
+    controller: dict,
+    plant: dict | None = None,
+    reference: dict | None = None,
+) -> dict:
     """Fig. 7 closed loop in the batch loop; the torque/stiffness metrics, phase lag and wall time."""
-    overrides = {"smc_1": controller, "plant_simulator": plant or {}, "reference_generator": reference or {}}
+    overrides = {
+        "smc_1": controller,
+        "plant_simulator": plant or {},
+        "reference_generator": reference or {},
+    }
     result = run_from_config(config, duration_s, overrides)
     metrics = joint_metrics(result, SETTLE_S, PWM_PERIOD_S)
-    frequency = parameters_for("reference_generator", REFERENCE_GENERATOR, config, reference)["torque_frequency_hz"]
+    frequency = parameters_for("reference_generator", REFERENCE_GENERATOR, config, reference)[
+        "torque_frequency_hz"
+    ]
     metrics["torque_phase_lag_deg"], metrics["torque_gain"] = tracking_phase_lag(
-        result.time_s, result.columns["torque_ref"], result.columns["true_torque_nm"], frequency, SETTLE_S,
-        PWM_PERIOD_S)
+        result.time_s,
+        result.columns["torque_ref"],
+        result.columns["true_torque_nm"],
+        frequency,
+        SETTLE_S,
+        PWM_PERIOD_S,
+    )
     metrics["wall_s"] = result.wall_s
     return metrics
 
@@ -129,12 +175,19 @@ def baselines(config: Path, plan: Plan, tuned: dict) -> list:
     """Every controller with both duty maps on every plant; ``tuned``: law -> gains."""
     rows = []
     for (controller, law), duty_map, (plant, overrides) in itertools.product(
-            CONTROLLERS.items(), DUTY_MAPS, PLANTS.items()):
+        CONTROLLERS.items(), DUTY_MAPS, PLANTS.items()
+    ):
         settings = {"control_law": law, "duty_map": duty_map, **tuned[law]}
         metrics = batch_run(config, plan.batch_s, settings, overrides)
-        rows.append({"controller": controller, "duty_map": duty_map, "plant": plant,
-                     "torque_rms_error_pct": metrics["torque_rms_error_pct"],
-                     "stiffness_rms_error_pct": metrics["stiffness_rms_error_pct"]})
+        rows.append(
+            {
+                "controller": controller,
+                "duty_map": duty_map,
+                "plant": plant,
+                "torque_rms_error_pct": metrics["torque_rms_error_pct"],
+                "stiffness_rms_error_pct": metrics["stiffness_rms_error_pct"],
+            }
+        )
     return rows
 
 
@@ -144,19 +197,31 @@ def bandwidth(config: Path, plan: Plan, tuned: dict) -> list:
         settings = {"control_law": law, **tuned[law]}
         reference = {"torque_frequency_hz": frequency, "stiffness_kind": "constant"}
         metrics = batch_run(config, plan.batch_s, settings, reference=reference)
-        rows.append({"controller": controller, "frequency_hz": frequency,
-                     "torque_rms_error_pct": metrics["torque_rms_error_pct"],
-                     "torque_phase_lag_deg": metrics["torque_phase_lag_deg"],
-                     "torque_gain": metrics["torque_gain"]})
+        rows.append(
+            {
+                "controller": controller,
+                "frequency_hz": frequency,
+                "torque_rms_error_pct": metrics["torque_rms_error_pct"],
+                "torque_phase_lag_deg": metrics["torque_phase_lag_deg"],
+                "torque_gain": metrics["torque_gain"],
+            }
+        )
     return rows
 
 
 def summarize_baselines(rows: list) -> dict:
     """Mean errors per controller and map over the mismatched plants, and the ratios the issue asks."""
+
     def mean(controller, duty_map, nominal):
-        picked = [r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"] for r in rows
-                  if r["controller"] == controller and r["duty_map"] == duty_map and (r["plant"] == "nominal") == nominal]
+        picked = [
+            r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"]
+            for r in rows
+            if r["controller"] == controller
+            and r["duty_map"] == duty_map
+            and (r["plant"] == "nominal") == nominal
+        ]
         return float(np.mean(picked)) if picked else float("nan")
+
     summary = {}
     for duty_map in DUTY_MAPS:
         smc, pid = mean("sliding mode", duty_map, False), mean("PID", duty_map, False)
@@ -167,8 +232,9 @@ def summarize_baselines(rows: list) -> dict:
         key = controller.replace(" ", "_").lower()
         averaging, paper = mean(controller, "averaging", False), mean(controller, "paper", False)
         summary[f"paper_over_averaging_mismatch_{key}"] = paper / averaging
-        summary[f"paper_over_averaging_nominal_{key}"] = (mean(controller, "paper", True)
-                                                          / mean(controller, "averaging", True))
+        summary[f"paper_over_averaging_nominal_{key}"] = mean(controller, "paper", True) / mean(
+            controller, "averaging", True
+        )
     return summary
 
 
@@ -176,30 +242,53 @@ def feasibility(config: Path, fig7_run) -> dict:
     model = parameters_for("allocator", ALLOCATOR, config)
     geometry = geometry_from(model)
     s = fig7_run.signals
-    check = check_profile(s["torque_ref"], s["stiffness_ref"], s["measured_angle_rad"],
-                          model["supply_pressure_pa"], geometry)
-    profile = {"torque_nm": s["torque_ref"], "stiffness_nm_per_rad": s["stiffness_ref"],
-               "angle_rad": s["true_angle_rad"]}
-    return {"samples": check.samples, "projected_samples": check.projected_samples,
+    check = check_profile(
+        s["torque_ref"],
+        s["stiffness_ref"],
+        s["measured_angle_rad"],
+        model["supply_pressure_pa"],
+        geometry,
+    )
+    profile = {
+        "torque_nm": s["torque_ref"],
+        "stiffness_nm_per_rad": s["stiffness_ref"],
+        "angle_rad": s["true_angle_rad"],
+    }
+    return (
+        {
+            "samples": check.samples,
+            "projected_samples": check.projected_samples,
             "min_pressure_margin_kpa": check.min_pressure_margin_pa / 1e3,
-            "angle_range_rad": [float(np.min(s["true_angle_rad"][fig7_run.time_s >= SETTLE_S])),
-                                float(np.max(s["true_angle_rad"][fig7_run.time_s >= SETTLE_S]))]}, profile, geometry, model
+            "angle_range_rad": [
+                float(np.min(s["true_angle_rad"][fig7_run.time_s >= SETTLE_S])),
+                float(np.max(s["true_angle_rad"][fig7_run.time_s >= SETTLE_S])),
+            ],
+        },
+        profile,
+        geometry,
+        model,
+    )
 
 
-DELAY_FREE_VALVES = {"plant_simulator": {"plant_valve_open_delay_s": 0.0, "plant_valve_close_delay_s": 0.0},
-                     "smc_1": {"valve_open_delay_s": 0.0, "valve_close_delay_s": 0.0}}
+DELAY_FREE_VALVES = {
+    "plant_simulator": {"plant_valve_open_delay_s": 0.0, "plant_valve_close_delay_s": 0.0},
+    "smc_1": {"valve_open_delay_s": 0.0, "valve_close_delay_s": 0.0},
+}
 
 
 def _batch_identification(config: Path, plan: Plan, duration_s: float, extra: dict | None = None):
     """The fig5_identification scenario's drive in the batch loop (the same core objects as the graph),
-    with the plan's sweep and ``extra`` ({node: {param: value}}) on top, identified."""
+    with the plan's sweep and ``extra`` ({node: {param: value}}) on top, identified.
+    """
     overrides = {node: dict(values) for node, values in SCENARIOS["fig5_identification"].items()}
     for layer in ({"reference_generator": plan.sweep}, extra or {}):
         for node, values in layer.items():
             overrides.setdefault(node, {}).update(values)
     result = run_from_config(config, duration_s, overrides)
     c = result.columns
-    return identify_signals(result.time_s, c["u_1"], c["frequency_1"], c["pressure_1"], c["force_1"])
+    return identify_signals(
+        result.time_s, c["u_1"], c["frequency_1"], c["pressure_1"], c["force_1"]
+    )
 
 
 def configured_valve_delay_s(plant: dict, controller: dict) -> float:
@@ -209,8 +298,11 @@ def configured_valve_delay_s(plant: dict, controller: dict) -> float:
     dead-time compensation lengthens every pulse by the controller's belief of (opening - closing)
     delay, which moves that edge as much. With matching beliefs: the opening delay.
     """
-    compensation = (controller["valve_open_delay_s"] - controller["valve_close_delay_s"]
-                    if controller["compensate_valve_delays"] else 0.0)
+    compensation = (
+        controller["valve_open_delay_s"] - controller["valve_close_delay_s"]
+        if controller["compensate_valve_delays"]
+        else 0.0
+    )
     return plant["plant_valve_close_delay_s"] + compensation
 
 
@@ -225,8 +317,14 @@ def identification(config: Path, out: Path, plan: Plan) -> tuple[dict, object]:
     sweep = SetpointGenerator("open_loop", reference).references[0]
     duration = math.ceil(sweep.end_s * 10.0) / 10.0
     run_dir = out / "fig5_identification"
-    spec = GraphSpec(config=config, duration_s=duration, scenario="fig5_identification", record=run_dir / "bag",
-                     log_dir=run_dir / "logs", overrides={"reference_generator": dict(plan.sweep)})
+    spec = GraphSpec(
+        config=config,
+        duration_s=duration,
+        scenario="fig5_identification",
+        record=run_dir / "bag",
+        log_dir=run_dir / "logs",
+        overrides={"reference_generator": dict(plan.sweep)},
+    )
     if run_dir.exists():
         shutil.rmtree(run_dir)
     started = time.monotonic()
@@ -238,28 +336,38 @@ def identification(config: Path, out: Path, plan: Plan) -> tuple[dict, object]:
     plant = parameters_for("plant_simulator", PLANT_SIMULATOR, config)
     controller = parameters_for("smc_1", SMC, config, SCENARIOS["fig5_identification"]["smc_1"])
     summary = result.summary()
-    summary.update(graph_wall_s=graph_wall_s, duration_s=duration,
-                   excitation_offset=reference["excitation_1_offset"],
-                   excitation_amplitude=reference["excitation_1_amplitude"],
-                   batch_equals_graph=batch.summary() == result.summary())
+    summary.update(
+        graph_wall_s=graph_wall_s,
+        duration_s=duration,
+        excitation_offset=reference["excitation_1_offset"],
+        excitation_amplitude=reference["excitation_1_amplitude"],
+        batch_equals_graph=batch.summary() == result.summary(),
+    )
     fill, vent = plant["plant_fill_time_constant_s"], plant["plant_vent_time_constant_s"]
-    summary["configured_time_constant_s"] = 0.5 * (fill + vent)   # the same when fill and vent are (default)
+    summary["configured_time_constant_s"] = 0.5 * (
+        fill + vent
+    )  # the same when fill and vent are (default)
     summary["configured_valve_delay_s"] = configured_valve_delay_s(plant, controller)
     loop_fits = {"pressure": loop_only.pressure_fit, "force": loop_only.force_fit}
     for name in ("pressure", "force"):
         summary[f"{name}_loop_delay_s"] = loop_fits[name].delay_s
         summary[f"{name}_valve_delay_s"] = summary[f"{name}_delay_s"] - loop_fits[name].delay_s
         summary[f"{name}_time_constant_error_pct"] = 100.0 * (
-            summary[f"{name}_time_constant_s"] / summary["configured_time_constant_s"] - 1)
+            summary[f"{name}_time_constant_s"] / summary["configured_time_constant_s"] - 1
+        )
         summary[f"{name}_valve_delay_error_pct"] = 100.0 * (
-            summary[f"{name}_valve_delay_s"] / summary["configured_valve_delay_s"] - 1)
+            summary[f"{name}_valve_delay_s"] / summary["configured_valve_delay_s"] - 1
+        )
     return summary, result
 
 
-def graph_experiment(config: Path, out: Path, scenario: str, duration_s: float) -> tuple[dict, object]:
+def graph_experiment(
+    config: Path, out: Path, scenario: str, duration_s: float
+) -> tuple[dict, object]:
     run_dir = out / scenario
-    metrics, _figures, wall_s = run_and_score(GraphSpec(config=config, duration_s=duration_s, scenario=scenario),
-                                              run_dir, progress=False)
+    metrics, _figures, wall_s = run_and_score(
+        GraphSpec(config=config, duration_s=duration_s, scenario=scenario), run_dir, progress=False
+    )
     metrics["graph_wall_s"] = wall_s
     return metrics, run_signals(read_bag(run_dir / "bag"))
 
@@ -267,12 +375,23 @@ def graph_experiment(config: Path, out: Path, scenario: str, duration_s: float) 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/reproduce"))
-    parser.add_argument("--config", type=Path, default=None, help="parameter YAML (default: the package's)")
-    parser.add_argument("--quick", action="store_true", help="shortened experiments (tests); not the report's numbers")
-    parser.add_argument("--publish", type=Path, help="also copy REPORT.md, results.json and the figures it shows "
-                        "here (the README links the committed copy in docs/reproduce)")
+    parser.add_argument(
+        "--config", type=Path, default=None, help="parameter YAML (default: the package's)"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="shortened experiments (tests); not the report's numbers",
+    )
+    parser.add_argument(
+        "--publish",
+        type=Path,
+        help="also copy REPORT.md, results.json and the figures it shows "
+        "here (the README links the committed copy in docs/reproduce)",
+    )
     arguments = parser.parse_args(argv)
     from pam_joint_control.experiments.report import write_report
+
     plan = QUICK if arguments.quick else FULL
     out, config = arguments.out, arguments.config or default_config()
     out.mkdir(parents=True, exist_ok=True)
@@ -288,20 +407,30 @@ def main(argv=None) -> int:
         return value
 
     try:
-        results["torque_stiffness"], fig7_run = step("Fig. 7 torque and stiffness (graph)", lambda: graph_experiment(
-            config, out, "fig7_torque_stiffness", plan.fig7_s))
-        results["force_tracking"], _ = step("Fig. 6 force tracking (graph)", lambda: graph_experiment(
-            config, out, "fig6_force", plan.fig6_s))
-        results["identification"], identified = step("Fig. 5 identification (graph)",
-                                                     lambda: identification(config, out, plan))
-        results["feasibility"], profile, geometry, model = step("Fig. 1 feasibility", lambda: feasibility(
-            config, fig7_run))
+        results["torque_stiffness"], fig7_run = step(
+            "Fig. 7 torque and stiffness (graph)",
+            lambda: graph_experiment(config, out, "fig7_torque_stiffness", plan.fig7_s),
+        )
+        results["force_tracking"], _ = step(
+            "Fig. 6 force tracking (graph)",
+            lambda: graph_experiment(config, out, "fig6_force", plan.fig6_s),
+        )
+        results["identification"], identified = step(
+            "Fig. 5 identification (graph)", lambda: identification(config, out, plan)
+        )
+        results["feasibility"], profile, geometry, model = step(
+            "Fig. 1 feasibility", lambda: feasibility(config, fig7_run)
+        )
         results["tuning"], tuned = {}, {}
         defaults = parameters_for("smc_1", SMC, config)
         for law in CONTROLLERS.values():
             tuned[law], rows = step(f"{law} tuning (batch)", lambda: tune(config, plan, law))
-            results["tuning"][law] = {"gains": tuned[law], "grid": rows, "duration_s": plan.tuning_s,
-                                      "config_values": {name: defaults[name] for name in tuned[law]}}
+            results["tuning"][law] = {
+                "gains": tuned[law],
+                "grid": rows,
+                "duration_s": plan.tuning_s,
+                "config_values": {name: defaults[name] for name in tuned[law]},
+            }
         results["baselines"] = step("baselines (batch)", lambda: baselines(config, plan, tuned))
         results["baseline_summary"] = summarize_baselines(results["baselines"])
         results["bandwidth"] = step("bandwidth (batch)", lambda: bandwidth(config, plan, tuned))
@@ -317,7 +446,9 @@ def main(argv=None) -> int:
     results["total_wall_s"] = time.monotonic() - started
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     report = write_report(out, results, identified, profile, geometry, model)
-    print(f"reproduce: wrote {report} and {out / 'results.json'} in {results['total_wall_s']:.0f} s")
+    print(
+        f"reproduce: wrote {report} and {out / 'results.json'} in {results['total_wall_s']:.0f} s"
+    )
     if arguments.publish:
         publish(report, arguments.publish)
         print(f"reproduce: copied the report and its figures to {arguments.publish}")
@@ -327,9 +458,13 @@ def main(argv=None) -> int:
 def publish(report: Path, destination: Path) -> None:
     """Copy a report with results.json and every image it links, keeping their relative paths."""
     import re
+
     source = report.parent
-    for relative in ["REPORT.md", "results.json",
-                     *re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report.read_text())]:
+    for relative in [
+        "REPORT.md",
+        "results.json",
+        *re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report.read_text()),
+    ]:
         target = destination / relative
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(source / relative, target)

@@ -1,2 +1,3 @@
 """Running a whole graph: the bringup (one process per node), the composed layouts, the batch loop
-from the command line and the demo."""
+from the command line and the demo.
+"""

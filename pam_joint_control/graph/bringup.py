@@ -10,6 +10,7 @@ also get SIGTERM if this process dies (PR_SET_PDEATHSIG), so none is orphaned.
 
     python -m pam_joint_control.graph.bringup --duration 10 --record runs/x/bag
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,13 +47,15 @@ def _format_value(value) -> str:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, str):
-        return "'" + value.replace("'", "''") + "'"   # a single-quoted YAML string, whatever it contains
+        return (
+            "'" + value.replace("'", "''") + "'"
+        )  # a single-quoted YAML string, whatever it contains
     return str(value)
 
 
 def _die_with_parent() -> None:
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except OSError:
         pass
 
@@ -65,7 +68,7 @@ def _die_with_parent() -> None:
 # also starves the recorder's discovery threads: in a fresh-clone test run a writer had not yet
 # matched it when the simulator started, and the first setpoints were missing from the bag.)
 RECORDER_NICENESS = 10
-STACK_DUMP_WAIT_S = 0.5   # for a node's stacks to reach its log before it is killed
+STACK_DUMP_WAIT_S = 0.5  # for a node's stacks to reach its log before it is killed
 
 
 def _recorder_preexec() -> None:
@@ -80,7 +83,7 @@ class NodeProcess:
     command: list
     log_path: Path
     process: subprocess.Popen | None = None
-    ros_args: list = field(default_factory=list)   # what follows the module in ``command``
+    ros_args: list = field(default_factory=list)  # what follows the module in ``command``
 
     @property
     def label(self) -> str:
@@ -101,7 +104,9 @@ class GraphSpec:
     namespace: str = ""
     log_dir: Path = Path("runs/latest/logs")
     overrides: dict = field(default_factory=dict)
-    composed: bool = False   # every node of a joint in one process (composed.py); the recorder stays apart
+    composed: bool = (
+        False  # every node of a joint in one process (composed.py); the recorder stays apart
+    )
     # The controller stack (reference generator, allocator, both smc) in one process, the simulator in its
     # own: the layout of a real robot, a hardware driver beside one controller process.
     controllers_composed: bool = False
@@ -110,18 +115,26 @@ class GraphSpec:
         if self.joints == 1:
             return ["/" + self.namespace.strip("/")]
         base = self.namespace.strip("/")
-        return [f"/{base}/joint_{k + 1}".replace("//", "/") if base else f"/joint_{k + 1}"
-                for k in range(self.joints)]
+        return [
+            f"/{base}/joint_{k + 1}".replace("//", "/") if base else f"/joint_{k + 1}"
+            for k in range(self.joints)
+        ]
 
 
 class Bringup:
     def __init__(self, spec: GraphSpec, env: dict | None = None):
         if spec.scenario not in SCENARIOS:
-            raise ValueError(f"unknown scenario {spec.scenario!r}; choose from {sorted(SCENARIOS)}")
+            raise ValueError(
+                f"unknown scenario {spec.scenario!r}; choose from {sorted(SCENARIOS)}"
+            )
         if spec.composed and spec.controllers_composed:
-            raise ValueError("composed (every node in one process) or controllers_composed, not both")
+            raise ValueError(
+                "composed (every node in one process) or controllers_composed, not both"
+            )
         if spec.clock_mode == "lockstep" and spec.joints != 1:
-            raise ValueError("lockstep owns /clock: run one joint per ROS_DOMAIN_ID, or use --clock-mode realtime")
+            raise ValueError(
+                "lockstep owns /clock: run one joint per ROS_DOMAIN_ID, or use --clock-mode realtime"
+            )
         self.spec = spec
         default_loopback_environment()
         self.env = dict(os.environ if env is None else env)
@@ -141,8 +154,10 @@ class Bringup:
             values.setdefault("min_subscribers", 2 if spec.record else 1)
             # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep the
             # reference generator, which publishes one setpoint per sample.
-            values.setdefault("min_joint_states_subscribers",
-                              (not self._open_loop()) + bool(spec.record) + sim_time)
+            values.setdefault(
+                "min_joint_states_subscribers",
+                (not self._open_loop()) + bool(spec.record) + sim_time,
+            )
         else:
             values.setdefault("use_sim_time", sim_time)
         if node.startswith("smc_"):
@@ -156,13 +171,20 @@ class Bringup:
 
     def _controller_nodes(self) -> list:
         """The controller nodes of this scenario: open loop needs no allocator."""
-        return [(name, module) for name, module in CONTROLLER_NODES
-                if not (name == "allocator" and self._open_loop())]
+        return [
+            (name, module)
+            for name, module in CONTROLLER_NODES
+            if not (name == "allocator" and self._open_loop())
+        ]
 
     def _controller_topics(self) -> list:
         """Topics the controller nodes publish in this scenario."""
         if self._open_loop():
-            return [f"muscle_{index}/{leaf}" for index in (1, 2) for leaf in ("excitation", "valve_duty")]
+            return [
+                f"muscle_{index}/{leaf}"
+                for index in (1, 2)
+                for leaf in ("excitation", "valve_duty")
+            ]
         mode = self._parameters("reference_generator").get("mode", "torque_stiffness")
         topics = ["joint_setpoint" if mode == "torque_stiffness" else "muscle_force_setpoint"]
         for index in (1, 2):
@@ -171,11 +193,13 @@ class Bringup:
                 topics.append(f"muscle_{index}/controller_state")
         return topics
 
-    def _node(self, name: str, module: str, namespace: str, extra: dict | None = None) -> NodeProcess:
+    def _node(
+        self, name: str, module: str, namespace: str, extra: dict | None = None
+    ) -> NodeProcess:
         values = self._parameters(name)
         values.update(extra or {})
         label = namespace.strip("/").replace("/", "_") or "root"
-        if isinstance(values.get("summary_path"), str):   # one summary file per joint
+        if isinstance(values.get("summary_path"), str):  # one summary file per joint
             values["summary_path"] = values["summary_path"].replace("{namespace}", label)
         # Overrides go in a node-specific file after the package YAML: rcl ranks a `-p` override like a
         # `/**` entry, below the YAML's `/**/<node>` sections, so `-p` would silently lose to them.
@@ -184,48 +208,92 @@ class Bringup:
         lines = [f"/**/{name}:", "  ros__parameters:"]
         lines += [f"    {key}: {_format_value(value)}" for key, value in values.items()]
         overrides.write_text("\n".join(lines) + "\n")
-        ros_args = ["--ros-args", "-r", f"__node:={name}", "-r", f"__ns:={namespace}",
-                    "--params-file", str(self.spec.config), "--params-file", str(overrides)]
-        return NodeProcess(name, namespace, [sys.executable, "-m", module, *ros_args],
-                           self.spec.log_dir / f"{label}_{name}.log", ros_args=ros_args)
+        ros_args = [
+            "--ros-args",
+            "-r",
+            f"__node:={name}",
+            "-r",
+            f"__ns:={namespace}",
+            "--params-file",
+            str(self.spec.config),
+            "--params-file",
+            str(overrides),
+        ]
+        return NodeProcess(
+            name,
+            namespace,
+            [sys.executable, "-m", module, *ros_args],
+            self.spec.log_dir / f"{label}_{name}.log",
+            ros_args=ros_args,
+        )
 
     def _composed(self, namespace: str, with_simulator: bool = True) -> NodeProcess:
         """One process holding the joint's controllers, and the simulator unless not ``with_simulator``
-        (composed.py)."""
+        (composed.py).
+        """
         label = namespace.strip("/").replace("/", "_") or "root"
         name = COMPOSED if with_simulator else CONTROLLERS
-        nodes = (*self._controller_nodes(), SIMULATOR) if with_simulator else self._controller_nodes()
-        entries = [{"module": module, "ros_args": self._node(node, module, namespace).ros_args}
-                   for node, module in nodes]
+        nodes = (
+            (*self._controller_nodes(), SIMULATOR) if with_simulator else self._controller_nodes()
+        )
+        entries = [
+            {"module": module, "ros_args": self._node(node, module, namespace).ros_args}
+            for node, module in nodes
+        ]
         nodes_file = self.spec.log_dir / f"{label}_{name}.json"
         nodes_file.write_text(json.dumps(entries, indent=2))
-        return NodeProcess(name, namespace, [sys.executable, "-m", "pam_joint_control.graph.composed", str(nodes_file)],
-                           self.spec.log_dir / f"{label}_{name}.log")
+        return NodeProcess(
+            name,
+            namespace,
+            [sys.executable, "-m", "pam_joint_control.graph.composed", str(nodes_file)],
+            self.spec.log_dir / f"{label}_{name}.log",
+        )
 
     def _launch(self, node: NodeProcess) -> None:
         node.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(node.log_path, "w")
         preexec = _recorder_preexec if node.name == RECORDER[0] else _die_with_parent
-        node.process = subprocess.Popen(node.command, stdout=log, stderr=subprocess.STDOUT, env=self.env,
-                                        start_new_session=True, preexec_fn=preexec)
+        node.process = subprocess.Popen(
+            node.command,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=self.env,
+            start_new_session=True,
+            preexec_fn=preexec,
+        )
         log.close()
         self.processes.append(node)
 
     def start(self) -> None:
         """Recorders and controllers at once; each simulator once its recorder matched every publisher."""
         from pam_joint_control.tooling.kernel_warmup import ensure_compiled
-        ensure_compiled()   # once, here, not in every node process at the same time
+
+        ensure_compiled()  # once, here, not in every node process at the same time
         spec = self.spec
         recorders = {}
         for namespace in spec.namespaces():
             if spec.record is not None:
-                bag = spec.record if spec.joints == 1 else spec.record / namespace.strip("/").replace("/", "_")
-                description = {"scenario": spec.scenario, "clock_mode": spec.clock_mode,
-                               "duty_map": spec.duty_map or "averaging", "namespace": namespace,
-                               "duration_s": spec.duration_s}
-                recorders[namespace] = self._node(*RECORDER, namespace, {
-                    "bag_path": str(bag), "run_description": json.dumps(description),
-                    "wait_for_publishers": ",".join(self._controller_topics())})
+                bag = (
+                    spec.record
+                    if spec.joints == 1
+                    else spec.record / namespace.strip("/").replace("/", "_")
+                )
+                description = {
+                    "scenario": spec.scenario,
+                    "clock_mode": spec.clock_mode,
+                    "duty_map": spec.duty_map or "averaging",
+                    "namespace": namespace,
+                    "duration_s": spec.duration_s,
+                }
+                recorders[namespace] = self._node(
+                    *RECORDER,
+                    namespace,
+                    {
+                        "bag_path": str(bag),
+                        "run_description": json.dumps(description),
+                        "wait_for_publishers": ",".join(self._controller_topics()),
+                    },
+                )
                 self._launch(recorders[namespace])
             if spec.composed:
                 continue
@@ -240,14 +308,17 @@ class Bringup:
                 self._wait_for_line(recorders[namespace], "publishers matched", 60.0)
             # Composed, the recorder cannot see the controllers before their process starts; the simulator
             # waits for its subscribers (min_subscribers) instead.
-            self._launch(self._composed(namespace) if spec.composed else self._node(*SIMULATOR, namespace))
+            self._launch(
+                self._composed(namespace) if spec.composed else self._node(*SIMULATOR, namespace)
+            )
 
     def _wait_for_line(self, node: NodeProcess, text: str, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if node.process.poll() is not None:
-                raise RuntimeError(f"{node.label} exited with {node.process.returncode}: "
-                                   f"{self.tail(node)}")
+                raise RuntimeError(
+                    f"{node.label} exited with {node.process.returncode}: {self.tail(node)}"
+                )
             if text in node.log_path.read_text(errors="replace"):
                 return
             time.sleep(0.05)
@@ -256,8 +327,11 @@ class Bringup:
     @staticmethod
     def tail(node: NodeProcess, lines: int = 5) -> str:
         try:
-            content = [line for line in node.log_path.read_text(errors="replace").splitlines()
-                       if "bootstrap" not in line]
+            content = [
+                line
+                for line in node.log_path.read_text(errors="replace").splitlines()
+                if "bootstrap" not in line
+            ]
         except OSError:
             return ""
         return " | ".join(content[-lines:])
@@ -291,9 +365,12 @@ class Bringup:
                 try:
                     node.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
                 except subprocess.TimeoutExpired:
-                    print(f"bringup: {node.label} outlived the {grace_s} s grace period; its stacks are in its "
-                          "log", file=sys.stderr)
-                    node.process.send_signal(signal.SIGUSR1)   # node_runtime.dump_stacks_on_request
+                    print(
+                        f"bringup: {node.label} outlived the {grace_s} s grace period; its stacks are in its "
+                        "log",
+                        file=sys.stderr,
+                    )
+                    node.process.send_signal(signal.SIGUSR1)  # node_runtime.dump_stacks_on_request
                     with contextlib.suppress(subprocess.TimeoutExpired):
                         node.process.wait(timeout=STACK_DUMP_WAIT_S)
                     node.process.kill()
@@ -307,11 +384,24 @@ RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
 def node_schema(node: str):
     """The declared parameters of one of the graph's nodes by its name (smc_1, plant_simulator, recorder,
-    ...), or None for a name the bringup does not start."""
-    from pam_joint_control.schema.node_parameters import ALLOCATOR, RECORDER, REFERENCE_GENERATOR, SMC
+    ...), or None for a name the bringup does not start.
+    """
+    from pam_joint_control.schema.node_parameters import (
+        ALLOCATOR,
+        RECORDER,
+        REFERENCE_GENERATOR,
+        SMC,
+    )
     from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
-    schemas = {"reference_generator": REFERENCE_GENERATOR, "allocator": ALLOCATOR, "smc_1": SMC, "smc_2": SMC,
-               SIMULATOR[0]: PLANT_SIMULATOR, "recorder": RECORDER}
+
+    schemas = {
+        "reference_generator": REFERENCE_GENERATOR,
+        "allocator": ALLOCATOR,
+        "smc_1": SMC,
+        "smc_2": SMC,
+        SIMULATOR[0]: PLANT_SIMULATOR,
+        "recorder": RECORDER,
+    }
     return schemas.get(node)
 
 
@@ -319,8 +409,10 @@ def parse_overrides(items) -> dict:
     """'node:param=value' strings into {node: {param: value}}, values as YAML scalars, checked against the
     node's declared parameters before anything starts (a node would only log the rejection and run on
     its default). A whole number for a float parameter (rate_hz=200) becomes that float, as rcl would
-    not convert it."""
+    not convert it.
+    """
     from ruamel.yaml import YAML
+
     overrides: dict = {}
     for item in items or []:
         try:
@@ -330,7 +422,11 @@ def parse_overrides(items) -> dict:
             raise SystemExit(f"--set {item!r}: expected node:parameter=value")
         value = YAML(typ="safe").load(text)
         schema = node_schema(node)
-        if schema is not None and parameter not in RCLPY_PARAMETERS and not parameter.startswith("qos_overrides."):
+        if (
+            schema is not None
+            and parameter not in RCLPY_PARAMETERS
+            and not parameter.startswith("qos_overrides.")
+        ):
             problem = schema.check(parameter, value)
             if problem:
                 raise SystemExit(f"--set {item!r}: {problem}")
@@ -342,30 +438,55 @@ def parse_overrides(items) -> dict:
 
 def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--config", type=Path, default=None, help="parameter YAML (default: the package's)")
+    parser.add_argument(
+        "--config", type=Path, default=None, help="parameter YAML (default: the package's)"
+    )
     parser.add_argument("--clock-mode", choices=("lockstep", "realtime"), default="lockstep")
-    parser.add_argument("--duration", type=float, default=0.0, help="simulated seconds (0: until Ctrl-C)")
+    parser.add_argument(
+        "--duration", type=float, default=0.0, help="simulated seconds (0: until Ctrl-C)"
+    )
     parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="fig7_torque_stiffness")
     parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
-    parser.add_argument("--joints", type=int, default=1, help="joints side by side, each in its own namespace")
-    parser.add_argument("--namespace", default="", help="namespace of the joint (or prefix of joint_<k>)")
+    parser.add_argument(
+        "--joints", type=int, default=1, help="joints side by side, each in its own namespace"
+    )
+    parser.add_argument(
+        "--namespace", default="", help="namespace of the joint (or prefix of joint_<k>)"
+    )
     parser.add_argument("--log-dir", type=Path, default=Path("runs/latest/logs"))
-    parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
+    parser.add_argument(
+        "--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override"
+    )
     layout = parser.add_mutually_exclusive_group()
-    layout.add_argument("--composed", action="store_true", help="each joint's nodes in one process (the "
-                        "recorder apart)")
-    layout.add_argument("--composed-controllers", action="store_true", help="each joint's controller nodes in "
-                        "one process, the simulator in its own (as a hardware driver would be)")
+    layout.add_argument(
+        "--composed",
+        action="store_true",
+        help="each joint's nodes in one process (the recorder apart)",
+    )
+    layout.add_argument(
+        "--composed-controllers",
+        action="store_true",
+        help="each joint's controller nodes in "
+        "one process, the simulator in its own (as a hardware driver would be)",
+    )
     return parser
 
 
 def spec_from_arguments(arguments) -> GraphSpec:
-    return GraphSpec(config=arguments.config or default_config(), clock_mode=arguments.clock_mode, duration_s=arguments.duration,
-                     scenario=arguments.scenario, duty_map=arguments.duty_map,
-                     record=getattr(arguments, "record", None), joints=arguments.joints,
-                     namespace=arguments.namespace, log_dir=arguments.log_dir,
-                     overrides=parse_overrides(arguments.set), composed=arguments.composed,
-                     controllers_composed=arguments.composed_controllers)
+    return GraphSpec(
+        config=arguments.config or default_config(),
+        clock_mode=arguments.clock_mode,
+        duration_s=arguments.duration,
+        scenario=arguments.scenario,
+        duty_map=arguments.duty_map,
+        record=getattr(arguments, "record", None),
+        joints=arguments.joints,
+        namespace=arguments.namespace,
+        log_dir=arguments.log_dir,
+        overrides=parse_overrides(arguments.set),
+        composed=arguments.composed,
+        controllers_composed=arguments.composed_controllers,
+    )
 
 
 class SignalFlag:
@@ -406,17 +527,23 @@ def run_to_end(spec: GraphSpec) -> None:
     """Run a graph of fixed duration to its end; RuntimeError naming the reason unless every node exited 0."""
     reason, codes = run_graph(spec)
     if reason != "finished" or any(code not in (0, None) for code in codes.values()):
-        raise RuntimeError(f"the graph ({spec.scenario}, {spec.clock_mode}) did not finish cleanly: {reason}; "
-                           f"exit codes {codes}")
+        raise RuntimeError(
+            f"the graph ({spec.scenario}, {spec.clock_mode}) did not finish cleanly: {reason}; "
+            f"exit codes {codes}"
+        )
 
 
 def main(argv=None) -> int:
     parser = argument_parser()
-    parser.add_argument("--record", type=Path, default=None, help="record every topic to this bag folder")
+    parser.add_argument(
+        "--record", type=Path, default=None, help="record every topic to this bag folder"
+    )
     arguments = parser.parse_args(argv)
     try:
         spec = spec_from_arguments(arguments)
-        print(f"bringup: {spec.joints} joint(s), {spec.clock_mode}, scenario {spec.scenario}, logs in {spec.log_dir}")
+        print(
+            f"bringup: {spec.joints} joint(s), {spec.clock_mode}, scenario {spec.scenario}, logs in {spec.log_dir}"
+        )
         reason, codes = run_graph(spec)
     except ValueError as error:
         print(f"bringup: {error}", file=sys.stderr)

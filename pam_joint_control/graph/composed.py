@@ -18,6 +18,7 @@ parameter files it gives separate processes). The process ends when the simulato
 lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the nodes
 are destroyed and the context shut down.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -31,8 +32,14 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from pam_joint_control.ros.node_runtime import (StopFlag, ack_budget_for, close_nodes, default_loopback_environment,
-                                           dump_stacks_on_request, settle_garbage_collector)
+from pam_joint_control.ros.node_runtime import (
+    StopFlag,
+    ack_budget_for,
+    close_nodes,
+    default_loopback_environment,
+    dump_stacks_on_request,
+    settle_garbage_collector,
+)
 
 NODE_CLASSES = {
     "pam_joint_control.nodes.reference_generator": "ReferenceGenerator",
@@ -55,9 +62,13 @@ def main(argv=None) -> int:
     nodes, code = [], 1
     try:
         for entry in entries:
-            node_class = getattr(importlib.import_module(entry["module"]), NODE_CLASSES[entry["module"]])
+            node_class = getattr(
+                importlib.import_module(entry["module"]), NODE_CLASSES[entry["module"]]
+            )
             nodes.append(node_class(cli_args=entry["ros_args"]))
-        simulators = [node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE]
+        simulators = [
+            node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE
+        ]
         if len(simulators) > 1:
             raise ValueError("a composed graph holds at most one simulator")
         # The simulator's loop drives the graph; without one (the controllers apart from their hardware

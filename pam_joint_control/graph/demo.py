@@ -6,6 +6,7 @@ prints them, writes ``<out>/metrics.json`` and draws the figures
 ``<out>/*.png``, through the same code as ``pam_joint_inspect metrics`` and
 ``plot`` (so the inspector on the bag reproduces metrics.json exactly).
 """
+
 from __future__ import annotations
 
 import json
@@ -15,9 +16,9 @@ import time
 from pathlib import Path
 
 from pam_joint_control.analysis.bag_reader import BagError, read_bag
-from pam_joint_control.graph.bringup import argument_parser, run_to_end, spec_from_arguments
 from pam_joint_control.analysis.plots import write_figures
 from pam_joint_control.analysis.run_metrics import run_metrics, run_signals
+from pam_joint_control.graph.bringup import argument_parser, run_to_end, spec_from_arguments
 
 
 def format_metrics(metrics: dict) -> str:
@@ -51,13 +52,17 @@ def run_and_score(spec, out: Path, progress: bool = True):
 
 def main(argv=None) -> int:
     parser = argument_parser(__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("runs/latest"), help="run folder (replaced)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/latest"), help="run folder (replaced)"
+    )
     parser.set_defaults(duration=10.0)
     arguments = parser.parse_args(argv)
     out = arguments.out
     spec = spec_from_arguments(arguments)
-    print(f"demo: {spec.scenario}, {spec.duration_s:g} s simulated, {spec.clock_mode}, "
-          f"duty map {spec.duty_map or 'averaging'}; logs in {out / 'logs'}")
+    print(
+        f"demo: {spec.scenario}, {spec.duration_s:g} s simulated, {spec.clock_mode}, "
+        f"duty map {spec.duty_map or 'averaging'}; logs in {out / 'logs'}"
+    )
     try:
         metrics, figures, graph_s = run_and_score(spec, out)
     except (RuntimeError, BagError) as error:

@@ -3,6 +3,7 @@ from the YAML, and its tracking metrics as JSON.
 
     python -m pam_joint_control.graph.run_batch --duration 10 --duty-map paper
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,12 +18,20 @@ from pam_joint_sim.batch import run_from_config
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description="Closed loop without ROS, on the nodes' YAML parameters.")
-    parser.add_argument("--config", type=Path, default=None, help="parameter YAML (default: the package's)")
+    parser = argparse.ArgumentParser(
+        description="Closed loop without ROS, on the nodes' YAML parameters."
+    )
+    parser.add_argument(
+        "--config", type=Path, default=None, help="parameter YAML (default: the package's)"
+    )
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
-    parser.add_argument("--scenario", choices=["fig7_torque_stiffness"], default="fig7_torque_stiffness")
+    parser.add_argument(
+        "--scenario", choices=["fig7_torque_stiffness"], default="fig7_torque_stiffness"
+    )
     parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
-    parser.add_argument("--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override")
+    parser.add_argument(
+        "--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override"
+    )
     arguments = parser.parse_args(argv)
     overrides = parse_overrides(arguments.set)
     for node, values in SCENARIOS[arguments.scenario].items():

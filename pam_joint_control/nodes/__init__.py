@@ -1,2 +1,3 @@
 """The ROS 2 nodes, one class and its main() per module: reference generator, allocator, muscle force
-controller (the smc executable), plant simulator (the valve driver's place) and recorder."""
+controller (the smc executable), plant simulator (the valve driver's place) and recorder.
+"""

@@ -5,6 +5,7 @@ hardware), using the setpoint synchronised by input_sync: in lockstep the
 one of the same stamp, on the wall clock the newest, moved to the
 measurement's time with its own rates.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,25 +14,36 @@ import time
 from rclpy.node import Node
 
 from pam_joint_control.core.allocator import targets_for_setpoint
-from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
-from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
-from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
-from pam_joint_control.ros.node_runtime import run_node
-from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.core.setpoints import JointSetpoint, MuscleForceSetpoint
-from pam_joint_control.core.supervision import FRESH, HOLDING, RECOVERING, SetpointSupervisor, Watchdog
+from pam_joint_control.core.supervision import (
+    FRESH,
+    HOLDING,
+    RECOVERING,
+    SetpointSupervisor,
+    Watchdog,
+)
+from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
 from pam_joint_msgs_py.cdr import JointStateCodec
-from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics
+from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_msgs_py.topics import (
+    JOINT_SETPOINT,
+    JOINT_STATES,
+    MUSCLE_FORCE_SETPOINT,
+    muscle_topics,
+)
 
 # Longest gap over which a wall-clock setpoint is carried forward by its rates.
 _MAX_EXTRAPOLATION_S = 0.01
 # Beyond these a setpoint is not a request to project but garbage: refused (and counted).
-_PLAUSIBLE_SETPOINT = 1e4        # |torque| [N m], |stiffness| [N m/rad], |force| [N]
-_PLAUSIBLE_SETPOINT_RATE = 1e6   # per second
+_PLAUSIBLE_SETPOINT = 1e4  # |torque| [N m], |stiffness| [N m/rad], |force| [N]
+_PLAUSIBLE_SETPOINT_RATE = 1e6  # per second
 
 
 def setpoint_at(setpoint, age_s: float):
@@ -40,12 +52,16 @@ def setpoint_at(setpoint, age_s: float):
     if age_s == 0.0:
         return setpoint
     if isinstance(setpoint, JointSetpoint):
-        return JointSetpoint(setpoint.torque_nm + setpoint.torque_rate_nm_per_s * age_s,
-                             setpoint.torque_rate_nm_per_s,
-                             setpoint.stiffness_nm_per_rad + setpoint.stiffness_rate_nm_per_rad_s * age_s,
-                             setpoint.stiffness_rate_nm_per_rad_s)
-    return MuscleForceSetpoint(tuple(f + r * age_s for f, r in zip(setpoint.forces_n, setpoint.force_rates_n_per_s)),
-                               setpoint.force_rates_n_per_s)
+        return JointSetpoint(
+            setpoint.torque_nm + setpoint.torque_rate_nm_per_s * age_s,
+            setpoint.torque_rate_nm_per_s,
+            setpoint.stiffness_nm_per_rad + setpoint.stiffness_rate_nm_per_rad_s * age_s,
+            setpoint.stiffness_rate_nm_per_rad_s,
+        )
+    return MuscleForceSetpoint(
+        tuple(f + r * age_s for f, r in zip(setpoint.forces_n, setpoint.force_rates_n_per_s)),
+        setpoint.force_rates_n_per_s,
+    )
 
 
 class Allocator(Node):
@@ -55,22 +71,31 @@ class Allocator(Node):
         self.supervisor = None
         self._configure(())
         # Load the compiled kernels (up to a second) now, not at the first step.
-        for setpoint in (JointSetpoint(0.0, 0.0, 0.0, 0.0), MuscleForceSetpoint((0.0, 0.0), (0.0, 0.0))):
+        for setpoint in (
+            JointSetpoint(0.0, 0.0, 0.0, 0.0),
+            MuscleForceSetpoint((0.0, 0.0), (0.0, 0.0)),
+        ):
             targets_for_setpoint(setpoint, 0.0, self.supply_pa, self.geometry)
         self.rejections = RejectionLog(self.get_logger())
         self.steps = 0
         self.projected_steps = 0
         self.projected_at_last_report = 0
         self.exact = bool(self.get_parameter("use_sim_time").value)
-        self.inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=self.exact)
-        self.setpoint_live = True          # lockstep: wait for each step's setpoint while it keeps coming
+        self.inputs = StampedInputs(
+            ("measurement", "setpoint"), trigger="measurement", exact=self.exact
+        )
+        self.setpoint_live = True  # lockstep: wait for each step's setpoint while it keeps coming
         self.pending_since = None
         self.setpoint_waits_expired = 0
-        self.target_publishers = [create_publisher(self, muscle_topics(i)["target"]) for i in (1, 2)]
+        self.target_publishers = [
+            create_publisher(self, muscle_topics(i)["target"]) for i in (1, 2)
+        ]
         self.target_layout = muscle_topics(1)["target"].layout
         self.cached_targets = None
         self.hot = HotLoop(self)
-        self.joint_state_codec = JointStateCodec("", "joint")   # the simulator's; any other still parses
+        self.joint_state_codec = JointStateCodec(
+            "", "joint"
+        )  # the simulator's; any other still parses
         self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
@@ -86,28 +111,36 @@ class Allocator(Node):
     def _safe_setpoint(self):
         values = self.params.values
         if values["mode"] == "torque_stiffness":
-            return JointSetpoint(values["safe_torque_nm"], 0.0, values["safe_stiffness_nm_per_rad"], 0.0)
+            return JointSetpoint(
+                values["safe_torque_nm"], 0.0, values["safe_stiffness_nm_per_rad"], 0.0
+            )
         return MuscleForceSetpoint((0.0, 0.0), (0.0, 0.0))
 
     def _configure(self, _changed) -> None:
         values = self.params.values
         self.geometry = geometry_from(values)
         self.supply_pa = values["supply_pressure_pa"]
-        limits = (values["setpoint_timeout_s"], values["setpoint_hold_s"], values["safe_ramp_s"],
-                  self._safe_setpoint())
+        limits = (
+            values["setpoint_timeout_s"],
+            values["setpoint_hold_s"],
+            values["safe_ramp_s"],
+            self._safe_setpoint(),
+        )
         if self.supervisor is None:
             self.supervisor = SetpointSupervisor(*limits)
-        else:   # keep where it was, so a live change does not jump
+        else:  # keep where it was, so a live change does not jump
             self.supervisor.configure(*limits)
 
     def _on_joint_states(self, data: bytes) -> None:
         try:
             stamp_ns, position, _velocity, _effort = self.joint_state_codec.parse(data)
-        except Exception as error:   # not a JointState after all: count it, keep the loop running
+        except Exception as error:  # not a JointState after all: count it, keep the loop running
             self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
             return
         if not math.isfinite(position) or abs(position) > 10.0:
-            self.rejections.reject(JOINT_STATES.name, "missing, non-finite or implausible (> 10 rad) position")
+            self.rejections.reject(
+                JOINT_STATES.name, "missing, non-finite or implausible (> 10 rad) position"
+            )
             return
         self.measurement_watchdog.feed(time.monotonic())
         self._offer("measurement", stamp_ns, position)
@@ -116,9 +149,12 @@ class Allocator(Node):
 
     def _plausible(self, values) -> bool:
         if all(abs(v) <= _PLAUSIBLE_SETPOINT for v in values[0::2]) and all(
-                abs(v) <= _PLAUSIBLE_SETPOINT_RATE for v in values[1::2]):
+            abs(v) <= _PLAUSIBLE_SETPOINT_RATE for v in values[1::2]
+        ):
             return True
-        self.rejections.reject(self.setpoint_topic.name, "implausible setpoint (|value| > 1e4 or |rate| > 1e6)")
+        self.rejections.reject(
+            self.setpoint_topic.name, "implausible setpoint (|value| > 1e4 or |rate| > 1e6)"
+        )
         return False
 
     def _on_joint_setpoint(self, data: bytes) -> None:
@@ -154,7 +190,7 @@ class Allocator(Node):
     def _watch_setpoint(self) -> None:
         """Lockstep: a step whose setpoint does not come within setpoint_wait_s runs on the held one."""
         if not self.exact or self.inputs.latest["setpoint"] is None:
-            return   # before the first setpoint the simulator re-sends step 0 until the graph is connected
+            return  # before the first setpoint the simulator re-sends step 0 until the graph is connected
         pending = self.inputs.pending()
         now = time.monotonic()
         if pending is None:
@@ -172,12 +208,16 @@ class Allocator(Node):
     def _step_without_fresh_setpoint(self) -> None:
         """Every waiting step, oldest first, on the held setpoint (the supervisor ages it)."""
         held = self.inputs.latest["setpoint"]
-        setpoint_stamp_ns, setpoint = held[1] if held is not None else (-(10 ** 18), self._safe_setpoint())
+        setpoint_stamp_ns, setpoint = (
+            held[1] if held is not None else (-(10**18), self._safe_setpoint())
+        )
         for stamp_ns, angle in self.inputs.all_pending():
             self.inputs.mark_done(stamp_ns)
             self._step(stamp_ns, angle, setpoint_stamp_ns, setpoint)
 
-    def _step(self, stamp_ns: int, joint_angle_rad: float, setpoint_stamp_ns: int, setpoint) -> None:
+    def _step(
+        self, stamp_ns: int, joint_angle_rad: float, setpoint_stamp_ns: int, setpoint
+    ) -> None:
         age_s = (stamp_ns - setpoint_stamp_ns) * 1e-9
         if age_s <= self.params["setpoint_timeout_s"]:
             setpoint = setpoint_at(setpoint, age_s)
@@ -185,20 +225,32 @@ class Allocator(Node):
         targets = targets_for_setpoint(setpoint, joint_angle_rad, self.supply_pa, self.geometry)
         projected = targets[2]
         self.projected_steps += projected
-        messages = [self.target_layout.serialize(stamp_ns, (t.force_n, t.pressure_pa, t.pressure_rate_pa_per_s,
-                                                             t.length_m, float(projected))) for t in targets[:2]]
+        messages = [
+            self.target_layout.serialize(
+                stamp_ns,
+                (t.force_n, t.pressure_pa, t.pressure_rate_pa_per_s, t.length_m, float(projected)),
+            )
+            for t in targets[:2]
+        ]
         for publisher, message in zip(self.target_publishers, messages):
             publisher.publish(message)
         self.cached_targets = messages
         self.steps += 1
-        if self.supervisor.state != FRESH and self.health.conditions.get("setpoint", (None,))[0] is None:
+        if (
+            self.supervisor.state != FRESH
+            and self.health.conditions.get("setpoint", (None,))[0] is None
+        ):
             self._refresh_health()
             self.diagnostics.publish_if_changed()
 
     def _refresh_health(self) -> None:
         h = self.health
-        h.counters.update(steps=self.steps, projected_steps=self.projected_steps,
-                          setpoint_state=self.supervisor.state, setpoint_waits_expired=self.setpoint_waits_expired)
+        h.counters.update(
+            steps=self.steps,
+            projected_steps=self.projected_steps,
+            setpoint_state=self.supervisor.state,
+            setpoint_waits_expired=self.setpoint_waits_expired,
+        )
         self.rejections.report(h)
         state = self.supervisor.state
         if state == FRESH:
@@ -210,7 +262,11 @@ class Allocator(Node):
         projected = self.projected_steps - self.projected_at_last_report
         self.projected_at_last_report = self.projected_steps
         if projected:
-            h.set("projected", WARN, f"setpoint outside the feasible set: projected in {projected} steps")
+            h.set(
+                "projected",
+                WARN,
+                f"setpoint outside the feasible set: projected in {projected} steps",
+            )
         else:
             h.clear("projected")
         if self.measurement_watchdog.check(time.monotonic()) or self.measurement_watchdog.tripped:
@@ -221,8 +277,10 @@ class Allocator(Node):
             h.clear("measurement")
 
     def shutdown(self) -> None:
-        self.get_logger().info(f"allocator: {self.steps} steps, {self.projected_steps} projected, "
-                               f"{self.rejections.total} messages rejected")
+        self.get_logger().info(
+            f"allocator: {self.steps} steps, {self.projected_steps} projected, "
+            f"{self.rejections.total} messages rejected"
+        )
 
 
 def main(args=None) -> int:

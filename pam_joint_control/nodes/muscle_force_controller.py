@@ -10,6 +10,7 @@ the PID baseline in its place; open_loop steps on ``muscle_<i>/excitation``
 instead of the target and applies its u through the same duty map
 (identification).
 """
+
 from __future__ import annotations
 
 import math
@@ -17,19 +18,18 @@ import time
 
 from rclpy.node import Node
 
-from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
-from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
 from pam_joint_control.core.setpoints import MuscleTarget
-from pam_joint_control.schema.node_parameters import SMC, force_loop_from
-from pam_joint_control.ros.node_runtime import run_node
-from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.core.supervision import Watchdog, safe_duties
+from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
+from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.schema.node_parameters import SMC, force_loop_from
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import muscle_topics
-
 
 # A hardware driver may stamp the pressure sensors and the encoder a little apart: within half of the
 # paper's 1 ms control period they count as one sample.
@@ -56,12 +56,19 @@ class MuscleForceController(Node):
         command_input = "excitation" if self.open_loop else "target"
         # The target comes from the same sample as the sensors (one allocator hop later): on the wall clock a
         # step waits for that sample's sensors if the target overtook them. The excitation has its own clock.
-        self.inputs = StampedInputs((command_input, "sensors"), trigger=command_input, exact=exact,
-                                    same_instant=() if self.open_loop else ("sensors",),
-                                    same_instant_tolerance_ns=SAME_SAMPLE_TOLERANCE_NS)
+        self.inputs = StampedInputs(
+            (command_input, "sensors"),
+            trigger=command_input,
+            exact=exact,
+            same_instant=() if self.open_loop else ("sensors",),
+            same_instant_tolerance_ns=SAME_SAMPLE_TOLERANCE_NS,
+        )
         self.duty_publisher = create_publisher(self, self.topics["valve_duty"])
-        self.state_publisher = (create_publisher(self, self.topics["controller_state"])
-                                if self.params["publish_controller_state"] else None)
+        self.state_publisher = (
+            create_publisher(self, self.topics["controller_state"])
+            if self.params["publish_controller_state"]
+            else None
+        )
         self.cached_duty = None
         self.hot = HotLoop(self)
         if self.open_loop:
@@ -132,43 +139,67 @@ class MuscleForceController(Node):
             # waits for this very step (a slow allocator), and refusing it would lose the step.
             self._publish_safe()
             return
-        dt_s = 0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
+        dt_s = (
+            0.0 if self.previous_stamp_ns is None else (stamp_ns - self.previous_stamp_ns) * 1e-9
+        )
         self.previous_stamp_ns = stamp_ns
         pressure, force = values["sensors"]
         if self.open_loop:
             command = self.loop.open_loop(values["excitation"], pressure)
         else:
             command = self.loop.update(dt_s, values["target"], pressure, force)
-        duty = self.topics["valve_duty"].layout.serialize(stamp_ns, (command.inlet_duty, command.exhaust_duty))
+        duty = self.topics["valve_duty"].layout.serialize(
+            stamp_ns, (command.inlet_duty, command.exhaust_duty)
+        )
         self.duty_publisher.publish(duty)
         self.cached_duty = duty
         law = command.law
-        if self.state_publisher is not None and self.state_publisher.subscription_count():   # analysis only
-            self.state_publisher.publish(self.topics["controller_state"].layout.serialize(
-                stamp_ns, (law.control_input, law.equivalent_input, law.switching_input, law.surface_pa,
-                           self.loop.law.integral_pa)))
+        if (
+            self.state_publisher is not None and self.state_publisher.subscription_count()
+        ):  # analysis only
+            self.state_publisher.publish(
+                self.topics["controller_state"].layout.serialize(
+                    stamp_ns,
+                    (
+                        law.control_input,
+                        law.equivalent_input,
+                        law.switching_input,
+                        law.surface_pa,
+                        self.loop.law.integral_pa,
+                    ),
+                )
+            )
         self.steps += 1
         self.saturated_steps += law.saturated
 
     def _publish_safe(self) -> None:
         stamp_ns = self.previous_stamp_ns or 0
-        self.duty_publisher.publish(self.topics["valve_duty"].layout.serialize(
-            stamp_ns, safe_duties(self.params["safe_valve_state"])))
+        self.duty_publisher.publish(
+            self.topics["valve_duty"].layout.serialize(
+                stamp_ns, safe_duties(self.params["safe_valve_state"])
+            )
+        )
 
     def _watch_sensors(self) -> None:
         if self.sensor_watchdog.check(time.monotonic()):
             state = self.params["safe_valve_state"]
             self._publish_safe()
-            self.get_logger().error(f"no sensor data for {self.sensor_watchdog.timeout_s} s: valves to {state}")
+            self.get_logger().error(
+                f"no sensor data for {self.sensor_watchdog.timeout_s} s: valves to {state}"
+            )
             self.health.set("sensor_watchdog", ERROR, f"sensor watchdog tripped: valves {state}")
             self.diagnostics.publish_if_changed()
 
     def _refresh_health(self) -> None:
         h = self.health
-        h.counters.update(steps=self.steps, saturated_steps=self.saturated_steps,
-                          watchdog_trips=self.sensor_watchdog.trips, integral_pa=round(self.loop.law.integral_pa, 3),
-                          waits_for_own_sensors=self.inputs.same_instant_waits,
-                          ran_without_own_sensors=self.inputs.same_instant_given_up)
+        h.counters.update(
+            steps=self.steps,
+            saturated_steps=self.saturated_steps,
+            watchdog_trips=self.sensor_watchdog.trips,
+            integral_pa=round(self.loop.law.integral_pa, 3),
+            waits_for_own_sensors=self.inputs.same_instant_waits,
+            ran_without_own_sensors=self.inputs.same_instant_given_up,
+        )
         self.rejections.report(h)
         steps = self.steps - self.steps_at_last_report
         saturated = self.saturated_steps - self.saturated_at_last_report
@@ -183,9 +214,11 @@ class MuscleForceController(Node):
             h.clear("no_data")
 
     def shutdown(self) -> None:
-        self._publish_safe()   # leave the valves safe for a driver that applies every command
-        self.get_logger().info(f"smc muscle {self.params['muscle_index']}: {self.steps} steps, "
-                               f"{self.saturated_steps} saturated, {self.rejections.total} messages rejected")
+        self._publish_safe()  # leave the valves safe for a driver that applies every command
+        self.get_logger().info(
+            f"smc muscle {self.params['muscle_index']}: {self.steps} steps, "
+            f"{self.saturated_steps} saturated, {self.rejections.total} messages rejected"
+        )
 
 
 def main(args=None) -> int:

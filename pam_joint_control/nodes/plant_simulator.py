@@ -12,6 +12,7 @@ message), then counted as a timeout; the silent muscle's valves go to the safe
 state and lockstep goes on without it until its controller sends again.
 clock_mode realtime: a wall-clock timer steps the plant with the latest duties.
 """
+
 from __future__ import annotations
 
 import json
@@ -19,22 +20,29 @@ import time
 
 from rclpy.node import Node
 
-from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.core.health import ERROR, WARN, Health
-from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.core.supervision import safe_duties
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
-from pam_joint_msgs_py.topics import (CLOCK, JOINT_STATES, MUSCLE_SENSORS_LAYOUT, PLANT_STATUS, TRUE_STATE, LayoutError,
-                                      muscle_topics)
+from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_msgs_py.topics import (
+    CLOCK,
+    JOINT_STATES,
+    MUSCLE_SENSORS_LAYOUT,
+    PLANT_STATUS,
+    TRUE_STATE,
+    LayoutError,
+    muscle_topics,
+)
 from pam_joint_sim.command_timing import CommandTiming, periods_elapsed
 from pam_joint_sim.plant import JointPlant
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
-_STATUS_PERIOD_NS = 100_000_000   # counters every 0.1 s of simulated time
+_STATUS_PERIOD_NS = 100_000_000  # counters every 0.1 s of simulated time
 _STARTUP_RESEND_S = 0.2
 
 
@@ -66,17 +74,24 @@ class PlantSimulator(Node):
         self.status_publisher = create_publisher(self, PLANT_STATUS)
         self.hot = HotLoop(self)
         self.duty_subscriptions = [
-            self.hot.subscribe(t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True)
-            for i, t in enumerate(self.muscle_topics)]
+            self.hot.subscribe(
+                t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True
+            )
+            for i, t in enumerate(self.muscle_topics)
+        ]
         self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
         self.wall_origin_ns = None
-        self.realtime_origin_ns = 0   # time.monotonic_ns() at which the first real-time sample is due
+        self.realtime_origin_ns = (
+            0  # time.monotonic_ns() at which the first real-time sample is due
+        )
         self.finished = False
         self.stepping_started = None
         self.stepping_ended = None
-        self.sent_step = None   # (stamp_ns, [(publisher, bytes)]) of the last step published
-        self.timing = CommandTiming(self.params["control_period_s"])   # real time: sensor-to-duty latency
-        self.commanding = [True, True]      # False: that muscle's valves are in the safe state
+        self.sent_step = None  # (stamp_ns, [(publisher, bytes)]) of the last step published
+        self.timing = CommandTiming(
+            self.params["control_period_s"]
+        )  # real time: sensor-to-duty latency
+        self.commanding = [True, True]  # False: that muscle's valves are in the safe state
         self.last_duty_wall = [None, None]
         self.command_watchdog_trips = 0
         self.last_timeout_wall = -1e9
@@ -88,7 +103,7 @@ class PlantSimulator(Node):
         topic = self.muscle_topics[index]["valve_duty"]
         try:
             stamp_ns, (inlet, exhaust) = topic.layout.deserialize(data)
-        except LayoutError as error:   # non-finite duties are not rejected here: check_valve_duties closes the valves
+        except LayoutError as error:  # non-finite duties are not rejected here: check_valve_duties closes the valves
             self.rejections.reject(topic.name, str(error))
             self.rejected_duty_commands += 1
             return
@@ -111,7 +126,9 @@ class PlantSimulator(Node):
         self.last_duty_wall[index] = time.monotonic()
         if not self.commanding[index]:
             self.commanding[index] = True
-            self.get_logger().info(f"muscle {index + 1}: commands back, valves under control again")
+            self.get_logger().info(
+                f"muscle {index + 1}: commands back, valves under control again"
+            )
             self.health.clear(f"muscle_{index + 1}_safe")
             self.diagnostics.publish_if_changed()
 
@@ -124,7 +141,11 @@ class PlantSimulator(Node):
         self.command_watchdog_trips += 1
         self.plant.set_duties(index, *safe_duties(state))
         self.get_logger().error(f"muscle {index + 1}: {why}: valves {state}")
-        self.health.set(f"muscle_{index + 1}_safe", ERROR, f"muscle {index + 1} without commands: valves {state}")
+        self.health.set(
+            f"muscle_{index + 1}_safe",
+            ERROR,
+            f"muscle {index + 1} without commands: valves {state}",
+        )
         self.diagnostics.publish_if_changed()
 
     # -- sensors out -----------------------------------------------------------------------
@@ -139,30 +160,72 @@ class PlantSimulator(Node):
                 publisher.publish(data)
             return
         outgoing = []
-        if self.clock_publisher is not None and stamp_ns % self.clock_period_ns < self.plant.step_ns:
+        if (
+            self.clock_publisher is not None
+            and stamp_ns % self.clock_period_ns < self.plant.step_ns
+        ):
             outgoing.append((self.clock_publisher, serialize_clock(stamp_ns)))
         readings = self.plant.read_sensors()
         effort = self.geometry.pulley_radius_m * (readings.forces_n[0] - readings.forces_n[1])
-        outgoing.append((self.joint_publisher, self.joint_state_codec.serialize(
-            stamp_ns, readings.angle_rad, readings.velocity_rad_per_s, effort)))
+        outgoing.append(
+            (
+                self.joint_publisher,
+                self.joint_state_codec.serialize(
+                    stamp_ns, readings.angle_rad, readings.velocity_rad_per_s, effort
+                ),
+            )
+        )
         for i in range(2):
-            outgoing.append((self.sensor_publishers[i], MUSCLE_SENSORS_LAYOUT.serialize(
-                stamp_ns, (readings.pressures_pa[i], readings.forces_n[i]))))
-        if self.truth_publisher.subscription_count():   # analysis only: nothing built for no reader
+            outgoing.append(
+                (
+                    self.sensor_publishers[i],
+                    MUSCLE_SENSORS_LAYOUT.serialize(
+                        stamp_ns, (readings.pressures_pa[i], readings.forces_n[i])
+                    ),
+                )
+            )
+        if self.truth_publisher.subscription_count():  # analysis only: nothing built for no reader
             truth = self.plant.true_state()
-            outgoing.append((self.truth_publisher, TRUE_STATE.layout.serialize(stamp_ns, (
-                truth.angle_rad, truth.velocity_rad_per_s, *truth.pressures_pa, *truth.forces_n, *truth.lengths_m,
-                truth.torque_nm, truth.stiffness_nm_per_rad, *truth.valve_open_fractions))))
+            outgoing.append(
+                (
+                    self.truth_publisher,
+                    TRUE_STATE.layout.serialize(
+                        stamp_ns,
+                        (
+                            truth.angle_rad,
+                            truth.velocity_rad_per_s,
+                            *truth.pressures_pa,
+                            *truth.forces_n,
+                            *truth.lengths_m,
+                            truth.torque_nm,
+                            truth.stiffness_nm_per_rad,
+                            *truth.valve_open_fractions,
+                        ),
+                    ),
+                )
+            )
         for publisher, data in outgoing:
             publisher.publish(data)
         self.sent_step = (stamp_ns, outgoing)
 
     def _publish_status(self, stamp_ns: int) -> None:
-        self.status_publisher.publish(PLANT_STATUS.layout.serialize(stamp_ns, (
-            float(self.steps), float(self.lockstep_timeouts), float(self.rejected_duty_commands),
-            float(self.both_open_commands), float(self.plant.both_open_steps), self.plant.max_pressure_pa,
-            float(self.finished), float(not self.commanding[0]), float(not self.commanding[1]),
-            float(self.command_watchdog_trips))))
+        self.status_publisher.publish(
+            PLANT_STATUS.layout.serialize(
+                stamp_ns,
+                (
+                    float(self.steps),
+                    float(self.lockstep_timeouts),
+                    float(self.rejected_duty_commands),
+                    float(self.both_open_commands),
+                    float(self.plant.both_open_steps),
+                    self.plant.max_pressure_pa,
+                    float(self.finished),
+                    float(not self.commanding[0]),
+                    float(not self.commanding[1]),
+                    float(self.command_watchdog_trips),
+                ),
+            )
+        )
 
     def _advance(self, stamp_ns: int) -> None:
         self.plant.step()
@@ -178,9 +241,12 @@ class PlantSimulator(Node):
         joint_needed = self.params["min_joint_states_subscribers"]
         required = [(self.joint_publisher, needed if joint_needed < 0 else joint_needed)]
         required += [(p, needed) for p in self.sensor_publishers]
+
         def ready() -> bool:
-            return (all(s.get_publisher_count() > 0 for s in self.duty_subscriptions)
-                    and all(p.get_subscription_count() >= count for p, count in required))
+            return all(s.get_publisher_count() > 0 for s in self.duty_subscriptions) and all(
+                p.get_subscription_count() >= count for p, count in required
+            )
+
         return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
@@ -188,11 +254,12 @@ class PlantSimulator(Node):
         latest, commanding = self.latest_duty_stamp_ns, self.commanding
 
         def arrived() -> bool:
-            if commanding[0] and commanding[1]:   # the usual case, asked once or twice a step
+            if commanding[0] and commanding[1]:  # the usual case, asked once or twice a step
                 return latest[0] >= stamp_ns and latest[1] >= stamp_ns
             waited = [i for i in (0, 1) if commanding[i]] or [0, 1]
             done = [latest[i] >= stamp_ns for i in waited]
             return all(done) if any(commanding) else any(done)
+
         return self.hot.run(executor, stop, until=arrived, timeout_s=timeout_s)
 
     def run(self, executor, stop) -> int:
@@ -205,12 +272,16 @@ class PlantSimulator(Node):
         if not self.lockstep:
             self.stepping_started = time.monotonic()
             self.get_logger().info("graph connected: real-time stepping started")
-            self.realtime_origin_ns = self.hot.every(self.params["control_period_s"], self._on_realtime_tick)
+            self.realtime_origin_ns = self.hot.every(
+                self.params["control_period_s"], self._on_realtime_tick
+            )
             self.hot.run(executor, stop, until=lambda: self.finished)
             return 0
         self.stepping_started = time.monotonic()
         self.get_logger().info("graph connected: lockstep stepping started")
-        with self.hot.holding_handles():   # the loop runs in one piece per step: hold its handles throughout
+        with (
+            self.hot.holding_handles()
+        ):  # the loop runs in one piece per step: hold its handles throughout
             early_exit = self._run_lockstep(executor, stop)
         if early_exit is not None:
             return early_exit
@@ -221,7 +292,8 @@ class PlantSimulator(Node):
 
     def _run_lockstep(self, executor, stop) -> int | None:
         """Step until the duration or a stop (None); before the first step closed, the exit code instead:
-        2 if it never did within startup_timeout_s, 0 if stopped meanwhile."""
+        2 if it never did within startup_timeout_s, 0 if stopped meanwhile.
+        """
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         timeout_s = self.params["lockstep_timeout_s"]
         startup_deadline = time.monotonic() + self.params["startup_timeout_s"]
@@ -238,39 +310,52 @@ class PlantSimulator(Node):
                 # Discovery between the other nodes may still be under way: re-send step 0 until it closes.
                 while not self._wait_for_duties(executor, stop, stamp_ns, _STARTUP_RESEND_S):
                     if stop.requested:
-                        return 0   # asked to stop while the graph was still connecting: a clean stop
+                        return (
+                            0  # asked to stop while the graph was still connecting: a clean stop
+                        )
                     if time.monotonic() > startup_deadline:
-                        self.get_logger().error("first lockstep step never closed within startup_timeout_s")
+                        self.get_logger().error(
+                            "first lockstep step never closed within startup_timeout_s"
+                        )
                         return 2
                     self._publish_step(stamp_ns)
             elif not self._wait_for_duties(executor, stop, stamp_ns, timeout_s):
                 if stop.requested:
                     break
-                self._publish_step(stamp_ns)   # one re-send, in case a message was lost
-                if not self._wait_for_duties(executor, stop, stamp_ns, timeout_s) and not stop.requested:
+                self._publish_step(stamp_ns)  # one re-send, in case a message was lost
+                if (
+                    not self._wait_for_duties(executor, stop, stamp_ns, timeout_s)
+                    and not stop.requested
+                ):
                     self.lockstep_timeouts += 1
                     self.last_timeout_wall = time.monotonic()
                     for i in (0, 1):
                         if self.commanding[i] and self.latest_duty_stamp_ns[i] < stamp_ns:
-                            self._go_safe(i, f"no duties for t={stamp_ns * 1e-9:.3f} s within "
-                                             f"{2 * timeout_s:g} s (lockstep goes on without it)")
+                            self._go_safe(
+                                i,
+                                f"no duties for t={stamp_ns * 1e-9:.3f} s within "
+                                f"{2 * timeout_s:g} s (lockstep goes on without it)",
+                            )
             self._advance(stamp_ns)
         return None
 
     # -- real time -------------------------------------------------------------------------
     def _on_realtime_tick(self) -> None:
         """Keep the plant on the wall clock: step every control period that has passed (a late tick catches
-        up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid."""
+        up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid.
+        """
         now_ns = time.monotonic_ns()
         now = now_ns * 1e-9
         due_steps = periods_elapsed(now_ns, self.realtime_origin_ns, self.plant.step_ns)
         if self.wall_origin_ns is None:
             # Wall time of the grid's origin: the samples' stamps are origin + plant time, on the 1 ms grid.
-            self.wall_origin_ns = self.get_clock().now().nanoseconds - due_steps * self.plant.step_ns
-            self.last_duty_wall = [now, now]   # arm the command watchdogs
+            self.wall_origin_ns = (
+                self.get_clock().now().nanoseconds - due_steps * self.plant.step_ns
+            )
+            self.last_duty_wall = [now, now]  # arm the command watchdogs
         first_sample = self.sent_step is None
         if not first_sample and due_steps <= self.steps:
-            return   # this period's sensors are already out
+            return  # this period's sensors are already out
         timeout_s = self.params["command_timeout_s"]
         for i in (0, 1):
             if self.commanding[i] and now - self.last_duty_wall[i] > timeout_s:
@@ -281,7 +366,9 @@ class PlantSimulator(Node):
         while self.steps < due_steps and not (duration_ns and self.plant.time_ns >= duration_ns):
             self._advance(self.wall_origin_ns + self.plant.time_ns)
             missed += 1
-        unsampled = missed if first_sample else missed - 1   # the periods passed without a sample of their own
+        unsampled = (
+            missed if first_sample else missed - 1
+        )  # the periods passed without a sample of their own
         if awaited and unsampled > 0:
             self.timing.skipped(unsampled)
         stamp_ns = self.wall_origin_ns + self.plant.time_ns
@@ -297,10 +384,14 @@ class PlantSimulator(Node):
 
     def _refresh_health(self) -> None:
         h = self.health
-        h.counters.update(steps=self.steps, simulated_s=round(self.plant.time_s, 3),
-                          lockstep_timeouts=self.lockstep_timeouts, command_watchdog_trips=self.command_watchdog_trips,
-                          rejected_duty_commands=self.rejected_duty_commands,
-                          max_pressure_kpa=round(self.plant.max_pressure_pa / 1e3, 2))
+        h.counters.update(
+            steps=self.steps,
+            simulated_s=round(self.plant.time_s, 3),
+            lockstep_timeouts=self.lockstep_timeouts,
+            command_watchdog_trips=self.command_watchdog_trips,
+            rejected_duty_commands=self.rejected_duty_commands,
+            max_pressure_kpa=round(self.plant.max_pressure_pa / 1e3, 2),
+        )
         self.rejections.report(h)
         if time.monotonic() - self.last_timeout_wall <= 1.0:
             h.set("lockstep_timeout", WARN, "lockstep step timed out in the last second")
@@ -308,14 +399,23 @@ class PlantSimulator(Node):
             h.clear("lockstep_timeout")
 
     def shutdown(self) -> None:
-        wall_s = (self.stepping_ended or time.monotonic()) - self.stepping_started if self.stepping_started else 0.0
+        wall_s = (
+            (self.stepping_ended or time.monotonic()) - self.stepping_started
+            if self.stepping_started
+            else 0.0
+        )
         if self.params["summary_path"]:
-            summary = {"steps": self.steps, "simulated_s": self.plant.time_s, "stepping_wall_s": wall_s,
-                       "lockstep_timeouts": self.lockstep_timeouts,
-                       "rejected_duty_commands": self.rejected_duty_commands,
-                       "max_pressure_pa": self.plant.max_pressure_pa, "clock_mode": self.params["clock_mode"],
-                       "final_pressures_pa": [m.pressure_pa for m in self.plant.muscles],
-                       "final_angle_rad": self.plant.angle_rad}
+            summary = {
+                "steps": self.steps,
+                "simulated_s": self.plant.time_s,
+                "stepping_wall_s": wall_s,
+                "lockstep_timeouts": self.lockstep_timeouts,
+                "rejected_duty_commands": self.rejected_duty_commands,
+                "max_pressure_pa": self.plant.max_pressure_pa,
+                "clock_mode": self.params["clock_mode"],
+                "final_pressures_pa": [m.pressure_pa for m in self.plant.muscles],
+                "final_angle_rad": self.plant.angle_rad,
+            }
             if not self.lockstep:
                 summary["realtime"] = self.timing.summary(time.monotonic(), wall_s)
             with open(self.params["summary_path"], "w") as handle:
@@ -323,7 +423,8 @@ class PlantSimulator(Node):
         self.get_logger().info(
             f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
             f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "
-            f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa")
+            f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa"
+        )
 
 
 def main(args=None) -> int:

@@ -9,6 +9,7 @@ On SIGINT/SIGTERM it keeps taking messages until none has come for
 ``drain_idle_s`` (at most ``drain_max_s``), then closes the bag and prints
 one line with the count per topic.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,20 +21,22 @@ from rclpy.node import Node
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.core.health import WARN, Health
-from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_control.schema.node_parameters import MODEL, RECORDER
-from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.ros.diagnostics import DiagnosticsReporter
+from pam_joint_control.ros.hot_loop import HotLoop
+from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.schema.node_parameters import MODEL, RECORDER
 from pam_joint_msgs_py import qos
 from pam_joint_msgs_py.topics import all_topics
 
 RUN_DESCRIPTION_KEY = "pam_joint.run"
 
+
 class Recorder(Node):
     """Every topic is served by a HotLoop (no executor task per message) and written
-    with the middleware's receive time as the bag timestamp."""
+    with the middleware's receive time as the bag timestamp.
+    """
 
     def __init__(self, cli_args=None):
         super().__init__("recorder", cli_args=cli_args)
@@ -58,18 +61,25 @@ class Recorder(Node):
         typestore = get_typestore(Stores.ROS2_JAZZY)
         self.hot = HotLoop(self, poll_period_s=self.params["poll_period_s"])
         self.counts = {}
-        self.gaps = {}              # resolved name -> messages missing between sequence numbers
+        self.gaps = {}  # resolved name -> messages missing between sequence numbers
         self.last_sequence = {}
-        self.recorded = {}          # relative name -> subscription
+        self.recorded = {}  # relative name -> subscription
         for topic in topics:
             resolved = self.resolve_topic_name(topic.name)
             connection = self.writer.add_connection(resolved, topic.type_name, typestore=typestore)
-            subscription = self.hot.subscribe(topic, self._writer_for(resolved, topic.name, connection), qos.RECORDING,
-                                              raw=True, with_info=True)
+            subscription = self.hot.subscribe(
+                topic,
+                self._writer_for(resolved, topic.name, connection),
+                qos.RECORDING,
+                raw=True,
+                with_info=True,
+            )
             self.counts[resolved] = 0
             self.gaps[resolved] = 0
             self.recorded[topic.name] = subscription
-        awaited = [name.strip() for name in self.params["wait_for_publishers"].split(",") if name.strip()]
+        awaited = [
+            name.strip() for name in self.params["wait_for_publishers"].split(",") if name.strip()
+        ]
         unknown = [name for name in awaited if name not in self.recorded]
         if unknown:
             raise ValueError(f"wait_for_publishers names topics not recorded: {unknown}")
@@ -77,22 +87,32 @@ class Recorder(Node):
         self.hot.every(0.05, self._report_when_matched)
         self.health = Health()
         self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
-        self.get_logger().info(f"recording {len(topics)} topics to {path} ({self.params['storage']})")
+        self.get_logger().info(
+            f"recording {len(topics)} topics to {path} ({self.params['storage']})"
+        )
 
     def _refresh_health(self) -> None:
         lost = sum(self.gaps.values())
-        self.health.counters.update(messages=sum(self.counts.values()), sequence_gaps=lost,
-                                    bag=self.params["bag_path"])
+        self.health.counters.update(
+            messages=sum(self.counts.values()), sequence_gaps=lost, bag=self.params["bag_path"]
+        )
         if lost:
             self.health.set("gaps", WARN, f"{lost} messages missing between sequence numbers")
 
     def _report_when_matched(self) -> None:
-        if self.awaited and all(self.recorded[name].get_publisher_count() > 0 for name in self.awaited):
+        if self.awaited and all(
+            self.recorded[name].get_publisher_count() > 0 for name in self.awaited
+        ):
             self.get_logger().info(f"publishers matched on {len(self.awaited)} awaited topics")
             self.awaited = []
 
     def _writer_for(self, topic_name: str, relative_name: str, connection):
-        write, counts, gaps, last_sequence = self.writer.write, self.counts, self.gaps, self.last_sequence
+        write, counts, gaps, last_sequence = (
+            self.writer.write,
+            self.counts,
+            self.gaps,
+            self.last_sequence,
+        )
         recorded = self.recorded
 
         def record(data: bytes, info: dict) -> None:
@@ -102,9 +122,14 @@ class Recorder(Node):
             # the count jumps, which is rare), a jump is a message lost.
             sequence, last = info.get("publication_sequence_number"), last_sequence.get(topic_name)
             if sequence is not None:
-                if last is not None and sequence > last + 1 and recorded[relative_name].get_publisher_count() == 1:
+                if (
+                    last is not None
+                    and sequence > last + 1
+                    and recorded[relative_name].get_publisher_count() == 1
+                ):
                     gaps[topic_name] += sequence - last - 1
                 last_sequence[topic_name] = sequence
+
         return record
 
     def run(self, executor, stop) -> int:
@@ -126,8 +151,11 @@ class Recorder(Node):
             self.writer.close()
             self.closed = True
             summary = ", ".join(f"{name}: {count}" for name, count in self.counts.items())
-            print(f"recorder: closed {self.params['bag_path']} ({sum(self.counts.values())} messages, "
-                  f"{sum(self.gaps.values())} sequence gaps; {summary})", flush=True)
+            print(
+                f"recorder: closed {self.params['bag_path']} ({sum(self.counts.values())} messages, "
+                f"{sum(self.gaps.values())} sequence gaps; {summary})",
+                flush=True,
+            )
 
 
 def main(args=None) -> int:

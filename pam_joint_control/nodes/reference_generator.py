@@ -6,22 +6,28 @@ stamped with that sample, so the allocator always has the setpoint of the step
 it runs (/clock ticks less often than the steps: clock_period_s); on the wall
 clock it publishes at ``rate_hz``, reference time counted from its start.
 """
+
 from __future__ import annotations
 
 from rclpy.node import Node
 
-from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR
-from pam_joint_control.ros.node_runtime import run_node
-from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.core.health import Health
 from pam_joint_control.core.setpoint_generator import SetpointGenerator
 from pam_joint_control.core.setpoints import Excitation, JointSetpoint
+from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
-from pam_joint_control.core.health import Health
-from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.hot_loop import HotLoop
+from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR
 from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, MUSCLE_FORCE_SETPOINT, muscle_topics
+from pam_joint_msgs_py.topics import (
+    JOINT_SETPOINT,
+    JOINT_STATES,
+    MUSCLE_FORCE_SETPOINT,
+    muscle_topics,
+)
 
 
 class ReferenceGenerator(Node):
@@ -42,8 +48,10 @@ class ReferenceGenerator(Node):
         self.last_sample_ns = -1
         self.hot = HotLoop(self)
         if self.get_parameter("use_sim_time").value:
-            self.origin_ns = 0   # simulated time starts at zero
-            self.joint_state_codec = JointStateCodec("", "joint")   # the simulator's; any other still parses
+            self.origin_ns = 0  # simulated time starts at zero
+            self.joint_state_codec = JointStateCodec(
+                "", "joint"
+            )  # the simulator's; any other still parses
             self.hot.subscribe(JOINT_STATES, self._on_sample, raw=True)
         else:
             self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
@@ -60,7 +68,7 @@ class ReferenceGenerator(Node):
     def _on_sample(self, data: bytes) -> None:
         try:
             stamp_ns = self.joint_state_codec.parse(data)[0]
-        except Exception as error:   # not a JointState after all: count it, keep the loop running
+        except Exception as error:  # not a JointState after all: count it, keep the loop running
             self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
             return
         # Only samples that move on (or repeat, a re-sent step): a foreign or stale one must not make a
@@ -81,17 +89,26 @@ class ReferenceGenerator(Node):
             self.origin_ns = stamp_ns
         setpoint = self.generator.at((stamp_ns - self.origin_ns) * 1e-9)
         if isinstance(setpoint, Excitation):
-            for publisher, control_input, frequency in zip(self.setpoint_publishers, setpoint.control_inputs,
-                                                           setpoint.frequencies_hz):
+            for publisher, control_input, frequency in zip(
+                self.setpoint_publishers, setpoint.control_inputs, setpoint.frequencies_hz
+            ):
                 publisher.publish(self.layout.serialize(stamp_ns, (control_input, frequency)))
             self.published += 1
             return
         if isinstance(setpoint, JointSetpoint):
-            values = (setpoint.torque_nm, setpoint.torque_rate_nm_per_s, setpoint.stiffness_nm_per_rad,
-                      setpoint.stiffness_rate_nm_per_rad_s)
+            values = (
+                setpoint.torque_nm,
+                setpoint.torque_rate_nm_per_s,
+                setpoint.stiffness_nm_per_rad,
+                setpoint.stiffness_rate_nm_per_rad_s,
+            )
         else:
-            values = (setpoint.forces_n[0], setpoint.force_rates_n_per_s[0], setpoint.forces_n[1],
-                      setpoint.force_rates_n_per_s[1])
+            values = (
+                setpoint.forces_n[0],
+                setpoint.force_rates_n_per_s[0],
+                setpoint.forces_n[1],
+                setpoint.force_rates_n_per_s[1],
+            )
         self.setpoint_publishers[0].publish(self.layout.serialize(stamp_ns, values))
         self.published += 1
 

@@ -6,9 +6,15 @@ default is kept and the rejection logged, at run time the old value stays.
 Accepted changes land in ``values`` between callbacks, that is between
 control steps, and ``on_change`` is called with the changed names.
 """
+
 from __future__ import annotations
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
 from pam_joint_control.schema.parameters import ParameterSchema
@@ -21,11 +27,15 @@ def _descriptor(spec) -> ParameterDescriptor:
     descriptor.read_only = spec.read_only
     if spec.minimum is not None and spec.maximum is not None:
         if spec.value_type is float:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+            descriptor.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0
+                )
+            ]
         elif spec.value_type is int:
-            descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum),
-                                                     step=1)]
+            descriptor.integer_range = [
+                IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)
+            ]
     return descriptor
 
 
@@ -43,8 +53,14 @@ class DeclaredParameters:
             try:
                 parameter = node.declare_parameter(spec.name, spec.default, descriptor)
                 value = parameter.value
-            except (InvalidParameterValueException, InvalidParameterTypeException, TypeError) as error:
-                parameter = node.declare_parameter(spec.name, spec.default, descriptor, ignore_override=True)
+            except (
+                InvalidParameterValueException,
+                InvalidParameterTypeException,
+                TypeError,
+            ) as error:
+                parameter = node.declare_parameter(
+                    spec.name, spec.default, descriptor, ignore_override=True
+                )
                 value = parameter.value
                 self._reject(f"start-up value rejected, default kept: {error}")
             reason = spec.check(value)
@@ -65,7 +81,7 @@ class DeclaredParameters:
     def _validate(self, parameters) -> SetParametersResult:
         for parameter in parameters:
             if parameter.name not in self.schema:
-                continue   # use_sim_time and other rclpy-owned parameters
+                continue  # use_sim_time and other rclpy-owned parameters
             reason = self.schema.check(parameter.name, parameter.value)
             if reason:
                 self.rejections += 1
@@ -79,7 +95,9 @@ class DeclaredParameters:
             spec = self.schema.specs.get(parameter.name)
             if spec is None:
                 continue
-            self.values[parameter.name] = float(parameter.value) if spec.value_type is float else parameter.value
+            self.values[parameter.name] = (
+                float(parameter.value) if spec.value_type is float else parameter.value
+            )
             changed.append(parameter.name)
         if changed and self.on_change is not None:
             self.on_change(changed)

@@ -1,4 +1,5 @@
 """rclpy glue: publish a node's Health on /diagnostics at 1 Hz and whenever its summary changes."""
+
 from __future__ import annotations
 
 import time
@@ -31,9 +32,13 @@ class DiagnosticsReporter:
         status.name = self.name
         status.message = message
         status.hardware_id = "pam_joint"
-        status.values = [KeyValue(key=key, value=str(value)) for key, value in self.health.counters.items()]
-        status.values += [KeyValue(key=f"condition.{key}", value=text)
-                          for key, (_, text) in self.health.conditions.items()]
+        status.values = [
+            KeyValue(key=key, value=str(value)) for key, value in self.health.counters.items()
+        ]
+        status.values += [
+            KeyValue(key=f"condition.{key}", value=text)
+            for key, (_, text) in self.health.conditions.items()
+        ]
         array = DiagnosticArray()
         array.header.stamp = self.node.get_clock().now().to_msg()
         array.status = [status]

@@ -16,6 +16,7 @@ without the middleware, and one loop serves every node's /clock (composed.py).
 Measured in a two-process ping-pong on this machine: 104 us of CPU per hop
 against 250 us through SingleThreadedExecutor (see README, Performance).
 """
+
 from __future__ import annotations
 
 import collections
@@ -53,30 +54,39 @@ SERVICE_PERIOD_S = 0.1
 
 
 class HotLoop:
-    def __init__(self, node, service_period_s: float = SERVICE_PERIOD_S, poll_period_s: float | None = None):
+    def __init__(
+        self, node, service_period_s: float = SERVICE_PERIOD_S, poll_period_s: float | None = None
+    ):
         """``poll_period_s``: instead of waking on every message, sleep this long between takes (for a
         node with no deadline, like the recorder: one wake-up per period instead of one per message,
-        which on a 2-core machine leaves the CPU to the control chain; the middleware queues meanwhile)."""
+        which on a 2-core machine leaves the CPU to the control chain; the middleware queues meanwhile).
+        """
         self.node = node
         self.group = HotPath()
         self.subscriptions = []
         self.with_info = []
-        self.periodic = []          # [period_ns, next_due_ns, callback], added by every() or adopt()
-        self._periodic_due_ns = 0   # the earliest next_due_ns of them (0: not known)
+        self.periodic = []  # [period_ns, next_due_ns, callback], added by every() or adopt()
+        self._periodic_due_ns = 0  # the earliest next_due_ns of them (0: not known)
         self.service_period_ns = int(service_period_s * 1e9)
         self.poll_period_ns = int(poll_period_s * 1e9) if poll_period_s else 0
-        self.next_service_ns = 0    # kept across run() calls: the lockstep simulator calls run() every step
+        self.next_service_ns = (
+            0  # kept across run() calls: the lockstep simulator calls run() every step
+        )
         self._wait_set = None
-        self._in_process = collections.deque()   # (readers, message) routed in this process
-        self._ready = None   # indices of the subscriptions the last wait found ready; None: not known, take all
+        self._in_process = collections.deque()  # (readers, message) routed in this process
+        self._ready = None  # indices of the subscriptions the last wait found ready; None: not known, take all
         self._holding_handles = False
 
-    def subscribe(self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False):
+    def subscribe(
+        self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False
+    ):
         """Subscribe to a contract Topic; ``callback(message)`` (or ``(message, info)``) runs in this loop.
 
         ``info`` is the middleware's dict (received_timestamp, publication_sequence_number, ...).
         """
-        subscription = create_subscription(self.node, topic, callback, profile, raw=raw, callback_group=self.group)
+        subscription = create_subscription(
+            self.node, topic, callback, profile, raw=raw, callback_group=self.group
+        )
         self.serve(subscription, with_info)
         return subscription
 
@@ -97,15 +107,19 @@ class HotLoop:
         is served by the executor only.
         """
         # Not a /clock subscription this loop serves already (the recorder records /clock in its own loop).
-        clocks = [subscription for subscription in node.subscriptions
-                  if subscription.topic_name == CLOCK.name and subscription not in self.subscriptions]
+        clocks = [
+            subscription
+            for subscription in node.subscriptions
+            if subscription.topic_name == CLOCK.name and subscription not in self.subscriptions
+        ]
         for subscription in clocks:
             self.serve(subscription)
         return len(clocks)
 
     def adopt(self, other: "HotLoop") -> None:
         """Serve ``other``'s subscriptions and periodic callbacks in this loop too (nodes composed in one
-        process and one thread: one wait set for all, no thread hand-offs)."""
+        process and one thread: one wait set for all, no thread hand-offs).
+        """
         self.subscriptions += other.subscriptions
         self.with_info += other.with_info
         self.periodic += other.periodic
@@ -126,7 +140,8 @@ class HotLoop:
         for subscription, with_info in zip(self.subscriptions, self.with_info):
             # What delivering to this reader needs, read once: a property per message is not free.
             readers.setdefault(subscription.topic_name, []).append(
-                (subscription.callback, subscription.raw, subscription.msg_type, with_info))
+                (subscription.callback, subscription.raw, subscription.msg_type, with_info)
+            )
         routed = 0
         for node in nodes:
             for publisher in contract_publishers(node):
@@ -138,11 +153,13 @@ class HotLoop:
 
     def _queue_for(self, readers: tuple):
         """``deliver(message)`` for a publisher whose readers in this process are ``readers``: one queue entry
-        per message, whatever the number of readers."""
+        per message, whatever the number of readers.
+        """
         append = self._in_process.append
 
         def deliver(message) -> None:
             append((readers, message))
+
         return deliver
 
     def _take_in_process(self) -> int:
@@ -164,7 +181,13 @@ class HotLoop:
                         decoded = deserialize_message(message, msg_type)
                     value = decoded
                 if with_info:
-                    callback(value, {"received_timestamp": time.time_ns(), "publication_sequence_number": None})
+                    callback(
+                        value,
+                        {
+                            "received_timestamp": time.time_ns(),
+                            "publication_sequence_number": None,
+                        },
+                    )
                 else:
                     callback(value)
                 taken += 1
@@ -172,7 +195,8 @@ class HotLoop:
 
     def every(self, period_s: float, callback) -> int:
         """Call ``callback()`` every ``period_s`` of monotonic time, on a fixed grid (no drift; a call late by
-        whole periods skips them and keeps the grid). Returns the first due time (time.monotonic_ns())."""
+        whole periods skips them and keeps the grid). Returns the first due time (time.monotonic_ns()).
+        """
         period_ns = int(round(period_s * 1e9))
         first_due_ns = time.monotonic_ns() + period_ns
         self.periodic.append([period_ns, first_due_ns, callback])
@@ -189,8 +213,12 @@ class HotLoop:
         subscriptions, with_info = self.subscriptions, self.with_info
         for index in indices:
             subscription = subscriptions[index]
-            handle, msg_type, raw, callback = (subscription.handle, subscription.msg_type, subscription.raw,
-                                               subscription.callback)
+            handle, msg_type, raw, callback = (
+                subscription.handle,
+                subscription.msg_type,
+                subscription.raw,
+                subscription.callback,
+            )
             while True:
                 result = handle.take_message(msg_type, raw)
                 if result is None:
@@ -209,13 +237,17 @@ class HotLoop:
             self._ready = None
             return
         if self._wait_set is None:
-            self._wait_set = _rclpy.WaitSet(len(self.subscriptions), 0, 0, 0, 0, 0, self.node.context.handle)
+            self._wait_set = _rclpy.WaitSet(
+                len(self.subscriptions), 0, 0, 0, 0, 0, self.node.context.handle
+            )
         wait_set = self._wait_set
         wait_set.clear_entities()
         for subscription in self.subscriptions:
             wait_set.add_subscription(subscription.handle)
         wait_set.wait(max(timeout_ns, 0))
-        self._ready = [i for i in range(len(self.subscriptions)) if wait_set.is_ready("subscription", i)]
+        self._ready = [
+            i for i in range(len(self.subscriptions)) if wait_set.is_ready("subscription", i)
+        ]
 
     @contextlib.contextmanager
     def holding_handles(self):
@@ -244,7 +276,9 @@ class HotLoop:
         Returns True when ``until()`` became true, False otherwise.
         """
         deadline_ns = None if timeout_s is None else time.monotonic_ns() + int(timeout_s * 1e9)
-        if self._holding_handles:   # the lockstep simulator holds them across its steps: not again each step
+        if (
+            self._holding_handles
+        ):  # the lockstep simulator holds them across its steps: not again each step
             return self._serve(executor, stop, until, deadline_ns)
         with self.holding_handles():
             return self._serve(executor, stop, until, deadline_ns)
@@ -269,7 +303,11 @@ class HotLoop:
             # anything that arrived since makes the next wait return at once. Before periodic callbacks
             # everything waiting is taken, so a watchdog never calls missing what sits in the queue
             # (after this whole machine stalled, say) and a real-time tick steps with the newest duties.
-            due = [entry for entry in self.periodic if now_ns >= entry[1]] if now_ns >= self._periodic_due_ns else ()
+            due = (
+                [entry for entry in self.periodic if now_ns >= entry[1]]
+                if now_ns >= self._periodic_due_ns
+                else ()
+            )
             everything = self._ready is None or due
             taken = self._take(range(len(self.subscriptions)) if everything else self._ready)
             self._ready = ()
@@ -280,12 +318,14 @@ class HotLoop:
                     entry[2]()
                 self._periodic_due_ns = 0
             if not self._periodic_due_ns:
-                self._periodic_due_ns = min((entry[1] for entry in self.periodic), default=2 ** 63)
+                self._periodic_due_ns = min((entry[1] for entry in self.periodic), default=2**63)
             # What the periodic callbacks routed in process (a composed real-time tick's sensors) is served
             # now: waiting first left it queued until the next wake-up, up to a period later.
             if taken or self._in_process:
                 continue
-            if not context_ok():   # before each wait, not each message: a wait lasts at most service_period_s
+            if (
+                not context_ok()
+            ):  # before each wait, not each message: a wait lasts at most service_period_s
                 return False
             wake_ns = min(self.next_service_ns, self._periodic_due_ns)
             if deadline_ns is not None:

@@ -1,4 +1,5 @@
 """Counting and rate-limited reporting of rejected inputs (shared by the nodes)."""
+
 from __future__ import annotations
 
 import math
@@ -6,7 +7,6 @@ import time
 from collections import Counter
 
 from pam_joint_msgs_py.topics import LayoutError
-
 
 # A message stamped further ahead of the node's clock than this is refused: one bogus future stamp
 # would otherwise out-rank every genuine message after it (newest stamp wins).
@@ -25,8 +25,8 @@ class RejectionLog:
         self.period_s = period_s
         self.counts = Counter()
         self._last_logged = {}
-        self.last_rejection = -math.inf   # time.monotonic() of the newest rejection
-        self._future_horizon_ns = -math.inf   # clock reading + allowance, reused for a few checks
+        self.last_rejection = -math.inf  # time.monotonic() of the newest rejection
+        self._future_horizon_ns = -math.inf  # clock reading + allowance, reused for a few checks
         self._horizon_uses_left = 0
 
     def reject(self, topic: str, reason: str) -> None:
@@ -45,6 +45,7 @@ class RejectionLog:
     def report(self, health, window_s: float = 1.0) -> None:
         """ERROR in ``health`` while a rejection happened within ``window_s``; the total as a counter."""
         from pam_joint_control.core.health import ERROR
+
         health.counters["rejected_messages"] = self.total
         if time.monotonic() - self.last_rejection <= window_s:
             latest = max(self._last_logged, key=self._last_logged.get)
@@ -62,7 +63,8 @@ class RejectionLog:
     def from_the_future_of(self, topic_name: str, stamp_ns: int, clock, reuse: int = 100) -> bool:
         """from_the_future against ``clock`` (the node's rclpy Clock), read again only when ``stamp_ns``
         passes the last reading's horizon or after ``reuse`` checks: a reading costs more than the
-        control step's own arithmetic, and genuine stamps nearly always fall inside the horizon."""
+        control step's own arithmetic, and genuine stamps nearly always fall inside the horizon.
+        """
         self._horizon_uses_left -= 1
         if stamp_ns <= self._future_horizon_ns and self._horizon_uses_left > 0:
             return False

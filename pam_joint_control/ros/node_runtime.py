@@ -7,6 +7,7 @@ no message wakes it sooner), after which the node's ``shutdown()`` runs (valves
 safe, bag closed), the node is destroyed and the context shut down (one process of the DDS domain at a
 time: one_middleware_teardown_at_a_time).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -21,7 +22,7 @@ import traceback
 
 try:
     import fcntl
-except ImportError:   # not POSIX: no teardown lock (see one_middleware_teardown_at_a_time)
+except ImportError:  # not POSIX: no teardown lock (see one_middleware_teardown_at_a_time)
     fcntl = None
 
 import rclpy
@@ -44,14 +45,18 @@ class StopFlag:
 
 def default_loopback_environment() -> None:
     """Keep DDS discovery on this machine unless the user chose otherwise."""
-    if "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ and "ROS_LOCALHOST_ONLY" not in os.environ:
+    if (
+        "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ
+        and "ROS_LOCALHOST_ONLY" not in os.environ
+    ):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
 def dump_stacks_on_request() -> None:
     """On SIGUSR1, write every thread's Python stack to stderr (the node's log under the bringup), even while
     the main thread is stuck in C: the bringup asks for it before it kills a node that outlived its grace
-    period, so a hang says where it was."""
+    period, so a hang says where it was.
+    """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
@@ -81,7 +86,10 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     node = None
     code = 0
     try:
-        rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            args=args if args is not None else sys.argv,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         node = node_class()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
@@ -97,7 +105,7 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
                 executor.spin_once(timeout_sec=poll_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as error:   # a start-up error: say it in one line, exit non-zero
+    except Exception as error:  # a start-up error: say it in one line, exit non-zero
         message = f"{node_class.__name__}: {error}"
         traceback.print_exc()
         if node is not None:
@@ -126,7 +134,8 @@ def ack_budget_for(stop: StopFlag) -> float:
 def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
     """Each node's ``shutdown()``, then up to ``ack_budget_s`` in all for the readers to acknowledge what was
     published (a process that ends while the middleware still delivers loses its last messages to a
-    slower reader, say a recorder), then destroy the nodes and shut the context down."""
+    slower reader, say a recorder), then destroy the nodes and shut the context down.
+    """
     for node in nodes:
         if hasattr(node, "shutdown"):
             node.shutdown()
@@ -148,8 +157,10 @@ TEARDOWN_SETTLE_S = 0.02
 
 
 def teardown_lock_path() -> str:
-    return os.path.join(tempfile.gettempdir(),
-                        f"pam_joint_dds_teardown_domain_{os.environ.get('ROS_DOMAIN_ID', '0')}.lock")
+    return os.path.join(
+        tempfile.gettempdir(),
+        f"pam_joint_dds_teardown_domain_{os.environ.get('ROS_DOMAIN_ID', '0')}.lock",
+    )
 
 
 @contextlib.contextmanager
@@ -172,12 +183,12 @@ def one_middleware_teardown_at_a_time(wait_s: float = TEARDOWN_LOCK_WAIT_S):
     """
     try:
         lock_file = open(teardown_lock_path(), "a") if fcntl is not None else None
-    except OSError:   # no writable temporary folder, another user's lock file: tear down as before
+    except OSError:  # no writable temporary folder, another user's lock file: tear down as before
         lock_file = None
     if lock_file is None:
         yield False
         return
-    with lock_file:   # closing it releases the lock
+    with lock_file:  # closing it releases the lock
         held = _lock_within(lock_file, wait_s)
         time.sleep(TEARDOWN_SETTLE_S)
         yield held

@@ -1,2 +1,3 @@
 """Parameters declared once: each node's schema (type, default, bounds, unit, description), the YAML
-reader that resolves them as rcl does, and the named scenarios. No rclpy."""
+reader that resolves them as rcl does, and the named scenarios. No rclpy.
+"""

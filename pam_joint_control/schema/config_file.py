@@ -5,6 +5,7 @@ later ones overriding earlier; keys a schema does not declare are skipped
 (rcl ignores them too). The batch runner uses this so that it runs on
 exactly the values the nodes would get.
 """
+
 from __future__ import annotations
 
 import functools
@@ -17,11 +18,14 @@ from pam_joint_control.schema.parameters import ParameterSchema
 
 def load_sections(path) -> dict:
     from ruamel.yaml import YAML
+
     document = YAML(typ="safe").load(Path(path).read_text()) or {}
     return {key: (value or {}).get("ros__parameters", {}) or {} for key, value in document.items()}
 
 
-def parameters_for(node_name: str, schema: ParameterSchema, path, overrides: dict | None = None) -> dict:
+def parameters_for(
+    node_name: str, schema: ParameterSchema, path, overrides: dict | None = None
+) -> dict:
     """Resolved values for ``node_name``: schema defaults, then the YAML, then ``overrides``."""
     sections = load_sections(path)
     merged = {}
@@ -39,12 +43,16 @@ def find_config(name: str = "pam_joint.yaml") -> Path:
     source = Path(__file__).resolve().parents[2] / "config" / name
     if source.is_file():
         return source
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [
+        sys.prefix
+    ]
     for prefix in prefixes:
         installed = Path(prefix) / "share" / PACKAGE / "config" / name
         if installed.is_file():
             return installed
-    raise FileNotFoundError(f"{name} found neither in the source tree nor in share/{PACKAGE}/config")
+    raise FileNotFoundError(
+        f"{name} found neither in the source tree nor in share/{PACKAGE}/config"
+    )
 
 
 @functools.cache

@@ -1,145 +1,454 @@
 """Each controller node's parameters and the recorder's, declared once (see parameters.py), and their
-conversions into the core's values. tooling/reference_tables.py writes them into docs/parameters.md."""
+conversions into the core's values. tooling/reference_tables.py writes them into docs/parameters.md.
+"""
+
 from __future__ import annotations
 
-from pam_joint_control.core.muscle import MuscleGeometry
+from pam_joint_control.core.duty_maps import DUTY_MAPS
 from pam_joint_control.core.force_loop import MuscleForceLoop, ValveTimingModel
+from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.core.pid import PidGains
-from pam_joint_control.schema.parameters import ParameterSchema, ParameterSpec as P
 from pam_joint_control.core.references import REFERENCE_KINDS
 from pam_joint_control.core.setpoints import SETPOINT_MODES
-from pam_joint_control.core.duty_maps import DUTY_MAPS
 from pam_joint_control.core.sliding_mode import SlidingModeGains
 from pam_joint_control.core.supervision import SAFE_VALVE_STATES
+from pam_joint_control.schema.parameters import ParameterSchema
+from pam_joint_control.schema.parameters import ParameterSpec as P
 
 # The controller's model of the joint (allocator and both force loops).
 MODEL = (
-    P("braid_length_m", 0.24, "m", "strand length b of the braid (Table I, printed h)", 0.01, 2.0, read_only=True),
-    P("braid_turns", 1.4, "-", "turns n of one strand around the muscle (Table I)", 0.1, 20.0, read_only=True),
+    P(
+        "braid_length_m",
+        0.24,
+        "m",
+        "strand length b of the braid (Table I, printed h)",
+        0.01,
+        2.0,
+        read_only=True,
+    ),
+    P(
+        "braid_turns",
+        1.4,
+        "-",
+        "turns n of one strand around the muscle (Table I)",
+        0.1,
+        20.0,
+        read_only=True,
+    ),
     P("pulley_radius_m", 0.024, "m", "joint pulley radius r (Table I)", 1e-3, 1.0, read_only=True),
-    P("working_length_m", 0.20, "m", "muscle length L0 at joint angle 0; makes Fig. 6/7 feasible", 0.01, 2.0,
-      read_only=True),
-    P("supply_pressure_pa", 400e3, "Pa", "supply pressure Ps (Table I: 400 kPa)", 1e3, 2e6, read_only=True),
+    P(
+        "working_length_m",
+        0.20,
+        "m",
+        "muscle length L0 at joint angle 0; makes Fig. 6/7 feasible",
+        0.01,
+        2.0,
+        read_only=True,
+    ),
+    P(
+        "supply_pressure_pa",
+        400e3,
+        "Pa",
+        "supply pressure Ps (Table I: 400 kPa)",
+        1e3,
+        2e6,
+        read_only=True,
+    ),
 )
 
 _SIGNALS = []
 for _name, _kind, _offset, _amplitude, _unit, _low, _high in (
-        ("torque", "sine", 6.8, 1.0, "N m", -200.0, 200.0),
-        ("stiffness", "sine", 5.0, 0.5, "N m/rad", -1e3, 1e3),
-        ("force_1", "sine", 440.0, 50.0, "N", -1e4, 1e4),
-        ("force_2", "constant", 0.0, 0.0, "N", -1e4, 1e4),
-        ("excitation_1", "stepped_sine", 0.75, 0.1, "duty", 0.0, 1.0),
-        ("excitation_2", "constant", 0.0, 0.0, "duty", 0.0, 1.0)):
+    ("torque", "sine", 6.8, 1.0, "N m", -200.0, 200.0),
+    ("stiffness", "sine", 5.0, 0.5, "N m/rad", -1e3, 1e3),
+    ("force_1", "sine", 440.0, 50.0, "N", -1e4, 1e4),
+    ("force_2", "constant", 0.0, 0.0, "N", -1e4, 1e4),
+    ("excitation_1", "stepped_sine", 0.75, 0.1, "duty", 0.0, 1.0),
+    ("excitation_2", "constant", 0.0, 0.0, "duty", 0.0, 1.0),
+):
     _SIGNALS += [
         P(f"{_name}_kind", _kind, "", f"shape of the {_name} reference", choices=REFERENCE_KINDS),
-        P(f"{_name}_offset", _offset, _unit, f"{_name} offset (start level for smooth_step)", _low, _high),
-        P(f"{_name}_amplitude", _amplitude, _unit, f"{_name} amplitude (step height for smooth_step)", _low, _high),
-        P(f"{_name}_frequency_hz", 0.1 if _kind == "stepped_sine" else 1.5, "Hz",
-          f"{_name} frequency (chirp, stepped_sine: start frequency)", 0.0, 100.0),
+        P(
+            f"{_name}_offset",
+            _offset,
+            _unit,
+            f"{_name} offset (start level for smooth_step)",
+            _low,
+            _high,
+        ),
+        P(
+            f"{_name}_amplitude",
+            _amplitude,
+            _unit,
+            f"{_name} amplitude (step height for smooth_step)",
+            _low,
+            _high,
+        ),
+        P(
+            f"{_name}_frequency_hz",
+            0.1 if _kind == "stepped_sine" else 1.5,
+            "Hz",
+            f"{_name} frequency (chirp, stepped_sine: start frequency)",
+            0.0,
+            100.0,
+        ),
     ]
 
-REFERENCE_GENERATOR = ParameterSchema((
-    P("mode", "torque_stiffness", "", "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6) or "
-      "open_loop: valve excitation u per muscle for identification (Fig. 5; the smc nodes in open_loop)",
-      choices=SETPOINT_MODES, read_only=True),
-    P("rate_hz", 1000.0, "Hz",
-      "publish rate on the wall clock (with use_sim_time: one setpoint per joint_states sample)",
-      1.0, 10000.0, read_only=True),
-    P("end_frequency_hz", 5.0, "Hz", "chirp and stepped_sine end frequency", 0.0, 100.0),
-    P("sweep_steps", 9, "-", "stepped_sine: number of log-spaced frequencies", 1, 200),
-    P("sweep_settle_s", 0.5, "s", "stepped_sine: time left at each new frequency before it is measured",
-      0.0, 100.0),
-    P("sweep_min_measure_s", 2.0, "s", "stepped_sine: measure each frequency for whole periods, at least this "
-      "long", 0.0, 1e4),
-    P("start_s", 0.5, "s", "smooth_step and stepped_sine start time", 0.0, 1e6),
-    P("duration_s", 10.0, "s", "chirp sweep duration, smooth_step rise time", 0.0, 1e6),
-), _SIGNALS)
+REFERENCE_GENERATOR = ParameterSchema(
+    (
+        P(
+            "mode",
+            "torque_stiffness",
+            "",
+            "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6) or "
+            "open_loop: valve excitation u per muscle for identification (Fig. 5; the smc nodes in open_loop)",
+            choices=SETPOINT_MODES,
+            read_only=True,
+        ),
+        P(
+            "rate_hz",
+            1000.0,
+            "Hz",
+            "publish rate on the wall clock (with use_sim_time: one setpoint per joint_states sample)",
+            1.0,
+            10000.0,
+            read_only=True,
+        ),
+        P("end_frequency_hz", 5.0, "Hz", "chirp and stepped_sine end frequency", 0.0, 100.0),
+        P("sweep_steps", 9, "-", "stepped_sine: number of log-spaced frequencies", 1, 200),
+        P(
+            "sweep_settle_s",
+            0.5,
+            "s",
+            "stepped_sine: time left at each new frequency before it is measured",
+            0.0,
+            100.0,
+        ),
+        P(
+            "sweep_min_measure_s",
+            2.0,
+            "s",
+            "stepped_sine: measure each frequency for whole periods, at least this long",
+            0.0,
+            1e4,
+        ),
+        P("start_s", 0.5, "s", "smooth_step and stepped_sine start time", 0.0, 1e6),
+        P("duration_s", 10.0, "s", "chirp sweep duration, smooth_step rise time", 0.0, 1e6),
+    ),
+    _SIGNALS,
+)
 
-ALLOCATOR = ParameterSchema(MODEL, (
-    P("mode", "torque_stiffness", "", "which setpoint topic drives the targets", choices=SETPOINT_MODES,
-      read_only=True),
-    P("setpoint_timeout_s", 0.05, "s", "a setpoint older than this (in stamp time) is stale", 1e-3, 10.0),
-    P("setpoint_hold_s", 0.5, "s", "a stale setpoint is held this long, then ramped to the safe one", 0.0, 60.0),
-    P("safe_ramp_s", 2.0, "s", "duration of the ramp to the safe setpoint, and the longest blend back to "
-      "fresh ones (after a shorter outage: as long as it lasted)", 1e-3, 60.0),
-    P("safe_torque_nm", 0.0, "N m", "safe joint torque when setpoints stop", -200.0, 200.0),
-    P("safe_stiffness_nm_per_rad", 2.0, "N m/rad", "safe joint stiffness when setpoints stop", 0.0, 1e3),
-    P("setpoint_wait_s", 0.1, "s", "lockstep: wall time to wait for a step's setpoint before going on with the "
-      "held one; keep it below the controllers' sensor_timeout_s and the simulator's lockstep_timeout_s, "
-      "or a lost setpoint trips their watchdogs",
-      1e-3, 10.0),
-    P("measurement_timeout_s", 0.5, "s", "no joint_states for this long (wall): diagnostics STALE", 1e-3, 60.0),
-))
+ALLOCATOR = ParameterSchema(
+    MODEL,
+    (
+        P(
+            "mode",
+            "torque_stiffness",
+            "",
+            "which setpoint topic drives the targets",
+            choices=SETPOINT_MODES,
+            read_only=True,
+        ),
+        P(
+            "setpoint_timeout_s",
+            0.05,
+            "s",
+            "a setpoint older than this (in stamp time) is stale",
+            1e-3,
+            10.0,
+        ),
+        P(
+            "setpoint_hold_s",
+            0.5,
+            "s",
+            "a stale setpoint is held this long, then ramped to the safe one",
+            0.0,
+            60.0,
+        ),
+        P(
+            "safe_ramp_s",
+            2.0,
+            "s",
+            "duration of the ramp to the safe setpoint, and the longest blend back to "
+            "fresh ones (after a shorter outage: as long as it lasted)",
+            1e-3,
+            60.0,
+        ),
+        P("safe_torque_nm", 0.0, "N m", "safe joint torque when setpoints stop", -200.0, 200.0),
+        P(
+            "safe_stiffness_nm_per_rad",
+            2.0,
+            "N m/rad",
+            "safe joint stiffness when setpoints stop",
+            0.0,
+            1e3,
+        ),
+        P(
+            "setpoint_wait_s",
+            0.1,
+            "s",
+            "lockstep: wall time to wait for a step's setpoint before going on with the "
+            "held one; keep it below the controllers' sensor_timeout_s and the simulator's lockstep_timeout_s, "
+            "or a lost setpoint trips their watchdogs",
+            1e-3,
+            10.0,
+        ),
+        P(
+            "measurement_timeout_s",
+            0.5,
+            "s",
+            "no joint_states for this long (wall): diagnostics STALE",
+            1e-3,
+            60.0,
+        ),
+    ),
+)
 
 # sliding_mode: the paper's law (eq 14-19); pid: the baseline of its refs [13]-[15] (pid.py);
 # open_loop: no law, u from the reference generator's excitation (identification, Fig. 5).
 CONTROL_LAWS = ("sliding_mode", "pid", "open_loop")
 
-SMC = ParameterSchema(MODEL, (
-    P("muscle_index", 1, "-", "which muscle this controller drives (1 flexor, 2 extensor)", 1, 2, read_only=True),
-    P("control_law", "sliding_mode", "", "sliding_mode (paper), pid (baseline) or open_loop (u from "
-      "muscle_<i>/excitation)", choices=CONTROL_LAWS, read_only=True),
-    P("time_constant_s", 0.1, "s", "tau of the average valve model, eq 12 (Table I)", 1e-3, 10.0),
-    P("switching_gain", 0.1, "duty", "lambda of eq 19 (Table I)", 0.0, 1.0),
-    P("smoothing_factor_per_pa", 1e-4, "1/Pa", "Y of eq 19; 1/Y is the boundary layer", 0.0, 1.0),
-    P("integral_time_s", 0.02, "s", "T_i weighting the force-error integral of the surface, eq 14' (tuned, "
-      "make reproduce)", 1e-4, 100.0),
-    P("pid_proportional_gain_per_pa", 2e-5, "1/Pa", "PID: Kp, duty per Pa of pressure-equivalent force error "
-      "(tuned, make reproduce)", 0.0, 1.0),
-    P("pid_integral_time_s", 0.005, "s", "PID: integral time T_i (0: no integral)", 0.0, 100.0),
-    P("pid_derivative_time_s", 0.0, "s", "PID: derivative time T_d (0: no derivative)", 0.0, 10.0),
-    P("duty_map", "averaging", "", "u to duty: 'paper' (eq 13) or 'averaging' (exact)", choices=tuple(DUTY_MAPS)),
-    P("pwm_frequency_hz", 400.0, "Hz", "valve PWM frequency, for dead-time compensation", 1.0, 10000.0),
-    P("valve_open_delay_s", 0.45e-3, "s", "controller's belief of the valve opening delay", 0.0, 0.05),
-    P("valve_close_delay_s", 0.2e-3, "s", "controller's belief of the valve closing delay", 0.0, 0.05),
-    P("compensate_valve_delays", True, "", "lengthen non-zero duties by the net valve dead time"),
-    P("max_step_s", 0.01, "s", "longest dt integrated in one step (guards pauses)", 1e-4, 1.0),
-    P("publish_controller_state", False, "", "also publish the law's internals (u, u_eq, s) each step",
-      read_only=True),
-    P("sensor_timeout_s", 0.25, "s", "no pressure reading for this long (wall): valves to the safe state",
-      1e-3, 60.0),
-    P("safe_valve_state", "hold", "", "safe state: hold (both valves closed) or vent (exhaust open)",
-      choices=SAFE_VALVE_STATES),
-))
+SMC = ParameterSchema(
+    MODEL,
+    (
+        P(
+            "muscle_index",
+            1,
+            "-",
+            "which muscle this controller drives (1 flexor, 2 extensor)",
+            1,
+            2,
+            read_only=True,
+        ),
+        P(
+            "control_law",
+            "sliding_mode",
+            "",
+            "sliding_mode (paper), pid (baseline) or open_loop (u from muscle_<i>/excitation)",
+            choices=CONTROL_LAWS,
+            read_only=True,
+        ),
+        P(
+            "time_constant_s",
+            0.1,
+            "s",
+            "tau of the average valve model, eq 12 (Table I)",
+            1e-3,
+            10.0,
+        ),
+        P("switching_gain", 0.1, "duty", "lambda of eq 19 (Table I)", 0.0, 1.0),
+        P(
+            "smoothing_factor_per_pa",
+            1e-4,
+            "1/Pa",
+            "Y of eq 19; 1/Y is the boundary layer",
+            0.0,
+            1.0,
+        ),
+        P(
+            "integral_time_s",
+            0.02,
+            "s",
+            "T_i weighting the force-error integral of the surface, eq 14' (tuned, "
+            "make reproduce)",
+            1e-4,
+            100.0,
+        ),
+        P(
+            "pid_proportional_gain_per_pa",
+            2e-5,
+            "1/Pa",
+            "PID: Kp, duty per Pa of pressure-equivalent force error (tuned, make reproduce)",
+            0.0,
+            1.0,
+        ),
+        P(
+            "pid_integral_time_s",
+            0.005,
+            "s",
+            "PID: integral time T_i (0: no integral)",
+            0.0,
+            100.0,
+        ),
+        P(
+            "pid_derivative_time_s",
+            0.0,
+            "s",
+            "PID: derivative time T_d (0: no derivative)",
+            0.0,
+            10.0,
+        ),
+        P(
+            "duty_map",
+            "averaging",
+            "",
+            "u to duty: 'paper' (eq 13) or 'averaging' (exact)",
+            choices=tuple(DUTY_MAPS),
+        ),
+        P(
+            "pwm_frequency_hz",
+            400.0,
+            "Hz",
+            "valve PWM frequency, for dead-time compensation",
+            1.0,
+            10000.0,
+        ),
+        P(
+            "valve_open_delay_s",
+            0.45e-3,
+            "s",
+            "controller's belief of the valve opening delay",
+            0.0,
+            0.05,
+        ),
+        P(
+            "valve_close_delay_s",
+            0.2e-3,
+            "s",
+            "controller's belief of the valve closing delay",
+            0.0,
+            0.05,
+        ),
+        P(
+            "compensate_valve_delays",
+            True,
+            "",
+            "lengthen non-zero duties by the net valve dead time",
+        ),
+        P("max_step_s", 0.01, "s", "longest dt integrated in one step (guards pauses)", 1e-4, 1.0),
+        P(
+            "publish_controller_state",
+            False,
+            "",
+            "also publish the law's internals (u, u_eq, s) each step",
+            read_only=True,
+        ),
+        P(
+            "sensor_timeout_s",
+            0.25,
+            "s",
+            "no pressure reading for this long (wall): valves to the safe state",
+            1e-3,
+            60.0,
+        ),
+        P(
+            "safe_valve_state",
+            "hold",
+            "",
+            "safe state: hold (both valves closed) or vent (exhaust open)",
+            choices=SAFE_VALVE_STATES,
+        ),
+    ),
+)
 
 
-RECORDER = ParameterSchema(MODEL, (
-    P("bag_path", "", "", "rosbag2 folder to create (must not exist unless overwrite)", read_only=True),
-    P("storage", "mcap", "", "storage plugin", choices=("mcap", "sqlite3"), read_only=True),
-    P("overwrite", False, "", "replace an existing bag folder", read_only=True),
-    P("topics", "", "", "comma-separated topic names to record (empty: every topic of the graph)", read_only=True),
-    P("run_description", "{}", "", "JSON object stored in the bag's custom data", read_only=True),
-    P("wait_for_publishers", "", "", "comma-separated topics whose publishers must be matched before "
-      "the recorder reports ready (the bringup starts the simulator after that)", read_only=True),
-    P("poll_period_s", 0.01, "s", "take and write what arrived this often instead of waking on every message "
-      "(the reader queues up to its depth, 5000 per topic, meanwhile; 0: wake on every message)", 0.0, 0.5,
-      read_only=True),
-    P("drain_idle_s", 0.3, "s", "on stop, close after this long without a message", 0.01, 10.0, read_only=True),
-    P("drain_max_s", 1.5, "s", "on stop, close after at most this long", 0.01, 60.0, read_only=True),
-))
+RECORDER = ParameterSchema(
+    MODEL,
+    (
+        P(
+            "bag_path",
+            "",
+            "",
+            "rosbag2 folder to create (must not exist unless overwrite)",
+            read_only=True,
+        ),
+        P("storage", "mcap", "", "storage plugin", choices=("mcap", "sqlite3"), read_only=True),
+        P("overwrite", False, "", "replace an existing bag folder", read_only=True),
+        P(
+            "topics",
+            "",
+            "",
+            "comma-separated topic names to record (empty: every topic of the graph)",
+            read_only=True,
+        ),
+        P(
+            "run_description",
+            "{}",
+            "",
+            "JSON object stored in the bag's custom data",
+            read_only=True,
+        ),
+        P(
+            "wait_for_publishers",
+            "",
+            "",
+            "comma-separated topics whose publishers must be matched before "
+            "the recorder reports ready (the bringup starts the simulator after that)",
+            read_only=True,
+        ),
+        P(
+            "poll_period_s",
+            0.01,
+            "s",
+            "take and write what arrived this often instead of waking on every message "
+            "(the reader queues up to its depth, 5000 per topic, meanwhile; 0: wake on every message)",
+            0.0,
+            0.5,
+            read_only=True,
+        ),
+        P(
+            "drain_idle_s",
+            0.3,
+            "s",
+            "on stop, close after this long without a message",
+            0.01,
+            10.0,
+            read_only=True,
+        ),
+        P(
+            "drain_max_s",
+            1.5,
+            "s",
+            "on stop, close after at most this long",
+            0.01,
+            60.0,
+            read_only=True,
+        ),
+    ),
+)
 
 
 def geometry_from(values: dict) -> MuscleGeometry:
-    return MuscleGeometry(values["braid_length_m"], values["braid_turns"], values["pulley_radius_m"],
-                          values["working_length_m"])
+    return MuscleGeometry(
+        values["braid_length_m"],
+        values["braid_turns"],
+        values["pulley_radius_m"],
+        values["working_length_m"],
+    )
 
 
 def gains_from(values: dict) -> SlidingModeGains:
-    return SlidingModeGains(values["supply_pressure_pa"], values["time_constant_s"], values["switching_gain"],
-                            values["smoothing_factor_per_pa"], values["integral_time_s"], values["max_step_s"])
+    return SlidingModeGains(
+        values["supply_pressure_pa"],
+        values["time_constant_s"],
+        values["switching_gain"],
+        values["smoothing_factor_per_pa"],
+        values["integral_time_s"],
+        values["max_step_s"],
+    )
 
 
 def pid_gains_from(values: dict) -> PidGains:
-    return PidGains(values["supply_pressure_pa"], values["pid_proportional_gain_per_pa"],
-                    values["pid_integral_time_s"], values["pid_derivative_time_s"], values["max_step_s"])
+    return PidGains(
+        values["supply_pressure_pa"],
+        values["pid_proportional_gain_per_pa"],
+        values["pid_integral_time_s"],
+        values["pid_derivative_time_s"],
+        values["max_step_s"],
+    )
 
 
 def force_loop_from(values: dict) -> MuscleForceLoop:
     """The muscle's force loop as the smc node's parameters configure it (PID gains for control_law pid)."""
     gains = pid_gains_from(values) if values["control_law"] == "pid" else gains_from(values)
-    return MuscleForceLoop(gains, geometry_from(values), values["duty_map"], valve_timing_from(values))
+    return MuscleForceLoop(
+        gains, geometry_from(values), values["duty_map"], valve_timing_from(values)
+    )
 
 
 def valve_timing_from(values: dict) -> ValveTimingModel:
-    return ValveTimingModel(1.0 / values["pwm_frequency_hz"], values["valve_open_delay_s"],
-                            values["valve_close_delay_s"], values["compensate_valve_delays"])
+    return ValveTimingModel(
+        1.0 / values["pwm_frequency_hz"],
+        values["valve_open_delay_s"],
+        values["valve_close_delay_s"],
+        values["compensate_valve_delays"],
+    )

@@ -4,6 +4,7 @@ The rclpy glue (declared_parameters.py) declares ROS parameters from these specs
 and rejects invalid sets with the reason :meth:`ParameterSpec.check` gives;
 the README's parameter tables are printed from the same specs.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,7 +55,8 @@ class ParameterSpec:
             if not math.isfinite(value):
                 return f"{self.name}={value!r} is not finite; allowed {self.allowed()} {self.unit}".rstrip()
             if (self.minimum is not None and value < self.minimum) or (
-                    self.maximum is not None and value > self.maximum):
+                self.maximum is not None and value > self.maximum
+            ):
                 return f"{self.name}={value!r} outside {self.allowed()} {self.unit}".rstrip()
         if self.choices and value not in self.choices:
             return f"{self.name}={value!r} is not {self.allowed()}"
@@ -95,8 +97,13 @@ class ParameterSchema:
         return values
 
     def markdown_table(self) -> str:
-        lines = ["| parameter | default | unit | range | live | description |", "|---|---|---|---|---|---|"]
+        lines = [
+            "| parameter | default | unit | range | live | description |",
+            "|---|---|---|---|---|---|",
+        ]
         for spec in self:
-            lines.append(f"| `{spec.name}` | `{spec.default!r}` | {spec.unit or '-'} | {spec.allowed()} | "
-                         f"{'no' if spec.read_only else 'yes'} | {spec.description} |")
+            lines.append(
+                f"| `{spec.name}` | `{spec.default!r}` | {spec.unit or '-'} | {spec.allowed()} | "
+                f"{'no' if spec.read_only else 'yes'} | {spec.description} |"
+            )
         return "\n".join(lines)

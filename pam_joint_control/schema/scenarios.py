@@ -1,5 +1,6 @@
 """The named scenarios: the parameter overrides, per node, that turn the default graph into one of
-the paper's experiments."""
+the paper's experiments.
+"""
 
 SCENARIOS = {
     # Fig. 7: torque 6.8 +- 1 N m and stiffness 5 +- 0.5 N m/rad at 1.5 Hz, joint free.
@@ -14,7 +15,7 @@ SCENARIOS = {
     # (muscle 2 vented); no allocator. pam_joint_inspect identify fits the response from the bag.
     "fig5_identification": {
         "reference_generator": {"mode": "open_loop"},
-        "smc_1": {"control_law": "open_loop", "duty_map": "averaging"},   # eq 12 realised exactly
+        "smc_1": {"control_law": "open_loop", "duty_map": "averaging"},  # eq 12 realised exactly
         "smc_2": {"control_law": "open_loop", "duty_map": "averaging"},
         "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
     },

@@ -1,2 +1,3 @@
 """Tools the layers above call before they run: compiling the kernels, generating the reference
-tables of docs/."""
+tables of docs/.
+"""

@@ -5,23 +5,34 @@ so that processes started together wait for one compile instead of each compilin
 
     python -m pam_joint_control.tooling.kernel_warmup
 """
+
 from __future__ import annotations
 
 import os
 
-from pam_joint_control.core.kernels import JIT_ENABLED, KERNEL_CACHE_DIR, KERNEL_CACHE_ROOT, WARM_MARKER, numba
+from pam_joint_control.core.kernels import (
+    JIT_ENABLED,
+    KERNEL_CACHE_DIR,
+    KERNEL_CACHE_ROOT,
+    WARM_MARKER,
+    numba,
+)
 
 
 def prune_old_caches(max_age_s: float = 86400.0) -> list:
     """Remove the cache folders of other kernel versions that no install has used for ``max_age_s``;
-    return them."""
+    return them.
+    """
     import shutil
     import time
+
     removed = []
     if KERNEL_CACHE_DIR is None:
         return removed
     for folder in KERNEL_CACHE_ROOT.glob("kernels-*"):
-        used = [marker.stat().st_mtime for marker in folder.glob("warm-*")] or [folder.stat().st_mtime]
+        used = [marker.stat().st_mtime for marker in folder.glob("warm-*")] or [
+            folder.stat().st_mtime
+        ]
         if folder != KERNEL_CACHE_DIR and time.time() - max(used) > max_age_s:
             shutil.rmtree(folder, ignore_errors=True)
             removed.append(folder)
@@ -37,6 +48,7 @@ def ensure_compiled() -> None:
     if not JIT_ENABLED or KERNEL_CACHE_DIR is None:
         return
     import fcntl
+
     marker = KERNEL_CACHE_DIR / WARM_MARKER
     if not marker.exists():
         KERNEL_CACHE_DIR.mkdir(parents=True, exist_ok=True)
@@ -51,15 +63,17 @@ def ensure_compiled() -> None:
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel the nodes and the batch loop call, with the argument
     types they call it with. One batch run covers every branch of the loop: numba compiles a function
-    whole, and the law, the duty map and the kind of setpoint are values, not types."""
+    whole, and the law, the duty map and the kind of setpoint are values, not types.
+    """
     from pam_joint_control.core.allocator import targets_for_setpoint
-    from pam_joint_control.schema.config_file import default_config
-    from pam_joint_control.core.muscle import MuscleGeometry
     from pam_joint_control.core.force_loop import MuscleForceLoop
+    from pam_joint_control.core.muscle import MuscleGeometry
     from pam_joint_control.core.setpoints import MuscleForceSetpoint
     from pam_joint_control.core.sliding_mode import SlidingModeGains
+    from pam_joint_control.schema.config_file import default_config
     from pam_joint_sim.batch import run_from_config
     from pam_joint_sim.plant import JointPlant, PlantParameters
+
     run_from_config(default_config(), 0.01)
     # What only the nodes call: the plant's object view, the open-loop drive, force setpoints.
     plant = JointPlant(PlantParameters())
@@ -67,18 +81,25 @@ def warm_up() -> None:
     plant.step()
     plant.read_sensors()
     MuscleForceLoop(SlidingModeGains(), MuscleGeometry()).open_loop(0.5, 1e5)
-    targets_for_setpoint(MuscleForceSetpoint((100.0, 50.0), (0.0, 0.0)), 0.0, 400e3, MuscleGeometry())
+    targets_for_setpoint(
+        MuscleForceSetpoint((100.0, 50.0), (0.0, 0.0)), 0.0, 400e3, MuscleGeometry()
+    )
 
 
 def main() -> int:
     if not JIT_ENABLED:
-        print("pam_joint kernels: JIT disabled (numba missing or PAM_JOINT_JIT=0), nothing to compile")
+        print(
+            "pam_joint kernels: JIT disabled (numba missing or PAM_JOINT_JIT=0), nothing to compile"
+        )
         return 0
     import time
+
     started = time.perf_counter()
     ensure_compiled()
-    print(f"pam_joint kernels compiled (or found compiled) in {KERNEL_CACHE_DIR}: {time.perf_counter() - started:.1f} s "
-          f"(numba {numba.__version__})")
+    print(
+        f"pam_joint kernels compiled (or found compiled) in {KERNEL_CACHE_DIR}: {time.perf_counter() - started:.1f} s "
+        f"(numba {numba.__version__})"
+    )
     for folder in prune_old_caches():
         print(f"removed the unused kernel cache {folder}")
     return 0

@@ -7,6 +7,7 @@ controllers' watchdogs and the loop resumes; bad messages at 1 kHz are rejected,
 reported while every invariant holds; SIGTERM ends every node within 2 s; a stopped node tears its
 middleware down only under its DDS domain's teardown lock.
 """
+
 import fcntl
 import signal
 import subprocess
@@ -17,10 +18,10 @@ import numpy as np
 import pytest
 
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
-from pam_joint_control.graph.bringup import CONTROLLER_NODES, Bringup, GraphSpec, NodeProcess
-from pam_joint_control.core.health import ERROR
-from pam_joint_control.ros.node_runtime import TEARDOWN_LOCK_WAIT_S, teardown_lock_path
 from pam_joint_control.analysis.run_metrics import run_signals
+from pam_joint_control.core.health import ERROR
+from pam_joint_control.graph.bringup import CONTROLLER_NODES, Bringup, GraphSpec, NodeProcess
+from pam_joint_control.ros.node_runtime import TEARDOWN_LOCK_WAIT_S, teardown_lock_path
 
 SUPPLY_PA = 400e3
 
@@ -31,7 +32,8 @@ _GRAPHS_STARTED: list = []
 @pytest.fixture(autouse=True)
 def _stop_graphs_left_running():
     """A test that fails before Graph.finish would leave its graph running, in this session's domain,
-    beside the next test's graph (a failed run once fed its stamps to every graph after it): stop it."""
+    beside the next test's graph (a failed run once fed its stamps to every graph after it): stop it.
+    """
     yield
     while _GRAPHS_STARTED:
         _GRAPHS_STARTED.pop().bringup.stop()
@@ -40,8 +42,13 @@ def _stop_graphs_left_running():
 class Graph:
     def __init__(self, tmp_path, duration_s: float, record: bool = True):
         self.bag = tmp_path / "bag"
-        self.bringup = Bringup(GraphSpec(duration_s=duration_s, record=self.bag if record else None,
-                                         log_dir=tmp_path / "logs"))
+        self.bringup = Bringup(
+            GraphSpec(
+                duration_s=duration_s,
+                record=self.bag if record else None,
+                log_dir=tmp_path / "logs",
+            )
+        )
         _GRAPHS_STARTED.append(self)
         self.bringup.start()
         self.wait_for_log("plant_simulator", "stepping started", 60.0)
@@ -79,14 +86,22 @@ class Graph:
 
 def _assert_invariants(bag, injected: bool = False) -> None:
     """Pressure within [0, supply], valves of a muscle never both open (what the plant did), and, unless
-    an injector also published on the duty topics, every duty the controllers sent finite in [0, 1]."""
+    an injector also published on the duty topics, every duty the controllers sent finite in [0, 1].
+    """
     truth = bag.series("plant/true_state")
-    assert truth.column("pressure_1_pa").max() <= SUPPLY_PA and truth.column("pressure_2_pa").max() <= SUPPLY_PA
-    assert truth.column("pressure_1_pa").min() >= 0.0 and truth.column("pressure_2_pa").min() >= 0.0
+    assert (
+        truth.column("pressure_1_pa").max() <= SUPPLY_PA
+        and truth.column("pressure_2_pa").max() <= SUPPLY_PA
+    )
+    assert (
+        truth.column("pressure_1_pa").min() >= 0.0 and truth.column("pressure_2_pa").min() >= 0.0
+    )
     for index in (1, 2):
         # both-open *at the same instant* is counted by the plant (status below); the fractions can
         # both be non-zero in one 1 ms step when a PWM period boundary falls inside it
-        assert (truth.column(f"inlet_{index}_open") <= 1).all() and (truth.column(f"exhaust_{index}_open") <= 1).all()
+        assert (truth.column(f"inlet_{index}_open") <= 1).all() and (
+            truth.column(f"exhaust_{index}_open") <= 1
+        ).all()
         if injected:
             continue
         duties = bag.series(f"muscle_{index}/valve_duty").values
@@ -96,7 +111,9 @@ def _assert_invariants(bag, injected: bool = False) -> None:
     assert status.column("both_open_physical_steps").max() == 0
 
 
-def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(tmp_path, own_domain):
+def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
+    tmp_path, own_domain
+):
     graph = Graph(tmp_path, duration_s=14.0)
     time.sleep(3.0)
     graph.node("smc_2").process.kill()
@@ -108,8 +125,8 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     _assert_invariants(bag)
     status = bag.series("plant/status")
     safe_2 = status.column("muscle_2_safe")
-    assert safe_2.max() == 1.0 and safe_2[-1] == 0.0          # went safe, then rejoined
-    assert status.column("muscle_1_safe").max() == 0.0        # the other muscle never did
+    assert safe_2.max() == 1.0 and safe_2[-1] == 0.0  # went safe, then rejoined
+    assert status.column("muscle_1_safe").max() == 0.0  # the other muscle never did
     assert status.column("command_watchdog_trips")[-1] >= 1
     # Muscle 1 commanded every step, through muscle 2's trip and rejoin (a stall of another node on the way,
     # as a fresh-clone run once saw of the allocator, is caught up on: test_stalled_allocator_...).
@@ -117,24 +134,31 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     missing = np.setdiff1d(np.arange(0, 14_000_000_001, 1_000_000), steps)
     assert missing.size == 0, missing[:5]
     run = run_signals(bag)
-    tail = run.time_s > run.time_s[-1] - 1.0                     # tracking again in the last second
-    error = np.sqrt(np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2))
+    tail = run.time_s > run.time_s[-1] - 1.0  # tracking again in the last second
+    error = np.sqrt(
+        np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2)
+    )
     assert error < 0.1, error
-    assert any(r.node == "/plant_simulator" and r.level == ERROR and "muscle 2" in r.message
-               for r in read_diagnostics(graph.bag))
+    assert any(
+        r.node == "/plant_simulator" and r.level == ERROR and "muscle 2" in r.message
+        for r in read_diagnostics(graph.bag)
+    )
 
 
 def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
     """SIGSTOP the allocator for 1.5 s: the simulator goes on without its steps (lockstep timeouts, valves
     held); once resumed, the allocator works through the queued steps in order, so every step still gets
-    its targets and duties (input_sync's backlog), not only the newest."""
+    its targets and duties (input_sync's backlog), not only the newest.
+    """
     graph = Graph(tmp_path, duration_s=5.0)
     time.sleep(2.0)
     graph.pause("allocator", 1.5)
     graph.finish()
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
-    assert bag.series("plant/status").column("lockstep_timeouts")[-1] >= 1   # the stall did hold up steps
+    assert (
+        bag.series("plant/status").column("lockstep_timeouts")[-1] >= 1
+    )  # the stall did hold up steps
     every_step = np.arange(0, 5_000_000_001, 1_000_000)
     for index in (1, 2):
         for topic in (f"muscle_{index}/target", f"muscle_{index}/valve_duty"):
@@ -159,8 +183,10 @@ def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path, own_d
     assert np.abs(run.signals["true_torque_nm"][settled]).max() < 0.3
     assert np.abs(run.signals["true_stiffness_nm_per_rad"][settled] - 2.0).max() < 0.3
     assert bag.series("plant/status").column("lockstep_timeouts")[-1] == 0
-    assert any(r.node == "/allocator" and r.level == ERROR and "ramping" in r.message
-               for r in read_diagnostics(graph.bag))
+    assert any(
+        r.node == "/allocator" and r.level == ERROR and "ramping" in r.message
+        for r in read_diagnostics(graph.bag)
+    )
 
 
 def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_path):
@@ -172,7 +198,9 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
     records = read_diagnostics(graph.bag)
-    assert any(r.node == "/smc_1" and r.level == ERROR and "watchdog" in r.message for r in records)
+    assert any(
+        r.node == "/smc_1" and r.level == ERROR and "watchdog" in r.message for r in records
+    )
     # Lockstep freezes simulated time while the simulator is stopped, so the controllers' safe
     # commands (stamped with the last step) must not reach the valves, and the loop must go on as if
     # nothing happened: no muscle went safe, tracking as before.
@@ -180,11 +208,13 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
     assert status.column("muscle_1_safe").max() == 0 and status.column("muscle_2_safe").max() == 0
     run = run_signals(bag)
     tail = run.time_s > 2.0
-    error = np.sqrt(np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2))
+    error = np.sqrt(
+        np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2)
+    )
     assert error < 0.05, error
 
 
-INJECTOR = r'''
+INJECTOR = r"""
 import math, sys, time
 import rclpy
 from rclpy.node import Node
@@ -228,12 +258,14 @@ for name, variants in kinds.items():   # each topic: 1000 messages on a 1 kHz sc
         next_due += 0.001
         time.sleep(max(0.0, next_due - time.monotonic()))
     print(name, sent + 1, time.monotonic() - start)
-'''
+"""
 
 
 def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
     graph = Graph(tmp_path, duration_s=14.0)
-    injector = subprocess.run([sys.executable, "-c", INJECTOR], capture_output=True, text=True, timeout=60)
+    injector = subprocess.run(
+        [sys.executable, "-c", INJECTOR], capture_output=True, text=True, timeout=60
+    )
     assert injector.returncode == 0, injector.stderr
     seconds = {line.split()[0]: float(line.split()[2]) for line in injector.stdout.splitlines()}
     assert len(seconds) == 5, seconds
@@ -247,14 +279,21 @@ def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
     _assert_invariants(bag, injected=True)
     records = read_diagnostics(graph.bag)
     for node in ("/allocator", "/smc_1", "/plant_simulator", "/reference_generator"):
-        rejected = [int(r.values.get("rejected_messages", r.values.get("rejected_duty_commands", "0")))
-                    for r in records if r.node == node]
+        rejected = [
+            int(r.values.get("rejected_messages", r.values.get("rejected_duty_commands", "0")))
+            for r in records
+            if r.node == node
+        ]
         assert max(rejected) > 100, (node, rejected[-3:])
-        assert any(r.level == ERROR and "rejecting input" in r.message for r in records if r.node == node), node
+        assert any(
+            r.level == ERROR and "rejecting input" in r.message for r in records if r.node == node
+        ), node
     run = run_signals(bag)
     tail = run.time_s > run.time_s[-1] - 2.0
-    error = np.sqrt(np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2))
-    assert error < 0.05, error            # the loop kept tracking on its good inputs
+    error = np.sqrt(
+        np.mean((run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]) ** 2)
+    )
+    assert error < 0.05, error  # the loop kept tracking on its good inputs
 
 
 def test_sigterm_to_every_node_ends_all_within_2_s(tmp_path):
@@ -268,7 +307,9 @@ def test_sigterm_to_every_node_ends_all_within_2_s(tmp_path):
         process.wait(timeout=10)
     assert time.monotonic() - started < 2.0
     assert all(process.returncode == 0 for process in processes), [p.returncode for p in processes]
-    assert read_bag(graph.bag).series("plant/true_state").stamp_ns.size > 0   # the bag was closed properly
+    assert (
+        read_bag(graph.bag).series("plant/true_state").stamp_ns.size > 0
+    )  # the bag was closed properly
 
 
 STUCK_NODE = """
@@ -292,7 +333,8 @@ raise SystemExit(run_node(StuckInShutdown))
 
 def _start_spinning_node(tmp_path, name: str, source: str):
     """Run ``source`` (a node script that prints "spinning" once it spins) as a process, its output in
-    ``<name>.log``; return (command, process, log path) once it spins."""
+    ``<name>.log``; return (command, process, log path) once it spins.
+    """
     script, log_path = tmp_path / f"{name}.py", tmp_path / f"{name}.log"
     script.write_text(source)
     command = [sys.executable, str(script)]
@@ -304,7 +346,9 @@ def _start_spinning_node(tmp_path, name: str, source: str):
     return command, process, log_path
 
 
-def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(tmp_path, own_domain):
+def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_is_killed(
+    tmp_path, own_domain
+):
     command, process, log_path = _start_spinning_node(tmp_path, "stuck", STUCK_NODE)
     bringup = Bringup(GraphSpec(log_dir=tmp_path / "logs"))
     node = NodeProcess("stuck", "/", command, log_path)
@@ -333,9 +377,12 @@ raise SystemExit(run_node(Quiet))
 
 
 @pytest.mark.parametrize("released_after_s", [1.0, None])
-def test_a_node_tears_its_middleware_down_only_under_the_domain_teardown_lock(tmp_path, released_after_s):
+def test_a_node_tears_its_middleware_down_only_under_the_domain_teardown_lock(
+    tmp_path, released_after_s
+):
     """One participant deleted at a time (node_runtime.one_middleware_teardown_at_a_time): a stopped node waits
-    while another process holds this domain's teardown lock, and goes on by itself if the lock never comes."""
+    while another process holds this domain's teardown lock, and goes on by itself if the lock never comes.
+    """
     _, process, _ = _start_spinning_node(tmp_path, "quiet", QUIET_NODE)
     with open(teardown_lock_path(), "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -343,7 +390,7 @@ def test_a_node_tears_its_middleware_down_only_under_the_domain_teardown_lock(tm
         stopped = time.monotonic()
         if released_after_s is not None:
             with pytest.raises(subprocess.TimeoutExpired):
-                process.wait(timeout=released_after_s)   # waiting for the lock, not ended
+                process.wait(timeout=released_after_s)  # waiting for the lock, not ended
             fcntl.flock(lock, fcntl.LOCK_UN)
             assert process.wait(timeout=5.0) == 0
             assert time.monotonic() - stopped < released_after_s + 2.0

@@ -1,4 +1,5 @@
 """The benchmark floors: the graph layout is the lockstep graph's own, and every floor runs laps."""
+
 import pytest
 
 from pam_joint_control.bench.benchmarks import floor_laps_per_s
@@ -27,7 +28,9 @@ def test_graph_floor_has_the_lockstep_graphs_nodes_topics_and_hops():
         per_step = topic.publisher in layout and readers and "open_loop" not in topic.publisher
         if per_step and topic not in (CLOCK, MUSCLE_FORCE_SETPOINT):
             assert topic.name in sent, topic.name
-            assert {n for n, (inputs, _) in layout.items() if topic.name in inputs} == readers, topic.name
+            assert {n for n, (inputs, _) in layout.items() if topic.name in inputs} == readers, (
+                topic.name
+            )
 
 
 @pytest.mark.parametrize("layout", sorted(FLOOR_LAYOUTS))

@@ -1,4 +1,5 @@
 """The real node graph, each node its own process, in lockstep: tracking, safety, determinism, the bag."""
+
 import os
 import signal
 import subprocess
@@ -7,15 +8,14 @@ import time
 
 import numpy as np
 import pytest
+from conftest import DEMO_DURATION_S as DURATION_S
 
 from pam_joint_control.analysis.bag_reader import read_bag
+from pam_joint_control.analysis.metrics import joint_metrics
+from pam_joint_control.analysis.run_metrics import run_metrics
 from pam_joint_control.graph.bringup import Bringup, GraphSpec
 from pam_joint_control.schema.config_file import default_config
-from pam_joint_control.analysis.run_metrics import run_metrics
-from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_sim.batch import run_from_config
-
-from conftest import DEMO_DURATION_S as DURATION_S
 
 
 def _run(spec: GraphSpec, timeout_s: float = 120.0) -> dict:
@@ -57,31 +57,54 @@ def test_lockstep_graph_equals_the_batch_loop_bit_for_bit(lockstep_bag):
 def test_bag_holds_every_step_of_every_topic(lockstep_bag):
     bag = read_bag(lockstep_bag)
     steps = int(DURATION_S * 1000) + 1
-    for name in ("/joint_states", "/joint_setpoint", "/plant/true_state", "/muscle_1/sensors",
-                 "/muscle_2/sensors", "/muscle_1/target"):
+    for name in (
+        "/joint_states",
+        "/joint_setpoint",
+        "/plant/true_state",
+        "/muscle_1/sensors",
+        "/muscle_2/sensors",
+        "/muscle_1/target",
+    ):
         # A step may be re-sent (byte for byte: step 0 while discovery connects the graph, any step
         # whose duties were late), so count distinct stamps.
         assert np.unique(bag.topics[name].stamp_ns).size == steps, name
-    clock_ticks = np.unique(bag.topics["/clock"].stamp_ns)   # every clock_period_s (0.01 s) of simulated time
+    clock_ticks = np.unique(
+        bag.topics["/clock"].stamp_ns
+    )  # every clock_period_s (0.01 s) of simulated time
     assert np.array_equal(clock_ticks, np.arange(0, steps, 10) * 1_000_000)
-    for index in (1, 2):   # every step; after the last, the hold command of the watchdog and of shutdown
+    for index in (
+        1,
+        2,
+    ):  # every step; after the last, the hold command of the watchdog and of shutdown
         duty = bag.series(f"muscle_{index}/valve_duty")
         assert np.unique(duty.stamp_ns).size == steps
         assert tuple(duty.values[np.argmax(duty.receive_ns)]) == (0.0, 0.0)
     duties = bag.series("muscle_1/valve_duty").values
-    assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()
+    assert ((duties >= 0) & (duties <= 1)).all() and (
+        (duties[:, 0] == 0) | (duties[:, 1] == 0)
+    ).all()
     assert bag.types["/muscle_1/sensors"] == "std_msgs/msg/Float64MultiArray"
 
 
 def test_bringup_stops_every_node_on_sigint(tmp_path):
     """The bringup command itself, Ctrl-C mid-run: every node exits, within the grace period."""
-    command = [sys.executable, "-m", "pam_joint_control.graph.bringup", "--log-dir", str(tmp_path / "logs"),
-               "--record", str(tmp_path / "bag")]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    command = [
+        sys.executable,
+        "-m",
+        "pam_joint_control.graph.bringup",
+        "--log-dir",
+        str(tmp_path / "logs"),
+        "--record",
+        str(tmp_path / "bag"),
+    ]
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     simulator_log = tmp_path / "logs" / "root_plant_simulator.log"
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline and not (
-            simulator_log.exists() and "stepping started" in simulator_log.read_text(errors="replace")):
+        simulator_log.exists() and "stepping started" in simulator_log.read_text(errors="replace")
+    ):
         time.sleep(0.1)
     time.sleep(1.0)
     started = time.monotonic()
@@ -91,21 +114,33 @@ def test_bringup_stops_every_node_on_sigint(tmp_path):
     assert time.monotonic() - started < 10.0
     assert "stop requested" in output
     assert read_bag(tmp_path / "bag").series("plant/true_state").stamp_ns.size > 0
-    leftovers = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    leftovers = subprocess.run(
+        ["pgrep", "-f", str(tmp_path)], capture_output=True, text=True
+    ).stdout.split()
     assert [p for p in leftovers if int(p) != os.getpid()] == []
 
 
 def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     """Real time: the simulator steps on the wall clock (stamps are wall time) and stays safe."""
     import json
+
     summary_path = tmp_path / "summary.json"
-    _run(GraphSpec(clock_mode="realtime", duration_s=2.0, record=tmp_path / "bag", log_dir=tmp_path / "logs",
-                   overrides={"smc_1": {"switching_gain": 0.2},
-                              "plant_simulator": {"summary_path": str(summary_path)}}))
+    _run(
+        GraphSpec(
+            clock_mode="realtime",
+            duration_s=2.0,
+            record=tmp_path / "bag",
+            log_dir=tmp_path / "logs",
+            overrides={
+                "smc_1": {"switching_gain": 0.2},
+                "plant_simulator": {"summary_path": str(summary_path)},
+            },
+        )
+    )
     bag = read_bag(tmp_path / "bag")
     truth = bag.series("plant/true_state")
-    assert truth.stamp_ns.min() > 1_600_000_000 * 10**9          # wall-clock stamps, not simulated time
-    assert (np.diff(np.unique(truth.stamp_ns)) % 1_000_000 == 0).all()   # samples on the 1 ms grid
+    assert truth.stamp_ns.min() > 1_600_000_000 * 10**9  # wall-clock stamps, not simulated time
+    assert (np.diff(np.unique(truth.stamp_ns)) % 1_000_000 == 0).all()  # samples on the 1 ms grid
     summary = json.loads(summary_path.read_text())
     # The plant keeps wall time even when a tick comes late (it steps the missed periods). Its samples are
     # stamped grid origin + plant time, so a plant falling behind (2 s simulated in 2 s / (achieved rate /
@@ -118,46 +153,79 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     stamps, first = np.unique(truth.stamp_ns, return_index=True)
     gap_s = (truth.receive_ns[first] - stamps) * 1e-9
     assert np.median(gap_s[-400:]) - np.median(gap_s[500:900]) == pytest.approx(0.0, abs=0.05)
-    timing = summary["realtime"]   # periods: those with a commanding muscle (a watchdog trip leaves some out)
+    timing = summary[
+        "realtime"
+    ]  # periods: those with a commanding muscle (a watchdog trip leaves some out)
     assert 0 < timing["periods"] <= 2000
     assert timing["skipped_periods"] <= timing["late_periods"] <= timing["periods"]
     assert "/clock" not in bag.topics or bag.topics["/clock"].stamp_ns.size == 0
     assert truth.column("pressure_1_pa").max() <= 400e3
     for index in (1, 2):
         duties = bag.series(f"muscle_{index}/valve_duty").values
-        assert ((duties >= 0) & (duties <= 1)).all() and ((duties[:, 0] == 0) | (duties[:, 1] == 0)).all()
+        assert ((duties >= 0) & (duties <= 1)).all() and (
+            (duties[:, 0] == 0) | (duties[:, 1] == 0)
+        ).all()
     assert "switching_gain: 0.2" in (tmp_path / "logs" / "root_smc_1.params.yaml").read_text()
 
 
 def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
     """Composed, messages take the in-process route; a recorder outside matches every topic, so they go
-    through the middleware instead and the bag still has every step."""
-    _run(GraphSpec(duration_s=1.0, composed=True, record=tmp_path / "bag", log_dir=tmp_path / "logs"))
+    through the middleware instead and the bag still has every step.
+    """
+    _run(
+        GraphSpec(
+            duration_s=1.0, composed=True, record=tmp_path / "bag", log_dir=tmp_path / "logs"
+        )
+    )
     bag = read_bag(tmp_path / "bag")
-    for name in ("/joint_states", "/joint_setpoint", "/muscle_1/sensors", "/muscle_2/target",
-                 "/muscle_1/valve_duty", "/plant/true_state"):
+    for name in (
+        "/joint_states",
+        "/joint_setpoint",
+        "/muscle_1/sensors",
+        "/muscle_2/target",
+        "/muscle_1/valve_duty",
+        "/plant/true_state",
+    ):
         assert np.unique(bag.topics[name].stamp_ns).size == 1001, name
 
 
 @pytest.mark.parametrize("layout", ["composed", "controllers_composed"])
 def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout):
-    """bringup --composed (every node in one process and one loop) and --composed-controllers (the
-    controllers in one, the simulator in another): the same steps as the batch loop."""
+    """Bringup --composed (every node in one process and one loop) and --composed-controllers (the
+    controllers in one, the simulator in another): the same steps as the batch loop.
+    """
     import json
+
     summary = tmp_path / "summary.json"
-    _run(GraphSpec(duration_s=2.0, log_dir=tmp_path / "logs", **{layout: True},
-                   overrides={"plant_simulator": {"summary_path": str(summary)}}))
+    _run(
+        GraphSpec(
+            duration_s=2.0,
+            log_dir=tmp_path / "logs",
+            **{layout: True},
+            overrides={"plant_simulator": {"summary_path": str(summary)}},
+        )
+    )
     result = json.loads(summary.read_text())
     batch = run_from_config(default_config(), 2.0)
     assert result["steps"] == 2000 and result["lockstep_timeouts"] == 0
     # While it stepped, no node's clock fell behind the stamps: nothing refused as from the future, no
     # watchdog tripped (after the simulator's end the controllers' sensor watchdogs rightly do).
-    lines = [line for path in (tmp_path / "logs").glob("*.log") for line in path.read_text().splitlines()
-             if line.startswith("[")]
-    stamp = lambda line: float(line.split("] [")[1])   # noqa: E731   "[LEVEL] [seconds] [node]: ..."
+    lines = [
+        line
+        for path in (tmp_path / "logs").glob("*.log")
+        for line in path.read_text().splitlines()
+        if line.startswith("[")
+    ]
+    stamp = lambda line: float(line.split("] [")[1])  # noqa: E731   "[LEVEL] [seconds] [node]: ..."
     ended = max(stamp(line) for line in lines if "plant_simulator: 2000 steps" in line)
     stepping = [line for line in lines if stamp(line) <= ended]
-    assert not [line for line in stepping if any(text in line for text in (
-        "stamp too far in the future", "no sensor data", "no setpoint"))]
+    assert not [
+        line
+        for line in stepping
+        if any(
+            text in line
+            for text in ("stamp too far in the future", "no sensor data", "no setpoint")
+        )
+    ]
     assert result["final_pressures_pa"] == [batch.columns["p1"][-1], batch.columns["p2"][-1]]
     assert result["final_angle_rad"] == batch.columns["angle"][-1]

@@ -3,6 +3,7 @@
 "In flight" is bounded at 50 ms: every message published more than 50 ms before the
 signal must be in the bag; those published later may or may not be.
 """
+
 import json
 import signal
 import subprocess
@@ -16,7 +17,8 @@ from pam_joint_control.analysis.bag_reader import read_bag
 IN_FLIGHT_S = 0.050
 NAMESPACE = "/recorder_test"
 
-PUBLISHER = r'''
+PUBLISHER = (
+    r"""
 import json, sys, time
 import rclpy
 from rclpy.node import Node
@@ -41,12 +43,25 @@ while time.monotonic() - start < float(sys.argv[1]):
 open(sys.argv[2], "w").write(json.dumps(sent))
 node.destroy_node()
 rclpy.shutdown()
-''' % NAMESPACE
+"""
+    % NAMESPACE
+)
 
 
 def _recorder(bag, *extra):
-    command = [sys.executable, "-m", "pam_joint_control.nodes.recorder", "--ros-args", "-r", f"__ns:={NAMESPACE}",
-               "-p", f"bag_path:={bag}", "-p", "topics:=joint_setpoint", *extra]
+    command = [
+        sys.executable,
+        "-m",
+        "pam_joint_control.nodes.recorder",
+        "--ros-args",
+        "-r",
+        f"__ns:={NAMESPACE}",
+        "-p",
+        f"bag_path:={bag}",
+        "-p",
+        "topics:=joint_setpoint",
+        *extra,
+    ]
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -54,10 +69,13 @@ def _recorder(bag, *extra):
 def test_stopped_mid_run_the_bag_holds_everything_sent_before(tmp_path, signum):
     bag = tmp_path / "bag"
     recorder = _recorder(bag)
-    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER, "4.0", str(tmp_path / "sent.json")],
-                                 stdout=subprocess.PIPE, text=True)
-    assert publisher.stdout.readline().strip() == "publishing"   # matched with the recorder
-    time.sleep(2.0)                     # 2 s of the 4 s of 1 kHz publishing
+    publisher = subprocess.Popen(
+        [sys.executable, "-c", PUBLISHER, "4.0", str(tmp_path / "sent.json")],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert publisher.stdout.readline().strip() == "publishing"  # matched with the recorder
+    time.sleep(2.0)  # 2 s of the 4 s of 1 kHz publishing
     signalled_ns = time.time_ns()
     recorder.send_signal(signum)
     output, _ = recorder.communicate(timeout=10)
@@ -69,11 +87,13 @@ def test_stopped_mid_run_the_bag_holds_everything_sent_before(tmp_path, signum):
 
     sent = json.loads((tmp_path / "sent.json").read_text())
     before = [i for i, t in enumerate(sent) if t < signalled_ns - IN_FLIGHT_S * 1e9]
-    assert len(before) > 1000           # the signal really came mid-run
+    assert len(before) > 1000  # the signal really came mid-run
     recorded = read_bag(bag).series(f"{NAMESPACE}/joint_setpoint")
     indices = set(recorded.column("torque_nm").astype(int))
     missing = [i for i in before if i not in indices]
-    assert missing == [], f"{len(missing)} of {len(before)} messages sent before the signal are missing"
+    assert missing == [], (
+        f"{len(missing)} of {len(before)} messages sent before the signal are missing"
+    )
 
 
 def test_refuses_to_overwrite_unless_told(tmp_path):

@@ -1,5 +1,7 @@
 """`make reproduce`, shortened (--quick): every experiment runs, through the graph where the report says so,
-and the report, figures and results agree with each other."""
+and the report, figures and results agree with each other.
+"""
+
 import json
 import re
 
@@ -38,15 +40,20 @@ def test_identification_from_the_bag_matches_the_plant(quick_run):
         assert abs(identified[f"{name}_time_constant_error_pct"]) < 10.0
         assert abs(identified[f"{name}_valve_delay_error_pct"]) < 10.0
     assert identified["pressure_gain"] == pytest.approx(400e3, rel=0.05)
-    assert identified["batch_equals_graph"]   # the lockstep graph is the batch loop, also open loop
+    assert identified["batch_equals_graph"]  # the lockstep graph is the batch loop, also open loop
 
 
 def test_report_shows_every_figure_and_they_exist(quick_run):
     out, results = quick_run
     report = (out / "REPORT.md").read_text()
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
-    assert {"feasibility.png", "identification_bode.png", "bandwidth.png", "fig6_force/forces.png",
-            "fig7_torque_stiffness/torque_stiffness.png"} <= set(images)
+    assert {
+        "feasibility.png",
+        "identification_bode.png",
+        "bandwidth.png",
+        "fig6_force/forces.png",
+        "fig7_torque_stiffness/torque_stiffness.png",
+    } <= set(images)
     for image in images:
         assert (out / image).stat().st_size > 10_000
     assert f"{results['torque_stiffness']['torque_rms_error_pct']:.2f} %" in report
@@ -54,9 +61,17 @@ def test_report_shows_every_figure_and_they_exist(quick_run):
 
 def test_inspector_identifies_from_the_bag_alone(quick_run, tmp_path, capsys):
     out, results = quick_run
-    assert inspector.main(["identify", str(out / "fig5_identification" / "bag"), "--out", str(tmp_path)]) == 0
+    assert (
+        inspector.main(
+            ["identify", str(out / "fig5_identification" / "bag"), "--out", str(tmp_path)]
+        )
+        == 0
+    )
     summary = json.loads((tmp_path / "identification.json").read_text())
-    assert summary["pressure_time_constant_s"] == results["identification"]["pressure_time_constant_s"]
+    assert (
+        summary["pressure_time_constant_s"]
+        == results["identification"]["pressure_time_constant_s"]
+    )
     assert (tmp_path / "identification_bode.png").stat().st_size > 10_000
     assert inspector.main(["identify", str(out / "fig6_force" / "bag")]) == 2
     assert "excitation missing" in capsys.readouterr().err

@@ -1,4 +1,5 @@
 """The compiled kernels compute exactly what their Python source computes."""
+
 import json
 import os
 import subprocess
@@ -28,21 +29,36 @@ print(json.dumps({"time_s": [v.hex() for v in result.time_s],
 
 def _run(law: str, duty_map: str, scenario: str, jit: bool) -> dict:
     environment = {**os.environ, "PAM_JOINT_JIT": "1" if jit else "0"}
-    completed = subprocess.run([sys.executable, "-c", RUN, law, duty_map, scenario, "0.06"], env=environment,
-                               capture_output=True, text=True, timeout=300, check=True)
+    completed = subprocess.run(
+        [sys.executable, "-c", RUN, law, duty_map, scenario, "0.06"],
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
     return json.loads(completed.stdout)
 
 
-@pytest.mark.skipif(not JIT_ENABLED, reason="numba missing or PAM_JOINT_JIT=0: nothing compiled to compare")
-@pytest.mark.parametrize("law, duty_map, scenario", [("sliding_mode", "averaging", "fig7_torque_stiffness"),
-                                                     ("pid", "paper", "fig7_torque_stiffness"),
-                                                     ("sliding_mode", "averaging", "fig6_force")])   # force targets
+@pytest.mark.skipif(
+    not JIT_ENABLED, reason="numba missing or PAM_JOINT_JIT=0: nothing compiled to compare"
+)
+@pytest.mark.parametrize(
+    "law, duty_map, scenario",
+    [
+        ("sliding_mode", "averaging", "fig7_torque_stiffness"),
+        ("pid", "paper", "fig7_torque_stiffness"),
+        ("sliding_mode", "averaging", "fig6_force"),
+    ],
+)  # force targets
 def test_compiled_batch_loop_equals_the_interpreted_one_bit_for_bit(law, duty_map, scenario):
-    compiled, interpreted = _run(law, duty_map, scenario, True), _run(law, duty_map, scenario, False)
-    assert compiled.pop("jit") is True and interpreted.pop("jit") is False   # the switch did switch
+    compiled, interpreted = (
+        _run(law, duty_map, scenario, True),
+        _run(law, duty_map, scenario, False),
+    )
+    assert compiled.pop("jit") is True and interpreted.pop("jit") is False  # the switch did switch
     assert compiled.keys() == interpreted.keys()
     for name in compiled:
         assert compiled[name] == interpreted[name], name
     duties = np.array([float.fromhex(v) for v in compiled["inlet_1"]])
-    assert duties.max() > 0.0   # the loop did drive the valves
-
+    assert duties.max() > 0.0  # the loop did drive the valves

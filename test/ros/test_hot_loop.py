@@ -1,4 +1,5 @@
 """HotLoop with a real rclpy node in this process (domain and loopback from conftest)."""
+
 import time
 
 import pytest
@@ -8,8 +9,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.cdr import serialize_clock
+from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import CLOCK, VALVE_DUTY_LAYOUT, muscle_topics
 
 
@@ -33,7 +34,8 @@ def node_and_executor():
 
 def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executor):
     """A watchdog must not call an input missing that already waits in the queue (after this machine
-    stalled, say): the loop takes what is ready before it runs the periodic callbacks."""
+    stalled, say): the loop takes what is ready before it runs the periodic callbacks.
+    """
     node, executor = node_and_executor
     topic = muscle_topics(1)["valve_duty"]
     received, seen_by_watchdog = [], []
@@ -44,7 +46,7 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executo
     while subscription.get_publisher_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.01)
     publisher.publish(VALVE_DUTY_LAYOUT.serialize(1, (0.5, 0.0)))
-    time.sleep(0.3)   # delivered into the subscription's queue, not taken
+    time.sleep(0.3)  # delivered into the subscription's queue, not taken
     loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
     assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
     assert seen_by_watchdog[0] == 1
@@ -62,7 +64,8 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executo
 
 def test_in_process_messages_reach_every_reader_decoded_once_per_message(node_and_executor):
     """Composed: the same serialized /clock goes to several readers that want messages; each gets its
-    value, and a later message its own."""
+    value, and a later message its own.
+    """
     node, executor = node_and_executor
     decoded_a, decoded_b, raw = [], [], []
     loop = HotLoop(node)
@@ -78,13 +81,16 @@ def test_in_process_messages_reach_every_reader_decoded_once_per_message(node_an
     assert raw == [serialize_clock(1_000), serialize_clock(2_000)]
 
 
-def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_waits(node_and_executor):
+def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_waits(
+    node_and_executor,
+):
     """A composed real-time tick publishes the sensors in process: their readers run at once, not at the
-    loop's next wake-up (a period later, which made a composed graph's duties late)."""
+    loop's next wake-up (a period later, which made a composed graph's duties late).
+    """
     node, executor = node_and_executor
     topic = muscle_topics(1)["valve_duty"]
     received_at, published_at = [], []
-    loop = HotLoop(node, service_period_s=10.0)   # no executor spin to wake the loop meanwhile
+    loop = HotLoop(node, service_period_s=10.0)  # no executor spin to wake the loop meanwhile
     loop.subscribe(topic, lambda _data: received_at.append(time.monotonic()), raw=True)
     publisher = create_publisher(node, topic)
     assert loop.connect_in_process([node]) == 1
@@ -93,35 +99,44 @@ def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_wa
         if not published_at:
             published_at.append(time.monotonic())
             publisher.publish(VALVE_DUTY_LAYOUT.serialize(1, (0.5, 0.0)))
+
     loop.every(0.5, tick)
     assert loop.run(executor, _Stop(), until=lambda: bool(received_at), timeout_s=5.0)
-    assert received_at[0] - published_at[0] < 0.25   # the next periodic wake-up is 0.5 s later
+    assert received_at[0] - published_at[0] < 0.25  # the next periodic wake-up is 0.5 s later
 
 
 def test_a_sim_time_clock_follows_each_tick_in_the_loop_not_at_the_executor_spin():
     """serve_clock_of: the node's TimeSource subscription is served by the loop (the executor, spun every
     service period, ran one callback per spin and let clocks fall behind); a /clock subscription the loop
-    serves already (the recorder's own) is not served twice."""
+    serves already (the recorder's own) is not served twice.
+    """
     context = Context()
     rclpy.init(context=context)
-    node = rclpy.create_node("hot_loop_clock_test", context=context,
-                             parameter_overrides=[Parameter("use_sim_time", value=True)])
+    node = rclpy.create_node(
+        "hot_loop_clock_test",
+        context=context,
+        parameter_overrides=[Parameter("use_sim_time", value=True)],
+    )
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
-        loop = HotLoop(node, service_period_s=10.0)   # the executor spins once, at the start
+        loop = HotLoop(node, service_period_s=10.0)  # the executor spins once, at the start
         recorded = []
         loop.subscribe(CLOCK, lambda data, _info: recorded.append(data), raw=True, with_info=True)
-        assert loop.serve_clock_of(node) == 1          # the TimeSource's, not the recorded one again
+        assert loop.serve_clock_of(node) == 1  # the TimeSource's, not the recorded one again
         publisher = create_publisher(node, CLOCK)
         deadline = time.monotonic() + 10.0
         while publisher.get_subscription_count() < 2 and time.monotonic() < deadline:
             time.sleep(0.01)
-        loop.run(executor, _Stop(), timeout_s=0.05)    # past the first spin
+        loop.run(executor, _Stop(), timeout_s=0.05)  # past the first spin
         for stamp_ns in (3_000_000_000, 4_000_000_000):
             publisher.publish(serialize_clock(stamp_ns))
-            assert loop.run(executor, _Stop(), until=lambda: node.get_clock().now().nanoseconds == stamp_ns,
-                            timeout_s=5.0)
+            assert loop.run(
+                executor,
+                _Stop(),
+                until=lambda: node.get_clock().now().nanoseconds == stamp_ns,
+                timeout_s=5.0,
+            )
         assert len(recorded) == 2
     finally:
         executor.shutdown()

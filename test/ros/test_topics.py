@@ -1,11 +1,18 @@
 """Array layouts: stamp and values survive a round trip; another layout is refused."""
+
 import math
+
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
-from pam_joint_msgs_py.topics import (MUSCLE_TARGET_LAYOUT, VALVE_DUTY_LAYOUT, LayoutError, all_topics,
-                                      markdown_table)
+from pam_joint_msgs_py.topics import (
+    MUSCLE_TARGET_LAYOUT,
+    VALVE_DUTY_LAYOUT,
+    LayoutError,
+    all_topics,
+    markdown_table,
+)
 
 
 def test_round_trip_through_cdr():
@@ -29,8 +36,17 @@ def test_other_layout_or_length_is_refused():
         VALVE_DUTY_LAYOUT.unpack(message)
 
 
-@pytest.mark.parametrize("seconds, nanoseconds", [
-    (float("nan"), 0.0), (0.0, float("nan")), (float("inf"), 0.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 1e9)])
+@pytest.mark.parametrize(
+    "seconds, nanoseconds",
+    [
+        (float("nan"), 0.0),
+        (0.0, float("nan")),
+        (float("inf"), 0.0),
+        (-1.0, 0.0),
+        (0.0, -1.0),
+        (0.0, 1e9),
+    ],
+)
 def test_serialized_message_with_an_invalid_stamp_is_refused(seconds, nanoseconds):
     """The bytes path (what the nodes subscribe to) checks the stamp as the message path does."""
     message = VALVE_DUTY_LAYOUT.pack(0, (0.1, 0.0))
@@ -41,7 +57,9 @@ def test_serialized_message_with_an_invalid_stamp_is_refused(seconds, nanosecond
 
 def test_serialized_message_at_the_stamp_bounds_is_read():
     for stamp_ns in (0, 999_999_999, 4_000_000_000 * 1_000_000_000 + 999_999_999):
-        assert VALVE_DUTY_LAYOUT.deserialize(VALVE_DUTY_LAYOUT.serialize(stamp_ns, (0.1, 0.0))) == (stamp_ns, (0.1, 0.0))
+        assert VALVE_DUTY_LAYOUT.deserialize(
+            VALVE_DUTY_LAYOUT.serialize(stamp_ns, (0.1, 0.0))
+        ) == (stamp_ns, (0.1, 0.0))
 
 
 def test_topic_names_are_relative_except_clock():
@@ -59,7 +77,10 @@ def test_direct_serialization_equals_rclpy_serialization():
         reference = serialize_message(layout.pack(98_765_432_101, values))
         assert len(ours) == len(reference)
         assert deserialize_message(ours, Float64MultiArray) == layout.pack(98_765_432_101, values)
-        assert layout.unpack(deserialize_message(ours, Float64MultiArray)) == (98_765_432_101, values)
+        assert layout.unpack(deserialize_message(ours, Float64MultiArray)) == (
+            98_765_432_101,
+            values,
+        )
 
 
 def test_direct_cdr_equals_rclpy_for_the_standard_messages():
@@ -74,11 +95,14 @@ def test_direct_cdr_equals_rclpy_for_the_standard_messages():
     assert deserialize_message(serialize_clock(stamp_ns), Clock).clock.nanosec == 345
     joint = JointStateCodec("", "joint")
     message = deserialize_message(joint.serialize(stamp_ns, 0.1, -0.2, 6.8), JointState)
-    assert (list(message.name), list(message.position), list(message.velocity), list(message.effort)) == (
-        ["joint"], [0.1], [-0.2], [6.8])
+    assert (
+        list(message.name),
+        list(message.position),
+        list(message.velocity),
+        list(message.effort),
+    ) == (["joint"], [0.1], [-0.2], [6.8])
     assert joint.parse(joint.serialize(stamp_ns, 0.1, -0.2, 6.8)) == (stamp_ns, 0.1, -0.2, 6.8)
     several = JointState()
     several.name, several.position, several.velocity = ["elbow", "wrist"], [0.3, 0.4], []
     stamp, position, velocity, effort = joint.parse(serialize_message(several))
     assert (stamp, position) == (0, 0.3) and math.isnan(velocity) and math.isnan(effort)
-

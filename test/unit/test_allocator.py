@@ -1,12 +1,22 @@
 """Eq 7-11 by hand, the round trip through eq 5-6, and the projection onto the feasible set."""
+
 import math
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from pam_joint_control.core.allocator import (allocate, allocate_pressures, muscle_force_targets,
-                                         pressure_rates_for_setpoint_rates)
-from pam_joint_control.core.muscle import MuscleGeometry, joint_torque_and_stiffness, muscle_lengths
+from pam_joint_control.core.allocator import (
+    allocate,
+    allocate_pressures,
+    muscle_force_targets,
+    pressure_rates_for_setpoint_rates,
+)
+from pam_joint_control.core.muscle import (
+    MuscleGeometry,
+    joint_torque_and_stiffness,
+    muscle_lengths,
+)
 
 G = MuscleGeometry()
 PS = 400e3
@@ -51,7 +61,9 @@ def test_torque_beyond_supply_is_clamped_to_the_reachable_maximum():
 
 def test_singular_q_both_muscles_fully_contracted():
     geometry = MuscleGeometry(working_length_m=0.24 / math.sqrt(3) - 0.01)
-    pressures, torque_clamped, _ = allocate_pressures(1.0, 2.0, muscle_lengths(0.0, geometry), PS, geometry)
+    pressures, torque_clamped, _ = allocate_pressures(
+        1.0, 2.0, muscle_lengths(0.0, geometry), PS, geometry
+    )
     assert torque_clamped
     assert all(0.0 <= p <= PS for p in pressures)
 

@@ -1,11 +1,18 @@
 """Eq 12, the paper's map (eq 13) and the exact averaging map (docs/design.md 2.3)."""
+
 import math
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from pam_joint_control.core.duty_maps import (DUTY_MAPS, average_pressure_rate, averaging_duty_map,
-                                         compensate_valve_delays, paper_duty_map)
+from pam_joint_control.core.duty_maps import (
+    DUTY_MAPS,
+    average_pressure_rate,
+    averaging_duty_map,
+    compensate_valve_delays,
+    paper_duty_map,
+)
 
 PS = 400e3
 TAU = 0.1
@@ -16,9 +23,9 @@ def test_average_model_eq12():
 
 
 def test_paper_map_eq13_by_hand():
-    assert paper_duty_map(0.5, 100e3, PS) == (0.5, 0.0)          # P < u Ps: fill at u
-    assert paper_duty_map(0.2, 100e3, PS) == (0.0, pytest.approx(0.8))   # P > u Ps: vent at 1 - u
-    assert paper_duty_map(0.25, 100e3, PS) == (0.0, 0.0)         # equal: hold
+    assert paper_duty_map(0.5, 100e3, PS) == (0.5, 0.0)  # P < u Ps: fill at u
+    assert paper_duty_map(0.2, 100e3, PS) == (0.0, pytest.approx(0.8))  # P > u Ps: vent at 1 - u
+    assert paper_duty_map(0.25, 100e3, PS) == (0.0, 0.0)  # equal: hold
 
 
 def test_averaging_map_by_hand():
@@ -33,11 +40,16 @@ def test_averaging_map_reproduces_eq12_on_average(control, pressure):
     """Fill at d1 averages eq 4 to d1 (Ps - P)/tau; vent at d2 to -d2 P/tau: both equal eq 12."""
     inlet, exhaust = averaging_duty_map(control, pressure, PS)
     averaged = (inlet * (PS - pressure) - exhaust * pressure) / TAU
-    assert averaged == pytest.approx(average_pressure_rate(pressure, control, PS, TAU), rel=1e-9, abs=1e-6)
+    assert averaged == pytest.approx(
+        average_pressure_rate(pressure, control, PS, TAU), rel=1e-9, abs=1e-6
+    )
 
 
-@given(st.sampled_from(sorted(DUTY_MAPS)), st.floats(allow_nan=True, allow_infinity=True),
-       st.floats(-1e6, 1e6))
+@given(
+    st.sampled_from(sorted(DUTY_MAPS)),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e6, 1e6),
+)
 def test_maps_never_open_both_valves_and_stay_in_unit_interval(name, control, pressure):
     inlet, exhaust = DUTY_MAPS[name](control if math.isfinite(control) else 0.0, pressure, PS)
     assert 0.0 <= inlet <= 1.0 and 0.0 <= exhaust <= 1.0

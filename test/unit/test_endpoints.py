@@ -1,5 +1,7 @@
 """The in-process route of a composed graph (endpoints.ContractPublisher): local while every matched
-reader is local, through the middleware as soon as one is not."""
+reader is local, through the middleware as soon as one is not.
+"""
+
 from pam_joint_msgs_py.endpoints import ContractPublisher
 
 
@@ -16,7 +18,7 @@ class StubPublisher:
 
     @property
     def handle(self):
-        """rclpy's is the rcl publisher, which answers get_subscription_count itself."""
+        """Rclpy's is the rcl publisher, which answers get_subscription_count itself."""
         return self
 
     def publish(self, message) -> None:
@@ -28,7 +30,7 @@ def test_without_a_route_every_message_goes_through_the_middleware():
     publisher = ContractPublisher(stub)
     publisher.publish(b"a")
     assert stub.sent == [b"a"] and not publisher.routed_in_process
-    assert publisher.topic_name == "/joint_states"   # the rest is the rclpy publisher's
+    assert publisher.topic_name == "/joint_states"  # the rest is the rclpy publisher's
 
 
 def test_routed_messages_stay_local_until_a_reader_outside_matches_then_stay_on_the_middleware():
@@ -38,10 +40,12 @@ def test_routed_messages_stay_local_until_a_reader_outside_matches_then_stay_on_
     publisher.route_in_process(2, delivered.append)
     publisher.publish(b"1")
     assert delivered == [b"1"] and stub.sent == []
-    stub.matched = 3                       # a recorder (or ros2 topic echo) matched
+    stub.matched = 3  # a recorder (or ros2 topic echo) matched
     publisher.publish(b"2")
-    assert delivered == [b"1"] and stub.sent == [b"2"]   # once, through the middleware, to all readers
-    stub.matched = 2                       # it left again; "2" may still wait in a local reader's queue
+    assert delivered == [b"1"] and stub.sent == [
+        b"2"
+    ]  # once, through the middleware, to all readers
+    stub.matched = 2  # it left again; "2" may still wait in a local reader's queue
     publisher.publish(b"3")
-    assert delivered == [b"1"] and stub.sent == [b"2", b"3"]   # so "3" cannot overtake it
+    assert delivered == [b"1"] and stub.sent == [b"2", b"3"]  # so "3" cannot overtake it
     assert not publisher.routed_in_process

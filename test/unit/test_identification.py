@@ -1,14 +1,21 @@
 """Frequency response and first-order-plus-delay fit (identification.py), the stepped sine that feeds them,
-and the same pipeline on the plant itself (core objects, no ROS)."""
+and the same pipeline on the plant itself (core objects, no ROS).
+"""
+
 import math
 
 import numpy as np
 import pytest
 
-from pam_joint_control.analysis.identification import (FirstOrderPlusDelay, FrequencyResponse, fit_first_order_plus_delay,
-                                              frequency_response, sine_component)
-from pam_joint_control.core.muscle import MuscleGeometry
+from pam_joint_control.analysis.identification import (
+    FirstOrderPlusDelay,
+    FrequencyResponse,
+    fit_first_order_plus_delay,
+    frequency_response,
+    sine_component,
+)
 from pam_joint_control.core.force_loop import MuscleForceLoop
+from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.core.references import SteppedSine, make_reference, measurement_frequency_hz
 from pam_joint_control.core.sliding_mode import SlidingModeGains
 from pam_joint_sim.plant import JointPlant, LoadParameters, PlantParameters
@@ -35,7 +42,7 @@ def test_frequency_response_of_sampled_signals_groups_by_measured_frequency():
     truth = FirstOrderPlusDelay(2.0, 0.05, 0.01, 0.0)
     t = np.arange(0.0, 8.0, 1e-3)
     frequencies = np.where(t < 4.0, 0.5, 2.0)
-    frequencies[(t > 3.9) & (t < 4.0)] = 0.0          # settling samples are not measured
+    frequencies[(t > 3.9) & (t < 4.0)] = 0.0  # settling samples are not measured
     u = np.sin(2 * np.pi * frequencies * t)
     g = truth.response(frequencies)
     y = 1.0 + np.abs(g) * np.sin(2 * np.pi * frequencies * t + np.angle(g))
@@ -55,20 +62,26 @@ def test_fit_refuses_what_is_not_a_lag():
 def test_stepped_sine_steps_are_whole_periods_start_at_phase_zero_and_are_flagged():
     sweep = make_reference("stepped_sine", 0.75, 0.1, 0.1, 5.0, 0.5, 0.0, 9, 0.5, 2.0)
     assert isinstance(sweep, SteppedSine)
-    assert sweep.steps[0].frequency_hz == pytest.approx(0.1) and sweep.steps[-1].frequency_hz == pytest.approx(5.0)
+    assert sweep.steps[0].frequency_hz == pytest.approx(0.1) and sweep.steps[
+        -1
+    ].frequency_hz == pytest.approx(5.0)
     for step in sweep.steps:
         periods = (step.end_s - step.measure_start_s) * step.frequency_hz
         assert periods == pytest.approx(round(periods)) and round(periods) >= 1
         assert step.end_s - step.measure_start_s >= 2.0 - 1e-9 or round(periods) == 1
-        assert sweep.value(step.start_s) == pytest.approx(0.75)          # phase zero at every switch
-        assert sweep.value(step.end_s - 1e-9) == pytest.approx(sweep.value(step.measure_start_s), abs=1e-6)
-        assert measurement_frequency_hz(sweep, step.start_s + 0.25) == 0.0   # settling
+        assert sweep.value(step.start_s) == pytest.approx(0.75)  # phase zero at every switch
+        assert sweep.value(step.end_s - 1e-9) == pytest.approx(
+            sweep.value(step.measure_start_s), abs=1e-6
+        )
+        assert measurement_frequency_hz(sweep, step.start_s + 0.25) == 0.0  # settling
         assert measurement_frequency_hz(sweep, step.measure_start_s + 1e-6) == step.frequency_hz
     assert sweep.value(0.2) == sweep.value(sweep.end_s + 1.0) == 0.75
     assert measurement_frequency_hz(sweep, sweep.end_s + 1.0) == 0.0
     # analytic rate matches a finite difference
     t = sweep.steps[3].start_s + 0.3
-    assert sweep.rate(t) == pytest.approx((sweep.value(t + 1e-7) - sweep.value(t - 1e-7)) / 2e-7, rel=1e-5)
+    assert sweep.rate(t) == pytest.approx(
+        (sweep.value(t + 1e-7) - sweep.value(t - 1e-7)) / 2e-7, rel=1e-5
+    )
 
 
 def test_zero_sweep_frequency_does_not_stall():
@@ -99,6 +112,11 @@ def test_open_loop_drive_identifies_the_plant_tau():
 
 def test_open_loop_command_holds_on_nonfinite_input():
     loop = MuscleForceLoop(SlidingModeGains(), MuscleGeometry())
-    assert (loop.open_loop(float("nan"), 1e5).inlet_duty, loop.open_loop(float("nan"), 1e5).exhaust_duty) == (0, 0)
+    assert (
+        loop.open_loop(float("nan"), 1e5).inlet_duty,
+        loop.open_loop(float("nan"), 1e5).exhaust_duty,
+    ) == (0, 0)
     clamped = loop.open_loop(1.7, 1e5)
-    assert 0.0 < clamped.inlet_duty <= 1.0 and clamped.exhaust_duty == 0.0 and clamped.law.saturated
+    assert (
+        0.0 < clamped.inlet_duty <= 1.0 and clamped.exhaust_duty == 0.0 and clamped.law.saturated
+    )

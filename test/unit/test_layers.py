@@ -4,6 +4,7 @@ Each folder is one layer; LAYERS lists what each may import. A cycle is impossib
 construction and is checked inside each one. The no-ROS layers are also imported in a fresh
 interpreter, which must not load rclpy.
 """
+
 import ast
 import shutil
 import subprocess
@@ -152,24 +153,31 @@ def test_no_import_cycle():
 def test_a_planted_upward_import_is_caught(tmp_path):
     """The check sees an import inside a function, the kind that made the old cycle."""
     for package in PACKAGES:
-        shutil.copytree(ROOT / package, tmp_path / package,
-                        ignore=shutil.ignore_patterns("__pycache__"))
+        shutil.copytree(
+            ROOT / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
     muscle = tmp_path / "pam_joint_control" / "core" / "muscle.py"
-    muscle.write_text(muscle.read_text() + "\n\ndef _planted():\n"
-                      "    from pam_joint_control.graph.bringup import GraphSpec\n")
+    muscle.write_text(
+        muscle.read_text() + "\n\ndef _planted():\n"
+        "    from pam_joint_control.graph.bringup import GraphSpec\n"
+    )
     assert layer_violations(tmp_path) == [
-        "pam_joint_control.core.muscle -> pam_joint_control.graph.bringup (core -> graph)"]
+        "pam_joint_control.core.muscle -> pam_joint_control.graph.bringup (core -> graph)"
+    ]
     assert import_cycles(tmp_path) != []
 
 
 @pytest.mark.parametrize("layer", WITHOUT_ROS)
 def test_layers_without_ros_do_not_load_rclpy(layer):
     modules = sorted(m for m in project_modules(ROOT) if layer_of(m) == layer)
-    probe = ("import importlib, sys\n"
-             f"for name in {modules!r}:\n"
-             "    importlib.import_module(name)\n"
-             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))\n")
-    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                            cwd=ROOT, timeout=120)
+    probe = (
+        "import importlib, sys\n"
+        f"for name in {modules!r}:\n"
+        "    importlib.import_module(name)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip().splitlines()[-1] == "[]"

@@ -1,10 +1,19 @@
 """Eq 1, 3, 5, 6, 18 against values computed by hand (Table I geometry, L0 = 0.20 m)."""
+
 import math
 
 import pytest
 
-from pam_joint_control.core.muscle import (MuscleGeometry, force_per_pressure, joint_stiffness, joint_torque,
-                                      joint_torque_and_stiffness, muscle_force, muscle_lengths, muscle_stiffness)
+from pam_joint_control.core.muscle import (
+    MuscleGeometry,
+    force_per_pressure,
+    joint_stiffness,
+    joint_torque,
+    joint_torque_and_stiffness,
+    muscle_force,
+    muscle_lengths,
+    muscle_stiffness,
+)
 
 G = MuscleGeometry()
 
@@ -22,7 +31,7 @@ def test_muscle_force_eq1():
 def test_force_zero_at_full_contraction_and_clamped_below():
     assert G.minimum_length_m == pytest.approx(0.24 / math.sqrt(3))
     assert muscle_force(300e3, G.minimum_length_m, G) == pytest.approx(0.0, abs=1e-9)
-    assert muscle_force(300e3, 0.12, G) == 0.0          # a muscle cannot push
+    assert muscle_force(300e3, 0.12, G) == 0.0  # a muscle cannot push
 
 
 def test_muscle_stiffness_eq3():

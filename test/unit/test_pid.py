@@ -1,17 +1,19 @@
 """The PID baseline (pid.py) and its selection in place of the sliding-mode law."""
+
 import math
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.core.force_loop import MuscleForceLoop
-from pam_joint_control.core.setpoints import MuscleTarget
-from pam_joint_control.schema.node_parameters import SMC, force_loop_from
+from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.core.pid import PidForceController, PidGains
+from pam_joint_control.core.setpoints import MuscleTarget
 from pam_joint_control.core.sliding_mode import SlidingModeForceController
+from pam_joint_control.schema.node_parameters import SMC, force_loop_from
 
-PHI = 0.01   # N/Pa
+PHI = 0.01  # N/Pa
 
 
 def test_no_error_gives_the_static_feedforward():
@@ -23,7 +25,7 @@ def test_no_error_gives_the_static_feedforward():
 def test_proportional_and_integral_act_on_the_force_error_as_pressure():
     gains = PidGains(proportional_gain_per_pa=1e-5, integral_time_s=0.02)
     pid = PidForceController(gains)
-    out = pid.update(1e-3, 1100.0, 1e5, 0.0, PHI, 1e5, 1000.0)     # 100 N = 10 kPa short
+    out = pid.update(1e-3, 1100.0, 1e5, 0.0, PHI, 1e5, 1000.0)  # 100 N = 10 kPa short
     assert out.surface_pa == pytest.approx(1e4)
     assert out.control_input == pytest.approx(0.25 + 1e-5 * 1e4)
     assert pid.integral_pa == pytest.approx(1e4 * 1e-3 / 0.02)
@@ -45,7 +47,9 @@ def test_integral_does_not_wind_up_in_saturation():
     assert out.saturated and out.control_input == 1.0 and pid.integral_pa == 0.0
 
 
-@given(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True))
+@given(
+    st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True, allow_infinity=True)
+)
 def test_loop_with_pid_never_opens_both_valves(force, pressure):
     loop = MuscleForceLoop(PidGains(), MuscleGeometry())
     command = loop.update(1e-3, MuscleTarget(400.0, 1.5e5, 0.0, 0.2), pressure, force)

@@ -1,11 +1,19 @@
 """The exact PWM plant against a fine numerical integration of eq 4, valve delays, safety."""
+
 import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from pam_joint_sim.plant import JointPlant, LoadParameters, PlantParameters, SensorParameters, check_valve_duties
+from pam_joint_sim.plant import (
+    JointPlant,
+    LoadParameters,
+    PlantParameters,
+    SensorParameters,
+    check_valve_duties,
+)
 from pam_joint_sim.pneumatics import INLET, MusclePneumatics
 
 PS = 400e3
@@ -13,12 +21,16 @@ PS = 400e3
 
 def _fine_integration(pressure, schedule, supply, tau_fill, tau_vent, end_s, step_s=1e-6):
     """RK4 on eq 4 with the valve state from ``schedule(t) -> (inlet_open, exhaust_open)``."""
+
     def rate(p, inlet, exhaust):
         return (supply - p) / tau_fill * inlet - p / tau_vent * exhaust
+
     t = 0.0
     steps = int(round(end_s / step_s))
     for _ in range(steps):
-        inlet, exhaust = schedule(t + 0.5 * step_s)   # valve state is constant within each 1 us cell
+        inlet, exhaust = schedule(
+            t + 0.5 * step_s
+        )  # valve state is constant within each 1 us cell
         k1 = rate(pressure, inlet, exhaust)
         k2 = rate(pressure + 0.5 * step_s * k1, inlet, exhaust)
         k3 = rate(pressure + 0.5 * step_s * k2, inlet, exhaust)
@@ -36,8 +48,18 @@ def test_exact_pressure_matches_fine_integration_within_1e_9():
     time constants) is the one the plant computed; its timing is tested on its own below.
     """
     period = 2.5e-3
-    duties = [(0.6, 0.0), (0.3, 0.0), (0.0, 0.5), (0.0, 0.0), (1.0, 0.0), (1.0, 0.0), (0.0, 1.0), (0.2, 0.0),
-              (0.04, 0.0), (0.0, 0.1)] * 2
+    duties = [
+        (0.6, 0.0),
+        (0.3, 0.0),
+        (0.0, 0.5),
+        (0.0, 0.0),
+        (1.0, 0.0),
+        (1.0, 0.0),
+        (0.0, 1.0),
+        (0.2, 0.0),
+        (0.04, 0.0),
+        (0.0, 0.1),
+    ] * 2
     muscle = MusclePneumatics(PS, 0.08, 0.12, 0.45e-3, 0.2e-3, initial_pressure_pa=50e3)
     segments = []
     for k, (inlet, exhaust) in enumerate(duties):
@@ -58,7 +80,7 @@ def test_exact_pressure_matches_fine_integration_within_1e_9():
 
 def test_valve_edges_are_delayed_by_the_opening_and_closing_times():
     muscle = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
-    muscle.latch_pwm_period(0.0, 2.5e-3, 0.4, 0.0)          # commanded open [0, 1.0 ms)
+    muscle.latch_pwm_period(0.0, 2.5e-3, 0.4, 0.0)  # commanded open [0, 1.0 ms)
     muscle.advance(0.0, 2.5e-3)
     open_segments = [s for s in muscle.segments if s.inlet_open]
     assert len(open_segments) == 1
@@ -76,7 +98,7 @@ def test_pulse_shorter_than_the_delay_difference_never_opens():
     valves = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
     valves.command_valve(INLET, 0.0, True)
     assert valves.pending_transitions(INLET) == [(0.45e-3, True)]
-    valves.command_valve(INLET, 0.1e-3, False)   # 0.1 ms pulse + 0.2 ms closing < 0.45 ms opening
+    valves.command_valve(INLET, 0.1e-3, False)  # 0.1 ms pulse + 0.2 ms closing < 0.45 ms opening
     assert valves.pending_transitions(INLET) == []
     muscle = MusclePneumatics(PS, 0.1, 0.1, 0.45e-3, 0.2e-3, 100e3)
     muscle.latch_pwm_period(0.0, 2.5e-3, 0.04, 0.0)
@@ -120,7 +142,9 @@ def test_locked_joint_stays_put_and_encoder_quantizes():
 
 def test_end_stop_holds_the_joint_near_its_limit():
     load = LoadParameters(spring_stiffness_nm_per_rad=0.0, spring_rest_angle_rad=0.0)
-    plant = JointPlant(PlantParameters(load=load, initial_angle_rad=0.0, initial_pressures_pa=(300e3, 0.0)))
+    plant = JointPlant(
+        PlantParameters(load=load, initial_angle_rad=0.0, initial_pressures_pa=(300e3, 0.0))
+    )
     for _ in range(2000):
         plant.step()
     assert load.upper_limit_rad < plant.angle_rad < load.upper_limit_rad + 0.02
@@ -130,6 +154,7 @@ def test_joint_integration_matches_the_muscle_model_exactly():
     """The plant inlines eq 1 and 5 for speed; one RK4 step written with muscle.py gives the same numbers."""
     from pam_joint_control.core.muscle import joint_torque, muscle_force, muscle_lengths
     from pam_joint_sim.plant import JointPlant, PlantParameters
+
     plant = JointPlant(PlantParameters(initial_pressures_pa=(150e3, 40e3)))
     plant.set_duties(0, 0.3, 0.0)
     plant.set_duties(1, 0.0, 0.2)
@@ -141,9 +166,13 @@ def test_joint_integration_matches_the_muscle_model_exactly():
 
     def acceleration(t, a, v):
         l1, l2 = muscle_lengths(a, g)
-        torque = joint_torque(muscle_force(plant.muscles[0].pressure_at(t), l1, g),
-                              muscle_force(plant.muscles[1].pressure_at(t), l2, g), g)
+        torque = joint_torque(
+            muscle_force(plant.muscles[0].pressure_at(t), l1, g),
+            muscle_force(plant.muscles[1].pressure_at(t), l2, g),
+            g,
+        )
         return (torque + plant._external_torque(a, v)) / plant.params.load.inertia_kg_m2
+
     for i in range(plant.params.joint_substeps):
         t = start_ns * 1e-9 + i * h
         k1v, k1a = velocity, acceleration(t, angle, velocity)
@@ -158,21 +187,36 @@ def test_joint_integration_matches_the_muscle_model_exactly():
     assert (plant.angle_rad, plant.velocity_rad_per_s) == (angle, velocity)
 
 
-@pytest.mark.parametrize("control_period_s, pwm_frequency_hz, delay_s", [(0.05, 1000.0, 0.45e-3), (0.001, 400.0, 0.01)])
-def test_long_steps_and_long_valve_delays_give_the_pressure_of_short_steps(control_period_s, pwm_frequency_hz, delay_s):
+@pytest.mark.parametrize(
+    "control_period_s, pwm_frequency_hz, delay_s", [(0.05, 1000.0, 0.45e-3), (0.001, 400.0, 0.01)]
+)
+def test_long_steps_and_long_valve_delays_give_the_pressure_of_short_steps(
+    control_period_s, pwm_frequency_hz, delay_s
+):
     """Control periods spanning many PWM periods, or valve delays spanning several, within the schema's
-    bounds: the pressure is exact whatever the step, so it equals the same duties stepped at 1 ms."""
+    bounds: the pressure is exact whatever the step, so it equals the same duties stepped at 1 ms.
+    """
+
     def pressures_after(period_s: float) -> tuple:
-        params = PlantParameters(control_period_s=period_s, pwm_frequency_hz=pwm_frequency_hz,
-                                 valve_open_delay_s=delay_s, valve_close_delay_s=delay_s,
-                                 load=LoadParameters(locked=True), initial_pressures_pa=(50e3, 300e3))
+        params = PlantParameters(
+            control_period_s=period_s,
+            pwm_frequency_hz=pwm_frequency_hz,
+            valve_open_delay_s=delay_s,
+            valve_close_delay_s=delay_s,
+            load=LoadParameters(locked=True),
+            initial_pressures_pa=(50e3, 300e3),
+        )
         plant = JointPlant(params)
         plant.set_duties(0, 0.3, 0.0)
         plant.set_duties(1, 0.0, 0.5)
         for _ in range(int(round(0.5 / period_s))):
             plant.step()
         return tuple(muscle.pressure_pa for muscle in plant.muscles)
-    long, short = pressures_after(control_period_s), pressures_after(0.001 if control_period_s > 0.001 else 0.0005)
+
+    long, short = (
+        pressures_after(control_period_s),
+        pressures_after(0.001 if control_period_s > 0.001 else 0.0005),
+    )
     assert long == pytest.approx(short, rel=1e-9)
     assert 50e3 < long[0] < PS and long[1] < 300e3
 
@@ -189,8 +233,10 @@ def test_an_empty_interval_leaves_the_pressure_as_it_was():
 
 def test_sensor_noise_drawn_in_blocks_is_the_per_sample_stream():
     """Block draws (NOISE_BLOCK_SAMPLES at a time) give each sample the numbers one draw per sample gives,
-    across block boundaries, so runs and their seeds stay what they were."""
+    across block boundaries, so runs and their seeds stay what they were.
+    """
     from pam_joint_sim.plant import NOISE_BLOCK_SAMPLES
+
     params = PlantParameters(sensors=SensorParameters(seed=11))
     plant = JointPlant(params)
     one_at_a_time = np.random.default_rng(11)

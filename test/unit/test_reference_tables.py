@@ -1,4 +1,5 @@
 """The generated reference pages of docs/ are the code's: topics and every node's parameters."""
+
 import pytest
 
 from pam_joint_control.tooling.reference_tables import DOCS, PAGES, REGENERATE

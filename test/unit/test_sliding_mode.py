@@ -1,17 +1,24 @@
 """The sliding-mode law (eq 14'-19) by hand, its unit invariance and its anti-windup."""
+
 import math
 
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from pam_joint_control.core.muscle import MuscleGeometry, force_per_pressure
 from pam_joint_control.core.force_loop import MuscleForceLoop
+from pam_joint_control.core.muscle import MuscleGeometry, force_per_pressure
 from pam_joint_control.core.setpoints import MuscleTarget
 from pam_joint_control.core.sliding_mode import SlidingModeForceController, SlidingModeGains
 
 PHI = force_per_pressure(0.2, MuscleGeometry())
-GAINS = SlidingModeGains(supply_pressure_pa=400e3, time_constant_s=0.1, switching_gain=0.1,
-                         smoothing_factor_per_pa=1e-4, integral_time_s=0.05)
+GAINS = SlidingModeGains(
+    supply_pressure_pa=400e3,
+    time_constant_s=0.1,
+    switching_gain=0.1,
+    smoothing_factor_per_pa=1e-4,
+    integral_time_s=0.05,
+)
 
 
 def test_law_by_hand():
@@ -32,20 +39,36 @@ def test_integral_accumulates_the_weighted_force_error():
 
 
 def _scaled(gains: SlidingModeGains, pascal_per_unit: float) -> SlidingModeGains:
-    return SlidingModeGains(gains.supply_pressure_pa / pascal_per_unit, gains.time_constant_s, gains.switching_gain,
-                            gains.smoothing_factor_per_pa * pascal_per_unit, gains.integral_time_s)
+    return SlidingModeGains(
+        gains.supply_pressure_pa / pascal_per_unit,
+        gains.time_constant_s,
+        gains.switching_gain,
+        gains.smoothing_factor_per_pa * pascal_per_unit,
+        gains.integral_time_s,
+    )
 
 
 @given(st.floats(0, 400e3), st.floats(-1e6, 1e6), st.floats(0, 400e3), st.floats(-100.0, 100.0))
-def test_same_duty_whether_configured_in_pa_or_kpa(pressure_target, pressure_rate, pressure, force_error):
+def test_same_duty_whether_configured_in_pa_or_kpa(
+    pressure_target, pressure_rate, pressure, force_error
+):
     """Gains and signals written in kPa (phi in N/kPa, Y per kPa) give the very same u, step after step."""
     in_pa = SlidingModeForceController(GAINS)
     in_kpa = SlidingModeForceController(_scaled(GAINS, 1e3))
     for _ in range(3):
         force = PHI * pressure
-        a = in_pa.update(1e-3, force + force_error, pressure_target, pressure_rate, PHI, pressure, force)
-        b = in_kpa.update(1e-3, force + force_error, pressure_target / 1e3, pressure_rate / 1e3, PHI * 1e3,
-                          pressure / 1e3, force)
+        a = in_pa.update(
+            1e-3, force + force_error, pressure_target, pressure_rate, PHI, pressure, force
+        )
+        b = in_kpa.update(
+            1e-3,
+            force + force_error,
+            pressure_target / 1e3,
+            pressure_rate / 1e3,
+            PHI * 1e3,
+            pressure / 1e3,
+            force,
+        )
         assert b.control_input == pytest.approx(a.control_input, rel=1e-9, abs=1e-12)
         assert b.surface_pa * 1e3 == pytest.approx(a.surface_pa, rel=1e-9, abs=1e-6)
 
@@ -60,17 +83,26 @@ def test_the_papers_unweighted_surface_would_not_be_unit_invariant():
 
 def test_anti_windup_stops_integrating_into_saturation():
     law = SlidingModeForceController(GAINS)
-    for _ in range(1000):   # a target far above supply: u saturates at 1
+    for _ in range(1000):  # a target far above supply: u saturates at 1
         out = law.update(1e-3, 1e5, 390e3, 0.0, PHI, 390e3, 0.0)
     assert out.control_input == 1.0 and out.saturated
     assert law.integral_pa == 0.0
 
 
-@given(st.floats(allow_nan=False, allow_infinity=False, min_value=-1e9, max_value=1e9),
-       st.floats(0.0, 1e6), st.floats(-1e8, 1e8), st.floats(-1e6, 1e6), st.floats(-1e5, 1e5))
-def test_force_loop_outputs_are_safe_for_any_finite_input(force_target, pressure_target, rate, pressure, force):
+@given(
+    st.floats(allow_nan=False, allow_infinity=False, min_value=-1e9, max_value=1e9),
+    st.floats(0.0, 1e6),
+    st.floats(-1e8, 1e8),
+    st.floats(-1e6, 1e6),
+    st.floats(-1e5, 1e5),
+)
+def test_force_loop_outputs_are_safe_for_any_finite_input(
+    force_target, pressure_target, rate, pressure, force
+):
     loop = MuscleForceLoop(GAINS, MuscleGeometry())
-    command = loop.update(1e-3, MuscleTarget(force_target, pressure_target, rate, 0.2), pressure, force)
+    command = loop.update(
+        1e-3, MuscleTarget(force_target, pressure_target, rate, 0.2), pressure, force
+    )
     assert 0.0 <= command.inlet_duty <= 1.0 and 0.0 <= command.exhaust_duty <= 1.0
     assert command.inlet_duty == 0.0 or command.exhaust_duty == 0.0
     assert math.isfinite(command.law.control_input)
