@@ -40,9 +40,10 @@ demo: $(RUNTIME_STAMP)
 reproduce: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.experiments.reproduce $(ARGS)
 
-# Performance figures against their baselines, one invocation, into runs/bench/bench.json (about 2 min).
+# Performance figures against their baselines, one invocation: runs/bench/bench.json, and
+# docs/performance/latest.md with one JSON per run in docs/performance/runs/.
 bench: $(BENCH_STAMP)
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.bench.benchmarks all $(ARGS)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.bench.benchmarks all --publish docs/performance $(ARGS)
 
 # Every test (unit, in-process ROS, real graphs).
 test: $(DEV_STAMP)

@@ -21,7 +21,9 @@ setup(
     zip_safe=True,
     maintainer="pam_joint maintainers",
     maintainer_email="maintainers@pam-joint.dev",
-    description="Torque and stiffness control of an antagonistic pneumatic-muscle joint (ROS 2 Jazzy)",
+    description=(
+        "Torque and stiffness control of an antagonistic pneumatic-muscle joint (ROS 2 Jazzy)"
+    ),
     license="Apache-2.0",
     python_requires=">=3.11",
     entry_points={

@@ -1,9 +1,11 @@
-"""Launch one pam_joint graph with a full ROS 2 install: `ros2 launch pam_joint pam_joint.launch.py`.
+"""Launch one pam_joint graph with a full ROS 2 install.
+
+Usage: `ros2 launch pam_joint pam_joint.launch.py`.
 
 Arguments: namespace (one joint per namespace), clock_mode (lockstep | realtime),
 duration_s (0: run until stopped), duty_map (averaging | paper), control_law (sliding_mode | pid),
-params_file. The identification run (open loop, no allocator) is `python -m pam_joint_control.graph.bringup
---scenario fig5_identification`.
+params_file. The identification run (open loop, no allocator) is
+`python -m pam_joint_control.graph.bringup --scenario fig5_identification`.
 Without ROS's launch (as on the project's own machines) use
 `python -m pam_joint_control.graph.bringup`, which starts the same processes.
 """

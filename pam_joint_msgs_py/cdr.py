@@ -1,13 +1,12 @@
-"""Serialized (CDR, little endian) forms of the standard messages on the 1 kHz path, built and read directly.
+"""Serialized (CDR, little endian) forms of the standard messages on the 1 kHz path.
 
-rclpy turns a message object into C before the middleware serializes it, and a
-taken message back into a Python object: tens of microseconds a message here,
-several times a control step. For the fixed shapes we send (one clock stamp,
-one joint's state) the bytes are a constant frame with
-the stamp and the numbers in known places. ``serialize`` fills the frame;
-``parse`` reads a message in that frame directly and any other one (another
-frame_id, more joints, big endian) through rclpy, so every valid message is
-accepted. test_topics.py checks both against rclpy's own serialization.
+They are built and read directly. rclpy turns a message object into C before the middleware
+serializes it, and a taken message back into a Python object: a cost paid for every message,
+several times a control step. For the fixed shapes we send (one clock stamp, one joint's state) the
+bytes are a constant frame with the stamp and the numbers in known places. ``serialize`` fills the
+frame; ``parse`` reads a message in that frame directly and any other one (another frame_id, more
+joints, big endian) through rclpy, so every valid message is accepted. test_topics.py checks both
+against rclpy's own serialization.
 """
 
 from __future__ import annotations
@@ -52,7 +51,8 @@ class JointStateCodec:
             8:
         ]  # ... position count, aligned
         self.between = struct.pack("<I", 1) + b"\0" * 4  # next count, then align to 8
-        # The whole frame as one struct: encapsulation, stamp, head, position, between, velocity, between, effort.
+        # The whole frame as one struct: encapsulation, stamp, head, position, between, velocity,
+        # between, effort.
         self._frame = struct.Struct(
             f"<4siI{len(self.head)}sd{len(self.between)}sd{len(self.between)}sd"
         )
@@ -71,8 +71,9 @@ class JointStateCodec:
         )
 
     def parse(self, data: bytes):
-        """(stamp_ns, position, velocity, effort) of the first joint of any serialized JointState (nan where
-        a field is empty).
+        """Return (stamp_ns, position, velocity, effort) of a serialized JointState's first joint.
+
+        Any serialized JointState is accepted; nan where a field is empty.
         """
         if len(data) == self.size:
             (

@@ -35,8 +35,9 @@ class ContractPublisher:
         self._local_readers = 0
         self._deliver = None
         # The readers the middleware has matched, asked of the rcl publisher directly: rclpy's
-        # get_subscription_count wraps the same call in a handle guard that costs twice the call itself,
-        # and this runs on every in-process publish. Our publishers live as long as their node.
+        # get_subscription_count wraps the same call in a handle guard that costs more than the
+        # call itself, and this runs on every in-process publish. Our publishers live as long as
+        # their node.
         self.subscription_count = publisher.handle.get_subscription_count
 
     def route_in_process(self, local_readers: int, deliver) -> None:
@@ -76,7 +77,7 @@ def create_publisher(node, topic, profile=qos.CONTROL) -> ContractPublisher:
 
 
 def contract_publishers(node) -> list:
-    """The ContractPublishers ``node`` made with create_publisher."""
+    """Return the ContractPublishers ``node`` made with create_publisher."""
     return getattr(node, "contract_publishers", [])
 
 

@@ -28,8 +28,12 @@ class LayoutError(ValueError):
 
 
 def _stamp_ns(seconds: float, nanoseconds: float) -> int:
-    """The stamp fields as integer nanoseconds; LayoutError unless finite, non-negative, ns < 1e9."""
-    # NaN fails every comparison, so the bounds refuse non-finite fields too (cheaper than isfinite calls).
+    """Return the stamp fields as integer nanoseconds.
+
+    Raise LayoutError unless they are finite, non-negative, ns < 1e9.
+    """
+    # NaN fails every comparison, so the bounds refuse non-finite fields too (cheaper than isfinite
+    # calls).
     if not (0.0 <= seconds < math.inf and 0.0 <= nanoseconds < 1e9):
         raise LayoutError(f"invalid stamp ({seconds}, {nanoseconds})")
     return int(seconds) * 1_000_000_000 + int(nanoseconds)
@@ -48,7 +52,10 @@ class ArrayLayout:
 
     @cached_property
     def _cdr_prefix(self) -> bytes:
-        """CDR (little endian) of everything before the float64 values: the layout and the data length."""
+        """CDR (little endian) of everything before the float64 values.
+
+        That is the layout and the data length.
+        """
         label = self.label.encode() + b"\0"
         body = struct.pack("<II", 1, len(label)) + label
         body += b"\0" * (-len(body) % 4)
@@ -62,14 +69,18 @@ class ArrayLayout:
 
     @cached_property
     def _cdr_message(self) -> struct.Struct:
-        """The whole message: the prefix as one field, then the values (one pack instead of pack and join)."""
+        """The whole message: the prefix as one field, then the values.
+
+        One pack instead of pack and join.
+        """
         return struct.Struct(f"<{len(self._cdr_prefix)}s{len(self.fields)}d")
 
     def serialize(self, stamp_ns: int, values) -> bytes:
-        """The serialized message :meth:`pack` would give, built directly (publish it raw).
+        """Return the serialized message :meth:`pack` would give, built directly (publish it raw).
 
         rclpy converts a message object to C before the middleware serializes it; handing it the
-        bytes skips that, about a third of a publish's CPU here (test_topics checks the bytes).
+        bytes skips that conversion, a large share of a publish's CPU (test_topics checks the
+        bytes).
         """
         return self._cdr_message.pack(
             self._cdr_prefix,
@@ -79,7 +90,7 @@ class ArrayLayout:
         )
 
     def pack(self, stamp_ns: int, values) -> Float64MultiArray:
-        """A message with the stamp [ns] and ``values`` (the fields after the stamp)."""
+        """Return a message with the stamp [ns] and ``values`` (the fields after the stamp)."""
         message = Float64MultiArray()
         dimension = MultiArrayDimension()
         dimension.label = self.label
@@ -103,10 +114,11 @@ class ArrayLayout:
         return _stamp_ns(data[0], data[1]), tuple(data[2:])
 
     def deserialize(self, data: bytes):
-        """(stamp_ns, values) from a serialized message (subscribe with raw=True); LayoutError if not ours.
+        """Return (stamp_ns, values) from a serialized message (subscribe with raw=True).
 
-        A message of this layout is the fixed prefix followed by the values, so checking the
-        prefix checks dimension label, size and data length at once.
+        Raise LayoutError if the message is not ours. A message of this layout is the fixed prefix
+        followed by the values, so checking the prefix checks dimension label, size and data length
+        at once.
         """
         prefix = self._cdr_prefix
         if len(data) != len(prefix) + self._cdr_values.size or not data.startswith(prefix):
@@ -202,7 +214,10 @@ class Topic:
 
 
 def muscle_topic(muscle_index: int, leaf: str) -> str:
-    """Relative per-muscle topic name, e.g. muscle_topic(1, 'sensors') -> 'muscle_1/sensors'."""
+    """Return the relative per-muscle topic name.
+
+    For example muscle_topic(1, 'sensors') -> 'muscle_1/sensors'.
+    """
     return f"muscle_{muscle_index}/{leaf}"
 
 
@@ -270,7 +285,7 @@ PLANT_STATUS = Topic(
 
 
 def muscle_topics(muscle_index: int) -> dict:
-    """The per-muscle topics of muscle 1 or 2, keyed by leaf name."""
+    """Return the per-muscle topics of muscle 1 or 2, keyed by leaf name."""
     return {
         "sensors": Topic(
             muscle_topic(muscle_index, "sensors"),
@@ -345,7 +360,8 @@ def markdown_table() -> str:
             fields = [f"{f} [{u}]" for f, u in zip(topic.layout.fields, topic.layout.units)][2:]
             content += ": " + ", ".join(fields)
         lines.append(
-            f"| `{topic.name}` | {topic.type_name} | {topic.publisher} | {topic.subscribers} | {content} |"
+            f"| `{topic.name}` | {topic.type_name} | {topic.publisher} | "
+            f"{topic.subscribers} | {content} |"
         )
     return "\n".join(lines)
 

@@ -82,12 +82,14 @@ def closed_loop_steps(
     time_s,
     columns,
 ) -> int:
-    """Run the closed loop for len(time_s) samples, recording each into ``time_s`` and ``columns``
-    (CLOSED_LOOP_COLUMNS by row); return how many steps the allocator projected.
+    """Run the closed loop for len(time_s) samples; return how many steps the allocator projected.
 
-    setpoints[k]: the four setpoint values at sample k (allocator.target_values; ``joint_setpoint`` says
-    which kind); noise[k]: the sensors' four standard normal draws; law_states[i]: muscle i's law state;
-    force_loop_constants: both muscles' (muscle_controller.force_loop_constants).
+    Each sample is recorded into ``time_s`` and ``columns`` (CLOSED_LOOP_COLUMNS by row).
+
+    setpoints[k]: the four setpoint values at sample k (allocator.target_values;
+    ``joint_setpoint`` says which kind); noise[k]: the sensors' four standard normal draws;
+    law_states[i]: muscle i's law state; force_loop_constants: both muscles'
+    (muscle_controller.force_loop_constants).
     The duties of sample k are held over the period that follows it, then the plant steps.
     """
     samples = time_s.shape[0]
@@ -170,8 +172,10 @@ def closed_loop_steps(
 
 
 def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, bool]:
-    """(float64[len(times_s), 4] of the setpoints at those times as allocator.target_values takes them,
-    whether they are joint setpoints).
+    """Return the setpoints at ``times_s`` as allocator.target_values takes them.
+
+    A tuple (float64[len(times_s), 4] of the setpoints at those times, whether they are joint
+    setpoints).
     """
     values = np.zeros((len(times_s), 4))
     joint = True
@@ -186,9 +190,11 @@ def run_closed_loop(
     generator: SetpointGenerator,
     duration_s: float,
 ) -> BatchResult:
-    """``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map, valve
-    timing and the controller's model of the muscles, which the allocator shares. ``wall_s`` is the loop's
-    own time, setpoints and noise included.
+    """Run the closed loop in the batch loop for ``duration_s``.
+
+    ``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map,
+    valve timing and the controller's model of the muscles, which the allocator shares. ``wall_s``
+    is the loop's own time, setpoints and noise included.
     """
     if controller["control_law"] == "open_loop" or generator.mode == "open_loop":
         raise ValueError(
@@ -235,9 +241,11 @@ def run_open_loop(
     generator: SetpointGenerator,
     duration_s: float,
 ) -> BatchResult:
-    """The identification drive without ROS: each muscle's excitation u through its loop's open_loop (the
-    smc nodes in control_law open_loop). Columns per muscle i: u_i, frequency_i (what the sample measures),
-    pressure_i, force_i (sensors).
+    """Run the identification drive without ROS.
+
+    Each muscle's excitation u goes through its loop's open_loop (the smc nodes in control_law
+    open_loop). Columns per muscle i: u_i, frequency_i (what the sample measures), pressure_i,
+    force_i (sensors).
     """
     if generator.mode != "open_loop":
         raise ValueError("run_open_loop needs the reference generator's open_loop mode")
@@ -268,8 +276,9 @@ def run_open_loop(
 
 
 def resolved_parameters(config_path, overrides: dict | None = None) -> tuple[dict, dict, dict]:
-    """(reference_generator, smc_1, plant_simulator) values the nodes would read from ``config_path``,
-    updated by {node: {param: value}}.
+    """Return the (reference_generator, smc_1, plant_simulator) values the nodes would read.
+
+    They are read from ``config_path``, updated by {node: {param: value}}.
     """
     from pam_joint_control.schema.config_file import parameters_for
     from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, SMC
@@ -291,8 +300,10 @@ def resolved_parameters(config_path, overrides: dict | None = None) -> tuple[dic
 
 
 def run_from_config(config_path, duration_s: float, overrides: dict | None = None) -> BatchResult:
-    """The closed loop (or, for reference mode open_loop, the open-loop drive) on the values the nodes
-    would read from ``config_path`` (+ {node: {param: value}}).
+    """Run the closed loop on the values the nodes would read from ``config_path``.
+
+    For reference mode open_loop, run the open-loop drive instead. The values are those of
+    ``config_path`` (+ {node: {param: value}}).
     """
     from pam_joint_sim.simulator_parameters import plant_parameters_from
 

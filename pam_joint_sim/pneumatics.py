@@ -24,20 +24,23 @@ import numpy as np
 from pam_joint_control.core.kernels import kernel, record, records
 
 INLET, EXHAUST = 0, 1
-# valve_flags[muscle, valve, ...]: what was last commanded, what the valve physically is, pending transitions.
+# valve_flags[muscle, valve, ...]: what was last commanded, what the valve physically is, pending
+# transitions.
 COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING = 0, 1, 2
-# The state's buffers are sized for the intervals it will be advanced over (buffer_sizes): a valve's
-# pending transitions and an interval's segments; overflowing one is a bug and raises.
+# The state's buffers are sized for the intervals it will be advanced over (buffer_sizes): a
+# valve's pending transitions and an interval's segments; overflowing one is a bug and raises.
 
 
 def buffer_sizes(
     interval_s: float, pwm_period_s: float, longest_delay_s: float
 ) -> tuple[int, int]:
-    """(pending transitions per valve, segments per interval) for advancing over intervals up to
-    ``interval_s`` [s] with PWM periods of ``pwm_period_s`` and valve delays up to ``longest_delay_s``.
+    """Return (pending transitions per valve, segments per interval) for a state's buffers.
 
-    Each PWM period commands at most two edges per valve; before an interval is advanced its valves hold
-    the edges of every period latched in it and of those whose delay reaches past its start.
+    For advancing over intervals up to ``interval_s`` [s] with PWM periods of ``pwm_period_s`` and
+    valve delays up to ``longest_delay_s``.
+
+    Each PWM period commands at most two edges per valve; before an interval is advanced its valves
+    hold the edges of every period latched in it and of those whose delay reaches past its start.
     """
     periods = math.ceil((interval_s + longest_delay_s) / pwm_period_s) + 2
     queue = 2 * periods
@@ -55,7 +58,10 @@ def pneumatics_constant_fields(
     open_delay_s: float,
     close_delay_s: float,
 ) -> dict:
-    """The constants the pneumatics kernels read: supply [Pa], eq 4's time constants [s], valve delays [s]."""
+    """Return the constants the pneumatics kernels read.
+
+    Supply [Pa], eq 4's time constants [s], valve delays [s].
+    """
     return {
         "supply_pa": float(supply_pa),
         "fill_time_constant_s": float(fill_time_constant_s),
@@ -66,11 +72,13 @@ def pneumatics_constant_fields(
 
 
 def pneumatics_state_fields(muscles: int, sizes: tuple[int, int]) -> list:
-    """The state of ``muscles`` muscles (index first in each field), as structured-dtype fields;
-    ``sizes``: buffer_sizes.
+    """Return the state of ``muscles`` muscles as structured-dtype fields.
+
+    The muscle index is first in each field; ``sizes``: buffer_sizes.
 
     pressure_pa: [muscles], gauge pressure [Pa].
-    valve_flags: int64[muscles, 2, 3], per valve (INLET, EXHAUST): COMMANDED_OPEN, PHYSICALLY_OPEN, PENDING.
+    valve_flags: int64[muscles, 2, 3], per valve (INLET, EXHAUST): COMMANDED_OPEN,
+        PHYSICALLY_OPEN, PENDING.
     pending: [muscles, 2, queue, 2]: future physical transitions as (time_s, opens 1/0),
         in time order, always alternating.
     segments: [muscles, segments, 7]: the last advanced interval's segments (START_S...).
@@ -99,7 +107,7 @@ class PressureSegment(NamedTuple):
 
     @classmethod
     def from_row(cls, row) -> "PressureSegment":
-        """The segment a row of a state's ``segments`` holds (START_S ... EXHAUST_OPEN)."""
+        """Return the segment a row of a state's ``segments`` holds (START_S ... EXHAUST_OPEN)."""
         return cls(
             *(float(v) for v in row[:INLET_OPEN]), bool(row[INLET_OPEN]), bool(row[EXHAUST_OPEN])
         )
@@ -113,7 +121,7 @@ def segment_dynamics(
     fill_time_constant_s: float,
     vent_time_constant_s: float,
 ):
-    """(final pressure [Pa], rate [1/s]) of eq 4 for one valve state.
+    """Return (final pressure [Pa], rate [1/s]) of eq 4 for one valve state.
 
     Fill: dP/dt = (Ps - P)/tau_fill; vent: dP/dt = -P/tau_vent; hold: 0;
     both open (only reachable through delays): the two flows add.
@@ -140,9 +148,10 @@ def exponential_pressure(
 def command_valve(
     state, muscle: int, valve: int, time_s: float, want_open: bool, constants
 ) -> None:
-    """Commanded edge of a valve at ``time_s`` [s], delayed into a physical transition; no-op if the command
-    does not change. ``state``, ``constants``: one-element records (pneumatics_state_fields,
-    pneumatics_constant_fields).
+    """Command an edge of a valve at ``time_s`` [s], delayed into a physical transition.
+
+    A no-op if the command does not change. ``state``, ``constants``: one-element records
+    (pneumatics_state_fields, pneumatics_constant_fields).
     """
     s, c = state[0], constants[0]
     flags = s.valve_flags[muscle, valve]
@@ -178,7 +187,10 @@ def latch_pwm_period(
     inlet_duty: float,
     exhaust_duty: float,
 ) -> None:
-    """Command both valves of a muscle for one PWM period starting at ``start_s`` (duties in [0, 1])."""
+    """Command both valves of a muscle for one PWM period starting at ``start_s``.
+
+    Duties are in [0, 1].
+    """
     for valve in range(2):
         duty = inlet_duty if valve == INLET else exhaust_duty
         if duty <= 0.0:
@@ -193,7 +205,10 @@ def latch_pwm_period(
 def _append_segment(
     state, muscle: int, constants, start_s: float, end_s: float, start_pa: float
 ) -> float:
-    """Add the segment [start_s, end_s] at the valves' present physical state; return its end pressure."""
+    """Add the segment [start_s, end_s] at the valves' present physical state.
+
+    Return its end pressure.
+    """
     s, c = state[0], constants[0]
     count = s.segment_count[muscle]
     if count == s.segments.shape[1]:
@@ -227,9 +242,10 @@ def _pop_transition(state, muscle: int, valve: int) -> None:
 
 @kernel
 def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float) -> None:
-    """Integrate a muscle's pressure exactly from ``start_s`` to ``end_s`` [s], splitting at every physical
-    valve transition up to ``end_s`` (an inlet transition before an exhaust one at the same instant); the
-    segments are left in the state's ``segments``.
+    """Integrate a muscle's pressure exactly from ``start_s`` to ``end_s`` [s].
+
+    Split at every physical valve transition up to ``end_s`` (an inlet transition before an
+    exhaust one at the same instant); the segments are left in the state's ``segments``.
     """
     s = state[0]
     flags, pending = s.valve_flags[muscle], s.pending[muscle]
@@ -261,7 +277,7 @@ def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float
 
 @kernel
 def pressure_at(state, muscle: int, time_s: float) -> float:
-    """A muscle's pressure at a time inside its last advanced interval [Pa]."""
+    """Return a muscle's pressure at a time inside its last advanced interval [Pa]."""
     s = state[0]
     for j in range(s.segment_count[muscle]):
         segment = s.segments[muscle, j]
@@ -277,7 +293,10 @@ def pressure_at(state, muscle: int, time_s: float) -> float:
 
 @kernel
 def open_fractions(state, muscle: int):
-    """Fraction of the last interval each valve of a muscle was physically open, and both at once."""
+    """Return the fraction of the last interval each valve of a muscle was physically open.
+
+    Also the fraction both were open at once.
+    """
     count = state[0].segment_count[muscle]
     segments = state[0].segments[muscle]
     total = segments[count - 1, END_S] - segments[0, START_S] if count > 0 else 0.0
@@ -296,8 +315,9 @@ def open_fractions(state, muscle: int):
 
 
 class MusclePneumatics:
-    """A muscle's inlet and exhaust valves and its gauge pressure [Pa]: one muscle of a pneumatics record,
-    its own or (``view``) a plant's.
+    """A muscle's inlet and exhaust valves and its gauge pressure [Pa].
+
+    One muscle of a pneumatics record, its own or (``view``) a plant's.
     """
 
     def __init__(
@@ -311,8 +331,10 @@ class MusclePneumatics:
         longest_interval_s: float = 0.01,
         pwm_period_s: float = 1e-3,
     ):
-        """``longest_interval_s``, ``pwm_period_s``: the longest interval it will be advanced over and the
-        shortest PWM period it will be driven with (they size its buffers).
+        """Create one muscle's own pneumatics record.
+
+        ``longest_interval_s``, ``pwm_period_s``: the longest interval it will be advanced over and
+        the shortest PWM period it will be driven with (they size its buffers).
         """
         self.constants = record(
             pneumatics_constant_fields(
@@ -341,7 +363,7 @@ class MusclePneumatics:
         )
 
     def pending_transitions(self, valve: int) -> list:
-        """The valve's future physical transitions as (time_s, opens)."""
+        """Return the valve's future physical transitions as (time_s, opens)."""
         count = self.state["valve_flags"][0, self.index, valve, PENDING]
         return [
             (float(t), bool(opens))
@@ -363,7 +385,10 @@ class MusclePneumatics:
         )
 
     def advance(self, start_s: float, end_s: float) -> None:
-        """Integrate the pressure exactly from ``start_s`` to ``end_s`` (its segments: ``segments``)."""
+        """Integrate the pressure exactly from ``start_s`` to ``end_s``.
+
+        Its segments are left in ``segments``.
+        """
         advance_pressure(self.state, self.index, self.constants, float(start_s), float(end_s))
 
     @property

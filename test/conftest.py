@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-# Hypothesis' per-example deadline is a timing assertion, and the first example of a test may include
-# compiling a kernel (pam_joint_control.core.kernels); timings belong to the benchmarks.
+# Hypothesis' per-example deadline is a timing assertion, and the first example of a test may
+# include compiling a kernel (pam_joint_control.core.kernels); timings belong to the benchmarks.
 settings.register_profile("pam_joint", deadline=None)
 settings.load_profile("pam_joint")
 
@@ -48,8 +48,9 @@ def pytest_collection_modifyitems(items):
 
 
 def pytest_sessionstart(session):
-    """Compile the kernels (or load them from the cache) once, before any test or node process needs them:
-    node processes started in parallel would otherwise each compile them at once.
+    """Compile the kernels (or load them from the cache) once, before any test or node needs them.
+
+    Node processes started in parallel would otherwise each compile them at once.
     """
     from pam_joint_control.tooling.kernel_warmup import ensure_compiled
 
@@ -63,10 +64,12 @@ def ros_domain_id() -> int:
 
 @pytest.fixture
 def own_domain(monkeypatch) -> int:
-    """A DDS domain for this test alone, for a test that SIGKILLs a node. Fast DDS's shared memory, left
-    behind by a process killed mid-run, can stall other participants of the same domain, then and later
-    (eProsima/Fast-DDS#1144, #5469), so such a test must not share its domain with the tests after it.
-    Nodes the test starts inherit it from the environment.
+    """Claim a DDS domain for this test alone, for a test that SIGKILLs a node.
+
+    Fast DDS's shared memory, left behind by a process killed mid-run, can stall other participants
+    of the same domain, then and later (eProsima/Fast-DDS#1144, #5469), so such a test must not
+    share its domain with the tests after it. Nodes the test starts inherit it from the
+    environment.
     """
     domain = _claim_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
@@ -75,7 +78,10 @@ def own_domain(monkeypatch) -> int:
 
 @pytest.fixture(scope="session")
 def demo_run(tmp_path_factory):
-    """A shortened `make demo` (3 s simulated): the real graph in lockstep, recorded, scored and plotted."""
+    """Run a shortened `make demo` (3 s simulated).
+
+    The real graph in lockstep, recorded, scored and plotted.
+    """
     from pam_joint_control.graph import demo
 
     out = tmp_path_factory.mktemp("demo") / "run"

@@ -1,3 +1,5 @@
-"""Reading recorded runs: bag reader, tracking metrics, identification, feasibility, figures and the
-pam_joint_inspect command. No rclpy.
+"""Reading recorded runs, without rclpy.
+
+The bag reader, tracking metrics, identification, feasibility, figures and the pam_joint_inspect
+command.
 """

@@ -65,7 +65,8 @@ class BagContents:
         name = self.resolve(relative_name)
         if name not in self.topics or self.topics[name].stamp_ns.size == 0:
             raise BagError(
-                f"{self.path}: topic {name} missing from the bag (not a pam_joint run of this kind?)"
+                f"{self.path}: topic {name} missing from the bag "
+                "(not a pam_joint run of this kind?)"
             )
         return self.topics[name]
 

@@ -27,8 +27,10 @@ from pam_joint_control.core.muscle import (
 def muscle_torque_and_stiffness(
     muscle: int, joint_angle_rad: float, pressure_pa: float, geometry: MuscleGeometry
 ):
-    """Joint torque [N m] (flexor positive, extensor negative) and joint stiffness [N m/rad] one muscle
-    (1 or 2) gives alone at an angle [rad] and pressure [Pa] (eq 1, 3, 5, 6).
+    """Return the joint torque and stiffness one muscle gives alone (eq 1, 3, 5, 6).
+
+    Joint torque [N m] (flexor positive, extensor negative) and joint stiffness [N m/rad] that one
+    muscle (1 or 2) gives alone at an angle [rad] and pressure [Pa].
     """
     length = muscle_lengths(joint_angle_rad, geometry)[muscle - 1]
     force = muscle_force(pressure_pa, length, geometry)
@@ -41,7 +43,10 @@ def muscle_torque_and_stiffness(
 def pair_region_corners(
     joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry
 ) -> np.ndarray:
-    """(T, S) of the pressure box's corners (0,0), (Ps,0), (Ps,Ps), (0,Ps), in order round the region."""
+    """Return (T, S) of the pressure box's corners.
+
+    The corners are (0,0), (Ps,0), (Ps,Ps), (0,Ps), in order round the region.
+    """
     corners = []
     for p1, p2 in ((0.0, 0.0), (supply_pa, 0.0), (supply_pa, supply_pa), (0.0, supply_pa)):
         t1, s1 = muscle_torque_and_stiffness(1, joint_angle_rad, p1, geometry)
@@ -52,8 +57,10 @@ def pair_region_corners(
 
 @dataclass(frozen=True)
 class JointRange:
-    """Per angle [rad]: the torque range [N m] (one muscle at supply, the other empty) and the largest
-    stiffness [N m/rad] (both at supply); the smallest stiffness is 0 (both empty).
+    """Torque range and largest stiffness of the joint, per angle [rad].
+
+    The torque range [N m] (one muscle at supply, the other empty) and the largest stiffness
+    [N m/rad] (both at supply); the smallest stiffness is 0 (both empty).
     """
 
     angles_rad: np.ndarray
@@ -71,9 +78,10 @@ def joint_range(angles_rad, supply_pa: float, geometry: MuscleGeometry) -> Joint
 
 @dataclass(frozen=True)
 class ProfileCheck:
-    """How a (T, S, angle) trajectory sits in the feasible set: samples the allocator had to project,
-    and the lowest pressure margin min(P, Ps - P) of the allocated pressures over both muscles [Pa]
-    (0 where a sample was projected onto the box edge).
+    """How a (T, S, angle) trajectory sits in the feasible set.
+
+    Samples the allocator had to project, and the lowest pressure margin min(P, Ps - P) of the
+    allocated pressures over both muscles [Pa] (0 where a sample was projected onto the box edge).
     """
 
     samples: int
@@ -84,7 +92,10 @@ class ProfileCheck:
 def check_profile(
     torques_nm, stiffnesses_nm_per_rad, angles_rad, supply_pa: float, geometry: MuscleGeometry
 ) -> ProfileCheck:
-    """Run the allocator on each sample; count projections and the closest approach to the box edges."""
+    """Run the allocator on each sample.
+
+    Count projections and the closest approach to the box edges.
+    """
     projected, margin = 0, np.inf
     for torque, stiffness, angle in zip(torques_nm, stiffnesses_nm_per_rad, angles_rad):
         pressures, torque_clamped, stiffness_clamped = allocate_pressures(

@@ -1,4 +1,4 @@
-"""Frequency response of the valve-muscle system from a stepped-sine run, and a first-order-plus-delay fit.
+"""Valve-muscle frequency response from a stepped-sine run, and a first-order-plus-delay fit.
 
 The paper (Sec. IV-A, Fig. 5) drives a muscle open loop with a sinusoidal
 duty, measures pressure and force, and identifies
@@ -43,8 +43,10 @@ class FrequencyResponse:
 
 @dataclass(frozen=True)
 class FirstOrderPlusDelay:
-    """K exp(-theta s)/(tau s + 1): gain [output/input], time constant [s], delay [s], and the fit's
-    RMS relative error over the measured points (|G_fit - G| / |G|).
+    """First-order-plus-delay model K exp(-theta s)/(tau s + 1), with its fit error.
+
+    Gain [output/input], time constant [s], delay [s], and the fit's RMS relative error over the
+    measured points (|G_fit - G| / |G|).
     """
 
     gain: float
@@ -62,7 +64,9 @@ class FirstOrderPlusDelay:
 
 
 def sine_component(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float) -> complex:
-    """Complex amplitude a + jb of a sin(w t) + b cos(w t) in ``signal`` (with an offset), least squares.
+    """Return the complex amplitude a + jb of a sin(w t) + b cos(w t) in ``signal``.
+
+    Least squares, with an offset.
 
     For a sinusoid A sin(w t + phi) this is A exp(j phi): ratios of two of them are gain and phase.
     """
@@ -75,10 +79,11 @@ def sine_component(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float) 
 def frequency_response(
     time_s, excitation, output, measured_frequency_hz, min_samples: int = 50
 ) -> FrequencyResponse:
-    """G = output/excitation at each frequency named in ``measured_frequency_hz`` (0: not measured).
+    """Return G = output/excitation at each frequency named in ``measured_frequency_hz``.
 
-    Arguments are per-sample arrays on one time base [s]; frequencies with fewer than
-    ``min_samples`` samples are skipped. Raises ValueError when no frequency is left.
+    A frequency of 0 in ``measured_frequency_hz`` means not measured. Arguments are per-sample
+    arrays on one time base [s]; frequencies with fewer than ``min_samples`` samples are skipped.
+    Raises ValueError when no frequency is left.
     """
     time_s = np.asarray(time_s, dtype=float)
     excitation, output = np.asarray(excitation, dtype=float), np.asarray(output, dtype=float)
@@ -192,16 +197,18 @@ class Identification:
 def identify_signals(
     time_s, control_input, measured_frequency_hz, pressure_pa, force_n, muscle: int = 1
 ) -> Identification:
-    """Responses of pressure and force to u (eq 12's input, in [0, 1]) and their first-order-plus-delay fits.
+    """Return the responses of pressure and force to u and their first-order-plus-delay fits.
 
-    Per-sample arrays on one time base [s]; ``measured_frequency_hz`` as the excitation publishes it (0 while
-    settling). Raises ValueError if u leaves [0, 1] (the drive clipped it, so the recorded u is not the
-    applied one) or no fit is possible.
+    u is eq 12's input, in [0, 1]. Per-sample arrays on one time base [s];
+    ``measured_frequency_hz`` as the excitation publishes it (0 while settling). Raises ValueError
+    if u leaves [0, 1] (the drive clipped it, so the recorded u is not the applied one) or no fit
+    is possible.
     """
     control_input = np.asarray(control_input, dtype=float)
     if control_input.min() < 0.0 or control_input.max() > 1.0:
         raise ValueError(
-            f"the excitation u spans [{control_input.min():.3f}, {control_input.max():.3f}], outside "
+            f"the excitation u spans [{control_input.min():.3f}, "
+            f"{control_input.max():.3f}], outside "
             "[0, 1]: the drive clipped it; lower its offset or amplitude"
         )
     time_s = np.asarray(time_s, dtype=float)

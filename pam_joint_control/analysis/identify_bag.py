@@ -1,4 +1,4 @@
-"""Identify a muscle's valve-pressure-force dynamics from a recorded open-loop run (Fig. 5), bag alone.
+"""Identify a muscle's valve-pressure-force dynamics from an open-loop run's bag alone (Fig. 5).
 
 Input: ``muscle_<i>/excitation`` (u and the frequency each sample measures);
 outputs: the measured pressure and force of ``muscle_<i>/sensors``, all on

@@ -2,11 +2,13 @@
 
     pam_joint_inspect info BAG                 topics, types, counts, rates, duration, storage
     pam_joint_inspect metrics BAG [--json F]   the metrics of metrics.json, from the bag alone
-    pam_joint_inspect plot BAG [--out DIR]     PNG figures (Fig. 6/7 style, pressures, duties, angle)
+    pam_joint_inspect plot BAG [--out DIR]     PNG figures (Fig. 6/7 style, pressures, duties,
+                                               angle)
     pam_joint_inspect export BAG --csv DIR     one CSV per topic, time in seconds
     pam_joint_inspect compare BAG1 BAG2 [...]  metrics side by side and an overlay plot
     pam_joint_inspect identify BAG [--muscle 1] [--out DIR]
-                                               Bode plot and first-order-plus-delay fit of an open-loop run
+                                               Bode plot and first-order-plus-delay fit of an
+                                               open-loop run
 
 Bad input (not a bag, a bag of another graph, a missing topic) is one line on
 stderr and exit status 2, never a traceback.
@@ -154,7 +156,8 @@ def command_identify(arguments) -> int:
     )
     print(format_table(rows, ("output", "gain K", "tau [ms]", "delay [ms]", "fit error")))
     print(
-        "the delay includes the loop's own share (PWM latching), about 0.6 ms at 1 kHz control and 400 Hz PWM"
+        "the delay includes the loop's own share (PWM latching), "
+        "about 0.6 ms at 1 kHz control and 400 Hz PWM"
     )
     out = Path(arguments.out) if arguments.out else Path(arguments.bag).resolve().parent
     out.mkdir(parents=True, exist_ok=True)

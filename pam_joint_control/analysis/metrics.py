@@ -13,7 +13,10 @@ from pam_joint_control.analysis.identification import sine_component
 
 
 def evaluation_window(time_s, settle_s: float, pwm_period_s: float):
-    """Boolean mask of samples in [settle_s, settle_s + N pwm periods), N as large as the data allows."""
+    """Return a boolean mask of samples in [settle_s, settle_s + N pwm periods).
+
+    N is as large as the data allows.
+    """
     time_s = np.asarray(time_s, dtype=float)
     if time_s.size == 0:
         return np.zeros(0, dtype=bool)
@@ -56,10 +59,11 @@ def tracking_metrics(
 
 
 def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s: float) -> dict:
-    """Torque and stiffness tracking, true and ``_measured``, from signals named as RunSignals names them.
+    """Return torque and stiffness tracking metrics, true and ``_measured``.
 
-    Keys read: ``torque_ref``, ``true_torque_nm``, ``measured_torque_nm`` and the same for
-    ``stiffness`` with unit ``nm_per_rad``. The bag scorer and the batch loop both use this.
+    The signals are named as RunSignals names them. Keys read: ``torque_ref``,
+    ``true_torque_nm``, ``measured_torque_nm`` and the same for ``stiffness`` with unit
+    ``nm_per_rad``. The bag scorer and the batch loop both use this.
     """
     metrics = {}
     for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
@@ -93,8 +97,9 @@ def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s:
 def tracking_phase_lag(
     time_s, reference, actual, frequency_hz: float, settle_s: float, pwm_period_s: float
 ):
-    """(phase lag [deg], gain) of ``actual`` behind ``reference`` at ``frequency_hz``, over the metrics window
-    (positive lag: actual comes later).
+    """Return (phase lag [deg], gain) of ``actual`` behind ``reference`` at ``frequency_hz``.
+
+    Over the metrics window (positive lag: actual comes later).
     """
     mask = evaluation_window(time_s, settle_s, pwm_period_s)
     t = np.asarray(time_s)[mask]
@@ -105,7 +110,8 @@ def tracking_phase_lag(
 
 
 def joint_metrics(result, settle_s: float, pwm_period_s: float) -> dict:
-    """The torque and stiffness metrics of a batch run (pam_joint_sim.batch.BatchResult: ``time_s`` and
-    ``columns``), computed as for a recorded run.
+    """Return the torque and stiffness metrics of a batch run, computed as for a recorded run.
+
+    ``result`` is a pam_joint_sim.batch.BatchResult (``time_s`` and ``columns``).
     """
     return joint_tracking_metrics(result.time_s, result.columns, settle_s, pwm_period_s)

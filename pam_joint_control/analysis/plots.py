@@ -23,8 +23,10 @@ DPI = 100
 def _title(run: RunSignals, what: str) -> str:
     d = run.description
     return (
-        f"{what}: {d.get('scenario', '?')}, duty map {d.get('duty_map', '?')}, {d.get('clock_mode', '?')}, "
-        f"Ps {d['model']['supply_pressure_pa'] / 1e3:.0f} kPa, L0 {d['model']['working_length_m']:.3f} m"
+        f"{what}: {d.get('scenario', '?')}, duty map {d.get('duty_map', '?')}, "
+        f"{d.get('clock_mode', '?')}, "
+        f"Ps {d['model']['supply_pressure_pa'] / 1e3:.0f} kPa, "
+        f"L0 {d['model']['working_length_m']:.3f} m"
     )
 
 
@@ -39,13 +41,17 @@ def _new(rows: int, run: RunSignals, what: str):
 
 
 def _focus_after_settling(axis, time_s, *series) -> None:
-    """Shade the settling time and scale the axis to the settled part (the start-up transient is far larger)."""
+    """Shade the settling time and scale the axis to the settled part.
+
+    The start-up transient is far larger.
+    """
     _focus_lines_after_settling(axis, [(time_s, values) for values in series])
 
 
 def _focus_lines_after_settling(axis, lines) -> None:
-    """_focus_after_settling for lines of (time_s, values) that need not share their time axis (runs on the
-    wall clock have as many samples as their simulator took).
+    """Do _focus_after_settling for lines of (time_s, values) that need not share their time axis.
+
+    Runs on the wall clock have as many samples as their simulator took.
     """
     lines = [(t, v) for t, v in lines if len(t)]
     if not lines:

@@ -1,5 +1,7 @@
-"""Figures of the reproduction report that are not a single run's: feasibility map (Fig. 1), Bode plot of the
-identification (Fig. 5), closed-loop bandwidth. Agg backend; each function returns a Figure.
+"""Figures of the reproduction report that are not a single run's.
+
+Feasibility map (Fig. 1), Bode plot of the identification (Fig. 5), closed-loop bandwidth. Agg
+backend; each function returns a Figure.
 """
 
 from __future__ import annotations
@@ -23,8 +25,11 @@ DPI = 100
 def figure_feasibility(
     geometry, supply_pa: float, angles_rad, profile: dict, region_angles_rad=(-0.3, 0.0, 0.3)
 ):
-    """Fig. 1: each muscle's torque and stiffness against angle and pressure; the pair's (T, S) region at a
-    few angles with the Fig. 7 profile (``profile``: torque_nm, stiffness_nm_per_rad, angle_rad arrays).
+    """Draw Fig. 1: the torque and stiffness each muscle and the pair can apply.
+
+    Each muscle's torque and stiffness against angle and pressure; the pair's (T, S) region at a
+    few angles with the Fig. 7 profile (``profile``: torque_nm, stiffness_nm_per_rad, angle_rad
+    arrays).
     """
     figure, axes = plt.subplots(2, 2, figsize=(11.0, 8.0), dpi=DPI)
     figure.suptitle(
@@ -96,7 +101,10 @@ def figure_feasibility(
 
 
 def figure_bode(identification: Identification, title: str):
-    """Fig. 5: measured pressure and force responses (normalised by the fitted gain) and the fitted models."""
+    """Draw Fig. 5: measured pressure and force responses and the fitted models.
+
+    The responses are normalised by the fitted gain.
+    """
     figure, (magnitude, phase) = plt.subplots(2, 1, figsize=(9.0, 7.0), dpi=DPI, sharex=True)
     figure.suptitle(title, fontsize=10)
     dense = np.logspace(
@@ -142,8 +150,9 @@ def figure_bode(identification: Identification, title: str):
 
 
 def figure_bandwidth(rows: list):
-    """RMS torque error and phase lag against frequency; ``rows``: dicts with controller, frequency_hz,
-    torque_rms_error_pct, torque_phase_lag_deg.
+    """Draw RMS torque error and phase lag against frequency.
+
+    ``rows``: dicts with controller, frequency_hz, torque_rms_error_pct, torque_phase_lag_deg.
     """
     figure, (error, lag) = plt.subplots(2, 1, figsize=(9.0, 7.0), dpi=DPI, sharex=True)
     figure.suptitle(

@@ -1,3 +1,4 @@
-"""Performance measurement (make bench): benchmarks, the middleware floors they compare against and
-the reference solver of the plant.
+"""Performance measurement (make bench).
+
+The benchmarks, the middleware floors they compare against and the reference solver of the plant.
 """

@@ -1,13 +1,16 @@
-"""Benchmarks that print figures (ratios against a baseline run in the same command); they assert nothing.
+"""Benchmarks that print figures (ratios against a baseline run in the same command).
+
+They assert nothing.
 
     python -m pam_joint_control.bench.benchmarks recording [--duration 5] [--repeats 2]
-    python -m pam_joint_control.bench.benchmarks all [--out runs/bench]          (make bench)
+    python -m pam_joint_control.bench.benchmarks all [--out runs/bench] [--publish DIR]
+                                             (make bench: --publish docs/performance)
 
 recording: lockstep real-time factor of the real graph (separate processes) with the
 recorder on, against the same run with it off, alternated so drift hits both alike.
 all: every figure below in one invocation, a table, and <out>/bench.json:
-  floor_laps_per_s       the bare floor (floor_ring.py, layout graph): the lockstep graph's processes, hops,
-                         topics, loop and QoS with empty callbacks
+  floor_laps_per_s       the bare floor (floor_ring.py, layout graph): the lockstep graph's
+                         processes, hops, topics, loop and QoS with empty callbacks
   lockstep_steps_per_s   the real graph in lockstep, separate processes, no recorder
   lockstep_vs_floor      their ratio (1: the graph costs no more than its floor)
   ring3_laps_per_s       a smaller floor, head -> relay -> relay -> head (layout ring3), and
@@ -15,12 +18,14 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   recording_ratio        lockstep RTF with the recorder over without
   lockstep_rtf_composed  the same graph composed in one process (bringup --composed)
   timer_floor_*          a bare 1 kHz sleep loop: how often the machine itself wakes it too late
-  realtime_*             wall clock at 1 kHz, separate processes: achieved rate, late periods, latency
+  realtime_*             wall clock at 1 kHz, separate processes: achieved rate, late periods,
+                         latency
   realtime_composed_*    the same with each joint composed in one process
   realtime_controllers_composed_*   the controllers in one process, the simulator in another
   joints_realtime_1khz   most namespaced joints side by side in real time with < 1 % late periods
   batch_rtf              the same core closed loop without ROS, simulated over wall seconds
-  plant_speedup_vs_solve_ivp, plant_max_rel_error   exact pneumatics against solve_ivp (needs scipy)
+  plant_speedup_vs_solve_ivp, plant_max_rel_error
+                         exact pneumatics against solve_ivp (needs scipy)
 """
 
 from __future__ import annotations
@@ -44,7 +49,10 @@ from pam_joint_sim.command_timing import periods_elapsed
 
 
 def lockstep_rtf(duration_s: float, record: bool, folder: Path, composed: bool = False) -> float:
-    """Simulated seconds per stepping wall second of the real graph in lockstep (from the simulator)."""
+    """Return simulated seconds per stepping wall second of the real graph in lockstep.
+
+    The figure comes from the simulator.
+    """
     folder.mkdir(parents=True, exist_ok=True)
     summary = folder / "summary.json"
     spec = GraphSpec(
@@ -76,7 +84,10 @@ def bench_recording(duration_s: float, repeats: int) -> dict:
 
 
 def floor_laps_per_s(duration_s: float, folder: Path, layout: str = "graph") -> float:
-    """Laps per second of a bare floor (floor_ring.FLOOR_LAYOUTS), each of its nodes in its own process."""
+    """Return the laps per second of a bare floor (floor_ring.FLOOR_LAYOUTS).
+
+    Each of its nodes runs in its own process.
+    """
     default_loopback_environment()
     folder.mkdir(parents=True, exist_ok=True)
     summary = folder / "floor.json"
@@ -131,8 +142,10 @@ def realtime_run(
     composed: bool = False,
     controllers_composed: bool = False,
 ) -> list:
-    """The graph on the wall clock at 1 kHz, no recorder, separate processes (or composed, or the controllers
-    composed beside the simulator): each simulator's timing.
+    """Run the graph on the wall clock at 1 kHz; return each simulator's timing.
+
+    No recorder, separate processes (or composed, or the controllers composed beside the
+    simulator).
     """
     folder.mkdir(parents=True, exist_ok=True)
     spec = GraphSpec(
@@ -157,10 +170,12 @@ NEAR_FLOOR_MARGIN = (
 
 
 def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
-    """The machine's own floor under the real-time figures: a bare loop that sleeps to each 1 kHz deadline
-    and does nothing else, scored by the simulator's rule (periods_elapsed: a wake-up a whole period late
-    leaves a period without a sample). On a virtual machine whose host takes the CPU away for
-    milliseconds at a time, no program on it can do better.
+    """Measure the machine's own floor under the real-time figures.
+
+    A bare loop that sleeps to each 1 kHz deadline and does nothing else, scored by the simulator's
+    rule (periods_elapsed: a wake-up a whole period late leaves a period without a sample). On a
+    virtual machine whose host takes the CPU away for milliseconds at a time, no program on it can
+    do better.
     """
     period_ns = int(round(period_s * 1e9))
     periods = max(int(duration_s / period_s), 1)
@@ -184,8 +199,10 @@ def timer_floor(duration_s: float, period_s: float = 1e-3) -> dict:
 def worst_late_fraction_by_joints(
     duration_s: float, folder: Path, stop_at: float, max_joints: int = 4, composed: bool = False
 ) -> dict:
-    """{joints: late fraction of the worst joint} for 1, 2, ... joints side by side (each a full graph,
-    namespaced), up to the first count whose worst joint reaches ``stop_at``.
+    """Return {joints: late fraction of the worst joint} for 1, 2, ... joints side by side.
+
+    Each joint is a full graph, namespaced; the counts go up to the first whose worst joint reaches
+    ``stop_at``.
     """
     tried = {}
     suffix = "_composed" if composed else ""
@@ -200,7 +217,10 @@ def worst_late_fraction_by_joints(
 
 
 def most_joints_under(tried: dict, late_limit: float) -> int:
-    """The most joints whose run, and every smaller one's, stayed under ``late_limit`` late periods."""
+    """Return the most joints whose run, and every smaller one's, stayed under ``late_limit``.
+
+    ``late_limit`` is a fraction of late periods.
+    """
     passed = 0
     for joints in sorted(tried):
         if tried[joints] >= late_limit:
@@ -259,8 +279,9 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
             duration_s, scratch / "realtime_controllers", controllers_composed=True
         )[0]
         separate = worst_late_fraction_by_joints(duration_s, scratch, stop_at=REALTIME_LATE_LIMIT)
-        # Below the machine's own floor no count can pass 1 %: also how many composed joints stay within two
-        # points of what a bare sleep loop achieves. One sweep to the wider limit answers both.
+        # Below the machine's own floor no count can pass 1 %: also how many composed joints stay
+        # within two points of what a bare sleep loop achieves. One sweep to the wider limit
+        # answers both.
         near_floor = max(
             floor_timer["timer_floor_missed_fraction"] + NEAR_FLOOR_MARGIN, REALTIME_LATE_LIMIT
         )
@@ -283,6 +304,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         rtf / 1e-3 for rtf in recording["rtf_recorder_off"]
     ]  # 1 kHz: one step per simulated ms
     figures = {
+        "commit": source_commit(),
         "machine": {
             "cpus": os.cpu_count(),
             "python": sys.version.split()[0],
@@ -443,6 +465,48 @@ def format_bench(figures: dict) -> str:
     return "\n".join(lines)
 
 
+def source_commit() -> str:
+    """Return the checkout's commit, ``-dirty`` if it has uncommitted changes, or "unknown"."""
+    root = Path(__file__).resolve().parents[2]
+
+    def git(*args) -> str:
+        result = subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=30
+        )
+        return result.stdout.strip() if result.returncode == 0 else ""
+
+    commit = git("rev-parse", "--short=12", "HEAD")
+    if not commit:
+        return "unknown"
+    return commit + ("-dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def performance_page(figures: dict) -> str:
+    """Return docs/performance/latest.md for one run: machine, commit, the figure table."""
+    machine = figures["machine"]
+    return (
+        "# Performance: the latest `make bench`\n\n"
+        f"Written by `make bench` on {machine['time']}, commit `{figures['commit']}`, "
+        f"{machine['cpus']} CPUs, Python {machine['python']} on {machine['platform']}; "
+        f"{figures['duration_s']:g} s per run, {figures['repeats']} repeats. Every run's figures "
+        "are in `runs/` (one JSON each); `history.md` keeps the runs from before this page was "
+        "generated. Ratios compare runs of the same invocation: this machine is shared and noisy, "
+        "so absolute rates move from run to run.\n\n"
+        "```\n" + format_bench(figures) + "\n```\n"
+    )
+
+
+def publish(figures: dict, folder: Path) -> Path:
+    """Write ``folder``/latest.md and ``folder``/runs/<time>-<commit>.json; return the JSON."""
+    runs = folder / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    path = runs / f"{stamp}-{figures['commit']}.json"
+    path.write_text(json.dumps(figures, indent=2) + "\n")
+    (folder / "latest.md").write_text(performance_page(figures))
+    return path
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -455,11 +519,20 @@ def main(argv=None) -> int:
     everything.add_argument("--duration", type=float, default=5.0, help="seconds per run")
     everything.add_argument("--repeats", type=int, default=2)
     everything.add_argument("--out", type=Path, default=Path("runs/bench"))
+    everything.add_argument(
+        "--publish",
+        type=Path,
+        default=None,
+        help="also write latest.md and runs/<time>-<commit>.json here (make bench: "
+        "docs/performance)",
+    )
     arguments = parser.parse_args(argv)
     if arguments.command == "all":
         figures = bench_all(arguments.duration, arguments.repeats, arguments.out)
         print(format_bench(figures))
         print(f"wrote {arguments.out / 'bench.json'}")
+        if arguments.publish:
+            print(f"wrote {publish(figures, arguments.publish)} and latest.md beside it")
         return 0
     result = bench_recording(arguments.duration, arguments.repeats)
     print(

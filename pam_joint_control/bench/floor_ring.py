@@ -1,4 +1,4 @@
-"""floor_ring: the bare rclpy graphs the control loop is measured against (``benchmarks``).
+r"""floor_ring: the bare rclpy graphs the control loop is measured against (``benchmarks``).
 
 Each node of a floor runs in its own process, with the control loop's own
 loop (HotLoop beside a SingleThreadedExecutor), QoS, message types and sizes,
@@ -16,7 +16,8 @@ ring3   head -> relay -> relay -> head, one Float64MultiArray per hop.
 Topics are the real ones under ``floor/``, so a floor beside a running graph
 never crosses it.
 
-    python -m pam_joint_control.bench.floor_ring --ros-args -p role:=relay -p inputs:="[a]" -p outputs:="[b]"
+    python -m pam_joint_control.bench.floor_ring --ros-args \
+        -p role:=relay -p inputs:="[a]" -p outputs:="[b]"
 """
 
 from __future__ import annotations
@@ -94,7 +95,10 @@ FLOOR_LAYOUTS = {
 
 
 class StampCodec:
-    """A floor topic's message of a given stamp, and the stamp of one received, in the real nodes' way."""
+    """Stamp codec of a floor topic, in the real nodes' way.
+
+    Builds the topic's message of a given stamp, and reads the stamp of one received.
+    """
 
     def __init__(self, topic: Topic):
         if topic.msg_type is Float64MultiArray:
@@ -139,8 +143,9 @@ class FloorRing(Node):
 
     def _on_input(self, index: int, codec: StampCodec, data: bytes) -> None:
         stamp_ns = codec.stamp_of(data)
-        # A stamp this input brought before is a re-send (lap 0, while discovery connects the floor): sent on
-        # again, as the real nodes do, or a lap lost to a reader not yet matched would never come back.
+        # A stamp this input brought before is a re-send (lap 0, while discovery connects the
+        # floor): sent on again, as the real nodes do, or a lap lost to a reader not yet matched
+        # would never come back.
         resent = stamp_ns == self.latest_ns[index] == self.published_ns
         self.latest_ns[index] = max(self.latest_ns[index], stamp_ns)
         if self.role == "relay" and (resent or min(self.latest_ns) > self.published_ns):
@@ -155,10 +160,12 @@ class FloorRing(Node):
         if self.role == "relay":
             self.hot.run(executor, stop)
             return 0
-        connected = lambda: (
-            all(p.get_subscription_count() > 0 for p, _ in self.outputs)  # noqa: E731
-            and all(s.get_publisher_count() > 0 for s in self.subscriptions_in)
-        )
+
+        def connected():
+            return all(p.get_subscription_count() > 0 for p, _ in self.outputs) and all(
+                s.get_publisher_count() > 0 for s in self.subscriptions_in
+            )
+
         if not self.hot.run(executor, stop, until=connected, timeout_s=60.0):
             return 2
         # Lap 0 waits for the relays to discover one another; re-sent until it comes back.

@@ -1,4 +1,4 @@
-"""The exact pneumatics (pneumatics.py) against a general ODE solver on the same PWM-switched system.
+"""The exact pneumatics against a general ODE solver on the same PWM-switched system.
 
 Benchmark-only (needs scipy): a muscle's valves follow a seeded random duty
 sequence, one duty pair per PWM period with the valve delays; pneumatics.py
@@ -39,7 +39,10 @@ class PneumaticsComparison:
 
 
 def random_duties(periods: int, seed: int = 3):
-    """Alternating fill and vent pulses of random duty, never both valves (what a controller sends)."""
+    """Return alternating fill and vent pulses of random duty, never both valves.
+
+    That is what a controller sends.
+    """
     rng = np.random.default_rng(seed)
     duties = []
     for k in range(periods):
@@ -60,9 +63,11 @@ def drive_pwm_schedule(
     segments,
     segment_counts,
 ) -> None:
-    """Drive muscle 0 of a pneumatics record with duties[j] = (inlet, exhaust) in PWM period j (the last one
-    held), as the plant latches them, for len(segment_counts) control steps; record the pressure after
-    each step (pressures[k + 1]) and its segments (segments[k, :segment_counts[k]]).
+    """Drive muscle 0 of a pneumatics record with a duty schedule, as the plant latches it.
+
+    duties[j] = (inlet, exhaust) in PWM period j (the last one held), for len(segment_counts)
+    control steps; record the pressure after each step (pressures[k + 1]) and its segments
+    (segments[k, :segment_counts[k]]).
     """
     next_pwm_ns, period = 0, 0
     for k in range(segment_counts.shape[0]):

@@ -184,8 +184,10 @@ def allocation_values(
     supply_pa: float,
     geometry: MuscleGeometry,
 ):
-    """:func:`allocate` as plain numbers (what the compiled batch loop calls): ((P1d, P2d), (dP1d/dt,
-    dP2d/dt), (F1d, F2d), (L1, L2), torque_nm, stiffness_nm_per_rad, torque_clamped, stiffness_clamped).
+    """:func:`allocate` as plain numbers (what the compiled batch loop calls).
+
+    Returns ((P1d, P2d), (dP1d/dt, dP2d/dt), (F1d, F2d), (L1, L2), torque_nm, stiffness_nm_per_rad,
+    torque_clamped, stiffness_clamped).
     """
     if not _all_finite(
         (
@@ -304,8 +306,8 @@ def target_values(
     """Both muscles' targets as plain numbers, for either kind of setpoint.
 
     Args:
-        joint_setpoint: True for (T_d, dT_d/dt, S_d, dS_d/dt) = (first, second, third, fourth), eq 7-11;
-            False for muscle forces (F1d, F2d, dF1d/dt, dF2d/dt), passed per muscle.
+        joint_setpoint: True for (T_d, dT_d/dt, S_d, dS_d/dt) = (first, second, third, fourth),
+            eq 7-11; False for muscle forces (F1d, F2d, dF1d/dt, dF2d/dt), passed per muscle.
     Returns:
         ((F1d, P1d, dP1d/dt, L1), (F2d, P2d, dP2d/dt, L2), projected)
     """
@@ -333,8 +335,9 @@ def target_values(
 
 
 def target_inputs(setpoint):
-    """(joint_setpoint, (first, second, third, fourth)): a JointSetpoint or MuscleForceSetpoint as
-    target_values takes it.
+    """Return a JointSetpoint or MuscleForceSetpoint as target_values takes it.
+
+    That is (joint_setpoint, (first, second, third, fourth)).
     """
     if isinstance(setpoint, JointSetpoint):
         return True, (

@@ -27,7 +27,7 @@ def _clamp_unit(value: float) -> float:
 
 @kernel
 def paper_duty_map(control_input: float, pressure_pa: float, supply_pa: float):
-    """The paper's map, eq 13: fill at duty u below u Ps, vent at 1 - u above.
+    """Apply the paper's map, eq 13: fill at duty u below u Ps, vent at 1 - u above.
 
     Faithful to the paper; it is not the average of eq 4 (docs/design.md 2.3): near
     equilibrium it fills at duty u instead of the small duty needed.
@@ -44,7 +44,7 @@ def paper_duty_map(control_input: float, pressure_pa: float, supply_pa: float):
 
 @kernel
 def averaging_duty_map(control_input: float, pressure_pa: float, supply_pa: float):
-    """The map whose PWM average equals eq 12 exactly (docs/design.md 2.3).
+    """Apply the map whose PWM average equals eq 12 exactly (docs/design.md 2.3).
 
     Filling at duty d1 averages eq 4 to d1 (Ps - P)/tau; equating that to
     (u Ps - P)/tau gives d1 = (u Ps - P)/(Ps - P). Venting: d2 = (P - u Ps)/P.

@@ -1,8 +1,10 @@
-"""One muscle's force loop: a control law (sliding mode, or the PID baseline), duty map, valve dead-time
-compensation; and the same duty map and compensation driven open loop (identification, Fig. 5).
+"""One muscle's force loop: a control law, duty map and valve dead-time compensation.
 
-``force_loop_update`` and ``open_loop_command`` are kernels (kernels.py): the nodes' MuscleForceLoop and
-the compiled batch loop run the same code.
+The control law is sliding mode, or the PID baseline; the same duty map and compensation are also
+driven open loop (identification, Fig. 5).
+
+``force_loop_update`` and ``open_loop_command`` are kernels (kernels.py): the nodes'
+MuscleForceLoop and the compiled batch loop run the same code.
 """
 
 from __future__ import annotations
@@ -60,8 +62,9 @@ class ValveCommand(NamedTuple):
 def valve_duties(
     duty_map_code: int, valves, control_input: float, pressure_pa: float, supply_pa: float
 ):
-    """(inlet, exhaust) duty for u in [0, 1] at the measured pressure [Pa]: duty map, then compensation.
-    ``valves``: anything with ValveTimingModel's fields.
+    """Return (inlet, exhaust) duty for u in [0, 1] at the measured pressure [Pa].
+
+    Duty map, then compensation. ``valves``: anything with ValveTimingModel's fields.
     """
     inlet, exhaust = duty_map_by_code(duty_map_code, control_input, pressure_pa, supply_pa)
     if valves.compensate_delays:
@@ -77,8 +80,10 @@ def valve_duties(
 
 
 def force_loop_constants(gains, duty_map: str, valves: ValveTimingModel, geometry: MuscleGeometry):
-    """The record (compiled.record) force_loop_update reads: law_code and duty_map_code, the law's gains
-    under their own names (the other law's fields zero), the valve timing's and the geometry's fields.
+    """Return the record (kernels.record) force_loop_update reads.
+
+    Its fields: law_code and duty_map_code, the law's gains under their own names (the other law's
+    fields zero), the valve timing's and the geometry's fields.
     """
     law_code = SLIDING_MODE_LAW if isinstance(gains, SlidingModeGains) else PID_LAW
     law_gains = {
@@ -105,13 +110,14 @@ def force_loop_update(
     pressure_pa: float,
     force_n: float,
 ) -> ValveCommand:
-    """Duties for this control step from the target (a MuscleTarget's fields) and the measured pressure [Pa]
-    and force [N].
+    """Return the duties for this control step from the target and the measured pressure and force.
 
-    ``constants``: the force_loop_constants record, whose law_code picks the law; ``law_state``: the
-    law's state (sliding_mode.new_law_state), updated in place. A non-finite input, or one that overflows
-    the law, gives the hold command (both valves closed) and leaves the state untouched, so one bad sample
-    can neither open a valve nor poison the integral.
+    The target is a MuscleTarget's fields; the measured pressure is in [Pa], the force in [N].
+
+    ``constants``: the force_loop_constants record, whose law_code picks the law; ``law_state``:
+    the law's state (sliding_mode.new_law_state), updated in place. A non-finite input, or one that
+    overflows the law, gives the hold command (both valves closed) and leaves the state untouched,
+    so one bad sample can neither open a valve nor poison the integral.
     """
     if not (
         math.isfinite(dt_s)
@@ -123,9 +129,8 @@ def force_loop_update(
         and math.isfinite(force_n)
     ):
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
-    c = constants[
-        0
-    ]  # has the fields of the law's gains, of ValveTimingModel and of MuscleGeometry
+    # c has the fields of the law's gains, of ValveTimingModel and of MuscleGeometry.
+    c = constants[0]
     phi = max(force_per_pressure(length_m, c), MIN_FORCE_PER_PRESSURE_M2)
     integral, filtered_error = law_state[INTEGRAL], law_state[FILTERED_ERROR]
     if c.law_code == SLIDING_MODE_LAW:
@@ -152,8 +157,9 @@ def force_loop_update(
             pressure_pa,
             force_n,
         )
-    # Finite inputs can still overflow the law's arithmetic (a reading of 1e307 Pa gives inf - inf, or inf
-    # times a zero dt): the same hold, and the state as it was. (A NaN filtered error means "not yet set".)
+    # Finite inputs can still overflow the law's arithmetic (a reading of 1e307 Pa gives inf - inf,
+    # or inf times a zero dt): the same hold, and the state as it was. (A NaN filtered error means
+    # "not yet set".)
     if not (
         math.isfinite(law.control_input)
         and math.isfinite(law_state[INTEGRAL])
@@ -170,10 +176,11 @@ def force_loop_update(
 
 @kernel
 def open_loop_command(constants, control_input: float, pressure_pa: float) -> ValveCommand:
-    """Duties for a given average-model input u (eq 12) without any law: the identification drive.
+    """Return the duties for a given average-model input u (eq 12) without any law.
 
-    Goes through the same duty map and dead-time compensation as closed-loop control, so the
-    response identified from it is the one the law acts on. Non-finite input: hold.
+    This is the identification drive. It goes through the same duty map and dead-time compensation
+    as closed-loop control, so the response identified from it is the one the law acts on.
+    Non-finite input: hold.
     """
     if not (math.isfinite(control_input) and math.isfinite(pressure_pa)):
         return ValveCommand(0.0, 0.0, HOLD_OUTPUT)
@@ -184,7 +191,7 @@ def open_loop_command(constants, control_input: float, pressure_pa: float) -> Va
 
 
 def control_law_for(gains):
-    """The force-control law these gains belong to: SlidingModeGains or PidGains."""
+    """Return the force-control law these gains belong to: SlidingModeGains or PidGains."""
     if isinstance(gains, SlidingModeGains):
         return SlidingModeForceController(gains)
     if isinstance(gains, PidGains):
@@ -193,7 +200,10 @@ def control_law_for(gains):
 
 
 class MuscleForceLoop:
-    """Force control of one muscle whose output is valve duties (law chosen by the type of ``gains``)."""
+    """Force control of one muscle whose output is valve duties.
+
+    The law is chosen by the type of ``gains``.
+    """
 
     def __init__(
         self,
@@ -212,7 +222,7 @@ class MuscleForceLoop:
     def update(
         self, dt_s: float, target: MuscleTarget, pressure_pa: float, force_n: float
     ) -> ValveCommand:
-        """Duties for this control step (force_loop_update)."""
+        """Return the duties for this control step (force_loop_update)."""
         return force_loop_update(
             self.constants,
             self.law.state,
@@ -226,5 +236,8 @@ class MuscleForceLoop:
         )
 
     def open_loop(self, control_input: float, pressure_pa: float) -> ValveCommand:
-        """Duties for a given average-model input u without any law (open_loop_command)."""
+        """Return the duties for a given average-model input u without any law.
+
+        See open_loop_command.
+        """
         return open_loop_command(self.constants, float(control_input), float(pressure_pa))

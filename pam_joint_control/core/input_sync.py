@@ -30,10 +30,11 @@ from typing import NamedTuple
 
 NEW, REPEAT, WAIT, OUT_OF_ORDER = "new", "repeat", "wait", "out_of_order"
 
-# Stamps kept per input in exact mode. While a node every muscle waits on (the allocator) stalls, the
-# simulator goes on by about one step a second (it waits lockstep_timeout_s twice per step), so 16 steps
-# cover a stall of many seconds. A stalled smc holds up only its own muscle: the other keeps lockstep at
-# full speed, and after the stall that smc catches up on the last 16 steps only (its valves were safe).
+# Stamps kept per input in exact mode. While a node every muscle waits on (the allocator) stalls,
+# the simulator goes on by about one step a second (it waits lockstep_timeout_s twice per step), so
+# 16 steps cover a stall of many seconds. A stalled smc holds up only its own muscle: the other
+# keeps lockstep at full speed, and after the stall that smc catches up on the last 16 steps only
+# (its valves were safe).
 BACKLOG = 16
 
 
@@ -74,7 +75,10 @@ class StampedInputs:
         )
 
     def mark_done(self, stamp_ns: int) -> None:
-        """A step for ``stamp_ns`` ran without this rule (a watchdog went on without an input)."""
+        """Record that a step for ``stamp_ns`` ran without this rule.
+
+        A watchdog went on without an input.
+        """
         self.last_step_ns = max(self.last_step_ns, stamp_ns)
 
     def pending(self):
@@ -83,8 +87,9 @@ class StampedInputs:
         return held if held is not None and held[0] > self.last_step_ns else None
 
     def all_pending(self) -> list:
-        """Every (stamp_ns, value) of the trigger input newer than the last step, oldest first (exact mode:
-        the backlog; on the wall clock only the newest counts).
+        """Every (stamp_ns, value) of the trigger input newer than the last step, oldest first.
+
+        Exact mode: the backlog; on the wall clock only the newest counts.
         """
         if not self.exact:
             held = self.pending()
@@ -105,7 +110,10 @@ class StampedInputs:
         return self._offer_latest(name, stamp_ns)
 
     def _offer_latest(self, name: str, stamp_ns: int) -> SyncResult:
-        """The step of the trigger's stamp on the newest of every input (waiting for same-instant ones)."""
+        """Return the step of the trigger's stamp on the newest of every input.
+
+        Same-instant inputs are waited for.
+        """
         if any(entry is None for entry in self.latest.values()):
             return _WAIT
         oldest_ok_ns = self.latest[self.trigger][0] - self.same_instant_tolerance_ns
@@ -130,7 +138,10 @@ class StampedInputs:
         return SyncResult(NEW, step_ns, {key: entry[1] for key, entry in self.latest.items()})
 
     def _offer_exact(self, name: str, stamp_ns: int, value) -> SyncResult:
-        """The step of ``stamp_ns`` once every input holds that stamp (among its recent ones)."""
+        """Return the step of ``stamp_ns`` once every input holds that stamp.
+
+        The stamp is looked for among each input's recent ones.
+        """
         recent = self.recent[name]
         recent[stamp_ns] = value  # a re-send replaces its own entry
         if len(recent) > BACKLOG:
@@ -143,8 +154,8 @@ class StampedInputs:
         if stamp_ns == self.last_step_ns:
             return SyncResult(REPEAT, stamp_ns)
         if stamp_ns < self.last_step_ns:
-            # A step already run: the node went on without this late input (and counted that); a later
-            # step must not run twice, nor an earlier one after it.
+            # A step already run: the node went on without this late input (and counted that); a
+            # later step must not run twice, nor an earlier one after it.
             return _WAIT
         self.last_step_ns = stamp_ns
         return SyncResult(NEW, stamp_ns, values)

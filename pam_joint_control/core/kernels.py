@@ -1,17 +1,18 @@
 """Compilation of the core's arithmetic kernels (numba), with plain Python as the fallback.
 
-The models, the allocator, the control laws, the duty maps and the plant are written once, as functions
-of floats, NamedTuples and one-element structured arrays (records) that hold constants and state.
-``@kernel`` compiles each such function with numba (nopython, cached on disk) so that the batch loop can
-run whole in machine code and the nodes call the very same code. With ``PAM_JOINT_JIT=0`` in the
-environment, or without numba, every kernel stays the plain Python function it was written as: slower, same numbers (test_compiled checks both give identical
+The models, the allocator, the control laws, the duty maps and the plant are written once, as
+functions of floats, NamedTuples and one-element structured arrays (records) that hold constants
+and state. ``@kernel`` compiles each such function with numba (nopython, cached on disk) so that
+the batch loop can run whole in machine code and the nodes call the very same code. With
+``PAM_JOINT_JIT=0`` in the environment, or without numba, every kernel stays the plain Python
+function it was written as: slower, same numbers (test_compiled checks both give identical
 results).
 
-Compiled code is cached on disk, in KERNEL_CACHE_DIR: one folder per version of the kernels' sources, so
-that no stale machine code is ever loaded (numba checks only a function's own file, not the callees it
-inlined from other files, and an index written by an older version can fail to load at all). The first use
-of a version compiles everything once: tooling/kernel_warmup.py does it before a bringup starts its nodes
-and during ``make setup``.
+Compiled code is cached on disk, in KERNEL_CACHE_DIR: one folder per version of the kernels'
+sources, so that no stale machine code is ever loaded (numba checks only a function's own file, not
+the callees it inlined from other files, and an index written by an older version can fail to load
+at all). The first use of a version compiles everything once: tooling/kernel_warmup.py does it
+before a bringup starts its nodes and during ``make setup``.
 """
 
 from __future__ import annotations
@@ -22,45 +23,51 @@ from pathlib import Path
 
 try:
     import numba
-except (
-    ImportError
-):  # numba is a runtime dependency; a ROS install without it runs the same code uncompiled
+except ImportError:
+    # numba is a runtime dependency; a ROS install without it runs the same code uncompiled.
     numba = None
 
 JIT_ENABLED = numba is not None and os.environ.get("PAM_JOINT_JIT", "1") != "0"
 
 
-# The folder that holds the packages whose modules define kernels (pam_joint_control, pam_joint_sim).
+# The folder that holds the packages whose modules define kernels (pam_joint_control,
+# pam_joint_sim).
 SOURCE_ROOT = Path(__file__).resolve().parents[2]
 KERNEL_PACKAGES = ("pam_joint_control", "pam_joint_sim")
 
 
-def kernel_source_files() -> list:
-    """Every module, in every subfolder of the kernel packages, that defines kernels, and this one."""
-    this = Path(__file__).resolve()
+def kernel_source_files(root: Path = SOURCE_ROOT) -> list:
+    """Return every module, in every subfolder of the kernel packages under ``root``, with kernels.
+
+    This module counts as one (it defines how they compile).
+    """
     return [
         path
         for package in KERNEL_PACKAGES
-        for path in sorted((SOURCE_ROOT / package).rglob("*.py"))
-        if path.resolve() == this or b"@kernel" in path.read_bytes()
+        for path in sorted((root / package).rglob("*.py"))
+        if path.name == Path(__file__).name or b"@kernel" in path.read_bytes()
     ]
 
 
-def _kernel_sources_digest() -> str:
-    """A digest of the kernel source files, each named by its path below SOURCE_ROOT: a kernel that moves
-    to another folder, or a callee in another file that changes, gets a new cache folder.
+def kernel_sources_digest(root: Path = SOURCE_ROOT) -> str:
+    """Return a digest of the kernel source files under ``root``, each named by its path there.
+
+    A kernel that moves to another folder, or a callee in another file that changes, gets a new
+    cache folder: numba itself checks only a function's own file.
     """
     digest = hashlib.sha1()
-    for path in kernel_source_files():
+    for path in kernel_source_files(root):
         digest.update(
-            path.relative_to(SOURCE_ROOT).as_posix().encode() + b"\0" + path.read_bytes() + b"\0"
+            path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0"
         )
     return digest.hexdigest()[:16]
 
 
 def _writable_cache_root():
-    """The first of PAM_JOINT_KERNEL_CACHE, the user's cache folder and the temporary folder that can be
-    written, or None (then nothing is cached: each process compiles for itself).
+    """Return the first writable folder among the candidates for the kernel cache, or None.
+
+    The candidates are PAM_JOINT_KERNEL_CACHE, the user's cache folder and the temporary folder.
+    With None nothing is cached: each process compiles for itself.
     """
     import tempfile
 
@@ -84,23 +91,24 @@ def _writable_cache_root():
 
 KERNEL_CACHE_ROOT = _writable_cache_root() if JIT_ENABLED else None
 KERNEL_CACHE_DIR = (
-    KERNEL_CACHE_ROOT / f"kernels-{_kernel_sources_digest()}" if KERNEL_CACHE_ROOT else None
+    KERNEL_CACHE_ROOT / f"kernels-{kernel_sources_digest()}" if KERNEL_CACHE_ROOT else None
 )
-# Marks a cache folder compiled for this install (numba keeps one subfolder per source folder); touched on
-# every use, so tooling.kernel_warmup.prune_old_caches can tell a cache still in use.
+# Marks a cache folder compiled for this install (numba keeps one subfolder per source folder);
+# touched on every use, so tooling.kernel_warmup.prune_old_caches can tell a cache still in use.
 WARM_MARKER = f"warm-{hashlib.sha1(str(SOURCE_ROOT).encode()).hexdigest()[:12]}"
 
 
 def kernel(function):
-    """Compile ``function`` (nopython, cached in KERNEL_CACHE_DIR) when JIT is enabled, else return it
-    unchanged.
+    """Compile ``function`` when JIT is enabled, else return it unchanged.
+
+    Compiled code is nopython and cached in KERNEL_CACHE_DIR.
     """
     if not JIT_ENABLED:
         return function
-    # error_model="numpy": a division by zero gives inf/nan as in numpy instead of raising (interpreted,
-    # it raises); the callers keep every divisor away from zero (phi floored, time constants validated
-    # positive), so this only removes the check's cost. fastmath stays off: IEEE results, the same bits
-    # as the interpreted kernels.
+    # error_model="numpy": a division by zero gives inf/nan as in numpy instead of raising
+    # (interpreted, it raises); the callers keep every divisor away from zero (phi floored, time
+    # constants validated positive), so this only removes the check's cost. fastmath stays off:
+    # IEEE results, the same bits as the interpreted kernels.
     if KERNEL_CACHE_DIR is None:
         return numba.njit(error_model="numpy")(function)
     # numba picks a function's cache folder when it is decorated: point it at ours just for that.
@@ -113,9 +121,11 @@ def kernel(function):
 
 
 def records(array):
-    """A structured array as kernels take it: itself when compiled (numba reads its elements' fields as
-    attributes), else its np.recarray view (whose elements do the same in Python; numba would pass one
-    about ten times slower).
+    """Return a structured array as kernels take it.
+
+    That is the array itself when compiled (numba reads its elements' fields as attributes), else
+    its np.recarray view (whose elements do the same in Python; numba would pass one much more
+    slowly).
     """
     import numpy as np
 
@@ -123,7 +133,10 @@ def records(array):
 
 
 def scalar_fields(values) -> dict:
-    """A NamedTuple's fields as record scalars: a bool stays a bool, a number becomes a float."""
+    """Return a NamedTuple's fields as record scalars.
+
+    A bool stays a bool, a number becomes a float.
+    """
     return {
         name: value if isinstance(value, bool) else float(value)
         for name, value in values._asdict().items()
@@ -131,11 +144,13 @@ def scalar_fields(values) -> dict:
 
 
 def record(*groups: dict):
-    """A one-element structured array of the named scalars (float, int or bool each) of ``groups``, through
-    ``records``; a name in two groups is an error (one value would silently hide the other).
+    """Return a one-element structured array of the named scalars of ``groups``, via ``records``.
 
-    This is how the kernels take constants: a whole record passes from Python for about 0.3 us, where a
-    NamedTuple of the same scalars costs several (numba types each field on every call).
+    Each scalar is a float, int or bool; a name in two groups is an error (one value would silently
+    hide the other).
+
+    This is how the kernels take constants: a whole record passes from Python cheaply, where a
+    NamedTuple of the same scalars costs far more (numba types each field on every call).
     """
     import numpy as np
 
@@ -146,9 +161,8 @@ def record(*groups: dict):
             raise ValueError(f"record: {sorted(clash)} given twice")
         fields.update(group)
     shadowed = sorted(name for name in fields if hasattr(np.record, name))
-    if (
-        shadowed
-    ):  # uncompiled, a field is read as an attribute of np.record, which has these already
+    # Uncompiled, a field is read as an attribute of np.record, which has these already.
+    if shadowed:
         raise ValueError(f"record: {shadowed} would be hidden by np.record's own attributes")
     dtype = np.dtype([(name, np.asarray(value).dtype) for name, value in fields.items()])
     return records(np.array([tuple(fields.values())], dtype=dtype))

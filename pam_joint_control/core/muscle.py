@@ -55,7 +55,7 @@ def force_per_pressure(length_m, geometry: MuscleGeometry):
 
 @kernel
 def muscle_force(pressure_pa: float, length_m: float, geometry: MuscleGeometry) -> float:
-    """Pulling force F = phi(L) P of one muscle, eq 1 [N].
+    """Return the pulling force F = phi(L) P of one muscle, eq 1 [N].
 
     Args:
         pressure_pa: gauge pressure in the muscle [Pa].

@@ -32,9 +32,14 @@ DERIVATIVE_FILTER_RATIO = 10.0
 
 
 class PidGains(NamedTuple):
-    """Attributes: supply_pressure_pa Ps [Pa]; proportional_gain_per_pa Kp [duty/Pa];
-    integral_time_s T_i [s] (0: no integral); derivative_time_s T_d [s] (0: no derivative);
-    max_step_s: longest dt integrated in one step [s].
+    """Gains of the PID force controller.
+
+    Attributes:
+        supply_pressure_pa: Ps [Pa].
+        proportional_gain_per_pa: Kp [duty/Pa].
+        integral_time_s: T_i [s] (0: no integral).
+        derivative_time_s: T_d [s] (0: no derivative).
+        max_step_s: longest dt integrated in one step [s].
     """
 
     supply_pressure_pa: float = 400e3
@@ -56,8 +61,10 @@ def pid_update(
     pressure_pa: float,
     force_n: float,
 ) -> SlidingModeOutput:
-    """U from the force error; ``state`` (sliding_mode.new_law_state) holds integral e/T_i dt [Pa] and the
-    filtered error [Pa], updated in place. Same arguments as sliding_mode_update; the rate is unused.
+    """Compute u from the force error.
+
+    ``state`` (sliding_mode.new_law_state) holds integral e/T_i dt [Pa] and the filtered error
+    [Pa], updated in place. Same arguments as sliding_mode_update; the rate is unused.
     """
     g = gains
     dt = min(max(dt_s, 0.0), g.max_step_s)
@@ -88,8 +95,9 @@ def pid_update(
 
 
 class PidForceController(ForceLaw):
-    """u from the force error; holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the
-    filtered error [Pa].
+    """PID law: u from the force error.
+
+    Holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the filtered error [Pa].
     """
 
     def update(
@@ -102,7 +110,10 @@ class PidForceController(ForceLaw):
         pressure_pa: float,
         force_n: float,
     ) -> SlidingModeOutput:
-        """Same arguments as SlidingModeForceController.update (units there); the rate is unused."""
+        """Take the same arguments as SlidingModeForceController.update (units there).
+
+        The rate is unused.
+        """
         return pid_update(
             self.gains,
             self.state,

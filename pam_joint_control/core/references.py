@@ -72,7 +72,10 @@ class SmoothStep:
 
 @dataclass(frozen=True)
 class Chirp:
-    """offset + amplitude sin(phase(t)), frequency linear from f0 to f1 over duration_s, then f1."""
+    """offset + amplitude sin(phase(t)), frequency linear from f0 to f1 over duration_s.
+
+    After duration_s the frequency stays f1.
+    """
 
     offset: float
     amplitude: float
@@ -98,7 +101,10 @@ class Chirp:
 
 @dataclass(frozen=True)
 class SweepStep:
-    """One frequency of a stepped sweep: settle over [start_s, measure_start_s), measure until end_s."""
+    """One frequency of a stepped sweep.
+
+    Settle over [start_s, measure_start_s), measure until end_s.
+    """
 
     frequency_hz: float
     start_s: float
@@ -114,10 +120,11 @@ class SteppedSine:
 
     Each frequency starts at phase zero, so u jumps back to the offset at a switch (by up to the
     amplitude); it is left ``settle_s`` for that transient to die out, then measured over a whole
-    number of periods, at least ``min_measure_s`` long. Before ``start_s`` and after the last step: offset.
-    ``measurement_frequency_hz`` says which frequency a sample measures (0: settling), so an
-    identification tool needs only the recorded signal. Frequencies below MIN_SWEEP_FREQUENCY_HZ
-    are raised to it (a zero from the parameters must not stall the generator).
+    number of periods, at least ``min_measure_s`` long. Before ``start_s`` and after the last step:
+    offset. ``measurement_frequency_hz`` says which frequency a sample measures (0: settling), so
+    an identification tool needs only the recorded signal. Frequencies below
+    MIN_SWEEP_FREQUENCY_HZ are raised to it (a zero from the parameters must not stall the
+    generator).
     """
 
     def __init__(
@@ -179,8 +186,10 @@ class SteppedSine:
 
 
 def measurement_frequency_hz(reference, t_s: float) -> float:
-    """The frequency a sample at ``t_s`` measures [Hz]: a sine's own, a stepped sine's current step's
-    outside its settling, else 0 (no steady sinusoid to measure).
+    """Return the frequency a sample at ``t_s`` measures [Hz].
+
+    A sine's own, a stepped sine's current step's outside its settling, else 0 (no steady sinusoid
+    to measure).
     """
     if isinstance(reference, Sine):
         return reference.frequency_hz

@@ -1,6 +1,7 @@
-"""The values that pass between the stages of the loop: what the reference generator publishes (joint or
-per-muscle setpoints with their rates, or the open-loop excitation of the valves for identification) and
-what the allocator asks of each muscle.
+"""The values that pass between the stages of the loop.
+
+What the reference generator publishes (joint or per-muscle setpoints with their rates, or the
+open-loop excitation of the valves for identification) and what the allocator asks of each muscle.
 """
 
 from __future__ import annotations
@@ -32,8 +33,10 @@ class MuscleForceSetpoint(NamedTuple):
 
 
 class Excitation(NamedTuple):
-    """Average-model input u of each muscle (eq 12, in [0, 1]) and the frequency each sample measures
-    [Hz] (0 while settling); the open-loop drive of Fig. 5.
+    """The open-loop drive of Fig. 5: average-model input u of each muscle and its frequency.
+
+    u is the input of eq 12, in [0, 1]; the frequency is the one each sample measures [Hz] (0 while
+    settling).
     """
 
     control_inputs: tuple

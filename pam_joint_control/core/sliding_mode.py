@@ -82,7 +82,9 @@ def sliding_mode_update(
     pressure_pa: float,
     force_n: float,
 ) -> SlidingModeOutput:
-    """Eq 14'-19: advance the integral (``state[INTEGRAL]``, in place) by dt and return the control input u.
+    """Eq 14'-19: advance the integral by dt and return the control input u.
+
+    The integral is ``state[INTEGRAL]``, advanced in place.
 
     Args:
         dt_s: time since the previous step [s] (clamped to [0, max_step_s]).
@@ -114,8 +116,9 @@ def sliding_mode_update(
 
 
 class ForceLaw:
-    """What a force law holds: its gains and its state (new_law_state), whose integral [Pa] is readable and
-    settable (a rebuilt law keeps it: bumpless).
+    """What a force law holds: its gains and its state (new_law_state).
+
+    The state's integral [Pa] is readable and settable (a rebuilt law keeps it: bumpless).
     """
 
     def __init__(self, gains):
@@ -144,7 +147,10 @@ class SlidingModeForceController(ForceLaw):
         pressure_pa: float,
         force_n: float,
     ) -> SlidingModeOutput:
-        """Advance the integral by dt and return the control input u (arguments: sliding_mode_update)."""
+        """Advance the integral by dt and return the control input u.
+
+        Arguments: see sliding_mode_update.
+        """
         return sliding_mode_update(
             self.gains,
             self.state,

@@ -13,7 +13,10 @@ SAFE_VALVE_STATES = ("hold", "vent")
 
 
 def safe_duties(state: str):
-    """(inlet, exhaust) of a safe valve state: hold (both closed: the muscle keeps its air) or vent."""
+    """Return (inlet, exhaust) of a safe valve state.
+
+    The states are hold (both closed: the muscle keeps its air) or vent.
+    """
     if state not in SAFE_VALVE_STATES:
         raise ValueError(f"safe valve state {state!r} not in {SAFE_VALVE_STATES}")
     return (0.0, 0.0) if state == "hold" else (0.0, 1.0)
@@ -36,7 +39,7 @@ class Watchdog:
         return recovered
 
     def check(self, now_s: float) -> bool:
-        """True exactly when the watchdog trips at this check."""
+        """Return True exactly when the watchdog trips at this check."""
         if self.tripped or self.last_fed_s is None or now_s - self.last_fed_s <= self.timeout_s:
             return False
         self.tripped = True
@@ -48,7 +51,7 @@ FRESH, HOLDING, RAMPING_TO_SAFE, RECOVERING = "fresh", "holding", "ramping_to_sa
 
 
 def blend(start, end, weight: float, weight_rate_per_s: float):
-    """Field-wise blend of two setpoints of one type (setpoints.py): values and (consistently) rates.
+    """Blend two setpoints of one type (setpoints.py) field-wise: values and (consistently) rates.
 
     Fields come in (value, rate) pairs as in JointSetpoint; tuples of values and tuples of rates
     (MuscleForceSetpoint) blend element-wise.
@@ -71,7 +74,7 @@ def blend(start, end, weight: float, weight_rate_per_s: float):
 
 
 def still(setpoint):
-    """The same setpoint with every rate set to zero (a held value does not move)."""
+    """Return the same setpoint with every rate set to zero (a held value does not move)."""
     names = setpoint._fields
     return setpoint._replace(
         **{
@@ -107,14 +110,20 @@ class SetpointSupervisor:
         self.recover_s = self.ramp_s
 
     def configure(self, timeout_s: float, hold_s: float, ramp_s: float, safe) -> None:
-        """New limits and safe setpoint; the state (and a hold or blend under way) carries on."""
+        """Set new limits and safe setpoint.
+
+        The state (and a hold or blend under way) carries on.
+        """
         self.timeout_s = timeout_s
         self.hold_s = hold_s
         self.ramp_s = max(ramp_s, 1e-9)
         self.safe = safe
 
     def effective(self, now_s: float, setpoint, setpoint_time_s: float):
-        """The setpoint to allocate at ``now_s`` given the newest one, stamped ``setpoint_time_s``."""
+        """Return the setpoint to allocate at ``now_s``.
+
+        ``setpoint`` is the newest one, stamped ``setpoint_time_s``.
+        """
         age = now_s - setpoint_time_s
         if age <= self.timeout_s:
             if self.state in (HOLDING, RAMPING_TO_SAFE):

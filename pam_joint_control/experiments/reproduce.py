@@ -9,8 +9,9 @@ Writes ``<out>/REPORT.md`` (figures and tables), ``<out>/results.json``
 2. Identification (Fig. 5): the node graph drives muscle 1 open loop with a stepped-sine u,
    recorded; the frequency response and a first-order-plus-delay fit come from the bag alone.
 3. Force tracking (Fig. 6) and 4. torque and stiffness tracking (Fig. 7): the node graph, recorded.
-5. Baselines: the PID controller and the sliding-mode law, each tuned by the same grid search on the
-   nominal plant (TUNING_GRIDS), each with both duty maps, on the nominal and on mismatched plants.
+5. Baselines: the PID controller and the sliding-mode law, each tuned by the same grid search on
+   the nominal plant (TUNING_GRIDS), each with both duty maps, on the nominal and on mismatched
+   plants.
 6. Bandwidth: torque tracking at 0.5-5 Hz.
 Experiments 5 and 6 use the ROS-free batch loop (the same core objects the nodes run).
 ``--quick`` shortens every experiment (for the test suite); its numbers are not the report's.
@@ -50,8 +51,8 @@ from pam_joint_control.schema.scenarios import SCENARIOS
 from pam_joint_sim.batch import run_from_config
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
 
-# Plants for the mismatch table, as plant_simulator overrides; the controllers keep the nominal model
-# (tau 0.1 s, valve delays 0.45/0.2 ms).
+# Plants for the mismatch table, as plant_simulator overrides; the controllers keep the nominal
+# model (tau 0.1 s, valve delays 0.45/0.2 ms).
 PLANTS = {
     "nominal": {},
     "tau +30%": {"plant_fill_time_constant_s": 0.13, "plant_vent_time_constant_s": 0.13},
@@ -73,10 +74,10 @@ PLANTS = {
 CONTROLLERS = {"sliding mode": "sliding_mode", "PID": "pid"}
 DUTY_MAPS = ("averaging", "paper")
 BANDWIDTH_FREQUENCIES_HZ = (0.5, 1.5, 3.0, 5.0)
-# Tuning grids, the same search for both laws: the objective is the Fig. 7 torque plus stiffness RMS error
-# (%) on the nominal plant with the averaging map. Sliding mode: Y [1/Pa] and T_i [s] (lambda stays at
-# Table I's 0.1: lambda and Y trade off, only their product matters inside the boundary layer).
-# PID: Kp [duty/Pa], T_i [s], T_d [s].
+# Tuning grids, the same search for both laws: the objective is the Fig. 7 torque plus stiffness
+# RMS error (%) on the nominal plant with the averaging map. Sliding mode: Y [1/Pa] and T_i [s]
+# (lambda stays at Table I's 0.1: lambda and Y trade off, only their product matters inside the
+# boundary layer). PID: Kp [duty/Pa], T_i [s], T_d [s].
 TUNING_GRIDS = {
     "sliding_mode": {
         "smoothing_factor_per_pa": (2.5e-5, 5e-5, 1e-4, 2e-4, 4e-4),
@@ -130,7 +131,10 @@ def batch_run(
     plant: dict | None = None,
     reference: dict | None = None,
 ) -> dict:
-    """Fig. 7 closed loop in the batch loop; the torque/stiffness metrics, phase lag and wall time."""
+    """Run the Fig. 7 closed loop in the batch loop.
+
+    Return the torque/stiffness metrics, phase lag and wall time.
+    """
     overrides = {
         "smc_1": controller,
         "plant_simulator": plant or {},
@@ -158,7 +162,10 @@ def objective(metrics: dict) -> float:
 
 
 def tune(config: Path, plan: Plan, law: str) -> tuple[dict, list]:
-    """Grid search of one law's gains on the nominal plant (averaging map); (best gains, every row)."""
+    """Grid-search one law's gains on the nominal plant (averaging map).
+
+    Return (best gains, every row).
+    """
     rows = []
     grid = plan.tuning_grids[law]
     names = list(grid)
@@ -210,7 +217,10 @@ def bandwidth(config: Path, plan: Plan, tuned: dict) -> list:
 
 
 def summarize_baselines(rows: list) -> dict:
-    """Mean errors per controller and map over the mismatched plants, and the ratios the issue asks."""
+    """Return the mean errors per controller and map over the mismatched plants.
+
+    Also the ratios the issue asks.
+    """
 
     def mean(controller, duty_map, nominal):
         picked = [
@@ -277,8 +287,10 @@ DELAY_FREE_VALVES = {
 
 
 def _batch_identification(config: Path, plan: Plan, duration_s: float, extra: dict | None = None):
-    """The fig5_identification scenario's drive in the batch loop (the same core objects as the graph),
-    with the plan's sweep and ``extra`` ({node: {param: value}}) on top, identified.
+    """Identify the fig5_identification scenario's drive, run in the batch loop.
+
+    The batch loop runs the same core objects as the graph; the plan's sweep and ``extra``
+    ({node: {param: value}}) go on top of the scenario.
     """
     overrides = {node: dict(values) for node, values in SCENARIOS["fig5_identification"].items()}
     for layer in ({"reference_generator": plan.sweep}, extra or {}):
@@ -292,7 +304,7 @@ def _batch_identification(config: Path, plan: Plan, duration_s: float, extra: di
 
 
 def configured_valve_delay_s(plant: dict, controller: dict) -> float:
-    """The delay with which a duty change reaches the muscle through the valves [s].
+    """Return the delay with which a duty change reaches the muscle through the valves [s].
 
     A duty change moves a pulse's closing edge, which the valve delays by its closing delay; the
     dead-time compensation lengthens every pulse by the controller's belief of (opening - closing)
@@ -307,11 +319,12 @@ def configured_valve_delay_s(plant: dict, controller: dict) -> float:
 
 
 def identification(config: Path, out: Path, plan: Plan) -> tuple[dict, object]:
-    """Fig. 5: the graph run identified from its bag, against the plant's configured tau and valve delay.
+    """Identify the Fig. 5 graph run from its bag.
 
-    The fitted delay also holds the loop's own share (PWM latching and the pulse's trailing edge), which
-    depends on the control period, the PWM frequency and the excitation amplitude; a batch run of the same
-    drive with delay-free valves measures it, and the valve delay is the difference.
+    The result is set against the plant's configured tau and valve delay. The fitted delay also
+    holds the loop's own share (PWM latching and the pulse's trailing edge), which depends on the
+    control period, the PWM frequency and the excitation amplitude; a batch run of the same drive
+    with delay-free valves measures it, and the valve delay is the difference.
     """
     reference = parameters_for("reference_generator", REFERENCE_GENERATOR, config, plan.sweep)
     sweep = SetpointGenerator("open_loop", reference).references[0]

@@ -1,22 +1,24 @@
-"""All nodes of a joint in one process (``bringup --composed``): the same node classes, served by one loop
-in one thread, handing messages to each other in process (HotLoop.connect_in_process) instead of
-through shared memory between processes.
+"""All nodes of a joint in one process (``bringup --composed``), served by one loop in one thread.
 
-The simulator's HotLoop adopts every other node's hot-path subscriptions and periodic callbacks, and one
-executor holds all nodes for their services and clocks; the simulator's own run (lockstep or real time)
-then drives the whole graph: a message published by one node is taken by the next in the same wait
-loop, with no process or thread hand-off: 3.1 x real time in lockstep here against 0.66 in separate
-processes, and 2.8 times the first try, a thread per node (2.1 against 0.74 in one loaded run).
+The same node classes, handing messages to each other in process (HotLoop.connect_in_process)
+instead of through shared memory between processes.
+
+The simulator's HotLoop adopts every other node's hot-path subscriptions and periodic callbacks,
+and one executor holds all nodes for their services and clocks; the simulator's own run (lockstep
+or real time) then drives the whole graph: a message published by one node is taken by the next in
+the same wait loop, with no process or thread hand-off, so lockstep runs several times faster than
+in separate processes, and faster than the first try, a thread per node.
 
     python -m pam_joint_control.graph.composed NODES.json
 
-Without a simulator among them (``bringup --composed-controllers``: the controller stack in one process,
-the simulator or a hardware driver in another) the first node's loop serves the others until stopped.
+Without a simulator among them (``bringup --composed-controllers``: the controller stack in one
+process, the simulator or a hardware driver in another) the first node's loop serves the others
+until stopped.
 
-NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps and
-parameter files it gives separate processes). The process ends when the simulator's run ends (a
-lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the nodes
-are destroyed and the context shut down.
+NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps
+and parameter files it gives separate processes). The process ends when the simulator's run ends (a
+lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the
+nodes are destroyed and the context shut down.
 """
 
 from __future__ import annotations
@@ -71,13 +73,14 @@ def main(argv=None) -> int:
         ]
         if len(simulators) > 1:
             raise ValueError("a composed graph holds at most one simulator")
-        # The simulator's loop drives the graph; without one (the controllers apart from their hardware
-        # driver) the first node's loop serves them all until stopped.
+        # The simulator's loop drives the graph; without one (the controllers apart from their
+        # hardware driver) the first node's loop serves them all until stopped.
         simulator = simulators[0] if simulators else None
         owner = simulator or nodes[0]
         executor = SingleThreadedExecutor()
-        # The owner's loop serves every node: their hot-path subscriptions and periodic callbacks, and their
-        # clocks (serve_clock_of), so the executor is left with the five nodes' parameter services.
+        # The owner's loop serves every node: their hot-path subscriptions and periodic callbacks,
+        # and their clocks (serve_clock_of), so the executor is left with the five nodes' parameter
+        # services.
         for node in nodes:
             executor.add_node(node)
             if node is not owner:

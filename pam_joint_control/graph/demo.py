@@ -1,4 +1,4 @@
-"""The quick-start run: the paper's Fig. 7 experiment through the real node graph, recorded and scored.
+"""Quick start: the paper's Fig. 7 experiment through the real node graph, recorded and scored.
 
 Starts the graph in lockstep (separate processes), records every topic to
 ``<out>/bag`` (rosbag2, mcap), then computes the metrics from the bag alone,

@@ -1,5 +1,6 @@
-"""The batch loop from the command line: the closed loop without ROS, on the values the nodes would read
-from the YAML, and its tracking metrics as JSON.
+"""The batch loop from the command line, and its tracking metrics as JSON.
+
+The closed loop without ROS, on the values the nodes would read from the YAML.
 
     python -m pam_joint_control.graph.run_batch --duration 10 --duty-map paper
 """

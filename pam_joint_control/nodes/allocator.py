@@ -47,7 +47,10 @@ _PLAUSIBLE_SETPOINT_RATE = 1e6  # per second
 
 
 def setpoint_at(setpoint, age_s: float):
-    """The setpoint moved ``age_s`` seconds forward along its own rates (first-order hold)."""
+    """Return the setpoint moved ``age_s`` seconds forward along its own rates.
+
+    A first-order hold, over at most _MAX_EXTRAPOLATION_S.
+    """
     age_s = min(max(age_s, 0.0), _MAX_EXTRAPOLATION_S)
     if age_s == 0.0:
         return setpoint
@@ -93,9 +96,8 @@ class Allocator(Node):
         self.target_layout = muscle_topics(1)["target"].layout
         self.cached_targets = None
         self.hot = HotLoop(self)
-        self.joint_state_codec = JointStateCodec(
-            "", "joint"
-        )  # the simulator's; any other still parses
+        # the simulator's; any other still parses
+        self.joint_state_codec = JointStateCodec("", "joint")
         self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
@@ -188,9 +190,13 @@ class Allocator(Node):
             self.rejections.reject(name, "stamp older than the last one")
 
     def _watch_setpoint(self) -> None:
-        """Lockstep: a step whose setpoint does not come within setpoint_wait_s runs on the held one."""
+        """Lockstep: run a step on the held setpoint when its own is late.
+
+        A step whose setpoint does not come within setpoint_wait_s runs on the held one.
+        """
         if not self.exact or self.inputs.latest["setpoint"] is None:
-            return  # before the first setpoint the simulator re-sends step 0 until the graph is connected
+            # before the first setpoint the simulator re-sends step 0 until the graph is connected
+            return
         pending = self.inputs.pending()
         now = time.monotonic()
         if pending is None:

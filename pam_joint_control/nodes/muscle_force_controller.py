@@ -31,8 +31,8 @@ from pam_joint_control.schema.node_parameters import SMC, force_loop_from
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import muscle_topics
 
-# A hardware driver may stamp the pressure sensors and the encoder a little apart: within half of the
-# paper's 1 ms control period they count as one sample.
+# A hardware driver may stamp the pressure sensors and the encoder a little apart: within half of
+# the paper's 1 ms control period they count as one sample.
 SAME_SAMPLE_TOLERANCE_NS = 500_000
 
 
@@ -42,7 +42,7 @@ class MuscleForceController(Node):
         self.params = DeclaredParameters(self, SMC, on_change=self._configure)
         self.loop = None
         self._configure(())
-        # Load the compiled kernels (up to a second) now, not at the first control step.
+        # Load the compiled kernels (slow) now, not at the first control step.
         spare = force_loop_from(self.params.values)
         spare.update(0.0, MuscleTarget(0.0, 0.0, 0.0, 0.2), 0.0, 0.0)
         spare.open_loop(0.0, 0.0)
@@ -54,8 +54,9 @@ class MuscleForceController(Node):
         exact = bool(self.get_parameter("use_sim_time").value)
         self.open_loop = self.params["control_law"] == "open_loop"
         command_input = "excitation" if self.open_loop else "target"
-        # The target comes from the same sample as the sensors (one allocator hop later): on the wall clock a
-        # step waits for that sample's sensors if the target overtook them. The excitation has its own clock.
+        # The target comes from the same sample as the sensors (one allocator hop later): on the
+        # wall clock a step waits for that sample's sensors if the target overtook them. The
+        # excitation has its own clock.
         self.inputs = StampedInputs(
             (command_input, "sensors"),
             trigger=command_input,
@@ -133,10 +134,11 @@ class MuscleForceController(Node):
 
     def _step(self, stamp_ns: int, values: dict) -> None:
         if self.sensor_watchdog.tripped and not self.inputs.exact:
-            # Pressure readings stopped (another input may still arrive): no step on stale data; the
-            # integral stays frozen until fresh pressure readings return. In lockstep a step only runs
-            # on the sensors of its own stamp, never stale: there the watchdog trips when the simulator
-            # waits for this very step (a slow allocator), and refusing it would lose the step.
+            # Pressure readings stopped (another input may still arrive): no step on stale data;
+            # the integral stays frozen until fresh pressure readings return. In lockstep a step
+            # only runs on the sensors of its own stamp, never stale: there the watchdog trips when
+            # the simulator waits for this very step (a slow allocator), and refusing it would lose
+            # the step.
             self._publish_safe()
             return
         dt_s = (

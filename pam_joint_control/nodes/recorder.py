@@ -34,8 +34,9 @@ RUN_DESCRIPTION_KEY = "pam_joint.run"
 
 
 class Recorder(Node):
-    """Every topic is served by a HotLoop (no executor task per message) and written
-    with the middleware's receive time as the bag timestamp.
+    """Every topic is served by a HotLoop (no executor task per message).
+
+    Each message is written with the middleware's receive time as the bag timestamp.
     """
 
     def __init__(self, cli_args=None):
@@ -118,8 +119,8 @@ class Recorder(Node):
         def record(data: bytes, info: dict) -> None:
             write(connection, info.get("received_timestamp") or time.time_ns(), data)
             counts[topic_name] += 1
-            # A publisher's sequence numbers count up by one: with a single publisher (asked only when
-            # the count jumps, which is rare), a jump is a message lost.
+            # A publisher's sequence numbers count up by one: with a single publisher (asked only
+            # when the count jumps, which is rare), a jump is a message lost.
             sequence, last = info.get("publication_sequence_number"), last_sequence.get(topic_name)
             if sequence is not None:
                 if (
@@ -134,7 +135,8 @@ class Recorder(Node):
 
     def run(self, executor, stop) -> int:
         self.hot.run(executor, stop)
-        # Drain: keep taking until the topics have been quiet for drain_idle_s (at most drain_max_s).
+        # Drain: keep taking until the topics have been quiet for drain_idle_s (at most
+        # drain_max_s).
         started = time.monotonic()
         idle, longest = self.params["drain_idle_s"], self.params["drain_max_s"]
         quiet_since = started
@@ -152,7 +154,8 @@ class Recorder(Node):
             self.closed = True
             summary = ", ".join(f"{name}: {count}" for name, count in self.counts.items())
             print(
-                f"recorder: closed {self.params['bag_path']} ({sum(self.counts.values())} messages, "
+                f"recorder: closed {self.params['bag_path']} "
+                f"({sum(self.counts.values())} messages, "
                 f"{sum(self.gaps.values())} sequence gaps; {summary})",
                 flush=True,
             )

@@ -1,5 +1,6 @@
-"""reference_generator: publishes the torque/stiffness (or per-muscle force) setpoint with its rates,
-or in mode open_loop each muscle's valve excitation (identification, Fig. 5).
+"""reference_generator: publishes the setpoint (torque/stiffness or per-muscle force) with rates.
+
+Or, in mode open_loop, each muscle's valve excitation (identification, Fig. 5).
 
 With use_sim_time (lockstep) it publishes once per sample on joint_states,
 stamped with that sample, so the allocator always has the setpoint of the step
@@ -71,8 +72,8 @@ class ReferenceGenerator(Node):
         except Exception as error:  # not a JointState after all: count it, keep the loop running
             self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
             return
-        # Only samples that move on (or repeat, a re-sent step): a foreign or stale one must not make a
-        # setpoint stamped where the allocator would then refuse the genuine ones behind it.
+        # Only samples that move on (or repeat, a re-sent step): a foreign or stale one must not
+        # make a setpoint stamped where the allocator would then refuse the genuine ones behind it.
         if stamp_ns < self.last_sample_ns:
             self.rejections.reject(JOINT_STATES.name, "stamp older than the last one")
             return

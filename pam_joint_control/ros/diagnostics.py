@@ -47,6 +47,9 @@ class DiagnosticsReporter:
         self.last_publish = time.monotonic()
 
     def publish_if_changed(self) -> None:
-        """Call after a condition changed: publishes at once if the summary differs from the last one."""
+        """Publish at once if the summary differs from the last one.
+
+        Call after a condition changed.
+        """
         if self.health.summary() != self.last_summary:
             self.publish()

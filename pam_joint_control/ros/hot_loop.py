@@ -1,8 +1,8 @@
 """A lean spin loop for the 1 kHz path, beside the ordinary executor.
 
 rclpy's executor rebuilds its wait set from every entity and wraps each
-callback in a task on every message: about 0.15 ms of CPU per message here,
-more than the control law. The subscriptions of the control path join a
+callback in a task on every message, which costs more CPU per message than
+the control law. The subscriptions of the control path join a
 callback group that the executor never runs (:class:`HotPath`); HotLoop
 waits on just those, takes every waiting message and calls its callback
 directly. It also serves the node's use_sim_time /clock subscription
@@ -13,8 +13,8 @@ subscriptions on the node. In a composed graph (all nodes in one process)
 :meth:`HotLoop.connect_in_process` also routes messages between those nodes
 without the middleware, and one loop serves every node's /clock (composed.py).
 
-Measured in a two-process ping-pong on this machine: 104 us of CPU per hop
-against 250 us through SingleThreadedExecutor (see README, Performance).
+In a two-process ping-pong a hop costs much less CPU this way than through
+SingleThreadedExecutor (see README, Performance).
 """
 
 from __future__ import annotations
@@ -45,11 +45,11 @@ class HotPath(CallbackGroup):
         pass
 
 
-# How often the executor is spun beside the loop. A spin costs 0.12 ms of CPU on an idle smc node here, 0.4 ms
-# for a composed graph's five and 1.4 ms in a running one, mostly rcl_wait on every entity even with a zero
-# timeout: every 10 ms that was ~4 % of a separate-process lockstep graph's CPU and 12 % of a composed one's,
-# and it made a composed 1 kHz real-time tick miss periods. What it serves (parameter services) can wait this
-# long; the clock does not depend on it (serve_clock_of).
+# How often the executor is spun beside the loop. A spin is not cheap even on an idle node, dearer
+# for a composed graph's five and dearer still in a running one, mostly rcl_wait on every entity
+# even with a zero timeout: every 10 ms it took a noticeable share of a lockstep graph's CPU, more
+# of a composed one's, and it made a composed 1 kHz real-time tick miss periods. What it serves
+# (parameter services) can wait this long; the clock does not depend on it (serve_clock_of).
 SERVICE_PERIOD_S = 0.1
 
 
@@ -57,9 +57,11 @@ class HotLoop:
     def __init__(
         self, node, service_period_s: float = SERVICE_PERIOD_S, poll_period_s: float | None = None
     ):
-        """``poll_period_s``: instead of waking on every message, sleep this long between takes (for a
-        node with no deadline, like the recorder: one wake-up per period instead of one per message,
-        which on a 2-core machine leaves the CPU to the control chain; the middleware queues meanwhile).
+        """``poll_period_s``: instead of waking on every message, sleep this long between takes.
+
+        For a node with no deadline, like the recorder: one wake-up per period instead of one per
+        message, which on a 2-core machine leaves the CPU to the control chain; the middleware
+        queues meanwhile.
         """
         self.node = node
         self.group = HotPath()
@@ -69,20 +71,21 @@ class HotLoop:
         self._periodic_due_ns = 0  # the earliest next_due_ns of them (0: not known)
         self.service_period_ns = int(service_period_s * 1e9)
         self.poll_period_ns = int(poll_period_s * 1e9) if poll_period_s else 0
-        self.next_service_ns = (
-            0  # kept across run() calls: the lockstep simulator calls run() every step
-        )
+        # Kept across run() calls: the lockstep simulator calls run() every step.
+        self.next_service_ns = 0
         self._wait_set = None
         self._in_process = collections.deque()  # (readers, message) routed in this process
-        self._ready = None  # indices of the subscriptions the last wait found ready; None: not known, take all
+        # Indices of the subscriptions the last wait found ready; None: not known, take all.
+        self._ready = None
         self._holding_handles = False
 
     def subscribe(
         self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False
     ):
-        """Subscribe to a contract Topic; ``callback(message)`` (or ``(message, info)``) runs in this loop.
+        """Subscribe to a contract Topic; ``callback(message)`` runs in this loop.
 
-        ``info`` is the middleware's dict (received_timestamp, publication_sequence_number, ...).
+        With ``with_info`` it is ``callback(message, info)``; ``info`` is the middleware's dict
+        (received_timestamp, publication_sequence_number, ...).
         """
         subscription = create_subscription(
             self.node, topic, callback, profile, raw=raw, callback_group=self.group
@@ -91,22 +94,26 @@ class HotLoop:
         return subscription
 
     def serve(self, subscription, with_info: bool = False) -> None:
-        """Take an existing subscription's messages in this loop too (the executor may also take them)."""
+        """Take an existing subscription's messages in this loop too.
+
+        The executor may also take them.
+        """
         self.subscriptions.append(subscription)
         self.with_info.append(with_info)
         self._wait_set = None
         self._ready = None
 
     def serve_clock_of(self, node) -> int:
-        """Serve ``node``'s use_sim_time /clock subscription (its TimeSource's) in this loop too; returns how many.
+        """Serve ``node``'s use_sim_time /clock subscription (its TimeSource's) in this loop too.
 
-        The executor runs one callback per spin: served only by it, every service period, a clock falls
-        behind a lockstep simulator (a composed graph at 7x real time had its nodes' clocks several hundred ms
-        of simulated time behind, refused fresh stamps as from the future and tripped sensor watchdogs). In
-        the loop a clock follows each tick at once. A TimeSource made later (use_sim_time set at run time)
-        is served by the executor only.
+        Returns how many. The executor runs one callback per spin: served only by it, every service
+        period, a clock falls behind a lockstep simulator (a composed graph faster than real time
+        had its nodes' clocks far behind in simulated time, refused fresh stamps as from the future
+        and tripped sensor watchdogs). In the loop a clock follows each tick at once. A TimeSource
+        made later (use_sim_time set at run time) is served by the executor only.
         """
-        # Not a /clock subscription this loop serves already (the recorder records /clock in its own loop).
+        # Not a /clock subscription this loop serves already (the recorder records /clock in its
+        # own loop).
         clocks = [
             subscription
             for subscription in node.subscriptions
@@ -117,8 +124,10 @@ class HotLoop:
         return len(clocks)
 
     def adopt(self, other: "HotLoop") -> None:
-        """Serve ``other``'s subscriptions and periodic callbacks in this loop too (nodes composed in one
-        process and one thread: one wait set for all, no thread hand-offs).
+        """Serve ``other``'s subscriptions and periodic callbacks in this loop too.
+
+        For nodes composed in one process and one thread: one wait set for all, no thread
+        hand-offs.
         """
         self.subscriptions += other.subscriptions
         self.with_info += other.with_info
@@ -129,12 +138,14 @@ class HotLoop:
         self._ready = None
 
     def connect_in_process(self, nodes) -> int:
-        """Route the contract publishers of ``nodes`` straight to this loop's subscriptions of the same
-        topic (see ContractPublisher: only while no other reader is matched). Returns how many were routed.
+        """Route the contract publishers of ``nodes`` straight to this loop's subscriptions.
 
-        A composed graph calls this once its loop has adopted every node's subscriptions: a message then
-        costs a queue entry instead of a trip through the middleware, and lockstep runs at nearly the
-        batch loop's speed.
+        Each to the subscriptions of the same topic (see ContractPublisher: only while no other
+        reader is matched). Returns how many were routed.
+
+        A composed graph calls this once its loop has adopted every node's subscriptions: a message
+        then costs a queue entry instead of a trip through the middleware, and lockstep runs at
+        nearly the batch loop's speed.
         """
         readers = {}
         for subscription, with_info in zip(self.subscriptions, self.with_info):
@@ -152,8 +163,9 @@ class HotLoop:
         return routed
 
     def _queue_for(self, readers: tuple):
-        """``deliver(message)`` for a publisher whose readers in this process are ``readers``: one queue entry
-        per message, whatever the number of readers.
+        """Return ``deliver(message)`` for a publisher whose in-process readers are ``readers``.
+
+        One queue entry per message, whatever the number of readers.
         """
         append = self._in_process.append
 
@@ -163,7 +175,10 @@ class HotLoop:
         return deliver
 
     def _take_in_process(self) -> int:
-        """Call the callbacks of the messages routed in this process, in order (they may route more)."""
+        """Call the callbacks of the messages routed in this process, in order.
+
+        They may route more.
+        """
         queue, taken = self._in_process, 0
         while queue:
             readers, message = queue.popleft()
@@ -175,8 +190,9 @@ class HotLoop:
                 elif raw:
                     value = serialize_message(message)
                 else:
-                    # One message to several readers (each composed node's TimeSource reads the same /clock
-                    # bytes): decoded once. They share the object, which those readers only read.
+                    # One message to several readers (each composed node's TimeSource reads the
+                    # same /clock bytes): decoded once. They share the object, which those readers
+                    # only read.
                     if type(decoded) is not msg_type:
                         decoded = deserialize_message(message, msg_type)
                     value = decoded
@@ -194,8 +210,10 @@ class HotLoop:
         return taken
 
     def every(self, period_s: float, callback) -> int:
-        """Call ``callback()`` every ``period_s`` of monotonic time, on a fixed grid (no drift; a call late by
-        whole periods skips them and keeps the grid). Returns the first due time (time.monotonic_ns()).
+        """Call ``callback()`` every ``period_s`` of monotonic time, on a fixed grid.
+
+        No drift; a call late by whole periods skips them and keeps the grid. Returns the first due
+        time (time.monotonic_ns()).
         """
         period_ns = int(round(period_s * 1e9))
         first_due_ns = time.monotonic_ns() + period_ns
@@ -208,7 +226,7 @@ class HotLoop:
         return self._take(range(len(self.subscriptions)))
 
     def _take(self, indices) -> int:
-        """The in-process queue, then every waiting message of the subscriptions at ``indices``."""
+        """Take the in-process queue, then every message waiting at subscriptions ``indices``."""
         taken = self._take_in_process() if self._in_process else 0
         subscriptions, with_info = self.subscriptions, self.with_info
         for index in indices:
@@ -231,7 +249,10 @@ class HotLoop:
         return taken
 
     def _wait(self, timeout_ns: int) -> None:
-        """Block until a subscription has a message or the timeout; note which ones have (``_ready``)."""
+        """Block until a subscription has a message or the timeout.
+
+        Note which ones have (``_ready``).
+        """
         if not self.subscriptions or self.poll_period_ns:
             time.sleep(max(min(timeout_ns, self.poll_period_ns or timeout_ns), 0) * 1e-9)
             self._ready = None
@@ -253,9 +274,9 @@ class HotLoop:
     def holding_handles(self):
         """Keep the context and the subscriptions from being destroyed while this loop uses them.
 
-        run() holds them for its own duration; a caller that runs the loop in short pieces (the lockstep
-        simulator, once per step) holds them across all of them instead: taking eleven handles costs
-        about as much as a control law. Re-entrant.
+        run() holds them for its own duration; a caller that runs the loop in short pieces (the
+        lockstep simulator, once per step) holds them across all of them instead: taking eleven
+        handles costs about as much as a control law. Re-entrant.
         """
         if self._holding_handles:
             yield
@@ -271,9 +292,10 @@ class HotLoop:
                 self._holding_handles = False
 
     def run(self, executor, stop, until=None, timeout_s: float | None = None) -> bool:
-        """Serve messages, periodic callbacks and the executor until ``stop``, ``until()`` or the timeout.
+        """Serve messages, periodic callbacks and the executor until stopped.
 
-        Returns True when ``until()`` became true, False otherwise.
+        Until ``stop``, ``until()`` or the timeout. Returns True when ``until()`` became true,
+        False otherwise.
         """
         deadline_ns = None if timeout_s is None else time.monotonic_ns() + int(timeout_s * 1e9)
         if (
@@ -285,8 +307,9 @@ class HotLoop:
 
     def _serve(self, executor, stop, until, deadline_ns) -> bool:
         """run() with the handles held."""
-        # The rcl context's own check: its handle is held, so rclpy's lock and guard around it are not needed
-        # (rclpy's Context.ok was 2 % of a composed lockstep step in py-spy, called at every run()).
+        # The rcl context's own check: its handle is held, so rclpy's lock and guard around it are
+        # not needed (rclpy's Context.ok showed up in profiles of a composed lockstep step, called
+        # at every run()).
         context_ok = self.node.context.handle.ok
         if not context_ok():
             return False
@@ -299,10 +322,11 @@ class HotLoop:
             if now_ns >= self.next_service_ns:
                 executor.spin_once(timeout_sec=0.0)
                 self.next_service_ns = now_ns + self.service_period_ns
-            # Only what the last wait found ready (a Python take per idle subscription is not free);
-            # anything that arrived since makes the next wait return at once. Before periodic callbacks
-            # everything waiting is taken, so a watchdog never calls missing what sits in the queue
-            # (after this whole machine stalled, say) and a real-time tick steps with the newest duties.
+            # Only what the last wait found ready (a Python take per idle subscription is not
+            # free); anything that arrived since makes the next wait return at once. Before
+            # periodic callbacks everything waiting is taken, so a watchdog never calls missing
+            # what sits in the queue (after this whole machine stalled, say) and a real-time tick
+            # steps with the newest duties.
             due = (
                 [entry for entry in self.periodic if now_ns >= entry[1]]
                 if now_ns >= self._periodic_due_ns
@@ -313,14 +337,16 @@ class HotLoop:
             self._ready = ()
             if due:
                 for entry in due:
-                    # The next grid point after now: periods fallen behind are skipped, the grid kept.
+                    # The next grid point after now: periods fallen behind are skipped, the grid
+                    # kept.
                     entry[1] += ((now_ns - entry[1]) // entry[0] + 1) * entry[0]
                     entry[2]()
                 self._periodic_due_ns = 0
             if not self._periodic_due_ns:
                 self._periodic_due_ns = min((entry[1] for entry in self.periodic), default=2**63)
-            # What the periodic callbacks routed in process (a composed real-time tick's sensors) is served
-            # now: waiting first left it queued until the next wake-up, up to a period later.
+            # What the periodic callbacks routed in process (a composed real-time tick's sensors)
+            # is served now: waiting first left it queued until the next wake-up, up to a period
+            # later.
             if taken or self._in_process:
                 continue
             if (

@@ -43,7 +43,10 @@ class RejectionLog:
         return sum(self.counts.values())
 
     def report(self, health, window_s: float = 1.0) -> None:
-        """ERROR in ``health`` while a rejection happened within ``window_s``; the total as a counter."""
+        """Report to ``health``: ERROR while a rejection happened within ``window_s``.
+
+        The total goes in as a counter.
+        """
         from pam_joint_control.core.health import ERROR
 
         health.counters["rejected_messages"] = self.total
@@ -54,16 +57,21 @@ class RejectionLog:
             health.clear("rejected_input")
 
     def from_the_future(self, topic_name: str, stamp_ns: int, now_ns: int) -> bool:
-        """True (and counted) if ``stamp_ns`` is more than FUTURE_ALLOWANCE_NS ahead of ``now_ns``."""
+        """Return whether ``stamp_ns`` is more than FUTURE_ALLOWANCE_NS ahead of ``now_ns``.
+
+        A True is counted as a rejection.
+        """
         if stamp_ns > now_ns + FUTURE_ALLOWANCE_NS:
             self.reject(topic_name, "stamp too far in the future")
             return True
         return False
 
     def from_the_future_of(self, topic_name: str, stamp_ns: int, clock, reuse: int = 100) -> bool:
-        """from_the_future against ``clock`` (the node's rclpy Clock), read again only when ``stamp_ns``
-        passes the last reading's horizon or after ``reuse`` checks: a reading costs more than the
-        control step's own arithmetic, and genuine stamps nearly always fall inside the horizon.
+        """Check from_the_future against ``clock``, the node's rclpy Clock, read only when needed.
+
+        The clock is read again only when ``stamp_ns`` passes the last reading's horizon or after
+        ``reuse`` checks: a reading costs more than the control step's own arithmetic, and genuine
+        stamps nearly always fall inside the horizon.
         """
         self._horizon_uses_left -= 1
         if stamp_ns <= self._future_horizon_ns and self._horizon_uses_left > 0:
@@ -73,9 +81,9 @@ class RejectionLog:
         return self.from_the_future(topic_name, stamp_ns, now_ns)
 
     def decode(self, topic, data: bytes):
-        """(stamp_ns, values) of a serialized array message of ``topic``, or None once rejected and counted.
+        """Return (stamp_ns, values) of a serialized array message of ``topic``, or None.
 
-        Rejects another layout and any non-finite value.
+        None once rejected and counted: it rejects another layout and any non-finite value.
         """
         try:
             stamp_ns, values = topic.layout.deserialize(data)

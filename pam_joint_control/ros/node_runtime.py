@@ -4,8 +4,8 @@ rclpy's own signal handling is turned off so that SIGTERM (what process
 managers send) and SIGINT (Ctrl-C) take the same path: a flag the spin loop
 sees within ``poll_s`` (a HotLoop node's within its service period, 0.1 s, when
 no message wakes it sooner), after which the node's ``shutdown()`` runs (valves
-safe, bag closed), the node is destroyed and the context shut down (one process of the DDS domain at a
-time: one_middleware_teardown_at_a_time).
+safe, bag closed), the node is destroyed and the context shut down (one process
+of the DDS domain at a time: one_middleware_teardown_at_a_time).
 """
 
 from __future__ import annotations
@@ -53,9 +53,10 @@ def default_loopback_environment() -> None:
 
 
 def dump_stacks_on_request() -> None:
-    """On SIGUSR1, write every thread's Python stack to stderr (the node's log under the bringup), even while
-    the main thread is stuck in C: the bringup asks for it before it kills a node that outlived its grace
-    period, so a hang says where it was.
+    """On SIGUSR1, write every thread's Python stack to stderr (the node's log under the bringup).
+
+    Even while the main thread is stuck in C: the bringup asks for it before it kills a node that
+    outlived its grace period, so a hang says where it was.
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
@@ -63,9 +64,9 @@ def dump_stacks_on_request() -> None:
 def settle_garbage_collector() -> None:
     """Collect once, then move every object alive into the permanent generation (gc.freeze).
 
-    What start-up made stays for the whole run (imports, numba's compiled kernels, the nodes): about
-    117 000 objects, which every full collection would walk again, a 24-34 ms pause in the control loop
-    here; frozen, a full collection walks only what the run itself keeps.
+    What start-up made stays for the whole run (imports, numba's compiled kernels, the nodes): a
+    great many objects, which every full collection would walk again, a pause in the control loop
+    many control periods long; frozen, a full collection walks only what the run itself keeps.
     """
     gc.collect()
     gc.freeze()
@@ -118,11 +119,12 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     return code
 
 
-# How long a process that ends waits for its readers to acknowledge what it published. On a stop (a signal)
-# every node ends at once and readers that exit are unmatched: a short wait. A run that ended by itself (a
-# lockstep simulator, a composed graph) may have a reader far behind: a recorder at nice 10 trails a
-# composed lockstep graph by 2.5 s of wall time at the end of a run here, and with 0.5 s the bag lost the
-# last ~8 % of a 1 s run about once in four. Readers that keep up acknowledge at once.
+# How long a process that ends waits for its readers to acknowledge what it published. On a stop (a
+# signal) every node ends at once and readers that exit are unmatched: a short wait. A run that
+# ended by itself (a lockstep simulator, a composed graph) may have a reader far behind: a recorder
+# at nice 10 can trail a composed lockstep graph by seconds of wall time at the end of a run, and
+# with 0.5 s the bag lost the end of a short run now and then. Readers that keep up acknowledge at
+# once.
 STOP_ACK_BUDGET_S = 0.5
 FINISHED_ACK_BUDGET_S = 5.0
 
@@ -132,9 +134,11 @@ def ack_budget_for(stop: StopFlag) -> float:
 
 
 def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
-    """Each node's ``shutdown()``, then up to ``ack_budget_s`` in all for the readers to acknowledge what was
+    """Call each node's ``shutdown()``, then destroy the nodes and shut the context down.
+
+    In between, wait up to ``ack_budget_s`` in all for the readers to acknowledge what was
     published (a process that ends while the middleware still delivers loses its last messages to a
-    slower reader, say a recorder), then destroy the nodes and shut the context down.
+    slower reader, say a recorder).
     """
     for node in nodes:
         if hasattr(node, "shutdown"):
@@ -149,9 +153,10 @@ def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
         rclpy.try_shutdown()
 
 
-# The middleware teardown lock: how long a process waits for it before it tears down anyway (a holder stuck
-# for another reason must not keep the rest of the graph alive), and how long it lets the previous holder's
-# departure (its endpoints and participant going away) reach it before it deletes its own participant.
+# The middleware teardown lock: how long a process waits for it before it tears down anyway (a
+# holder stuck for another reason must not keep the rest of the graph alive), and how long it lets
+# the previous holder's departure (its endpoints and participant going away) reach it before it
+# deletes its own participant.
 TEARDOWN_LOCK_WAIT_S = 3.0
 TEARDOWN_SETTLE_S = 0.02
 
@@ -165,21 +170,23 @@ def teardown_lock_path() -> str:
 
 @contextlib.contextmanager
 def one_middleware_teardown_at_a_time(wait_s: float = TEARDOWN_LOCK_WAIT_S):
-    """Hold this DDS domain's teardown lock (a file lock) while the nodes and the participant are destroyed.
+    """Hold this DDS domain's teardown lock while the nodes and the participant are destroyed.
 
     Fast DDS 2.14 (Jazzy's) can hang for good deleting a participant while one of the participant's
-    discovery callbacks is in flight: rmw_destroy_node -> destroy_participant -> DomainParticipant::set_listener
-    spins on the steady clock, while the reception thread inside
-    DomainParticipantImpl::MyRTPSParticipantListener::onWriterDiscovery (a remote writer removed) waits on a
-    mutex for good (gdb on two hung nodes here; pinning every thread of the process to one CPU did not free
-    it; Fast-DDS#6513 reports the same spin). Such callbacks come from the other participants' endpoints going
-    away, so when a whole graph stops at once (Ctrl-C to the process group, SIGTERM from a process manager)
-    every participant deletes itself in a storm of them: a node hung in 2 of 4 full test suites here. One
-    teardown at a time, the others wait with their endpoints in place, and the deleting participant has
-    nothing to discover: no node hung in the next 6 full suites, run the same way with this lock.
+    discovery callbacks is in flight: rmw_destroy_node -> destroy_participant ->
+    DomainParticipant::set_listener spins on the steady clock, while the reception thread inside
+    DomainParticipantImpl::MyRTPSParticipantListener::onWriterDiscovery (a remote writer removed)
+    waits on a mutex for good (seen in gdb on hung nodes; pinning every thread of the process to
+    one CPU did not free it; Fast-DDS#6513 reports the same spin). Such callbacks come from the
+    other participants' endpoints going away, so when a whole graph stops at once (Ctrl-C to the
+    process group, SIGTERM from a process manager) every participant deletes itself in a storm of
+    them, and nodes hung in full test suites. One teardown at a time, the others wait with their
+    endpoints in place, and the deleting participant has nothing to discover: with this lock, full
+    suites run the same way no longer hung.
 
-    A node of another package tearing down at the same moment can still cause it; then the bringup's grace
-    period, its stack dump and its kill remain. Yields whether the lock was held (False after ``wait_s``).
+    A node of another package tearing down at the same moment can still cause it; then the
+    bringup's grace period, its stack dump and its kill remain. The lock is a file lock; yields
+    whether it was held (False after ``wait_s``).
     """
     try:
         lock_file = open(teardown_lock_path(), "a") if fcntl is not None else None
@@ -195,7 +202,7 @@ def one_middleware_teardown_at_a_time(wait_s: float = TEARDOWN_LOCK_WAIT_S):
 
 
 def _lock_within(lock_file, wait_s: float) -> bool:
-    """An exclusive lock on ``lock_file`` within ``wait_s``; False if another process kept it."""
+    """Lock ``lock_file`` exclusively within ``wait_s``; False if another process kept it."""
     deadline = time.monotonic() + wait_s
     while True:
         try:

@@ -26,7 +26,10 @@ def load_sections(path) -> dict:
 def parameters_for(
     node_name: str, schema: ParameterSchema, path, overrides: dict | None = None
 ) -> dict:
-    """Resolved values for ``node_name``: schema defaults, then the YAML, then ``overrides``."""
+    """Return the resolved values for ``node_name``.
+
+    Schema defaults, then the YAML, then ``overrides``.
+    """
     sections = load_sections(path)
     merged = {}
     for key in ("/**", f"/**/{node_name}", node_name, f"/{node_name}"):
@@ -39,7 +42,10 @@ PACKAGE = "pam_joint"
 
 
 def find_config(name: str = "pam_joint.yaml") -> Path:
-    """The package's config file: the source tree's, else the installed share/pam_joint/config."""
+    """Return the package's config file.
+
+    The source tree's, else the installed share/pam_joint/config.
+    """
     source = Path(__file__).resolve().parents[2] / "config" / name
     if source.is_file():
         return source
@@ -57,5 +63,5 @@ def find_config(name: str = "pam_joint.yaml") -> Path:
 
 @functools.cache
 def default_config() -> Path:
-    """The package's pam_joint.yaml, looked up on first use."""
+    """Return the package's pam_joint.yaml, looked up on first use."""
     return find_config()

@@ -1,5 +1,7 @@
-"""Each controller node's parameters and the recorder's, declared once (see parameters.py), and their
-conversions into the core's values. tooling/reference_tables.py writes them into docs/parameters.md.
+"""Each controller node's parameters and the recorder's, and their conversions into core values.
+
+They are declared once (see parameters.py); tooling/reference_tables.py writes them into
+docs/parameters.md.
 """
 
 from __future__ import annotations
@@ -100,7 +102,8 @@ REFERENCE_GENERATOR = ParameterSchema(
             "torque_stiffness",
             "",
             "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6) or "
-            "open_loop: valve excitation u per muscle for identification (Fig. 5; the smc nodes in open_loop)",
+            "open_loop: valve excitation u per muscle for identification "
+            "(Fig. 5; the smc nodes in open_loop)",
             choices=SETPOINT_MODES,
             read_only=True,
         ),
@@ -108,7 +111,8 @@ REFERENCE_GENERATOR = ParameterSchema(
             "rate_hz",
             1000.0,
             "Hz",
-            "publish rate on the wall clock (with use_sim_time: one setpoint per joint_states sample)",
+            "publish rate on the wall clock "
+            "(with use_sim_time: one setpoint per joint_states sample)",
             1.0,
             10000.0,
             read_only=True,
@@ -187,7 +191,8 @@ ALLOCATOR = ParameterSchema(
             0.1,
             "s",
             "lockstep: wall time to wait for a step's setpoint before going on with the "
-            "held one; keep it below the controllers' sensor_timeout_s and the simulator's lockstep_timeout_s, "
+            "held one; keep it below the controllers' sensor_timeout_s "
+            "and the simulator's lockstep_timeout_s, "
             "or a lost setpoint trips their watchdogs",
             1e-3,
             10.0,
@@ -380,7 +385,8 @@ RECORDER = ParameterSchema(
             0.01,
             "s",
             "take and write what arrived this often instead of waking on every message "
-            "(the reader queues up to its depth, 5000 per topic, meanwhile; 0: wake on every message)",
+            "(the reader queues up to its depth, 5000 per topic, meanwhile; "
+            "0: wake on every message)",
             0.0,
             0.5,
             read_only=True,
@@ -438,7 +444,10 @@ def pid_gains_from(values: dict) -> PidGains:
 
 
 def force_loop_from(values: dict) -> MuscleForceLoop:
-    """The muscle's force loop as the smc node's parameters configure it (PID gains for control_law pid)."""
+    """Return the muscle's force loop as the smc node's parameters configure it.
+
+    PID gains for control_law pid.
+    """
     gains = pid_gains_from(values) if values["control_law"] == "pid" else gains_from(values)
     return MuscleForceLoop(
         gains, geometry_from(values), values["duty_map"], valve_timing_from(values)

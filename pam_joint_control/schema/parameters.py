@@ -35,7 +35,7 @@ class ParameterSpec:
         return type(self.default)
 
     def allowed(self) -> str:
-        """The allowed range or set, in words."""
+        """Return the allowed range or set, in words."""
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.value_type is bool:
@@ -50,10 +50,15 @@ class ParameterSpec:
         if expected is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
-            return f"{self.name}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
+            return (
+                f"{self.name}={value!r} has type {type(value).__name__}, "
+                f"expected {expected.__name__}"
+            )
         if expected in (int, float):
             if not math.isfinite(value):
-                return f"{self.name}={value!r} is not finite; allowed {self.allowed()} {self.unit}".rstrip()
+                return (
+                    f"{self.name}={value!r} is not finite; allowed {self.allowed()} {self.unit}"
+                ).rstrip()
             if (self.minimum is not None and value < self.minimum) or (
                 self.maximum is not None and value > self.maximum
             ):

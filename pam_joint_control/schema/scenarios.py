@@ -1,5 +1,6 @@
-"""The named scenarios: the parameter overrides, per node, that turn the default graph into one of
-the paper's experiments.
+"""The named scenarios of the paper's experiments.
+
+Each is the parameter overrides, per node, that turn the default graph into one of the experiments.
 """
 
 SCENARIOS = {
@@ -11,8 +12,9 @@ SCENARIOS = {
         "allocator": {"mode": "muscle_force"},
         "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
     },
-    # Fig. 5: muscle 1 driven open loop by a stepped sine u = 0.75 +- 0.1, 0.1-5 Hz, joint locked at 0
-    # (muscle 2 vented); no allocator. pam_joint_inspect identify fits the response from the bag.
+    # Fig. 5: muscle 1 driven open loop by a stepped sine u = 0.75 +- 0.1, 0.1-5 Hz, joint locked
+    # at 0 (muscle 2 vented); no allocator. pam_joint_inspect identify fits the response from the
+    # bag.
     "fig5_identification": {
         "reference_generator": {"mode": "open_loop"},
         "smc_1": {"control_law": "open_loop", "duty_map": "averaging"},  # eq 12 realised exactly

@@ -1,3 +1,4 @@
-"""Tools the layers above call before they run: compiling the kernels, generating the reference
-tables of docs/.
+"""Tools the layers above call before they run.
+
+Compiling the kernels, generating the reference tables of docs/.
 """

@@ -1,7 +1,8 @@
 """Compile every kernel once, before the processes that call them start (make setup, the bringup).
 
-The first use of a version of the kernels' sources compiles everything, about 10 s, under a file lock,
-so that processes started together wait for one compile instead of each compiling everything.
+The first use of a version of the kernels' sources compiles everything, which takes a while, under
+a file lock, so that processes started together wait for one compile instead of each compiling
+everything.
 
     python -m pam_joint_control.tooling.kernel_warmup
 """
@@ -20,8 +21,9 @@ from pam_joint_control.core.kernels import (
 
 
 def prune_old_caches(max_age_s: float = 86400.0) -> list:
-    """Remove the cache folders of other kernel versions that no install has used for ``max_age_s``;
-    return them.
+    """Remove the cache folders of other kernel versions; return them.
+
+    Only those that no install has used for ``max_age_s``.
     """
     import shutil
     import time
@@ -40,10 +42,11 @@ def prune_old_caches(max_age_s: float = 86400.0) -> list:
 
 
 def ensure_compiled() -> None:
-    """Compile every kernel for this version of the sources and this install once, before nodes start.
+    """Compile every kernel once for this version of the sources and this install.
 
-    Under a file lock: processes started together (a bringup's nodes, two bringups) wait for one compile
-    instead of each compiling everything at once. Returns at once when done before.
+    Before nodes start, under a file lock: processes started together (a bringup's nodes, two
+    bringups) wait for one compile instead of each compiling everything at once. Returns at once
+    when done before.
     """
     if not JIT_ENABLED or KERNEL_CACHE_DIR is None:
         return
@@ -61,9 +64,11 @@ def ensure_compiled() -> None:
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) every kernel the nodes and the batch loop call, with the argument
-    types they call it with. One batch run covers every branch of the loop: numba compiles a function
-    whole, and the law, the duty map and the kind of setpoint are values, not types.
+    """Compile (or load from the cache) every kernel the nodes and the batch loop call.
+
+    Each with the argument types they call it with. One batch run covers every branch of the loop:
+    numba compiles a function whole, and the law, the duty map and the kind of setpoint are values,
+    not types.
     """
     from pam_joint_control.core.allocator import targets_for_setpoint
     from pam_joint_control.core.force_loop import MuscleForceLoop
@@ -89,7 +94,8 @@ def warm_up() -> None:
 def main() -> int:
     if not JIT_ENABLED:
         print(
-            "pam_joint kernels: JIT disabled (numba missing or PAM_JOINT_JIT=0), nothing to compile"
+            "pam_joint kernels: JIT disabled (numba missing or PAM_JOINT_JIT=0), "
+            "nothing to compile"
         )
         return 0
     import time
@@ -97,7 +103,8 @@ def main() -> int:
     started = time.perf_counter()
     ensure_compiled()
     print(
-        f"pam_joint kernels compiled (or found compiled) in {KERNEL_CACHE_DIR}: {time.perf_counter() - started:.1f} s "
+        f"pam_joint kernels compiled (or found compiled) in {KERNEL_CACHE_DIR}: "
+        f"{time.perf_counter() - started:.1f} s "
         f"(numba {numba.__version__})"
     )
     for folder in prune_old_caches():

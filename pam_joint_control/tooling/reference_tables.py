@@ -1,5 +1,6 @@
-"""The reference tables of docs/, generated from the code that defines them: the topic contract
-(docs/topics.md) and every node's parameters (docs/parameters.md).
+"""The reference tables of docs/, generated from the code that defines them.
+
+The topic contract (docs/topics.md) and every node's parameters (docs/parameters.md).
 
     python -m pam_joint_control.tooling.reference_tables          # rewrite both files
     python -m pam_joint_control.tooling.reference_tables --check  # exit 1 if either is out of date
@@ -28,20 +29,26 @@ NODE_SCHEMAS = (
 def topics_page() -> str:
     """docs/topics.md: every topic of one joint's namespace."""
     return (
-        f"# Topics\n\nGenerated from `pam_joint_msgs_py/topics.py` by `{REGENERATE}`; do not edit.\n"
+        f"# Topics\n\nGenerated from `pam_joint_msgs_py/topics.py` by `{REGENERATE}`; "
+        f"do not edit.\n"
         f"Every name is relative: one namespace holds one joint.\n\n{markdown_table()}\n"
     )
 
 
 def parameters_page() -> str:
-    """docs/parameters.md: every node's parameters with type, default, bounds, unit and description."""
+    """docs/parameters.md: every node's parameters.
+
+    With type, default, bounds, unit and description.
+    """
     sections = "\n".join(
         f"## {title}\n\n{schema.markdown_table()}\n" for title, schema in NODE_SCHEMAS
     )
     return (
-        f"# Parameters\n\nGenerated from the schemas (`pam_joint_control/schema/node_parameters.py`, "
-        f"`pam_joint_sim/simulator_parameters.py`) by `{REGENERATE}`; do not edit. Defaults are what "
-        f"a node declares; `config/pam_joint.yaml` sets the values the graph runs on.\n\n{sections}"
+        f"# Parameters\n\nGenerated from the schemas "
+        f"(`pam_joint_control/schema/node_parameters.py`, "
+        f"`pam_joint_sim/simulator_parameters.py`) by `{REGENERATE}`; do not edit. "
+        f"Defaults are what a node declares; `config/pam_joint.yaml` sets the values "
+        f"the graph runs on.\n\n{sections}"
     )
 
 

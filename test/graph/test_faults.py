@@ -31,8 +31,10 @@ _GRAPHS_STARTED: list = []
 
 @pytest.fixture(autouse=True)
 def _stop_graphs_left_running():
-    """A test that fails before Graph.finish would leave its graph running, in this session's domain,
-    beside the next test's graph (a failed run once fed its stamps to every graph after it): stop it.
+    """Stop every graph a test left running.
+
+    A test that fails before Graph.finish would leave its graph running, in this session's domain,
+    beside the next test's graph (its stamps would reach every graph after it).
     """
     yield
     while _GRAPHS_STARTED:
@@ -85,8 +87,10 @@ class Graph:
 
 
 def _assert_invariants(bag, injected: bool = False) -> None:
-    """Pressure within [0, supply], valves of a muscle never both open (what the plant did), and, unless
-    an injector also published on the duty topics, every duty the controllers sent finite in [0, 1].
+    """Assert what the plant did: pressure within [0, supply], a muscle's valves never both open.
+
+    Also, unless an injector also published on the duty topics, every duty the controllers sent
+    finite in [0, 1].
     """
     truth = bag.series("plant/true_state")
     assert (
@@ -128,8 +132,8 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     assert safe_2.max() == 1.0 and safe_2[-1] == 0.0  # went safe, then rejoined
     assert status.column("muscle_1_safe").max() == 0.0  # the other muscle never did
     assert status.column("command_watchdog_trips")[-1] >= 1
-    # Muscle 1 commanded every step, through muscle 2's trip and rejoin (a stall of another node on the way,
-    # as a fresh-clone run once saw of the allocator, is caught up on: test_stalled_allocator_...).
+    # Muscle 1 commanded every step, through muscle 2's trip and rejoin (a stall of another node on
+    # the way, such as the allocator's, is caught up on: test_stalled_allocator_...).
     steps = np.unique(bag.series("muscle_1/valve_duty").stamp_ns)
     missing = np.setdiff1d(np.arange(0, 14_000_000_001, 1_000_000), steps)
     assert missing.size == 0, missing[:5]
@@ -146,9 +150,11 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
 
 
 def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
-    """SIGSTOP the allocator for 1.5 s: the simulator goes on without its steps (lockstep timeouts, valves
-    held); once resumed, the allocator works through the queued steps in order, so every step still gets
-    its targets and duties (input_sync's backlog), not only the newest.
+    """SIGSTOP the allocator for 1.5 s: once resumed, it works through the steps it missed.
+
+    The simulator goes on without its steps (lockstep timeouts, valves held); once resumed, the
+    allocator works through the queued steps in order, so every step still gets its targets and
+    duties (input_sync's backlog), not only the newest.
     """
     graph = Graph(tmp_path, duration_s=5.0)
     time.sleep(2.0)
@@ -156,9 +162,8 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
     graph.finish()
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
-    assert (
-        bag.series("plant/status").column("lockstep_timeouts")[-1] >= 1
-    )  # the stall did hold up steps
+    # the stall did hold up steps
+    assert bag.series("plant/status").column("lockstep_timeouts")[-1] >= 1
     every_step = np.arange(0, 5_000_000_001, 1_000_000)
     for index in (1, 2):
         for topic in (f"muscle_{index}/target", f"muscle_{index}/valve_duty"):
@@ -202,8 +207,8 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
         r.node == "/smc_1" and r.level == ERROR and "watchdog" in r.message for r in records
     )
     # Lockstep freezes simulated time while the simulator is stopped, so the controllers' safe
-    # commands (stamped with the last step) must not reach the valves, and the loop must go on as if
-    # nothing happened: no muscle went safe, tracking as before.
+    # commands (stamped with the last step) must not reach the valves, and the loop must go on as
+    # if nothing happened: no muscle went safe, tracking as before.
     status = bag.series("plant/status")
     assert status.column("muscle_1_safe").max() == 0 and status.column("muscle_2_safe").max() == 0
     run = run_signals(bag)
@@ -214,7 +219,8 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
     assert error < 0.05, error
 
 
-INJECTOR = r"""
+INJECTOR = (
+    r"""
 import math, sys, time
 import rclpy
 from rclpy.node import Node
@@ -237,19 +243,24 @@ kinds = {   # topic -> the bad variants sent on it, in turn
     "joint_setpoint": [(setpoint, JOINT_SETPOINT.layout.serialize(0, (math.nan, 0.0, 5.0, 0.0))),
                        (setpoint, JOINT_SETPOINT.layout.serialize(future, (1e6, 0.0, 1e6, 0.0))),
                        (setpoint, bad_layout)],
-    "joint_states": [(states, JointState(name=["joint"], position=[math.nan], velocity=[0.0], effort=[0.0])),
-                     (states, JointState(name=["joint"], position=[100.0], velocity=[0.0], effort=[0.0])),
+    "joint_states": [(states, JointState(name=["joint"], position=[math.nan], velocity=[0.0], """
+    r"""effort=[0.0])),
+                     (states, JointState(name=["joint"], position=[100.0], velocity=[0.0], """
+    r"""effort=[0.0])),
                      (states, JointState())],
     "muscle_1/sensors": [(sensors, topics["sensors"].layout.serialize(0, (math.inf, 100.0))),
                          (sensors, topics["sensors"].layout.serialize(0, (1e9, 100.0))),
-                         (sensors, bad_layout), (sensors, topics["sensors"].layout.serialize(future, (1e5, 1.0)))],
-    "muscle_1/target": [(target, topics["target"].layout.serialize(0, (math.nan, 1.0, 0.0, 0.2, 0.0))),
+                         (sensors, bad_layout), """
+    r"""(sensors, topics["sensors"].layout.serialize(future, (1e5, 1.0)))],
+    "muscle_1/target": [(target, topics["target"].layout.serialize(0, """
+    r"""(math.nan, 1.0, 0.0, 0.2, 0.0))),
                         (target, bad_layout)],
     "muscle_1/valve_duty": [(duty, topics["valve_duty"].layout.serialize(future, (1.0, 0.0))),
                             (duty, topics["valve_duty"].layout.serialize(0, (math.nan, 0.0))),
                             (duty, bad_layout)],
 }
-for name, variants in kinds.items():   # each topic: 1000 messages on a 1 kHz schedule, the variants in turn
+for name, variants in kinds.items():   # each topic: 1000 messages on a 1 kHz schedule, """
+    r"""the variants in turn
     start = time.monotonic()
     next_due = start
     for sent in range(1000):   # a late slot (this process kept off the CPU) is caught up at once
@@ -259,6 +270,7 @@ for name, variants in kinds.items():   # each topic: 1000 messages on a 1 kHz sc
         time.sleep(max(0.0, next_due - time.monotonic()))
     print(name, sent + 1, time.monotonic() - start)
 """
+)
 
 
 def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
@@ -269,8 +281,8 @@ def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
     assert injector.returncode == 0, injector.stderr
     seconds = {line.split()[0]: float(line.split()[2]) for line in injector.stdout.splitlines()}
     assert len(seconds) == 5, seconds
-    # About 1 kHz: 5000 messages in little more than 5 s, and every topic's 1000 within 2 s. One stall of
-    # this VM (up to 0.6 s seen) can stretch a single topic's second; the schedule then sends the missed
+    # About 1 kHz: 5000 messages in little more than 5 s, and every topic's 1000 within 2 s. One
+    # stall of the machine can stretch a single topic's second; the schedule then sends the missed
     # slots at once.
     assert 5000 / sum(seconds.values()) > 800 and max(seconds.values()) < 2.0, seconds
     codes = graph.finish()
@@ -307,9 +319,8 @@ def test_sigterm_to_every_node_ends_all_within_2_s(tmp_path):
         process.wait(timeout=10)
     assert time.monotonic() - started < 2.0
     assert all(process.returncode == 0 for process in processes), [p.returncode for p in processes]
-    assert (
-        read_bag(graph.bag).series("plant/true_state").stamp_ns.size > 0
-    )  # the bag was closed properly
+    # the bag was closed properly
+    assert read_bag(graph.bag).series("plant/true_state").stamp_ns.size > 0
 
 
 STUCK_NODE = """
@@ -332,8 +343,9 @@ raise SystemExit(run_node(StuckInShutdown))
 
 
 def _start_spinning_node(tmp_path, name: str, source: str):
-    """Run ``source`` (a node script that prints "spinning" once it spins) as a process, its output in
-    ``<name>.log``; return (command, process, log path) once it spins.
+    """Run ``source``, a node script that prints "spinning" once it spins, as a process.
+
+    Its output goes to ``<name>.log``; return (command, process, log path) once it spins.
     """
     script, log_path = tmp_path / f"{name}.py", tmp_path / f"{name}.log"
     script.write_text(source)
@@ -380,8 +392,10 @@ raise SystemExit(run_node(Quiet))
 def test_a_node_tears_its_middleware_down_only_under_the_domain_teardown_lock(
     tmp_path, released_after_s
 ):
-    """One participant deleted at a time (node_runtime.one_middleware_teardown_at_a_time): a stopped node waits
-    while another process holds this domain's teardown lock, and goes on by itself if the lock never comes.
+    """One participant deleted at a time (node_runtime.one_middleware_teardown_at_a_time).
+
+    A stopped node waits while another process holds this domain's teardown lock, and goes on by
+    itself if the lock never comes.
     """
     _, process, _ = _start_spinning_node(tmp_path, "quiet", QUIET_NODE)
     with open(teardown_lock_path(), "a") as lock:

@@ -1,4 +1,4 @@
-"""The benchmark floors: the graph layout is the lockstep graph's own, and every floor runs laps."""
+"""The benchmark floors: the graph layout is the lockstep graph's, and every floor runs laps."""
 
 import pytest
 
@@ -8,7 +8,10 @@ from pam_joint_msgs_py.topics import CLOCK, MUSCLE_FORCE_SETPOINT, all_topics
 
 
 def _node_names(field: str) -> set:
-    """Node names of a Topic's publisher/subscribers text, e.g. 'allocator, reference_generator (lockstep)'."""
+    """Return the node names of a Topic's publisher/subscribers text.
+
+    E.g. 'allocator, reference_generator (lockstep)'.
+    """
     return {part.split()[0] for part in field.split(",") if part.strip()}
 
 
@@ -19,9 +22,10 @@ def test_graph_floor_has_the_lockstep_graphs_nodes_topics_and_hops():
             assert FLOOR_TOPICS[topic].publisher == name, topic
         for topic in inputs:
             assert name in _node_names(FLOOR_TOPICS[topic].subscribers), (name, topic)
-    # Every topic one node of the real graph sends another each closed-loop lockstep step is in the floor,
-    # from the same node to the same nodes: the default torque/stiffness mode's (open-loop and analysis topics,
-    # the per-muscle force setpoint of the other mode, /clock and diagnostics are not).
+    # Every topic one node of the real graph sends another each closed-loop lockstep step is in the
+    # floor, from the same node to the same nodes: the default torque/stiffness mode's (open-loop
+    # and analysis topics, the per-muscle force setpoint of the other mode, /clock and diagnostics
+    # are not).
     sent = {topic for _, outputs in layout.values() for topic in outputs}
     for topic in all_topics():
         readers = {n for n in _node_names(topic.subscribers) if n in layout}

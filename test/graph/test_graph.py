@@ -1,4 +1,7 @@
-"""The real node graph, each node its own process, in lockstep: tracking, safety, determinism, the bag."""
+"""The real node graph, each node its own process, in lockstep.
+
+Tracking, safety, determinism, the bag.
+"""
 
 import os
 import signal
@@ -68,14 +71,11 @@ def test_bag_holds_every_step_of_every_topic(lockstep_bag):
         # A step may be re-sent (byte for byte: step 0 while discovery connects the graph, any step
         # whose duties were late), so count distinct stamps.
         assert np.unique(bag.topics[name].stamp_ns).size == steps, name
-    clock_ticks = np.unique(
-        bag.topics["/clock"].stamp_ns
-    )  # every clock_period_s (0.01 s) of simulated time
+    # Every clock_period_s (0.01 s) of simulated time.
+    clock_ticks = np.unique(bag.topics["/clock"].stamp_ns)
     assert np.array_equal(clock_ticks, np.arange(0, steps, 10) * 1_000_000)
-    for index in (
-        1,
-        2,
-    ):  # every step; after the last, the hold command of the watchdog and of shutdown
+    # Every step; after the last, the hold command of the watchdog and of shutdown.
+    for index in (1, 2):
         duty = bag.series(f"muscle_{index}/valve_duty")
         assert np.unique(duty.stamp_ns).size == steps
         assert tuple(duty.values[np.argmax(duty.receive_ns)]) == (0.0, 0.0)
@@ -142,20 +142,19 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     assert truth.stamp_ns.min() > 1_600_000_000 * 10**9  # wall-clock stamps, not simulated time
     assert (np.diff(np.unique(truth.stamp_ns)) % 1_000_000 == 0).all()  # samples on the 1 ms grid
     summary = json.loads(summary_path.read_text())
-    # The plant keeps wall time even when a tick comes late (it steps the missed periods). Its samples are
-    # stamped grid origin + plant time, so a plant falling behind (2 s simulated in 2 s / (achieved rate /
-    # 1 kHz), 0.3 s behind by the end before this was fixed) would show as a growing gap between when the
-    # recorder got a sample and its stamp. One late tick at the very end, which a whole-run wall time
-    # counts, does not; nor does the recorder itself stalling while the run starts (a fresh clone's run saw it
-    # take the first 500 samples up to 0.45 s late, then catch up), so the first window starts at 0.5 s. A
-    # plant at 0.85 of wall time still shows: its gap grows by 0.2 s between the windows.
+    # The plant keeps wall time even when a tick comes late (it steps the missed periods). Its
+    # samples are stamped grid origin + plant time, so a plant falling behind (2 s simulated in 2 s
+    # / (achieved rate / 1 kHz)) would show as a growing gap between when the recorder got a sample
+    # and its stamp. One late tick at the very end, which a whole-run wall time counts, does not;
+    # nor does the recorder itself stalling while the run starts (it may take the first samples
+    # late, then catch up), so the first window starts at 0.5 s. A plant at 0.85 of wall time still
+    # shows: its gap grows by 0.2 s between the windows.
     assert summary["steps"] == 2000 and summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
     stamps, first = np.unique(truth.stamp_ns, return_index=True)
     gap_s = (truth.receive_ns[first] - stamps) * 1e-9
     assert np.median(gap_s[-400:]) - np.median(gap_s[500:900]) == pytest.approx(0.0, abs=0.05)
-    timing = summary[
-        "realtime"
-    ]  # periods: those with a commanding muscle (a watchdog trip leaves some out)
+    # Periods: those with a commanding muscle (a watchdog trip leaves some out).
+    timing = summary["realtime"]
     assert 0 < timing["periods"] <= 2000
     assert timing["skipped_periods"] <= timing["late_periods"] <= timing["periods"]
     assert "/clock" not in bag.topics or bag.topics["/clock"].stamp_ns.size == 0
@@ -169,8 +168,10 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
 
 
 def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
-    """Composed, messages take the in-process route; a recorder outside matches every topic, so they go
-    through the middleware instead and the bag still has every step.
+    """Composed, messages take the in-process route; a recorder outside still gets every step.
+
+    The recorder matches every topic, so they go through the middleware instead and the bag still
+    has every step.
     """
     _run(
         GraphSpec(
@@ -191,8 +192,10 @@ def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
 
 @pytest.mark.parametrize("layout", ["composed", "controllers_composed"])
 def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout):
-    """Bringup --composed (every node in one process and one loop) and --composed-controllers (the
-    controllers in one, the simulator in another): the same steps as the batch loop.
+    """Bringup --composed and --composed-controllers: the same steps as the batch loop.
+
+    --composed runs every node in one process and one loop; --composed-controllers the controllers
+    in one, the simulator in another.
     """
     import json
 
@@ -208,15 +211,18 @@ def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout):
     result = json.loads(summary.read_text())
     batch = run_from_config(default_config(), 2.0)
     assert result["steps"] == 2000 and result["lockstep_timeouts"] == 0
-    # While it stepped, no node's clock fell behind the stamps: nothing refused as from the future, no
-    # watchdog tripped (after the simulator's end the controllers' sensor watchdogs rightly do).
+    # While it stepped, no node's clock fell behind the stamps: nothing refused as from the future,
+    # no watchdog tripped (after the simulator's end the controllers' sensor watchdogs rightly do).
     lines = [
         line
         for path in (tmp_path / "logs").glob("*.log")
         for line in path.read_text().splitlines()
         if line.startswith("[")
     ]
-    stamp = lambda line: float(line.split("] [")[1])  # noqa: E731   "[LEVEL] [seconds] [node]: ..."
+
+    def stamp(line):
+        return float(line.split("] [")[1])  # "[LEVEL] [seconds] [node]: ..."
+
     ended = max(stamp(line) for line in lines if "plant_simulator: 2000 steps" in line)
     stepping = [line for line in lines if stamp(line) <= ended]
     assert not [

@@ -1,4 +1,7 @@
-"""The inspector on the demo's bag: metrics reproduce metrics.json, figures, CSV, errors, independent reader."""
+"""The inspector on the demo's bag.
+
+Metrics reproduce metrics.json, figures, CSV, errors, independent reader.
+"""
 
 import csv
 import json
@@ -39,9 +42,8 @@ def test_info_lists_topics_counts_and_storage(demo_run):
     assert result.returncode == 0, result.stderr
     assert "storage:   mcap" in result.stdout
     row = next(line for line in result.stdout.splitlines() if line.startswith("/plant/true_state"))
-    assert (
-        "std_msgs/msg/Float64MultiArray" in row and int(row.split()[2]) >= 3001
-    )  # re-sent steps count too
+    # Re-sent steps count too.
+    assert "std_msgs/msg/Float64MultiArray" in row and int(row.split()[2]) >= 3001
 
 
 def test_demo_figures_are_real_images_of_the_bag(demo_run):
@@ -75,9 +77,8 @@ def test_export_writes_one_csv_per_topic(demo_run, tmp_path):
         rows = list(csv.reader(handle))
     assert rows[0] == ["receive_time_s", "stamp_s", "inlet_duty", "exhaust_duty"]
     assert len(rows) >= 3002 and float(rows[1][1]) == 0.0
-    assert (
-        len({row[1] for row in rows[1:]}) == 3001
-    )  # one duty per step (re-sends and watchdog extra)
+    # One duty per step (re-sends and watchdog extra).
+    assert len({row[1] for row in rows[1:]}) == 3001
 
 
 def test_compare_prints_side_by_side_and_plots(demo_run, tmp_path):
@@ -148,7 +149,10 @@ def test_bag_of_another_graph_names_the_missing_topic(tmp_path):
 
 
 def test_independent_mcap_reader_decodes_the_demo_bag(demo_run):
-    """Not rosbags: the mcap library with its ROS 2 decoder reads names, types, counts and values."""
+    """Not rosbags: the mcap library with its ROS 2 decoder.
+
+    It reads names, types, counts and values.
+    """
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 

@@ -1,7 +1,7 @@
-"""The recorder under a 1 kHz publisher: stopped by SIGINT or SIGTERM mid-run, it loses nothing sent before.
+"""The recorder under a 1 kHz publisher: stopped mid-run, it loses nothing sent before.
 
-"In flight" is bounded at 50 ms: every message published more than 50 ms before the
-signal must be in the bag; those published later may or may not be.
+It is stopped by SIGINT or SIGTERM. "In flight" is bounded at 50 ms: every message published more
+than 50 ms before the signal must be in the bag; those published later may or may not be.
 """
 
 import json
@@ -36,15 +36,15 @@ start = time.monotonic()
 next_due = start
 while time.monotonic() - start < float(sys.argv[1]):
     index = len(sent)
-    publisher.publish(JOINT_SETPOINT.layout.serialize(index * 1_000_000, (float(index), 0.0, 0.0, 0.0)))
+    publisher.publish(JOINT_SETPOINT.layout.serialize("""
+    r"""index * 1_000_000, (float(index), 0.0, 0.0, 0.0)))
     sent.append(time.time_ns())
     next_due += 0.001
     time.sleep(max(0.0, next_due - time.monotonic()))
 open(sys.argv[2], "w").write(json.dumps(sent))
 node.destroy_node()
 rclpy.shutdown()
-"""
-    % NAMESPACE
+""" % NAMESPACE
 )
 
 

@@ -1,5 +1,7 @@
-"""`make reproduce`, shortened (--quick): every experiment runs, through the graph where the report says so,
-and the report, figures and results agree with each other.
+"""`make reproduce`, shortened (--quick): every experiment runs, and what it writes agrees.
+
+Every experiment runs, through the graph where the report says so, and the report, figures and
+results agree with each other.
 """
 
 import json

@@ -1,4 +1,4 @@
-"""`colcon build` of the package, as a ROS user would do it, puts everything where `ros2 run` looks."""
+"""`colcon build` of the package, as a ROS user does it, puts everything where `ros2 run` looks."""
 
 import os
 import shutil

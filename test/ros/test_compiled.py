@@ -11,7 +11,8 @@ import pytest
 from pam_joint_control.core.kernels import JIT_ENABLED
 
 # A short closed loop of each law and duty map, its columns printed as exact hex floats.
-RUN = """
+RUN = (
+    """
 import json, sys
 from pam_joint_control.schema.config_file import default_config
 from pam_joint_control.schema.scenarios import SCENARIOS
@@ -19,12 +20,14 @@ from pam_joint_control.core.kernels import JIT_ENABLED
 from pam_joint_sim.batch import run_from_config
 law, duty_map, scenario, duration = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
 overrides = {node: dict(values) for node, values in SCENARIOS[scenario].items()}
-overrides.setdefault("smc_1", {}).update(control_law=law, duty_map=duty_map, pid_derivative_time_s=0.002)
+overrides.setdefault("smc_1", {}).update(control_law=law, duty_map=duty_map, """
+    """pid_derivative_time_s=0.002)
 result = run_from_config(default_config(), duration, overrides)
 print(json.dumps({"time_s": [v.hex() for v in result.time_s],
                   **{name: [v.hex() for v in column] for name, column in result.columns.items()},
                   "projected": result.projected_steps, "jit": JIT_ENABLED}))
 """
+)
 
 
 def _run(law: str, duty_map: str, scenario: str, jit: bool) -> dict:
@@ -48,9 +51,9 @@ def _run(law: str, duty_map: str, scenario: str, jit: bool) -> dict:
     [
         ("sliding_mode", "averaging", "fig7_torque_stiffness"),
         ("pid", "paper", "fig7_torque_stiffness"),
-        ("sliding_mode", "averaging", "fig6_force"),
+        ("sliding_mode", "averaging", "fig6_force"),  # force targets
     ],
-)  # force targets
+)
 def test_compiled_batch_loop_equals_the_interpreted_one_bit_for_bit(law, duty_map, scenario):
     compiled, interpreted = (
         _run(law, duty_map, scenario, True),

@@ -20,7 +20,7 @@ class _Stop:
 
 @pytest.fixture
 def node_and_executor():
-    """A node of its own context, and an executor over it; both gone after the test."""
+    """Yield a node of its own context, and an executor over it; both gone after the test."""
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node("hot_loop_test", context=context)
@@ -33,8 +33,10 @@ def node_and_executor():
 
 
 def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executor):
-    """A watchdog must not call an input missing that already waits in the queue (after this machine
-    stalled, say): the loop takes what is ready before it runs the periodic callbacks.
+    """A watchdog must not call an input missing that already waits in the queue.
+
+    One may wait there after this machine stalled, say: the loop takes what is ready before it runs
+    the periodic callbacks.
     """
     node, executor = node_and_executor
     topic = muscle_topics(1)["valve_duty"]
@@ -63,8 +65,9 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executo
 
 
 def test_in_process_messages_reach_every_reader_decoded_once_per_message(node_and_executor):
-    """Composed: the same serialized /clock goes to several readers that want messages; each gets its
-    value, and a later message its own.
+    """Composed: the same serialized /clock goes to several readers that want messages.
+
+    Each gets its value, and a later message its own.
     """
     node, executor = node_and_executor
     decoded_a, decoded_b, raw = [], [], []
@@ -84,8 +87,9 @@ def test_in_process_messages_reach_every_reader_decoded_once_per_message(node_an
 def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_waits(
     node_and_executor,
 ):
-    """A composed real-time tick publishes the sensors in process: their readers run at once, not at the
-    loop's next wake-up (a period later, which made a composed graph's duties late).
+    """A composed real-time tick publishes the sensors in process: their readers run at once.
+
+    Not at the loop's next wake-up (a period later, which made a composed graph's duties late).
     """
     node, executor = node_and_executor
     topic = muscle_topics(1)["valve_duty"]
@@ -106,9 +110,11 @@ def test_what_a_periodic_callback_routes_in_process_is_served_before_the_loop_wa
 
 
 def test_a_sim_time_clock_follows_each_tick_in_the_loop_not_at_the_executor_spin():
-    """serve_clock_of: the node's TimeSource subscription is served by the loop (the executor, spun every
-    service period, ran one callback per spin and let clocks fall behind); a /clock subscription the loop
-    serves already (the recorder's own) is not served twice.
+    """serve_clock_of: the node's TimeSource subscription is served by the loop.
+
+    Not by the executor, which, spun every service period, ran one callback per spin and let clocks
+    fall behind. A /clock subscription the loop serves already (the recorder's own) is not served
+    twice.
     """
     context = Context()
     rclpy.init(context=context)

@@ -1,4 +1,7 @@
-"""A running node refuses an invalid parameter with a reason and keeps the old value (in-process rclpy)."""
+"""A running node refuses an invalid parameter with a reason and keeps the old value.
+
+In-process rclpy.
+"""
 
 import pytest
 import rclpy
@@ -23,9 +26,8 @@ def test_invalid_startup_value_is_rejected_and_default_kept(smc_node):
 
 def test_live_change_validated_and_applied_between_steps(smc_node):
     result = smc_node.set_parameters([Parameter("switching_gain", value=1.5)])[0]
-    assert (
-        not result.successful
-    )  # rclpy's range check (from our descriptor) or ours: both name it all
+    # rclpy's range check (from our descriptor) or ours: both name it all.
+    assert not result.successful
     assert "switching_gain" in result.reason and "1.5" in result.reason and "1.0" in result.reason
     assert smc_node.loop.law.gains.switching_gain == 0.1
     smc_node.loop.law.integral_pa = 123.0
@@ -33,9 +35,8 @@ def test_live_change_validated_and_applied_between_steps(smc_node):
     assert smc_node.loop.law.gains.switching_gain == 0.2
     assert smc_node.loop.constants["switching_gain"][0] == 0.2  # what the compiled loop reads
     assert smc_node.loop.law.integral_pa == 123.0  # bumpless: the integral survives the rebuild
-    assert not smc_node.set_parameters([Parameter("muscle_index", value=2)])[
-        0
-    ].successful  # read-only
+    # Read-only.
+    assert not smc_node.set_parameters([Parameter("muscle_index", value=2)])[0].successful
     result = smc_node.set_parameters([Parameter("duty_map", value="bang_bang")])[0]
     assert not result.successful and "duty_map='bang_bang' is not one of" in result.reason
     assert smc_node.params["duty_map"] == "averaging"

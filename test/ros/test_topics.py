@@ -70,7 +70,10 @@ def test_topic_names_are_relative_except_clock():
 
 
 def test_direct_serialization_equals_rclpy_serialization():
-    """Same length and same decoded message (padding bytes are unspecified in CDR, so not compared)."""
+    """Same length and same decoded message.
+
+    Padding bytes are unspecified in CDR, so not compared.
+    """
     for layout in (VALVE_DUTY_LAYOUT, MUSCLE_TARGET_LAYOUT):
         values = tuple(0.5 + i for i in range(len(layout.fields) - 2))
         ours = layout.serialize(98_765_432_101, values)
@@ -84,7 +87,10 @@ def test_direct_serialization_equals_rclpy_serialization():
 
 
 def test_direct_cdr_equals_rclpy_for_the_standard_messages():
-    """The simulator's bytes decode as rclpy would, and parse reads any valid message, ours or not."""
+    """The simulator's bytes decode as rclpy would.
+
+    Parse also reads any valid message, ours or not.
+    """
     from rclpy.serialization import deserialize_message, serialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState

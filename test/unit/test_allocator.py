@@ -23,7 +23,8 @@ PS = 400e3
 
 
 def test_fig7_setpoint_by_hand():
-    # At theta = 0, L1 = L2 = 0.2: P1 - P2 = 4 pi n^2 T / (r (3L^2 - b^2)), P1 + P2 = 2 pi n^2 S / (3 r^2 L)
+    # At theta = 0, L1 = L2 = 0.2: P1 - P2 = 4 pi n^2 T / (r (3L^2 - b^2)),
+    # P1 + P2 = 2 pi n^2 S / (3 r^2 L)
     allocation = allocate(6.8, 0.0, 5.0, 0.0, 0.0, PS, G)
     assert allocation.pressures_pa[0] == pytest.approx(145002.178, rel=1e-8)
     assert allocation.pressures_pa[1] == pytest.approx(33166.850, rel=1e-8)
@@ -44,7 +45,8 @@ def test_round_trip_through_eq5_eq6(angle, pressure_1, pressure_2):
 
 
 def test_negative_pressure_is_projected_torque_first():
-    # Large torque with low stiffness would need P2 < 0: torque kept, stiffness raised to the least feasible.
+    # Large torque with low stiffness would need P2 < 0: torque kept, stiffness raised to the least
+    # feasible.
     allocation = allocate(8.0, 0.0, 2.0, 0.0, 0.0, PS, G)
     assert allocation.stiffness_clamped and not allocation.torque_clamped
     assert allocation.pressures_pa[1] == 0.0

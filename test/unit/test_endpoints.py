@@ -1,12 +1,16 @@
-"""The in-process route of a composed graph (endpoints.ContractPublisher): local while every matched
-reader is local, through the middleware as soon as one is not.
+"""The in-process route of a composed graph (endpoints.ContractPublisher).
+
+Local while every matched reader is local, through the middleware as soon as one is not.
 """
 
 from pam_joint_msgs_py.endpoints import ContractPublisher
 
 
 class StubPublisher:
-    """Stands in for an rclpy publisher: a matched-reader count and what went through the middleware."""
+    """Stands in for an rclpy publisher.
+
+    A matched-reader count and what went through the middleware.
+    """
 
     def __init__(self, matched: int):
         self.matched = matched
@@ -42,9 +46,8 @@ def test_routed_messages_stay_local_until_a_reader_outside_matches_then_stay_on_
     assert delivered == [b"1"] and stub.sent == []
     stub.matched = 3  # a recorder (or ros2 topic echo) matched
     publisher.publish(b"2")
-    assert delivered == [b"1"] and stub.sent == [
-        b"2"
-    ]  # once, through the middleware, to all readers
+    # Once, through the middleware, to all readers.
+    assert delivered == [b"1"] and stub.sent == [b"2"]
     stub.matched = 2  # it left again; "2" may still wait in a local reader's queue
     publisher.publish(b"3")
     assert delivered == [b"1"] and stub.sent == [b"2", b"3"]  # so "3" cannot overtake it

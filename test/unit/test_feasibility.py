@@ -1,4 +1,4 @@
-"""Feasibility map (Fig. 1): built on the allocator's functions and consistent with the allocator."""
+"""Feasibility map (Fig. 1): built on the allocator's functions, consistent with the allocator."""
 
 import numpy as np
 import pytest

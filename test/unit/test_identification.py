@@ -1,5 +1,7 @@
-"""Frequency response and first-order-plus-delay fit (identification.py), the stepped sine that feeds them,
-and the same pipeline on the plant itself (core objects, no ROS).
+"""Frequency response and first-order-plus-delay fit (identification.py).
+
+Also the stepped sine that feeds them, and the same pipeline on the plant itself (core objects, no
+ROS).
 """
 
 import math
@@ -90,7 +92,10 @@ def test_zero_sweep_frequency_does_not_stall():
 
 
 def test_open_loop_drive_identifies_the_plant_tau():
-    """The identification pipeline on the core objects: tau within 2 %, delay close to opening delay + hold."""
+    """The identification pipeline on the core objects.
+
+    It finds tau within 2 %, and the delay close to opening delay + hold.
+    """
     plant = JointPlant(PlantParameters(load=LoadParameters(locked=True, locked_angle_rad=0.0)))
     loop = MuscleForceLoop(SlidingModeGains(), MuscleGeometry())
     sweep = SteppedSine(0.75, 0.1, 0.5, 5.0, 3, 0.5, 0.5, 1.0)

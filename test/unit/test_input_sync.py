@@ -50,10 +50,8 @@ def test_latest_never_waits_past_the_next_trigger_nor_while_the_input_lags():
     assert inputs.offer("sensors", 13, "s13").verdict == WAIT  # caught up: waiting is back on
     assert inputs.offer("target", 14, "t14").verdict == WAIT
     assert inputs.offer("sensors", 14, "s14").verdict == NEW
-    assert (inputs.same_instant_waits, inputs.same_instant_given_up) == (
-        2,
-        1,
-    )  # counted for diagnostics
+    # Counted for diagnostics.
+    assert (inputs.same_instant_waits, inputs.same_instant_given_up) == (2, 1)
 
 
 def test_same_instant_allows_a_driver_that_stamps_the_sensors_a_little_earlier():
@@ -70,8 +68,10 @@ def test_same_instant_allows_a_driver_that_stamps_the_sensors_a_little_earlier()
 
 
 def test_exact_catches_up_on_every_step_a_stall_left_queued():
-    """A node that stalled takes the queued messages input by input (all measurements, then all setpoints):
-    each step still runs, in order, not only the newest.
+    """A node that stalled takes the queued messages input by input, and each step still runs.
+
+    It takes all measurements, then all setpoints: each step still runs, in order, not only the
+    newest.
     """
     inputs = StampedInputs(("measurement", "setpoint"), trigger="measurement", exact=True)
     for stamp in (230, 230, 231, 232):  # 230 re-sent once

@@ -1,4 +1,4 @@
-"""The layers of the tree, enforced: every import, at module level or inside a function, points down.
+"""The layers of the tree, enforced: every import, at module level or in a function, points down.
 
 Each folder is one layer; LAYERS lists what each may import. A cycle is impossible across layers by
 construction and is checked inside each one. The no-ROS layers are also imported in a fresh
@@ -65,7 +65,7 @@ def project_modules(root: Path) -> dict:
 
 
 def imports_of(module: str, path: Path, modules: dict) -> set:
-    """The project modules ``module`` imports anywhere in its source, functions included."""
+    """Return the project modules ``module`` imports anywhere in its source, functions included."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
@@ -88,7 +88,7 @@ def imports_of(module: str, path: Path, modules: dict) -> set:
 
 
 def layer_violations(root: Path) -> list:
-    """'importer -> imported (layer -> layer)' for every import that does not point down."""
+    """List 'importer -> imported (layer -> layer)' for every import that does not point down."""
     modules = project_modules(root)
     problems = []
     for module, path in sorted(modules.items()):
@@ -100,7 +100,10 @@ def layer_violations(root: Path) -> list:
 
 
 def import_cycles(root: Path) -> list:
-    """Strongly connected sets of more than one module (Tarjan's algorithm), imports in functions too."""
+    """Return the strongly connected sets of more than one module (Tarjan's algorithm).
+
+    Imports in functions count too.
+    """
     modules = project_modules(root)
     edges = {m: imports_of(m, p, modules) for m, p in modules.items()}
     index, low, stack, on_stack, cycles = {}, {}, [], set(), []
@@ -135,7 +138,8 @@ def import_cycles(root: Path) -> list:
 def test_every_module_belongs_to_a_declared_layer():
     for module in project_modules(ROOT):
         assert layer_of(module) in LAYERS, module
-    # Every subfolder is a layer of its own, named in LAYER_OF_PREFIX (a new folder must be placed).
+    # Every subfolder is a layer of its own, named in LAYER_OF_PREFIX (a new folder must be
+    # placed).
     for package in PACKAGES:
         for folder in (ROOT / package).iterdir():
             if folder.is_dir() and (folder / "__init__.py").is_file():

@@ -46,7 +46,10 @@ def test_every_default_is_valid():
 
 
 def test_every_yaml_key_is_declared_and_valid():
-    """Rcl silently ignores an undeclared key, so a typo in the YAML would go unnoticed without this."""
+    """Rcl silently ignores an undeclared key.
+
+    Without this, a typo in the YAML would go unnoticed.
+    """
     declared_anywhere = set().union(*(set(s.specs) for s in SCHEMAS.values()))
     for section, values in load_sections(CONFIG).items():
         node = section.split("/")[-1]
@@ -80,9 +83,8 @@ def test_bringup_overrides_are_checked_before_anything_starts():
         ["reference_generator:rate_hz=200", "smc_2:duty_map=paper", "other_node:anything=1"]
     )
     assert overrides["reference_generator"]["rate_hz"] == 200.0
-    assert isinstance(
-        overrides["reference_generator"]["rate_hz"], float
-    )  # rcl refuses an int for a double
+    # rcl refuses an int for a double.
+    assert isinstance(overrides["reference_generator"]["rate_hz"], float)
     assert overrides["smc_2"] == {"duty_map": "paper"} and overrides["other_node"] == {
         "anything": 1
     }

@@ -52,7 +52,10 @@ def _scaled(gains: SlidingModeGains, pascal_per_unit: float) -> SlidingModeGains
 def test_same_duty_whether_configured_in_pa_or_kpa(
     pressure_target, pressure_rate, pressure, force_error
 ):
-    """Gains and signals written in kPa (phi in N/kPa, Y per kPa) give the very same u, step after step."""
+    """Gains and signals written in kPa give the very same u, step after step.
+
+    That is, phi in N/kPa and Y per kPa.
+    """
     in_pa = SlidingModeForceController(GAINS)
     in_kpa = SlidingModeForceController(_scaled(GAINS, 1e3))
     for _ in range(3):
@@ -74,7 +77,10 @@ def test_same_duty_whether_configured_in_pa_or_kpa(
 
 
 def test_the_papers_unweighted_surface_would_not_be_unit_invariant():
-    """Why the weight: with s = e_P + integral e_F (paper eq 14) a kPa config changes s by far more than 1000x."""
+    """Why the weight: the paper's unweighted surface depends on the pressure unit.
+
+    With s = e_P + integral e_F (paper eq 14) a kPa config changes s by far more than 1000x.
+    """
     error_pa, integral_n_s = 10e3, 50.0
     in_pa = error_pa + integral_n_s
     in_kpa = error_pa / 1e3 + integral_n_s

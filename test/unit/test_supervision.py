@@ -95,14 +95,16 @@ def test_allocator_raises_only_its_validation_error_and_targets_stay_in_the_box(
 
 @settings(max_examples=300, deadline=None)
 @given(ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT, ANY_FLOAT)
-# Finite, but overflowing the law: the sliding-mode integral became inf * 0 = NaN before the loop caught it.
+# Finite, but overflowing the law: the sliding-mode integral became inf * 0 = NaN before the loop
+# caught it.
 @example(0.0, 0.0, 0.0, 0.0, 0.0, 1.797693134862316e307, 8.988465674311581e301)
 @example(1e-3, 0.0, 0.0, 0.0, 0.0, 1.797693134862316e307, 8.988465674311581e301)
 def test_force_loop_for_any_input_at_all(
     dt, force_target, pressure_target, rate, length, pressure, force
 ):
-    """Any floats, NaN and infinities included, for both laws: no exception, duties finite in [0, 1], never
-    both open, the law's state finite.
+    """Any floats, NaN and infinities included, for both laws: no exception.
+
+    Duties finite in [0, 1], never both open, the law's state finite.
     """
     for gains in (SlidingModeGains(), PidGains(derivative_time_s=0.01)):
         loop = MuscleForceLoop(gains, MuscleGeometry())
@@ -117,8 +119,9 @@ def test_force_loop_for_any_input_at_all(
 
 
 def test_supervisor_returns_from_a_brief_hold_in_about_the_time_it_lasted():
-    """A 60 ms gap (a loaded machine's hiccup) holds the output; fresh setpoints are tracked again within
-    about that time, not after the whole safe_ramp_s.
+    """A 60 ms gap (a loaded machine's hiccup) holds the output, and tracking resumes soon after.
+
+    Fresh setpoints are tracked again within about that time, not after the whole safe_ramp_s.
     """
     supervisor = SetpointSupervisor(timeout_s=0.05, hold_s=0.5, ramp_s=2.0, safe=SAFE)
 
