@@ -45,8 +45,8 @@ reproduce: $(RUNTIME_STAMP)
 bench: $(BENCH_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.bench.benchmarks all --publish docs/performance $(ARGS)
 
-# Every test (unit, in-process ROS, real graphs).
-test: $(DEV_STAMP)
+# The linter, then every test (unit, in-process ROS, real graphs).
+test: lint
 	$(PY) -m pytest -q test $(ARGS)
 
 # The unit tests alone: no rclpy, no processes.

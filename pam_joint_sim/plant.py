@@ -95,10 +95,11 @@ class PlantParameters:
 
 
 def plant_constants(params: PlantParameters) -> np.ndarray:
-    """The record (compiled.record) the plant kernels read: the pneumatics' constants
-    (pneumatics_constant_fields), the geometry's and the load's fields under their own names, the sensor
-    deviations, and the clock: step_ns (control period) and pwm_period_ns [ns], joint_substeps,
-    control_period_s, encoder_resolution_rad.
+    """Return the record (kernels.record) the plant kernels read.
+
+    It holds the pneumatics' constants (pneumatics_constant_fields), the geometry's and the load's
+    fields under their own names, the sensor deviations, and the clock: step_ns (control period)
+    and pwm_period_ns [ns], joint_substeps, control_period_s, encoder_resolution_rad.
     """
     sensors = params.sensors
     pneumatics = pneumatics_constant_fields(
@@ -131,7 +132,10 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
 #   both_open_steps: periods in which both valves of a muscle were physically open;
 #   max_pressure_pa: the highest pressure so far [Pa].
 def plant_state_dtype(params: PlantParameters) -> np.dtype:
-    """The plant state layout (PLANT_STATE_FIELDS, below) with the pneumatics' buffers sized for this plant's periods."""
+    """Return the plant state layout (PLANT_STATE_FIELDS, below) and the pneumatics' buffers.
+
+    The buffers are sized for this plant's periods.
+    """
     sizes = buffer_sizes(
         params.control_period_s,
         1.0 / params.pwm_frequency_hz,
@@ -167,7 +171,10 @@ class TrueState(NamedTuple):
 
 
 class SensorReadings(NamedTuple):
-    """What real sensors would give: encoder angle, its difference quotient, pressures, load cells."""
+    """What real sensors would give.
+
+    Encoder angle, its difference quotient, pressures, load cells.
+    """
 
     time_s: float
     angle_rad: float
@@ -185,39 +192,44 @@ class DutyCheck:
     rejected_reason: str = ""
 
 
-DUTY_ACCEPTED, NON_FINITE_DUTY, BOTH_VALVES_OPEN, DUTY_CLAMPED = 0, 1, 2, 3
-DUTY_REASONS = ("", "non-finite duty", "both valves commanded open", "duty outside [0, 1] clamped")
+DUTY_ACCEPTED, NON_FINITE_DUTY, BOTH_VALVES_OPEN, DUTY_OUT_OF_RANGE = 0, 1, 2, 3
+DUTY_REASONS = ("", "non-finite duty", "both valves commanded open", "duty outside [0, 1]")
+# A duty this close outside [0, 1] is arithmetic rounding (a compensated duty of
+# 1 - 1e-16 + 2e-16, say) and is clamped; anything further out is a command this driver does not
+# understand, refused like NaN.
+DUTY_ROUNDING_TOLERANCE = 1e-9
 
 
 @kernel
 def safe_valve_duties(inlet: float, exhaust: float):
-    """Valve-driver safety: finite, in [0, 1], never both valves open; (inlet, exhaust, DUTY_* verdict).
+    """Check one muscle's duty command as a valve driver must; return (inlet, exhaust, verdict).
 
-    A non-finite duty, or both non-zero, is rejected: both valves close
-    (the muscle holds its air). An out-of-range finite duty is clamped.
+    The verdict is one of DUTY_*. A non-finite duty, both valves non-zero, or a duty outside [0, 1]
+    by more than DUTY_ROUNDING_TOLERANCE is refused: both valves close (the muscle holds its air).
+    A duty within the tolerance of [0, 1] is clamped into it and accepted.
     """
     if not (math.isfinite(inlet) and math.isfinite(exhaust)):
         return 0.0, 0.0, NON_FINITE_DUTY
+    low, high = -DUTY_ROUNDING_TOLERANCE, 1.0 + DUTY_ROUNDING_TOLERANCE
+    if not (low <= inlet <= high and low <= exhaust <= high):
+        return 0.0, 0.0, DUTY_OUT_OF_RANGE
     if inlet > 0.0 and exhaust > 0.0:
         return 0.0, 0.0, BOTH_VALVES_OPEN
-    clamped_inlet = min(max(inlet, 0.0), 1.0)
-    clamped_exhaust = min(max(exhaust, 0.0), 1.0)
-    verdict = (
-        DUTY_ACCEPTED if (clamped_inlet == inlet and clamped_exhaust == exhaust) else DUTY_CLAMPED
-    )
-    return clamped_inlet, clamped_exhaust, verdict
+    return min(max(inlet, 0.0), 1.0), min(max(exhaust, 0.0), 1.0), DUTY_ACCEPTED
 
 
 def check_valve_duties(inlet: float, exhaust: float) -> DutyCheck:
-    """safe_valve_duties with its verdict in words (rejected_reason, empty when accepted)."""
+    """Check a duty command as safe_valve_duties does; the verdict in words (empty if accepted)."""
     clamped_inlet, clamped_exhaust, verdict = safe_valve_duties(float(inlet), float(exhaust))
     return DutyCheck(clamped_inlet, clamped_exhaust, DUTY_REASONS[verdict])
 
 
 @kernel
 def external_torque(load, angle: float, velocity: float) -> float:
-    """Torque of the load on the joint [N m]: friction, spring, offset, gravity and the end stops. ``load``:
-    anything with LoadParameters' fields (the plant's constants record).
+    """Return the torque of the load on the joint [N m].
+
+    Friction, spring, offset, gravity and the end stops. ``load``: anything with LoadParameters'
+    fields (the plant's constants record).
     """
     torque = (
         -load.viscous_friction_nm_s_per_rad * velocity
@@ -244,8 +256,9 @@ def joint_acceleration(
     angle: float,
     velocity: float,
 ) -> float:
-    """J theta'' from eq 1 and 5 and the load [rad/s^2]; ``constants``: the plant's record element, which
-    has the geometry's and the load's fields.
+    """Return J theta'' from eq 1 and 5 and the load [rad/s^2].
+
+    ``constants``: the plant's record element, which has the geometry's and the load's fields.
     """
     length_1, length_2 = muscle_lengths(angle, constants)
     torque = joint_torque(
@@ -258,8 +271,10 @@ def joint_acceleration(
 
 @kernel
 def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
-    """Classic RK4 over [start_s, end_s] in joint_substeps steps on the exact pressures of the interval, each
-    stage time's pressures looked up once (RK4 asks for t + h/2 twice).
+    """Integrate the joint with classic RK4 over [start_s, end_s] in joint_substeps steps.
+
+    It runs on the exact pressures of the interval, each stage time's pressures looked up once (RK4
+    asks for t + h/2 twice).
     """
     pneumatics, joint, c = state, state[0].joint, constants[0]
     substeps = c.joint_substeps
@@ -287,9 +302,10 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
 
 @kernel
 def plant_step(state, constants) -> None:
-    """Advance one control period with the duties held; PWM periods start on an integer-nanosecond grid and
-    latch the duties held at that instant. ``state``: a one-element plant_state_dtype array; ``constants``: the
-    plant_constants record.
+    """Advance one control period with the duties held.
+
+    PWM periods start on an integer-nanosecond grid and latch the duties held at that instant.
+    ``state``: a one-element plant_state_dtype array; ``constants``: the plant_constants record.
     """
     s, c = state[0], constants[0]
     clock = s.clock_ns
@@ -328,7 +344,7 @@ def plant_step(state, constants) -> None:
 
 @kernel
 def true_state(state, constants) -> TrueState:
-    """The noise-free state now."""
+    """Return the noise-free state now."""
     s, geometry = state[0], constants[0]
     angle = s.joint[ANGLE]
     pressures = (s.pressure_pa[0], s.pressure_pa[1])
@@ -358,14 +374,16 @@ def true_state(state, constants) -> TrueState:
 
 @kernel
 def encoder_angle(angle_rad: float, resolution_rad: float) -> float:
-    """The incremental encoder's reading of an angle: whole counts below it [rad]."""
+    """Return the incremental encoder's reading of an angle: whole counts below it [rad]."""
     return math.floor(angle_rad / resolution_rad) * resolution_rad
 
 
 @kernel
 def read_sensors(state, constants, noise) -> SensorReadings:
-    """Sample the encoder, the pressure sensors and the load cells. ``noise``: four standard normal draws
-    (pressure 1, pressure 2, force 1, force 2), scaled here by the sensors' deviations when noise is on.
+    """Sample the encoder, the pressure sensors and the load cells.
+
+    ``noise``: four standard normal draws (pressure 1, pressure 2, force 1, force 2), scaled here
+    by the sensors' deviations when noise is on.
     """
     joint, sensors = state[0].joint, constants[0]
     truth = true_state(state, constants)
@@ -386,7 +404,7 @@ def read_sensors(state, constants, noise) -> SensorReadings:
 
 
 def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarray:
-    """A one-element plant_state_dtype array at the plant's initial state."""
+    """Return a one-element plant_state_dtype array at the plant's initial state."""
     state = records(np.zeros(1, plant_state_dtype(params)))
     load = params.load
     angle = float(load.locked_angle_rad if load.locked else params.initial_angle_rad)
@@ -401,8 +419,9 @@ def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarra
 
 
 NO_NOISE = np.zeros(4)
-# Sensor noise is drawn this many samples at a time: the same numbers, in the same order, as one draw per
-# sample (numpy's Generator fills a block from the stream in order), at a sixth of a draw's cost each.
+# Sensor noise is drawn this many samples at a time: the same numbers, in the same order, as one
+# draw per sample (numpy's Generator fills a block from the stream in order), at a fraction of a
+# draw's cost each.
 NOISE_BLOCK_SAMPLES = 1024
 
 
@@ -470,12 +489,18 @@ class JointPlant:
         return true_state(self.state, self.constants)
 
     def read_sensors(self) -> SensorReadings:
-        """Sample the encoder, the pressure sensors and the load cells (advances the noise stream)."""
+        """Sample the encoder, the pressure sensors and the load cells.
+
+        This advances the noise stream.
+        """
         return read_sensors(self.state, self.constants, self._next_noise())
 
     @property
     def noise_samples_drawn(self) -> int:
-        """How many samples' sensor noise has been drawn: the position in the seeded noise stream."""
+        """How many samples' sensor noise has been drawn.
+
+        It is the position in the seeded noise stream.
+        """
         return self._noise_samples
 
     def _next_noise(self):

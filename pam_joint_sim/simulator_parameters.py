@@ -55,10 +55,10 @@ PLANT_SIMULATOR = ParameterSchema(
             "clock_period_s",
             0.01,
             "s",
-            "lockstep: simulated time between /clock messages (every node reads each "
-            "one; the steps go by their messages' stamps, so only watchdogs and parameters look at this clock); "
-            "at most 0.1 s: a node refuses stamps more than 0.5 s ahead of its clock, which lags by this "
-            "plus however long its executor takes to bring a tick",
+            "lockstep: simulated time between /clock messages (every node reads each one; the "
+            "steps go by their messages' stamps, so only watchdogs and parameters look at this "
+            "clock); at most 0.1 s: a node refuses stamps more than 0.5 s ahead of its clock, "
+            "which lags by this plus however long its executor takes to bring a tick",
             1e-4,
             0.1,
             read_only=True,
@@ -74,10 +74,31 @@ PLANT_SIMULATOR = ParameterSchema(
         ),
         P(
             "safe_valve_state",
-            "hold",
+            "vent",
             "",
-            "what the valve driver does without commands: hold (both closed) or vent",
+            "what the valve driver does to a muscle without commands, and to every muscle when "
+            "told to stop: vent (exhaust open: the joint goes limp) or hold (both closed: it "
+            "keeps its air and its stiffness)",
             choices=("hold", "vent"),
+            read_only=True,
+        ),
+        P(
+            "command_sources",
+            "",
+            "",
+            "the node each muscle's valve_duty is accepted from, fully qualified, comma separated "
+            "(muscle 1, muscle 2; empty: the first node seen on the topic); while any other node "
+            "publishes there, every command on it is refused",
+            read_only=True,
+        ),
+        P(
+            "safe_stop_s",
+            0.1,
+            "s",
+            "on a stop request the valves go to safe_valve_state and the plant runs this much "
+            "longer, publishing, so that a recorder sees what the valves were left doing",
+            0.0,
+            10.0,
             read_only=True,
         ),
         P(
@@ -102,9 +123,9 @@ PLANT_SIMULATOR = ParameterSchema(
             "min_joint_states_subscribers",
             -1,
             "-",
-            "subscribers joint_states must have before the first step "
-            "(-1: min_subscribers; the bringup counts its readers: the allocator unless in open loop, a recorder, "
-            "and in lockstep the reference generator)",
+            "subscribers joint_states must have before the first step (-1: min_subscribers; the "
+            "bringup counts its readers: the allocator unless in open loop, a recorder, and in "
+            "lockstep the reference generator)",
             -1,
             100,
             read_only=True,
@@ -115,7 +136,8 @@ PLANT_SIMULATOR = ParameterSchema(
             "",
             "",
             "if set, write a JSON summary (steps, stepping wall time, counters; in real time "
-            "also sensor-to-duty latency and late periods) here on exit ({namespace} is replaced by the bringup)",
+            "also sensor-to-duty latency and late periods) here on exit ({namespace} is "
+            "replaced by the bringup)",
             read_only=True,
         ),
         P("plant_braid_length_m", 0.24, "m", "braid strand length b", 0.01, 2.0, read_only=True),

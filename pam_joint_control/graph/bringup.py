@@ -1,4 +1,4 @@
-"""Start a whole pam_joint graph, one process per node, as ``ros2 launch`` would, and stop it cleanly.
+"""Start a whole pam_joint graph, one process per node, as ``ros2 launch`` would; stop it cleanly.
 
 Needs neither ros2cli nor launch. Each node runs as ``python -m <module>
 --ros-args ...`` with the YAML config, its name, namespace and overrides;
@@ -47,9 +47,8 @@ def _format_value(value) -> str:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, str):
-        return (
-            "'" + value.replace("'", "''") + "'"
-        )  # a single-quoted YAML string, whatever it contains
+        # a single-quoted YAML string, whatever it contains
+        return "'" + value.replace("'", "''") + "'"
     return str(value)
 
 
@@ -64,10 +63,18 @@ def _die_with_parent() -> None:
 # on a saturated machine the control loop goes first and the recorder catches up in the gaps.
 # The writers' history (1000 samples, 1 s at 1 kHz; pam_joint_msgs_py/qos.py) bounds how far
 # behind it may fall without losing a message; it counts sequence-number gaps, and the tests count
-# every message of every step. (SCHED_IDLE was tried and measured a better recording ratio, but it
-# also starves the recorder's discovery threads: in a fresh-clone test run a writer had not yet
-# matched it when the simulator started, and the first setpoints were missing from the bag.)
+# every message of every step. (SCHED_IDLE gives a better recording ratio, but it also starves the
+# recorder's discovery threads: a writer may not yet have matched it when the simulator starts, and
+# then the first setpoints are missing from the bag.)
 RECORDER_NICENESS = 10
+# What the death of a controller process does (the simulator, the valve driver's place, and the
+# recorder are never restarted):
+# - stop: the bringup stops the graph; the simulator leaves every valve in its safe_valve_state
+#   (vent unless configured hold) and says so on its topics before it exits.
+# - restart: the controller is started again, up to MAX_RESTARTS times; meanwhile the simulator's
+#   command watchdog keeps that muscle's valves in the safe state, as a valve driver would.
+ON_NODE_EXIT_POLICIES = ("stop", "restart")
+MAX_RESTARTS = 3
 STACK_DUMP_WAIT_S = 0.5  # for a node's stacks to reach its log before it is killed
 
 
@@ -104,12 +111,13 @@ class GraphSpec:
     namespace: str = ""
     log_dir: Path = Path("runs/latest/logs")
     overrides: dict = field(default_factory=dict)
-    composed: bool = (
-        False  # every node of a joint in one process (composed.py); the recorder stays apart
-    )
-    # The controller stack (reference generator, allocator, both smc) in one process, the simulator in its
-    # own: the layout of a real robot, a hardware driver beside one controller process.
+    # Every node of a joint in one process (composed.py); the recorder stays apart.
+    composed: bool = False
+    # The controller stack (reference generator, allocator, both smc) in one process, the simulator
+    # in its own: the layout of a real robot, a hardware driver beside one controller process.
     controllers_composed: bool = False
+    # What a controller process that dies does to the graph (ON_NODE_EXIT_POLICIES).
+    on_node_exit: str = "stop"
 
     def namespaces(self) -> list:
         if self.joints == 1:
@@ -131,9 +139,14 @@ class Bringup:
             raise ValueError(
                 "composed (every node in one process) or controllers_composed, not both"
             )
+        if spec.on_node_exit not in ON_NODE_EXIT_POLICIES:
+            raise ValueError(
+                f"on_node_exit {spec.on_node_exit!r} not in {sorted(ON_NODE_EXIT_POLICIES)}"
+            )
         if spec.clock_mode == "lockstep" and spec.joints != 1:
             raise ValueError(
-                "lockstep owns /clock: run one joint per ROS_DOMAIN_ID, or use --clock-mode realtime"
+                "lockstep owns /clock: run one joint per ROS_DOMAIN_ID, "
+                "or use --clock-mode realtime"
             )
         self.spec = spec
         default_loopback_environment()
@@ -141,6 +154,7 @@ class Bringup:
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.env["PYTHONUNBUFFERED"] = "1"
         self.processes: list[NodeProcess] = []
+        self.restarts: dict = {}  # label -> how often that process was started again
 
     def _parameters(self, node: str) -> dict:
         spec = self.spec
@@ -152,8 +166,8 @@ class Bringup:
             values.setdefault("clock_mode", spec.clock_mode)
             values.setdefault("duration_s", float(spec.duration_s))
             values.setdefault("min_subscribers", 2 if spec.record else 1)
-            # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep the
-            # reference generator, which publishes one setpoint per sample.
+            # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep
+            # the reference generator, which publishes one setpoint per sample.
             values.setdefault(
                 "min_joint_states_subscribers",
                 (not self._open_loop()) + bool(spec.record) + sim_time,
@@ -170,7 +184,7 @@ class Bringup:
         return self._parameters("reference_generator").get("mode") == "open_loop"
 
     def _controller_nodes(self) -> list:
-        """The controller nodes of this scenario: open loop needs no allocator."""
+        """Return the controller nodes of this scenario: open loop needs no allocator."""
         return [
             (name, module)
             for name, module in CONTROLLER_NODES
@@ -201,8 +215,9 @@ class Bringup:
         label = namespace.strip("/").replace("/", "_") or "root"
         if isinstance(values.get("summary_path"), str):  # one summary file per joint
             values["summary_path"] = values["summary_path"].replace("{namespace}", label)
-        # Overrides go in a node-specific file after the package YAML: rcl ranks a `-p` override like a
-        # `/**` entry, below the YAML's `/**/<node>` sections, so `-p` would silently lose to them.
+        # Overrides go in a node-specific file after the package YAML: rcl ranks a `-p` override
+        # like a `/**` entry, below the YAML's `/**/<node>` sections, so `-p` would silently lose
+        # to them.
         overrides = self.spec.log_dir / f"{label}_{name}.params.yaml"
         overrides.parent.mkdir(parents=True, exist_ok=True)
         lines = [f"/**/{name}:", "  ros__parameters:"]
@@ -228,8 +243,9 @@ class Bringup:
         )
 
     def _composed(self, namespace: str, with_simulator: bool = True) -> NodeProcess:
-        """One process holding the joint's controllers, and the simulator unless not ``with_simulator``
-        (composed.py).
+        """Return one process (composed.py) holding the joint's controllers and the simulator.
+
+        The simulator is left out when not ``with_simulator``.
         """
         label = namespace.strip("/").replace("/", "_") or "root"
         name = COMPOSED if with_simulator else CONTROLLERS
@@ -251,7 +267,7 @@ class Bringup:
 
     def _launch(self, node: NodeProcess) -> None:
         node.log_path.parent.mkdir(parents=True, exist_ok=True)
-        log = open(node.log_path, "w")
+        log = open(node.log_path, "a" if node in self.processes else "w")
         preexec = _recorder_preexec if node.name == RECORDER[0] else _die_with_parent
         node.process = subprocess.Popen(
             node.command,
@@ -262,10 +278,14 @@ class Bringup:
             preexec_fn=preexec,
         )
         log.close()
-        self.processes.append(node)
+        if node not in self.processes:
+            self.processes.append(node)
 
     def start(self) -> None:
-        """Recorders and controllers at once; each simulator once its recorder matched every publisher."""
+        """Start recorders and controllers at once, then the simulators.
+
+        Each simulator starts once its recorder matched every publisher.
+        """
         from pam_joint_control.tooling.kernel_warmup import ensure_compiled
 
         ensure_compiled()  # once, here, not in every node process at the same time
@@ -304,10 +324,11 @@ class Bringup:
                 self._launch(self._node(name, module, namespace))
         for namespace in spec.namespaces():
             if namespace in recorders and not spec.composed:
-                # Volatile topics: a message sent before the recorder matched its publisher is lost.
+                # Volatile topics: a message sent before the recorder matched its publisher is
+                # lost.
                 self._wait_for_line(recorders[namespace], "publishers matched", 60.0)
-            # Composed, the recorder cannot see the controllers before their process starts; the simulator
-            # waits for its subscribers (min_subscribers) instead.
+            # Composed, the recorder cannot see the controllers before their process starts; the
+            # simulator waits for its subscribers (min_subscribers) instead.
             self._launch(
                 self._composed(namespace) if spec.composed else self._node(*SIMULATOR, namespace)
             )
@@ -339,21 +360,46 @@ class Bringup:
     def simulators(self):
         return [p for p in self.processes if p.name in (SIMULATOR[0], COMPOSED)]
 
+    def _restartable(self, node: NodeProcess) -> bool:
+        """Whether the on_node_exit policy starts ``node`` again: controllers only, a few times."""
+        return (
+            self.spec.on_node_exit == "restart"
+            and node.name not in (SIMULATOR[0], COMPOSED, RECORDER[0])
+            and self.restarts.get(node.label, 0) < MAX_RESTARTS
+        )
+
     def wait(self, stop_requested=lambda: False, poll_s: float = 0.1) -> str:
-        """Block until every simulator ended, a node died, or ``stop_requested()``; say which."""
+        """Block until every simulator ended, a node died, or ``stop_requested()``; say which.
+
+        A controller that dies is started again under the restart policy (at most MAX_RESTARTS
+        times); otherwise its death ends the wait, and the caller stops the graph.
+        """
         while True:
             if stop_requested():
                 return "stop requested"
             for node in self.processes:
                 code = node.process.poll()
-                if code is not None and (node.name not in (SIMULATOR[0], COMPOSED) or code != 0):
-                    return f"{node.label} exited with {code}: {self.tail(node)}"
+                if code is None or (node.name in (SIMULATOR[0], COMPOSED) and code == 0):
+                    continue
+                if self._restartable(node):
+                    self.restarts[node.label] = self.restarts.get(node.label, 0) + 1
+                    print(
+                        f"bringup: {node.label} exited with {code}; restarting it "
+                        f"({self.restarts[node.label]} of {MAX_RESTARTS})",
+                        file=sys.stderr,
+                    )
+                    self._launch(node)
+                    continue
+                return f"{node.label} exited with {code}: {self.tail(node)}"
             if self.simulators() and all(p.process.poll() == 0 for p in self.simulators()):
                 return "finished"
             time.sleep(poll_s)
 
     def stop(self, grace_s: float = 5.0) -> dict:
-        """SIGINT controllers and simulators, then recorders; kill what outlives the grace period."""
+        """SIGINT controllers and simulators, then recorders; kill what outlives the grace period.
+
+        Return each process's exit code by its label.
+        """
         first = [p for p in self.processes if p.name != RECORDER[0]]
         last = [p for p in self.processes if p.name == RECORDER[0]]
         for group in (first, last):
@@ -366,8 +412,8 @@ class Bringup:
                     node.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
                 except subprocess.TimeoutExpired:
                     print(
-                        f"bringup: {node.label} outlived the {grace_s} s grace period; its stacks are in its "
-                        "log",
+                        f"bringup: {node.label} outlived the {grace_s} s grace period; "
+                        "its stacks are in its log",
                         file=sys.stderr,
                     )
                     node.process.send_signal(signal.SIGUSR1)  # node_runtime.dump_stacks_on_request
@@ -383,8 +429,10 @@ RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
 
 def node_schema(node: str):
-    """The declared parameters of one of the graph's nodes by its name (smc_1, plant_simulator, recorder,
-    ...), or None for a name the bringup does not start.
+    """Return the declared parameters of one of the graph's nodes by its name.
+
+    The name is one the bringup starts (smc_1, plant_simulator, recorder, ...); None for a name the
+    bringup does not start.
     """
     from pam_joint_control.schema.node_parameters import (
         ALLOCATOR,
@@ -406,10 +454,11 @@ def node_schema(node: str):
 
 
 def parse_overrides(items) -> dict:
-    """'node:param=value' strings into {node: {param: value}}, values as YAML scalars, checked against the
-    node's declared parameters before anything starts (a node would only log the rejection and run on
-    its default). A whole number for a float parameter (rate_hz=200) becomes that float, as rcl would
-    not convert it.
+    """Parse 'node:param=value' strings into {node: {param: value}}, values as YAML scalars.
+
+    Each is checked against the node's declared parameters before anything starts (a node would
+    only log the rejection and run on its default). A whole number for a float parameter
+    (rate_hz=200) becomes that float, as rcl would not convert it.
     """
     from ruamel.yaml import YAML
 
@@ -457,6 +506,20 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
     parser.add_argument(
         "--set", action="append", metavar="NODE:PARAM=VALUE", help="parameter override"
     )
+    parser.add_argument(
+        "--on-node-exit",
+        choices=ON_NODE_EXIT_POLICIES,
+        default="stop",
+        help="when a controller process dies: stop the graph (valves to the simulator's "
+        "safe_valve_state) or restart the controller",
+    )
+    parser.add_argument(
+        "--safe-valve-state",
+        choices=("vent", "hold"),
+        default=None,
+        help="the simulator's safe valve state, without commands and on a stop (default: the "
+        "YAML's, vent)",
+    )
     layout = parser.add_mutually_exclusive_group()
     layout.add_argument(
         "--composed",
@@ -473,6 +536,9 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
 
 
 def spec_from_arguments(arguments) -> GraphSpec:
+    overrides = parse_overrides(arguments.set)
+    if arguments.safe_valve_state:
+        overrides.setdefault(SIMULATOR[0], {})["safe_valve_state"] = arguments.safe_valve_state
     return GraphSpec(
         config=arguments.config or default_config(),
         clock_mode=arguments.clock_mode,
@@ -483,14 +549,18 @@ def spec_from_arguments(arguments) -> GraphSpec:
         joints=arguments.joints,
         namespace=arguments.namespace,
         log_dir=arguments.log_dir,
-        overrides=parse_overrides(arguments.set),
+        overrides=overrides,
         composed=arguments.composed,
         controllers_composed=arguments.composed_controllers,
+        on_node_exit=arguments.on_node_exit,
     )
 
 
 class SignalFlag:
-    """While entered, SIGINT and SIGTERM only raise this flag; the previous handlers come back on exit."""
+    """While entered, SIGINT and SIGTERM only raise this flag.
+
+    The previous handlers come back on exit.
+    """
 
     def __init__(self):
         self.raised = False
@@ -524,7 +594,10 @@ def run_graph(spec: GraphSpec) -> tuple[str, dict]:
 
 
 def run_to_end(spec: GraphSpec) -> None:
-    """Run a graph of fixed duration to its end; RuntimeError naming the reason unless every node exited 0."""
+    """Run a graph of fixed duration to its end.
+
+    Raise RuntimeError naming the reason unless every node exited 0.
+    """
     reason, codes = run_graph(spec)
     if reason != "finished" or any(code not in (0, None) for code in codes.values()):
         raise RuntimeError(
@@ -542,7 +615,8 @@ def main(argv=None) -> int:
     try:
         spec = spec_from_arguments(arguments)
         print(
-            f"bringup: {spec.joints} joint(s), {spec.clock_mode}, scenario {spec.scenario}, logs in {spec.log_dir}"
+            f"bringup: {spec.joints} joint(s), {spec.clock_mode}, scenario {spec.scenario}, "
+            f"logs in {spec.log_dir}"
         )
         reason, codes = run_graph(spec)
     except ValueError as error:

@@ -1,4 +1,4 @@
-"""plant_simulator: valves, muscles, joint, encoder and sensors; the node a hardware driver replaces.
+"""plant_simulator: valves, muscles, joint, encoder, sensors; the node a hardware driver replaces.
 
 It consumes what a valve driver would (per-muscle inlet/exhaust duty) and
 publishes what real sensors would (encoder JointState; each muscle's pressure
@@ -22,6 +22,7 @@ from rclpy.node import Node
 
 from pam_joint_control.core.health import ERROR, WARN, Health
 from pam_joint_control.core.supervision import safe_duties
+from pam_joint_control.ros.command_source import CommandSourceGuard
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
@@ -79,18 +80,21 @@ class PlantSimulator(Node):
             )
             for i, t in enumerate(self.muscle_topics)
         ]
+        sources = [name.strip() for name in self.params["command_sources"].split(",")]
+        self.command_sources = [
+            CommandSourceGuard(self, subscription, sources[i] if i < len(sources) else "")
+            for i, subscription in enumerate(self.duty_subscriptions)
+        ]
         self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
         self.wall_origin_ns = None
-        self.realtime_origin_ns = (
-            0  # time.monotonic_ns() at which the first real-time sample is due
-        )
+        # time.monotonic_ns() at which the first real-time sample is due
+        self.realtime_origin_ns = 0
         self.finished = False
         self.stepping_started = None
         self.stepping_ended = None
         self.sent_step = None  # (stamp_ns, [(publisher, bytes)]) of the last step published
-        self.timing = CommandTiming(
-            self.params["control_period_s"]
-        )  # real time: sensor-to-duty latency
+        # real time: sensor-to-duty latency
+        self.timing = CommandTiming(self.params["control_period_s"])
         self.commanding = [True, True]  # False: that muscle's valves are in the safe state
         self.last_duty_wall = [None, None]
         self.command_watchdog_trips = 0
@@ -101,9 +105,15 @@ class PlantSimulator(Node):
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, data: bytes) -> None:
         topic = self.muscle_topics[index]["valve_duty"]
+        refusal = self.command_sources[index].refusal()
+        if refusal:
+            self.rejections.reject(topic.name, refusal)
+            self.rejected_duty_commands += 1
+            return
         try:
             stamp_ns, (inlet, exhaust) = topic.layout.deserialize(data)
-        except LayoutError as error:  # non-finite duties are not rejected here: check_valve_duties closes the valves
+        except LayoutError as error:
+            # non-finite duties are not rejected here: check_valve_duties closes the valves
             self.rejections.reject(topic.name, str(error))
             self.rejected_duty_commands += 1
             return
@@ -112,8 +122,9 @@ class PlantSimulator(Node):
             self.rejected_duty_commands += 1
             return
         if stamp_ns <= self.latest_duty_stamp_ns[index]:
-            # A re-send of a step already applied (identical), or a controller's own watchdog output
-            # for it: the command that stands is the newest by stamp; this driver has its own watchdog.
+            # A re-send of a step already applied (identical), or a controller's own watchdog
+            # output for it: the command that stands is the newest by stamp; this driver has its
+            # own watchdog.
             return
         if not self.lockstep:
             self.timing.duty_arrived(stamp_ns, index, time.monotonic())
@@ -133,7 +144,10 @@ class PlantSimulator(Node):
             self.diagnostics.publish_if_changed()
 
     def _go_safe(self, index: int, why: str) -> None:
-        """Valve-driver watchdog: this muscle's valves to the safe state until its commands return."""
+        """Put this muscle's valves in the safe state until its commands return.
+
+        The valve driver's watchdog.
+        """
         if not self.commanding[index]:
             return
         state = self.params["safe_valve_state"]
@@ -150,10 +164,11 @@ class PlantSimulator(Node):
 
     # -- sensors out -----------------------------------------------------------------------
     def _publish_step(self, stamp_ns: int) -> None:
-        """Sample the sensors once for this stamp and publish; a re-send of the same stamp repeats the bytes.
+        """Sample the sensors once for this stamp and publish them.
 
-        Sampling again would draw new noise and shift the noise stream, so a run that needed a
-        re-send (slow discovery at start-up, a lost message) would no longer be deterministic.
+        A re-send of the same stamp repeats the bytes. Sampling again would draw new noise and
+        shift the noise stream, so a run that needed a re-send (slow discovery at start-up, a lost
+        message) would no longer be deterministic.
         """
         if self.sent_step is not None and self.sent_step[0] == stamp_ns:
             for publisher, data in self.sent_step[1]:
@@ -250,7 +265,10 @@ class PlantSimulator(Node):
         return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
-        """Until every commanding muscle sent its duties for ``stamp_ns`` (if none does: any muscle)."""
+        """Wait until every commanding muscle sent its duties for ``stamp_ns``.
+
+        If no muscle is commanding, until any muscle did.
+        """
         latest, commanding = self.latest_duty_stamp_ns, self.commanding
 
         def arrived() -> bool:
@@ -276,23 +294,28 @@ class PlantSimulator(Node):
                 self.params["control_period_s"], self._on_realtime_tick
             )
             self.hot.run(executor, stop, until=lambda: self.finished)
+            if stop.requested and not self.finished:
+                self._stop_in_safe_state()
             return 0
         self.stepping_started = time.monotonic()
         self.get_logger().info("graph connected: lockstep stepping started")
-        with (
-            self.hot.holding_handles()
-        ):  # the loop runs in one piece per step: hold its handles throughout
+        # the loop runs in one piece per step: hold its handles throughout
+        with self.hot.holding_handles():
             early_exit = self._run_lockstep(executor, stop)
         if early_exit is not None:
             return early_exit
+        if stop.requested:
+            self._stop_in_safe_state()
         self.finished = True
         self.stepping_ended = time.monotonic()
         self._publish_status(self.plant.time_ns)
         return 0
 
     def _run_lockstep(self, executor, stop) -> int | None:
-        """Step until the duration or a stop (None); before the first step closed, the exit code instead:
-        2 if it never did within startup_timeout_s, 0 if stopped meanwhile.
+        """Step until the duration or a stop (None), or return an exit code on an early end.
+
+        An early end is one before the first step closed: 2 if it never did within
+        startup_timeout_s, 0 if stopped meanwhile.
         """
         duration_ns = int(round(self.params["duration_s"] * 1e9))
         timeout_s = self.params["lockstep_timeout_s"]
@@ -301,18 +324,18 @@ class PlantSimulator(Node):
             stamp_ns = self.plant.time_ns
             self._publish_step(stamp_ns)
             if duration_ns and stamp_ns >= duration_ns:
-                # The last sensors out: stay until their duties come back (the step closes as every other
-                # does), so no controller is stopped with them unread and no reader loses them to this
-                # process ending while the middleware still delivers.
+                # The last sensors out: stay until their duties come back (the step closes as
+                # every other does), so no controller is stopped with them unread and no reader
+                # loses them to this process ending while the middleware still delivers.
                 self._wait_for_duties(executor, stop, stamp_ns, timeout_s)
                 break
             if self.steps == 0:
-                # Discovery between the other nodes may still be under way: re-send step 0 until it closes.
+                # Discovery between the other nodes may still be under way: re-send step 0 until it
+                # closes.
                 while not self._wait_for_duties(executor, stop, stamp_ns, _STARTUP_RESEND_S):
                     if stop.requested:
-                        return (
-                            0  # asked to stop while the graph was still connecting: a clean stop
-                        )
+                        # asked to stop while the graph was still connecting: a clean stop
+                        return 0
                     if time.monotonic() > startup_deadline:
                         self.get_logger().error(
                             "first lockstep step never closed within startup_timeout_s"
@@ -339,16 +362,36 @@ class PlantSimulator(Node):
             self._advance(stamp_ns)
         return None
 
+    def _stop_in_safe_state(self) -> None:
+        """Leave every valve in the safe state, and run on for safe_stop_s so that readers see it.
+
+        A valve driver that is told to stop must not leave a muscle filling, nor pressurised
+        without a controller (safe_valve_state vent, the default) unless told to hold.
+        """
+        state = self.params["safe_valve_state"]
+        for index in (0, 1):
+            self.commanding[index] = False
+            self.plant.set_duties(index, *safe_duties(state))
+        self.get_logger().warning(f"stop requested: every valve {state}")
+        origin_ns = 0 if self.lockstep else self.wall_origin_ns or 0
+        for _ in range(int(round(self.params["safe_stop_s"] * 1e9 / self.plant.step_ns))):
+            self._advance(origin_ns + self.plant.time_ns)
+            self._publish_step(origin_ns + self.plant.time_ns)
+        self._publish_status(origin_ns + self.plant.time_ns)
+
     # -- real time -------------------------------------------------------------------------
     def _on_realtime_tick(self) -> None:
-        """Keep the plant on the wall clock: step every control period that has passed (a late tick catches
-        up with the held duties, as the valves would), then sample once, stamped on the 1 ms grid.
+        """Keep the plant on the wall clock: step every control period passed, then sample once.
+
+        A late tick catches up with the held duties, as the valves would; the sample is stamped on
+        the 1 ms grid.
         """
         now_ns = time.monotonic_ns()
         now = now_ns * 1e-9
         due_steps = periods_elapsed(now_ns, self.realtime_origin_ns, self.plant.step_ns)
         if self.wall_origin_ns is None:
-            # Wall time of the grid's origin: the samples' stamps are origin + plant time, on the 1 ms grid.
+            # Wall time of the grid's origin: the samples' stamps are origin + plant time, on the
+            # 1 ms grid.
             self.wall_origin_ns = (
                 self.get_clock().now().nanoseconds - due_steps * self.plant.step_ns
             )
@@ -366,16 +409,15 @@ class PlantSimulator(Node):
         while self.steps < due_steps and not (duration_ns and self.plant.time_ns >= duration_ns):
             self._advance(self.wall_origin_ns + self.plant.time_ns)
             missed += 1
-        unsampled = (
-            missed if first_sample else missed - 1
-        )  # the periods passed without a sample of their own
+        # the periods passed without a sample of their own
+        unsampled = missed if first_sample else missed - 1
         if awaited and unsampled > 0:
             self.timing.skipped(unsampled)
         stamp_ns = self.wall_origin_ns + self.plant.time_ns
         self._publish_step(stamp_ns)
         last = bool(duration_ns) and self.plant.time_ns >= duration_ns
-        # The last sample closes the run: no period follows it for a duty to act in, so it is not scored (it
-        # was, as one period too many, whenever the summary came a period after it).
+        # The last sample closes the run: no period follows it for a duty to act in, so it is not
+        # scored (it was, as one period too many, whenever the summary came a period after it).
         self.timing.sensors_sent(stamp_ns, time.monotonic(), () if last else awaited)
         if last:
             self.finished = True
@@ -421,8 +463,10 @@ class PlantSimulator(Node):
             with open(self.params["summary_path"], "w") as handle:
                 json.dump(summary, handle, indent=2)
         self.get_logger().info(
-            f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) in {wall_s:.2f} s wall, "
-            f"{self.lockstep_timeouts} lockstep timeouts, {self.rejected_duty_commands} duty commands rejected, "
+            f"plant_simulator: {self.steps} steps ({self.plant.time_s:.3f} s) "
+            f"in {wall_s:.2f} s wall, "
+            f"{self.lockstep_timeouts} lockstep timeouts, "
+            f"{self.rejected_duty_commands} duty commands rejected, "
             f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa"
         )
 

@@ -28,9 +28,8 @@ def _fine_integration(pressure, schedule, supply, tau_fill, tau_vent, end_s, ste
     t = 0.0
     steps = int(round(end_s / step_s))
     for _ in range(steps):
-        inlet, exhaust = schedule(
-            t + 0.5 * step_s
-        )  # valve state is constant within each 1 us cell
+        # valve state is constant within each 1 us cell
+        inlet, exhaust = schedule(t + 0.5 * step_s)
         k1 = rate(pressure, inlet, exhaust)
         k2 = rate(pressure + 0.5 * step_s * k1, inlet, exhaust)
         k3 = rate(pressure + 0.5 * step_s * k2, inlet, exhaust)
@@ -110,8 +109,20 @@ def test_check_valve_duties_rejects_both_open_and_non_finite():
     assert check_valve_duties(0.3, 0.2).rejected_reason == "both valves commanded open"
     assert (check_valve_duties(0.3, 0.2).inlet, check_valve_duties(0.3, 0.2).exhaust) == (0.0, 0.0)
     assert check_valve_duties(float("nan"), 0.0).rejected_reason == "non-finite duty"
-    check = check_valve_duties(1.5, 0.0)
-    assert check.inlet == 1.0 and check.rejected_reason
+
+
+@pytest.mark.parametrize(
+    "inlet, exhaust", [(5.0, -3.0), (1.5, 0.0), (0.0, -0.01), (1.0 + 1e-6, 0.0)]
+)
+def test_a_duty_outside_0_1_is_refused_with_both_valves_closed(inlet, exhaust):
+    """An out-of-range duty is not a command to open fully: it closes both valves, as NaN does."""
+    check = check_valve_duties(inlet, exhaust)
+    assert (check.inlet, check.exhaust, check.rejected_reason) == (0.0, 0.0, "duty outside [0, 1]")
+
+
+def test_a_duty_off_by_rounding_is_clamped_and_accepted():
+    check = check_valve_duties(1.0 + 1e-12, -1e-12)
+    assert (check.inlet, check.exhaust, check.rejected_reason) == (1.0, 0.0, "")
 
 
 @settings(max_examples=25, deadline=None)
@@ -151,7 +162,10 @@ def test_end_stop_holds_the_joint_near_its_limit():
 
 
 def test_joint_integration_matches_the_muscle_model_exactly():
-    """The plant inlines eq 1 and 5 for speed; one RK4 step written with muscle.py gives the same numbers."""
+    """One RK4 step written with muscle.py gives the same numbers as the plant.
+
+    The plant inlines eq 1 and 5 for speed.
+    """
     from pam_joint_control.core.muscle import joint_torque, muscle_force, muscle_lengths
     from pam_joint_sim.plant import JointPlant, PlantParameters
 
@@ -193,8 +207,10 @@ def test_joint_integration_matches_the_muscle_model_exactly():
 def test_long_steps_and_long_valve_delays_give_the_pressure_of_short_steps(
     control_period_s, pwm_frequency_hz, delay_s
 ):
-    """Control periods spanning many PWM periods, or valve delays spanning several, within the schema's
-    bounds: the pressure is exact whatever the step, so it equals the same duties stepped at 1 ms.
+    """Control periods spanning many PWM periods, or valve delays spanning several, change nothing.
+
+    Within the schema's bounds the pressure is exact whatever the step, so it equals the same
+    duties stepped at 1 ms.
     """
 
     def pressures_after(period_s: float) -> tuple:
@@ -232,8 +248,10 @@ def test_an_empty_interval_leaves_the_pressure_as_it_was():
 
 
 def test_sensor_noise_drawn_in_blocks_is_the_per_sample_stream():
-    """Block draws (NOISE_BLOCK_SAMPLES at a time) give each sample the numbers one draw per sample gives,
-    across block boundaries, so runs and their seeds stay what they were.
+    """Block draws (NOISE_BLOCK_SAMPLES at a time) give the numbers of one draw per sample.
+
+    Each sample gets the numbers one draw per sample gives, across block boundaries, so runs and
+    their seeds stay what they were.
     """
     from pam_joint_sim.plant import NOISE_BLOCK_SAMPLES
 

@@ -1,0 +1,63 @@
+"""One accepted publisher per command topic: a valve driver's defence against a second writer.
+
+rclpy tells a subscriber how many publishers it matched, and the ROS graph tells their node names,
+but a message carries no publisher identity: rclpy's message info holds timestamps and sequence
+numbers only (rclpy 7.1.6, Jazzy). So while a second node publishes on a command topic, no message
+on it can be attributed to the accepted publisher, and every one is refused until the stranger
+leaves; the valve driver's command watchdog then puts that muscle's valves in their safe state.
+"""
+
+from __future__ import annotations
+
+
+def qualified_node_name(namespace: str, name: str) -> str:
+    """Return the node's fully qualified name, /namespace/name."""
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+class CommandSourceGuard:
+    """Accept a topic's messages only while every publisher matched on it is the accepted node.
+
+    The accepted node is ``accepted_node`` (fully qualified), else the first node seen publishing.
+    A controller restarted under the same name is the same source: its dead predecessor may stay
+    matched until the middleware's liveliness lease runs out.
+    """
+
+    def __init__(self, node, subscription, accepted_node: str = ""):
+        self.node = node
+        self.subscription = subscription
+        self.topic_name = subscription.topic_name
+        self.accepted_node = accepted_node or None
+        self._matched = -1  # the publisher count the cached verdict was judged at
+        self._refusal = ""
+
+    def refusal(self) -> str:
+        """Say why a message on the topic is refused now ("" to accept it).
+
+        The graph is asked only when the matched count changes, so that a message costs one count
+        query; a verdict is cached only once the graph lists as many publishers as were matched
+        (the graph can lag the match by a discovery round).
+        """
+        matched = self.subscription.get_publisher_count()
+        if matched == self._matched:
+            return self._refusal
+        endpoints = self.node.get_publishers_info_by_topic(self.topic_name)
+        names = sorted({qualified_node_name(e.node_namespace, e.node_name) for e in endpoints})
+        if self.accepted_node is None and len(names) == 1:
+            self.accepted_node = names[0]
+            self.node.get_logger().info(
+                f"{self.topic_name}: commands accepted from {self.accepted_node} only"
+            )
+        strangers = [name for name in names if name != self.accepted_node]
+        if strangers:
+            refusal = (
+                f"publisher {', '.join(strangers)} beside the accepted "
+                f"{self.accepted_node or '(none yet)'}: every command refused"
+            )
+        elif matched > 0 and not names:
+            refusal = "publisher not yet in the ROS graph: command refused"
+        else:
+            refusal = ""
+        if len(endpoints) == matched:
+            self._matched, self._refusal = matched, refusal
+        return refusal
