@@ -40,6 +40,7 @@ from pam_joint_control.ros.node_runtime import (
     close_nodes,
     default_loopback_environment,
     dump_stacks_on_request,
+    log_start,
     settle_garbage_collector,
 )
 
@@ -68,6 +69,7 @@ def main(argv=None) -> int:
                 importlib.import_module(entry["module"]), NODE_CLASSES[entry["module"]]
             )
             nodes.append(node_class(cli_args=entry["ros_args"]))
+            log_start(nodes[-1])
         simulators = [
             node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE
         ]

@@ -72,6 +72,21 @@ def settle_garbage_collector() -> None:
     gc.freeze()
 
 
+def log_start(node) -> None:
+    """Log the node's DDS domain and discovery range, before its loop starts.
+
+    rclpy's first log call in a process costs tens of milliseconds (finding its caller's source);
+    made at start, it cannot stall a 1 kHz loop the first time a bad message is rejected.
+    """
+    domain = os.environ.get("ROS_DOMAIN_ID", "0 (unset)")
+    discovery = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or (
+        "LOCALHOST (ROS_LOCALHOST_ONLY)"
+        if os.environ.get("ROS_LOCALHOST_ONLY") == "1"
+        else "SUBNET (default)"
+    )
+    node.get_logger().info(f"ROS_DOMAIN_ID {domain}, discovery range {discovery}")
+
+
 def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     """Create ``node_class()``, spin it until a signal, ``run()`` returns, or shutdown.
 
@@ -92,6 +107,7 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
             signal_handler_options=SignalHandlerOptions.NO,
         )
         node = node_class()
+        log_start(node)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         if hasattr(node, "hot"):

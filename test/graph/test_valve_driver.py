@@ -80,6 +80,8 @@ def test_a_dead_controller_stops_the_graph_with_every_valve_vented(start_graph, 
     status = bag.series("plant/status")
     assert status.column("muscle_1_safe")[-1] == 1.0 and status.column("muscle_2_safe")[-1] == 1.0
     assert "stop requested: every valve vent" in log_of(bringup, "plant_simulator")
+    for node in bringup.processes:  # at start: rclpy's costly first log call is not in the loop
+        assert "discovery range LOCALHOST" in log_of(bringup, node.name), node.label
 
 
 def test_with_hold_the_stopped_graph_keeps_its_air(start_graph, tmp_path):
