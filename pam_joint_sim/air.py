@@ -1,0 +1,282 @@
+"""Air in a braided muscle behind real valves: the physics the controller's eq 4 stands in for.
+
+The controller believes eq 4, a first-order pressure response with one time constant. The rig of
+the paper's section IV is compressible air in a volume that moves:
+
+- valve mass flow by ISO 6358: m = C p_up rho0 sqrt(T0 / T_up) phi(p_down / p_up), choked
+  (phi = 1) at or below the critical pressure ratio b, subsonic above it
+  (phi = sqrt(1 - ((r - b) / (1 - b))^2)); absolute pressures, C the sonic conductance;
+- the muscle's volume from its braid, V(L) = L (b^2 - L^2) / (4 pi n^2) (whose -dV/dL is eq 1's
+  phi(L)), minus the filler, plus the valve-to-muscle tube;
+- a polytropic chamber with the gas mass as state: dm/dt = m_in - m_out and
+  dp/dt = (k / V) (R T_supply m_in - (p V / m) m_out) - k p (dV/dt) / V, where k runs from 1
+  (isothermal) to 1.4 (adiabatic); with the valves closed p V^k stays constant.
+
+Everything here is a kernel of floats, so that the plant and the batch loop can call it compiled.
+Pressures are absolute in this module; the sensors and the controller work in gauge pressure.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from pam_joint_control.core.kernels import kernel, record, scalar_fields
+
+GAS_CONSTANT_AIR_J_PER_KG_K = 287.0  # specific gas constant of dry air
+ISO_REFERENCE_DENSITY_KG_PER_M3 = 1.185  # ISO 6358 reference air: 293.15 K, 100 kPa, 65 % RH
+ISO_REFERENCE_TEMPERATURE_K = 293.15
+STANDARD_ATMOSPHERE_PA = 101325.0
+# Below this gas mass a vented muscle's temperature p V / (m R) is not defined: the outflow term
+# uses the supply temperature instead (an empty muscle has nothing left to lose anyway).
+MIN_GAS_MASS_KG = 1e-12
+
+
+@kernel
+def iso6358_mass_flow(
+    conductance_m3_per_s_pa: float,
+    critical_ratio: float,
+    upstream_pa: float,
+    downstream_pa: float,
+    upstream_temperature_k: float,
+) -> float:
+    """Return the mass flow [kg/s] through a valve from upstream to downstream (ISO 6358).
+
+    Absolute pressures [Pa]; ``conductance_m3_per_s_pa`` is the sonic conductance C
+    (1 dm^3/(s bar) = 1e-8 m^3/(s Pa)), ``critical_ratio`` the critical pressure ratio b. Zero
+    when the downstream pressure is not below the upstream one (the caller orients the valve).
+    """
+    if upstream_pa <= downstream_pa or upstream_pa <= 0.0:
+        return 0.0
+    choked = (
+        conductance_m3_per_s_pa
+        * upstream_pa
+        * ISO_REFERENCE_DENSITY_KG_PER_M3
+        * math.sqrt(ISO_REFERENCE_TEMPERATURE_K / upstream_temperature_k)
+    )
+    ratio = downstream_pa / upstream_pa
+    if ratio <= critical_ratio:
+        return choked
+    x = (ratio - critical_ratio) / (1.0 - critical_ratio)
+    return choked * math.sqrt(max(1.0 - x * x, 0.0))
+
+
+@kernel
+def braid_volume(length_m: float, braid_length_m: float, braid_turns: float) -> float:
+    """Return the volume inside a braid of strand length b and n turns at length L [m^3].
+
+    V(L) = L (b^2 - L^2) / (4 pi n^2); its derivative -dV/dL is eq 1's phi(L).
+    """
+    return (
+        length_m
+        * (braid_length_m * braid_length_m - length_m * length_m)
+        / (4.0 * math.pi * braid_turns * braid_turns)
+    )
+
+
+@kernel
+def braid_volume_rate(
+    length_m: float, length_rate_m_per_s: float, braid_length_m: float, braid_turns: float
+) -> float:
+    """Return dV/dt of the braid [m^3/s] for a length changing at ``length_rate_m_per_s``."""
+    slope = (braid_length_m * braid_length_m - 3.0 * length_m * length_m) / (
+        4.0 * math.pi * braid_turns * braid_turns
+    )
+    return slope * length_rate_m_per_s
+
+
+def cylinder_volume(length_m: float, diameter_m: float) -> float:
+    """Return the volume of a cylinder (filler, tube) of a length and a diameter [m^3]."""
+    return math.pi * 0.25 * diameter_m * diameter_m * length_m
+
+
+class AirParameters(NamedTuple):
+    """What the air path of one muscle is, in SI units.
+
+    Each default's source: the paper's section IV (rig), ISO 6358 and textbook thermodynamics, or
+    an assumption where neither gives a value (see docs/design.md 2.7).
+    """
+
+    # The paper: "dry air at 4 [bar]", read as gauge.
+    supply_gauge_pa: float = 400e3
+    atmosphere_pa: float = STANDARD_ATMOSPHERE_PA  # textbook standard atmosphere
+    supply_temperature_k: float = 293.15  # assumption: room temperature
+    # Assumption: 0.6 dm^3/(s bar) inlet and exhaust, the size of small fast solenoid valves; what
+    # makes the rig's filling at 3 bar and 0.16 m first order with tau near 0.1 s (Fig. 5).
+    inlet_conductance_m3_per_s_pa: float = 0.6e-8
+    exhaust_conductance_m3_per_s_pa: float = 0.6e-8
+    critical_ratio: float = 0.3  # assumption: ISO 6358's typical 0.2-0.5 for small valves
+    polytropic_exponent: float = 1.2  # assumption: between isothermal 1.0 and adiabatic 1.4
+    filler_length_m: float = 0.115  # the paper: the filler is 0.115 m long
+    filler_diameter_m: float = 0.02  # and 0.02 m in diameter
+    tube_length_m: float = 0.15  # the paper: 0.15 m from valve to muscle
+    tube_diameter_m: float = 0.004  # assumption: 4 mm inner diameter (not given)
+
+
+def dead_volume(air: AirParameters) -> float:
+    """Return what the muscle's air volume has beyond the braid [m^3]: tube minus filler."""
+    return cylinder_volume(air.tube_length_m, air.tube_diameter_m) - cylinder_volume(
+        air.filler_length_m, air.filler_diameter_m
+    )
+
+
+@kernel
+def air_rates(
+    pressure_pa: float,
+    gas_mass_kg: float,
+    volume_m3: float,
+    volume_rate_m3_per_s: float,
+    inflow_kg_per_s: float,
+    outflow_kg_per_s: float,
+    polytropic_exponent: float,
+    supply_temperature_k: float,
+):
+    """Return (dp/dt [Pa/s], dm/dt [kg/s]) of the air in a chamber (absolute pressure).
+
+    Air comes in at the supply temperature and leaves at the chamber's, p V / (m R).
+    """
+    k = polytropic_exponent
+    r_t_in = GAS_CONSTANT_AIR_J_PER_KG_K * supply_temperature_k
+    r_t_out = pressure_pa * volume_m3 / gas_mass_kg if gas_mass_kg > MIN_GAS_MASS_KG else r_t_in
+    pressure_rate = (k / volume_m3) * (
+        r_t_in * inflow_kg_per_s - r_t_out * outflow_kg_per_s
+    ) - k * pressure_pa * volume_rate_m3_per_s / volume_m3
+    return pressure_rate, inflow_kg_per_s - outflow_kg_per_s
+
+
+@kernel
+def valve_flows(
+    pressure_pa: float,
+    inlet_open: bool,
+    exhaust_open: bool,
+    supply_pa: float,
+    atmosphere_pa: float,
+    inlet_conductance: float,
+    exhaust_conductance: float,
+    critical_ratio: float,
+    supply_temperature_k: float,
+    chamber_temperature_k: float,
+):
+    """Return (inflow, outflow) [kg/s] of a muscle at absolute pressure ``pressure_pa``.
+
+    Through an open inlet from the supply, through an open exhaust to the atmosphere; a flow that
+    would run backwards (a muscle above the supply) is counted as the opposite one.
+    """
+    inflow, outflow = 0.0, 0.0
+    if inlet_open:
+        inflow += iso6358_mass_flow(
+            inlet_conductance, critical_ratio, supply_pa, pressure_pa, supply_temperature_k
+        )
+        outflow += iso6358_mass_flow(
+            inlet_conductance, critical_ratio, pressure_pa, supply_pa, chamber_temperature_k
+        )
+    if exhaust_open:
+        outflow += iso6358_mass_flow(
+            exhaust_conductance, critical_ratio, pressure_pa, atmosphere_pa, chamber_temperature_k
+        )
+    return inflow, outflow
+
+
+@kernel
+def chamber_derivatives(
+    pressure_pa: float,
+    gas_mass_kg: float,
+    length_m: float,
+    length_rate_m_per_s: float,
+    inlet_open: bool,
+    exhaust_open: bool,
+    constants,
+):
+    """Return (dp/dt, dm/dt) of one muscle's air at a length changing at a rate.
+
+    ``constants``: a one-element record (air_constants) with AirParameters' fields, the absolute
+    ``supply_pa`` and the braid's ``braid_length_m``, ``braid_turns`` and ``dead_volume_m3``.
+    """
+    c = constants[0]
+    volume = braid_volume(length_m, c.braid_length_m, c.braid_turns) + c.dead_volume_m3
+    volume_rate = braid_volume_rate(length_m, length_rate_m_per_s, c.braid_length_m, c.braid_turns)
+    chamber_temperature = (
+        pressure_pa * volume / (gas_mass_kg * GAS_CONSTANT_AIR_J_PER_KG_K)
+        if gas_mass_kg > MIN_GAS_MASS_KG
+        else c.supply_temperature_k
+    )
+    inflow, outflow = valve_flows(
+        pressure_pa,
+        inlet_open,
+        exhaust_open,
+        c.supply_pa,
+        c.atmosphere_pa,
+        c.inlet_conductance_m3_per_s_pa,
+        c.exhaust_conductance_m3_per_s_pa,
+        c.critical_ratio,
+        c.supply_temperature_k,
+        chamber_temperature,
+    )
+    return air_rates(
+        pressure_pa,
+        gas_mass_kg,
+        volume,
+        volume_rate,
+        inflow,
+        outflow,
+        c.polytropic_exponent,
+        c.supply_temperature_k,
+    )
+
+
+@kernel
+def advance_chamber(
+    pressure_pa: float,
+    gas_mass_kg: float,
+    start_length_m: float,
+    end_length_m: float,
+    duration_s: float,
+    inlet_open: bool,
+    exhaust_open: bool,
+    constants,
+    substeps: int,
+):
+    """Integrate one muscle's (pressure, gas mass) over one valve segment; return both at its end.
+
+    Classic RK4 in ``substeps`` equal steps, the valves fixed, the length moving linearly from
+    ``start_length_m`` to ``end_length_m`` over ``duration_s`` [s].
+    """
+    if duration_s <= 0.0:
+        return pressure_pa, gas_mass_kg
+    h = duration_s / substeps
+    rate = (end_length_m - start_length_m) / duration_s
+    p, m = pressure_pa, gas_mass_kg
+    for i in range(substeps):
+        length = start_length_m + rate * i * h
+        k1p, k1m = chamber_derivatives(p, m, length, rate, inlet_open, exhaust_open, constants)
+        mid = length + 0.5 * h * rate
+        k2p, k2m = chamber_derivatives(
+            p + 0.5 * h * k1p, m + 0.5 * h * k1m, mid, rate, inlet_open, exhaust_open, constants
+        )
+        k3p, k3m = chamber_derivatives(
+            p + 0.5 * h * k2p, m + 0.5 * h * k2m, mid, rate, inlet_open, exhaust_open, constants
+        )
+        k4p, k4m = chamber_derivatives(
+            p + h * k3p, m + h * k3m, length + h * rate, rate, inlet_open, exhaust_open, constants
+        )
+        p += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+        m += h / 6.0 * (k1m + 2.0 * k2m + 2.0 * k3m + k4m)
+    return p, m
+
+
+def gas_mass(pressure_pa: float, volume_m3: float, temperature_k: float) -> float:
+    """Return the air mass [kg] at an absolute pressure, volume and temperature (ideal gas)."""
+    return pressure_pa * volume_m3 / (GAS_CONSTANT_AIR_J_PER_KG_K * temperature_k)
+
+
+def air_constants(air: AirParameters, braid_length_m: float, braid_turns: float):
+    """Return the record chamber_derivatives reads: ``air``, the absolute supply, the braid."""
+    return record(
+        scalar_fields(air),
+        {
+            "supply_pa": float(air.supply_gauge_pa + air.atmosphere_pa),
+            "braid_length_m": float(braid_length_m),
+            "braid_turns": float(braid_turns),
+            "dead_volume_m3": float(dead_volume(air)),
+        },
+    )
