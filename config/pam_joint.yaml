@@ -59,6 +59,7 @@
   ros__parameters:
     clock_mode: lockstep
     control_period_s: 0.001
+    plant_model: ideal        # or physical: ISO 6358 valves, polytropic air (pam_joint_sim/air.py)
     plant_supply_pressure_pa: 400000.0
     plant_fill_time_constant_s: 0.1
     plant_vent_time_constant_s: 0.1

@@ -97,8 +97,6 @@ class AirParameters(NamedTuple):
     an assumption where neither gives a value (see docs/design.md 2.7).
     """
 
-    # The paper: "dry air at 4 [bar]", read as gauge.
-    supply_gauge_pa: float = 400e3
     atmosphere_pa: float = STANDARD_ATMOSPHERE_PA  # textbook standard atmosphere
     supply_temperature_k: float = 293.15  # assumption: room temperature
     # Assumption: 0.6 dm^3/(s bar) inlet and exhaust, the size of small fast solenoid valves; what
@@ -160,7 +158,8 @@ def valve_flows(
     """Return (inflow, outflow) [kg/s] of a muscle at absolute pressure ``pressure_pa``.
 
     Through an open inlet from the supply, through an open exhaust to the atmosphere; a flow that
-    would run backwards (a muscle above the supply) is counted as the opposite one.
+    runs backwards (a muscle above the supply, or below the atmosphere) is counted as the opposite
+    one.
     """
     inflow, outflow = 0.0, 0.0
     if inlet_open:
@@ -173,6 +172,9 @@ def valve_flows(
     if exhaust_open:
         outflow += iso6358_mass_flow(
             exhaust_conductance, critical_ratio, pressure_pa, atmosphere_pa, chamber_temperature_k
+        )
+        inflow += iso6358_mass_flow(
+            exhaust_conductance, critical_ratio, atmosphere_pa, pressure_pa, supply_temperature_k
         )
     return inflow, outflow
 
@@ -189,8 +191,9 @@ def chamber_derivatives(
 ):
     """Return (dp/dt, dm/dt) of one muscle's air at a length changing at a rate.
 
-    ``constants``: a one-element record (air_constants) with AirParameters' fields, the absolute
-    ``supply_pa`` and the braid's ``braid_length_m``, ``braid_turns`` and ``dead_volume_m3``.
+    ``constants``: a one-element record (air_constants, or the plant's) with AirParameters'
+    fields, the absolute ``supply_abs_pa`` and ``braid_length_m``, ``braid_turns``,
+    ``dead_volume_m3``.
     """
     c = constants[0]
     volume = braid_volume(length_m, c.braid_length_m, c.braid_turns) + c.dead_volume_m3
@@ -204,7 +207,7 @@ def chamber_derivatives(
         pressure_pa,
         inlet_open,
         exhaust_open,
-        c.supply_pa,
+        c.supply_abs_pa,
         c.atmosphere_pa,
         c.inlet_conductance_m3_per_s_pa,
         c.exhaust_conductance_m3_per_s_pa,
@@ -269,14 +272,20 @@ def gas_mass(pressure_pa: float, volume_m3: float, temperature_k: float) -> floa
     return pressure_pa * volume_m3 / (GAS_CONSTANT_AIR_J_PER_KG_K * temperature_k)
 
 
-def air_constants(air: AirParameters, braid_length_m: float, braid_turns: float):
-    """Return the record chamber_derivatives reads: ``air``, the absolute supply, the braid."""
+def air_constant_fields(air: AirParameters, supply_gauge_pa: float) -> dict:
+    """Return the fields chamber_derivatives reads besides the braid's: ``air``'s and two more."""
+    return {
+        **scalar_fields(air),
+        "supply_abs_pa": float(supply_gauge_pa + air.atmosphere_pa),
+        "dead_volume_m3": float(dead_volume(air)),
+    }
+
+
+def air_constants(
+    air: AirParameters, braid_length_m: float, braid_turns: float, supply_gauge_pa: float = 400e3
+):
+    """Return a record chamber_derivatives reads, for one braid (the plant's holds the same)."""
     return record(
-        scalar_fields(air),
-        {
-            "supply_pa": float(air.supply_gauge_pa + air.atmosphere_pa),
-            "braid_length_m": float(braid_length_m),
-            "braid_turns": float(braid_turns),
-            "dead_volume_m3": float(dead_volume(air)),
-        },
+        air_constant_fields(air, supply_gauge_pa),
+        {"braid_length_m": float(braid_length_m), "braid_turns": float(braid_turns)},
     )

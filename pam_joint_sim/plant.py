@@ -29,8 +29,23 @@ from pam_joint_control.core.muscle import (
     muscle_lengths,
     muscle_stiffness,
 )
+from pam_joint_sim.air import (
+    AirParameters,
+    air_constant_fields,
+    braid_volume,
+    chamber_derivatives,
+    gas_mass,
+)
 from pam_joint_sim.pneumatics import (
+    END_S,
+    EXHAUST,
+    EXHAUST_OPEN,
+    INLET,
+    INLET_OPEN,
+    PENDING,
+    PHYSICALLY_OPEN,
     START_PA,
+    START_S,
     MusclePneumatics,
     advance_pressure,
     buffer_sizes,
@@ -38,8 +53,14 @@ from pam_joint_sim.pneumatics import (
     open_fractions,
     pneumatics_constant_fields,
     pneumatics_state_fields,
+    pop_transition,
     pressure_at,
 )
+
+# ideal: the controller's own eq 4 per valve segment, integrated exactly; physical: the air path
+# of air.py (ISO 6358 valves, polytropic air, the volume moving with the joint), coupled with
+# the joint and integrated by RK4 in air_substep_s steps.
+PLANT_MODELS = ("ideal", "physical")
 
 
 class LoadParameters(NamedTuple):
@@ -92,6 +113,9 @@ class PlantParameters:
     initial_angle_rad: float = -0.34
     load: LoadParameters = field(default_factory=LoadParameters)
     sensors: SensorParameters = field(default_factory=SensorParameters)
+    model: str = "ideal"  # PLANT_MODELS
+    air: AirParameters = field(default_factory=AirParameters)  # the physical model's air path
+    air_substep_s: float = 1e-4  # its RK4 step, at most
 
 
 def plant_constants(params: PlantParameters) -> np.ndarray:
@@ -101,6 +125,8 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
     fields under their own names, the sensor deviations, and the clock: step_ns (control period)
     and pwm_period_ns [ns], joint_substeps, control_period_s, encoder_resolution_rad.
     """
+    if params.model not in PLANT_MODELS:
+        raise ValueError(f"plant model {params.model!r} not in {PLANT_MODELS}")
     sensors = params.sensors
     pneumatics = pneumatics_constant_fields(
         params.supply_pressure_pa,
@@ -119,8 +145,17 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
         "control_period_s": float(params.control_period_s),
         "encoder_resolution_rad": 2.0 * math.pi / sensors.encoder_counts_per_rev,
     }
+    physical = {
+        **air_constant_fields(params.air, params.supply_pressure_pa),
+        "physical": params.model == "physical",
+        "air_substep_s": float(params.air_substep_s),
+    }
     return record(
-        pneumatics, scalar_fields(params.geometry), scalar_fields(params.load), sensing_and_clock
+        pneumatics,
+        scalar_fields(params.geometry),
+        scalar_fields(params.load),
+        sensing_and_clock,
+        physical,
     )
 
 
@@ -151,6 +186,7 @@ PLANT_STATE_FIELDS = [
     ("valve_open_fractions", np.float64, (4,)),
     ("both_open_steps", np.int64),
     ("max_pressure_pa", np.float64),
+    ("gas_mass_kg", np.float64, (2,)),  # the physical model's air in each muscle [kg]
 ]
 ANGLE, VELOCITY, ENCODER_ANGLE = 0, 1, 2
 TIME, NEXT_PWM = 0, 1
@@ -301,6 +337,153 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
 
 
 @kernel
+def coupled_derivatives(
+    constants, angle, velocity, pressure_1, mass_1, pressure_2, mass_2, valves_open
+):
+    """Return the rates of (angle, velocity, p1, m1, p2, m2) of the physical plant.
+
+    Absolute pressures; ``valves_open``: (inlet 1, exhaust 1, inlet 2, exhaust 2). The muscles'
+    lengths, and so their volumes, follow the joint; a locked joint does not move.
+    """
+    c = constants[0]
+    length_1, length_2 = muscle_lengths(angle, c)
+    length_rate = c.pulley_radius_m * velocity  # L1 = L0 - r theta, L2 = L0 + r theta
+    dp1, dm1 = chamber_derivatives(
+        pressure_1, mass_1, length_1, -length_rate, valves_open[0], valves_open[1], constants
+    )
+    dp2, dm2 = chamber_derivatives(
+        pressure_2, mass_2, length_2, length_rate, valves_open[2], valves_open[3], constants
+    )
+    if c.locked:
+        return 0.0, 0.0, dp1, dm1, dp2, dm2
+    atmosphere = c.atmosphere_pa
+    acceleration = joint_acceleration(
+        c, pressure_1 - atmosphere, pressure_2 - atmosphere, angle, velocity
+    )
+    return velocity, acceleration, dp1, dm1, dp2, dm2
+
+
+@kernel
+def _record_segment(state, muscle: int, start_s: float, end_s: float) -> None:
+    """Note that a muscle's valves held their physical state over [start_s, end_s].
+
+    Joined to the previous segment when the valves did not change (open_fractions reads these).
+    """
+    s = state[0]
+    inlet = 1.0 if s.valve_flags[muscle, INLET, PHYSICALLY_OPEN] == 1 else 0.0
+    exhaust = 1.0 if s.valve_flags[muscle, EXHAUST, PHYSICALLY_OPEN] == 1 else 0.0
+    count = s.segment_count[muscle]
+    if count > 0:
+        last = s.segments[muscle, count - 1]
+        if last[INLET_OPEN] == inlet and last[EXHAUST_OPEN] == exhaust:
+            last[END_S] = end_s
+            return
+    if count == s.segments.shape[1]:
+        raise RuntimeError("plant: too many valve transitions in one control period")
+    segment = s.segments[muscle, count]
+    segment[START_S], segment[END_S], segment[START_PA] = start_s, end_s, s.pressure_pa[muscle]
+    segment[INLET_OPEN], segment[EXHAUST_OPEN] = inlet, exhaust
+    s.segment_count[muscle] = count + 1
+
+
+@kernel
+def integrate_coupled(state, constants, start_s: float, end_s: float) -> None:
+    """Integrate joint and air of the physical plant over [start_s, end_s], the valves fixed.
+
+    Classic RK4 in equal steps of at most air_substep_s; the highest gauge pressure is noted at
+    every step.
+    """
+    s, c = state[0], constants[0]
+    for muscle in range(2):
+        _record_segment(state, muscle, start_s, end_s)
+    flags = s.valve_flags
+    valves = (
+        flags[0, INLET, PHYSICALLY_OPEN] == 1,
+        flags[0, EXHAUST, PHYSICALLY_OPEN] == 1,
+        flags[1, INLET, PHYSICALLY_OPEN] == 1,
+        flags[1, EXHAUST, PHYSICALLY_OPEN] == 1,
+    )
+    steps = max(1, int(math.ceil((end_s - start_s) / c.air_substep_s - 1e-9)))
+    h = (end_s - start_s) / steps
+    atmosphere = c.atmosphere_pa
+    x0, x1 = s.joint[ANGLE], s.joint[VELOCITY]
+    x2, x3 = s.pressure_pa[0] + atmosphere, s.gas_mass_kg[0]
+    x4, x5 = s.pressure_pa[1] + atmosphere, s.gas_mass_kg[1]
+    highest = s.max_pressure_pa
+    for _ in range(steps):
+        a0, a1, a2, a3, a4, a5 = coupled_derivatives(constants, x0, x1, x2, x3, x4, x5, valves)
+        b0, b1, b2, b3, b4, b5 = coupled_derivatives(
+            constants,
+            x0 + 0.5 * h * a0,
+            x1 + 0.5 * h * a1,
+            x2 + 0.5 * h * a2,
+            x3 + 0.5 * h * a3,
+            x4 + 0.5 * h * a4,
+            x5 + 0.5 * h * a5,
+            valves,
+        )
+        d0, d1, d2, d3, d4, d5 = coupled_derivatives(
+            constants,
+            x0 + 0.5 * h * b0,
+            x1 + 0.5 * h * b1,
+            x2 + 0.5 * h * b2,
+            x3 + 0.5 * h * b3,
+            x4 + 0.5 * h * b4,
+            x5 + 0.5 * h * b5,
+            valves,
+        )
+        e0, e1, e2, e3, e4, e5 = coupled_derivatives(
+            constants,
+            x0 + h * d0,
+            x1 + h * d1,
+            x2 + h * d2,
+            x3 + h * d3,
+            x4 + h * d4,
+            x5 + h * d5,
+            valves,
+        )
+        x0 += h / 6.0 * (a0 + 2.0 * b0 + 2.0 * d0 + e0)
+        x1 += h / 6.0 * (a1 + 2.0 * b1 + 2.0 * d1 + e1)
+        x2 += h / 6.0 * (a2 + 2.0 * b2 + 2.0 * d2 + e2)
+        x3 += h / 6.0 * (a3 + 2.0 * b3 + 2.0 * d3 + e3)
+        x4 += h / 6.0 * (a4 + 2.0 * b4 + 2.0 * d4 + e4)
+        x5 += h / 6.0 * (a5 + 2.0 * b5 + 2.0 * d5 + e5)
+        highest = max(highest, x2 - atmosphere, x4 - atmosphere)
+    s.joint[ANGLE], s.joint[VELOCITY] = x0, x1
+    s.pressure_pa[0], s.gas_mass_kg[0] = x2 - atmosphere, x3
+    s.pressure_pa[1], s.gas_mass_kg[1] = x4 - atmosphere, x5
+    s.max_pressure_pa = highest
+
+
+@kernel
+def advance_physical(state, constants, start_s: float, end_s: float) -> None:
+    """Advance the physical plant from ``start_s`` to ``end_s`` [s], transition by transition.
+
+    Both muscles' physical valve transitions are taken in time order (at one instant: muscle 1
+    first, an inlet before an exhaust), and joint and air are integrated between them.
+    """
+    s = state[0]
+    s.segment_count[0], s.segment_count[1] = 0, 0
+    time_s = start_s
+    while True:
+        due_s, due_muscle, due_valve = end_s, -1, -1
+        for muscle in range(2):
+            for valve in range(2):
+                if s.valve_flags[muscle, valve, PENDING] > 0:
+                    when = s.pending[muscle, valve, 0, 0]
+                    if when <= end_s and (due_muscle < 0 or when < due_s):
+                        due_s, due_muscle, due_valve = when, muscle, valve
+        if due_muscle < 0:
+            break
+        if due_s > time_s:
+            integrate_coupled(state, constants, time_s, due_s)
+            time_s = due_s
+        pop_transition(state, due_muscle, due_valve)
+    if end_s > time_s:
+        integrate_coupled(state, constants, time_s, end_s)
+
+
+@kernel
 def plant_step(state, constants) -> None:
     """Advance one control period with the duties held.
 
@@ -325,19 +508,22 @@ def plant_step(state, constants) -> None:
             )
         clock[NEXT_PWM] += c.pwm_period_ns
     start_s, end_s = start_ns * 1e-9, end_ns * 1e-9
+    if c.physical:
+        advance_physical(state, constants, start_s, end_s)
     both_open = False
     for muscle in range(2):
-        advance_pressure(state, muscle, constants, start_s, end_s)
-        highest = s.max_pressure_pa
-        for j in range(s.segment_count[muscle]):
-            highest = max(highest, s.segments[muscle, j, START_PA])
-        s.max_pressure_pa = max(highest, s.pressure_pa[muscle])
+        if not c.physical:
+            advance_pressure(state, muscle, constants, start_s, end_s)
+            highest = s.max_pressure_pa
+            for j in range(s.segment_count[muscle]):
+                highest = max(highest, s.segments[muscle, j, START_PA])
+            s.max_pressure_pa = max(highest, s.pressure_pa[muscle])
         inlet, exhaust, both = open_fractions(state, muscle)
         s.valve_open_fractions[2 * muscle], s.valve_open_fractions[2 * muscle + 1] = inlet, exhaust
         both_open = both_open or both > 0.0
     if both_open:
         s.both_open_steps += 1
-    if not c.locked:
+    if not c.locked and not c.physical:
         integrate_joint(state, constants, start_s, end_s)
     clock[TIME] = end_ns
 
@@ -415,6 +601,16 @@ def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarra
         encoder_angle(angle, float(constants["encoder_resolution_rad"][0])),
     )
     state["max_pressure_pa"][0] = max(params.initial_pressures_pa)
+    lengths = muscle_lengths(angle, params.geometry)
+    state["gas_mass_kg"][0] = [
+        gas_mass(
+            pressure + params.air.atmosphere_pa,
+            braid_volume(length, params.geometry.braid_length_m, params.geometry.braid_turns)
+            + float(constants["dead_volume_m3"][0]),
+            params.air.supply_temperature_k,
+        )
+        for pressure, length in zip(params.initial_pressures_pa, lengths, strict=True)
+    ]
     return state
 
 

@@ -230,7 +230,7 @@ def _append_segment(
 
 
 @kernel
-def _pop_transition(state, muscle: int, valve: int) -> None:
+def pop_transition(state, muscle: int, valve: int) -> None:
     """Make a valve's first pending transition physical."""
     flags, queue = state[0].valve_flags[muscle, valve], state[0].pending[muscle, valve]
     flags[PHYSICALLY_OPEN] = 1 if queue[0, 1] == 1.0 else 0
@@ -265,7 +265,7 @@ def advance_pressure(state, muscle: int, constants, start_s: float, end_s: float
         if event_time > time_s:
             pressure = _append_segment(state, muscle, constants, time_s, event_time, pressure)
             time_s = event_time
-        _pop_transition(state, muscle, valve)
+        pop_transition(state, muscle, valve)
     if end_s > time_s:
         pressure = _append_segment(state, muscle, constants, time_s, end_s, pressure)
     elif s.segment_count[muscle] == 0:

@@ -9,9 +9,117 @@ from __future__ import annotations
 from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.schema.parameters import ParameterSchema
 from pam_joint_control.schema.parameters import ParameterSpec as P
-from pam_joint_sim.plant import LoadParameters, PlantParameters, SensorParameters
+from pam_joint_sim.air import AirParameters
+from pam_joint_sim.plant import PLANT_MODELS, LoadParameters, PlantParameters, SensorParameters
 
 CLOCK_MODES = ("lockstep", "realtime")
+
+_AIR = AirParameters()
+# The physical model's air path (plant_model physical), each with its source.
+_AIR_PARAMETERS = (
+    P(
+        "plant_atmosphere_pa",
+        _AIR.atmosphere_pa,
+        "Pa",
+        "ambient absolute pressure the exhaust vents to (textbook: standard atmosphere)",
+        5e4,
+        1.2e5,
+        read_only=True,
+    ),
+    P(
+        "plant_supply_temperature_k",
+        _AIR.supply_temperature_k,
+        "K",
+        "temperature of the supplied air (assumption: room temperature)",
+        200.0,
+        400.0,
+        read_only=True,
+    ),
+    P(
+        "plant_inlet_conductance_m3_per_s_pa",
+        _AIR.inlet_conductance_m3_per_s_pa,
+        "m^3/(s Pa)",
+        "ISO 6358 sonic conductance C of the inlet valve, 1e-8 = 1 dm^3/(s bar) (assumption: "
+        "a small fast solenoid valve; with it, filling at 3 bar and 0.16 m is near tau 0.1 s)",
+        1e-10,
+        1e-6,
+        read_only=True,
+    ),
+    P(
+        "plant_exhaust_conductance_m3_per_s_pa",
+        _AIR.exhaust_conductance_m3_per_s_pa,
+        "m^3/(s Pa)",
+        "ISO 6358 sonic conductance C of the exhaust valve (assumption: as the inlet)",
+        1e-10,
+        1e-6,
+        read_only=True,
+    ),
+    P(
+        "plant_critical_ratio",
+        _AIR.critical_ratio,
+        "-",
+        "ISO 6358 critical pressure ratio b of both valves (assumption: ISO 6358's typical "
+        "0.2-0.5)",
+        0.0,
+        0.99,
+        read_only=True,
+    ),
+    P(
+        "plant_polytropic_exponent",
+        _AIR.polytropic_exponent,
+        "-",
+        "polytropic exponent of the air in the muscle: 1 isothermal, 1.4 adiabatic "
+        "(assumption: between)",
+        1.0,
+        1.4,
+        read_only=True,
+    ),
+    P(
+        "plant_filler_length_m",
+        _AIR.filler_length_m,
+        "m",
+        "length of the plastic filler inside the muscle (the paper: 0.115 m)",
+        0.0,
+        1.0,
+        read_only=True,
+    ),
+    P(
+        "plant_filler_diameter_m",
+        _AIR.filler_diameter_m,
+        "m",
+        "diameter of the filler (the paper: 0.02 m)",
+        0.0,
+        0.1,
+        read_only=True,
+    ),
+    P(
+        "plant_tube_length_m",
+        _AIR.tube_length_m,
+        "m",
+        "length of the tube from valve to muscle (the paper: 0.15 m)",
+        0.0,
+        5.0,
+        read_only=True,
+    ),
+    P(
+        "plant_tube_diameter_m",
+        _AIR.tube_diameter_m,
+        "m",
+        "inner diameter of that tube (assumption: 4 mm; the paper does not give it)",
+        1e-4,
+        0.05,
+        read_only=True,
+    ),
+    P(
+        "plant_air_substep_s",
+        1e-4,
+        "s",
+        "physical model: longest RK4 step of joint and air (solve_ivp agreement: test_air.py)",
+        1e-6,
+        1e-3,
+        read_only=True,
+    ),
+)
 
 PLANT_SIMULATOR = ParameterSchema(
     (
@@ -152,7 +260,26 @@ PLANT_SIMULATOR = ParameterSchema(
             2.0,
             read_only=True,
         ),
-        P("plant_supply_pressure_pa", 400e3, "Pa", "supply pressure", 1e3, 2e6, read_only=True),
+        P(
+            "plant_model",
+            "ideal",
+            "",
+            "ideal: eq 4 per valve segment, the controller's own model, integrated exactly; "
+            "physical: ISO 6358 valves, polytropic air in a volume that moves with the joint "
+            "(pam_joint_sim/air.py)",
+            choices=PLANT_MODELS,
+            read_only=True,
+        ),
+        P(
+            "plant_supply_pressure_pa",
+            400e3,
+            "Pa",
+            "supply pressure, gauge (the paper: dry air at 4 bar)",
+            1e3,
+            2e6,
+            read_only=True,
+        ),
+        *_AIR_PARAMETERS,
         P(
             "plant_fill_time_constant_s",
             0.1,
@@ -386,4 +513,7 @@ def plant_parameters_from(values: dict) -> PlantParameters:
         initial_angle_rad=values["initial_angle_rad"],
         load=load,
         sensors=sensors,
+        model=values["plant_model"],
+        air=AirParameters(**{name: values[f"plant_{name}"] for name in AirParameters._fields}),
+        air_substep_s=values["plant_air_substep_s"],
     )

@@ -233,13 +233,14 @@ def _fraction(part: int, whole: int) -> float | None:
     return part / whole if whole else None
 
 
-def batch_rtf(duration_s: float) -> float:
+def batch_rtf(duration_s: float, plant_model: str = "ideal") -> float:
+    """Return simulated seconds per wall second of the batch loop on a plant model."""
     from pam_joint_sim.batch import run_from_config
 
-    run_from_config(
-        default_config(), 0.01
-    )  # compile the kernels or load them from the cache: not the loop's cost
-    result = run_from_config(default_config(), duration_s)
+    overrides = {"plant_simulator": {"plant_model": plant_model}}
+    # Compile the kernels or load them from the cache first: not the loop's cost.
+    run_from_config(default_config(), 0.01, overrides)
+    result = run_from_config(default_config(), duration_s, overrides)
     return duration_s / result.wall_s
 
 
@@ -345,6 +346,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "lockstep_rtf_composed": statistics.median(composed),
         "composed_runs": composed,
         "batch_rtf": batch_rtf(duration_s),
+        "batch_rtf_physical": batch_rtf(duration_s, "physical"),
         **plant_comparison(),
     }
     figures["lockstep_vs_floor"] = figures["lockstep_steps_per_s"] / figures["floor_laps_per_s"]
@@ -446,6 +448,12 @@ BENCH_ROWS = (
         "",
     ),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
+    (
+        "batch_rtf_physical",
+        "batch loop on the physical plant, simulated s per wall s",
+        ">= 100",
+        "",
+    ),
     (
         "plant_speedup_vs_solve_ivp",
         "exact pneumatics vs solve_ivp DOP853",

@@ -487,6 +487,8 @@ def parse_overrides(items) -> dict:
 
 def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=description)
+    from pam_joint_sim.plant import PLANT_MODELS  # numba loads only for a command line
+
     parser.add_argument(
         "--config", type=Path, default=None, help="parameter YAML (default: the package's)"
     )
@@ -514,6 +516,13 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
         "safe_valve_state) or restart the controller",
     )
     parser.add_argument(
+        "--plant-model",
+        choices=PLANT_MODELS,
+        default=None,
+        help="the simulator's plant: ideal (the controller's eq 4) or physical (ISO 6358 valves, "
+        "polytropic air; default: the YAML's)",
+    )
+    parser.add_argument(
         "--safe-valve-state",
         choices=("vent", "hold"),
         default=None,
@@ -537,8 +546,9 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
 
 def spec_from_arguments(arguments) -> GraphSpec:
     overrides = parse_overrides(arguments.set)
-    if arguments.safe_valve_state:
-        overrides.setdefault(SIMULATOR[0], {})["safe_valve_state"] = arguments.safe_valve_state
+    for parameter in ("safe_valve_state", "plant_model"):  # the simulator's, from their options
+        if getattr(arguments, parameter):
+            overrides.setdefault(SIMULATOR[0], {})[parameter] = getattr(arguments, parameter)
     return GraphSpec(
         config=arguments.config or default_config(),
         clock_mode=arguments.clock_mode,

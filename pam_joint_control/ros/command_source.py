@@ -9,6 +9,9 @@ leaves; the valve driver's command watchdog then puts that muscle's valves in th
 
 from __future__ import annotations
 
+# What rmw puts in a graph entry whose node it has not discovered yet (_NODE_NAME_UNKNOWN_).
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
+
 
 def qualified_node_name(namespace: str, name: str) -> str:
     """Return the node's fully qualified name, /namespace/name."""
@@ -43,21 +46,25 @@ class CommandSourceGuard:
             return self._refusal
         endpoints = self.node.get_publishers_info_by_topic(self.topic_name)
         names = sorted({qualified_node_name(e.node_namespace, e.node_name) for e in endpoints})
-        if self.accepted_node is None and len(names) == 1:
-            self.accepted_node = names[0]
+        # The graph can list an endpoint before it learns the node that owns it: that name is a
+        # placeholder, refused until the graph knows better (the verdict is not cached meanwhile).
+        unknown = [name for name in names if UNKNOWN_NODE_NAME in name]
+        known = [name for name in names if UNKNOWN_NODE_NAME not in name]
+        if self.accepted_node is None and len(known) == 1 and not unknown:
+            self.accepted_node = known[0]
             self.node.get_logger().info(
                 f"{self.topic_name}: commands accepted from {self.accepted_node} only"
             )
-        strangers = [name for name in names if name != self.accepted_node]
+        strangers = [name for name in known if name != self.accepted_node]
         if strangers:
             refusal = (
                 f"publisher {', '.join(strangers)} beside the accepted "
                 f"{self.accepted_node or '(none yet)'}: every command refused"
             )
-        elif matched > 0 and not names:
-            refusal = "publisher not yet in the ROS graph: command refused"
+        elif unknown or (matched > 0 and not names):
+            refusal = "a publisher not yet named in the ROS graph: command refused"
         else:
             refusal = ""
-        if len(endpoints) == matched:
+        if len(endpoints) == matched and not unknown:
             self._matched, self._refusal = matched, refusal
         return refusal

@@ -190,26 +190,31 @@ def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
         assert np.unique(bag.topics[name].stamp_ns).size == 1001, name
 
 
-@pytest.mark.parametrize("layout", ["composed", "controllers_composed"])
-def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout):
+@pytest.mark.parametrize(
+    "layout, plant_model",
+    [("composed", "ideal"), ("controllers_composed", "ideal"), ("composed", "physical")],
+)
+def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout, plant_model):
     """Bringup --composed and --composed-controllers: the same steps as the batch loop.
 
     --composed runs every node in one process and one loop; --composed-controllers the controllers
-    in one, the simulator in another.
+    in one, the simulator in another. Either plant model: the node and the batch loop call the
+    same plant kernels.
     """
     import json
 
     summary = tmp_path / "summary.json"
+    plant = {"plant_model": plant_model}
     _run(
         GraphSpec(
             duration_s=2.0,
             log_dir=tmp_path / "logs",
             **{layout: True},
-            overrides={"plant_simulator": {"summary_path": str(summary)}},
+            overrides={"plant_simulator": {"summary_path": str(summary), **plant}},
         )
     )
     result = json.loads(summary.read_text())
-    batch = run_from_config(default_config(), 2.0)
+    batch = run_from_config(default_config(), 2.0, {"plant_simulator": plant})
     assert result["steps"] == 2000 and result["lockstep_timeouts"] == 0
     # While it stepped, no node's clock fell behind the stamps: nothing refused as from the future,
     # no watchdog tripped (after the simulator's end the controllers' sensor watchdogs rightly do).

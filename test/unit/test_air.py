@@ -116,5 +116,5 @@ def test_the_fill_is_near_first_order_at_the_papers_working_point():
     p = 3e5 + STANDARD_ATMOSPHERE_PA
     m = gas_mass(p, braid_volume(0.16, B, N) + DEAD_VOLUME_M3, AIR.supply_temperature_k)
     rate, _ = chamber_derivatives(p, m, 0.16, 0.0, True, False, CONSTANTS)
-    tau = (AIR.supply_gauge_pa + STANDARD_ATMOSPHERE_PA - p) / rate
+    tau = (400e3 + STANDARD_ATMOSPHERE_PA - p) / rate
     assert 0.05 < tau < 0.2, tau

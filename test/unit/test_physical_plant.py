@@ -1,0 +1,92 @@
+"""The physical plant model (plant_model physical): joint and air coupled, in JointPlant."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pam_joint_control.core.muscle import muscle_lengths
+from pam_joint_sim.air import STANDARD_ATMOSPHERE_PA, braid_volume
+from pam_joint_sim.plant import JointPlant, LoadParameters, PlantParameters, SensorParameters
+
+QUIET = SensorParameters(noise_enabled=False)
+# Near the atmosphere the subsonic flow's sqrt(1 - x^2) has an infinite slope; an RK4 step can
+# overshoot it by a fraction of a pascal, which the exhaust's backflow then returns.
+RK4_UNDERSHOOT_PA = 1.0
+
+
+def _plant(**changes) -> JointPlant:
+    return JointPlant(PlantParameters(model="physical", sensors=QUIET, **changes))
+
+
+def _volumes(plant: JointPlant) -> tuple:
+    geometry, dead = plant.geometry, float(plant.constants["dead_volume_m3"][0])
+    return tuple(
+        braid_volume(length, geometry.braid_length_m, geometry.braid_turns) + dead
+        for length in muscle_lengths(plant.angle_rad, geometry)
+    )
+
+
+def test_closed_valves_keep_each_muscles_air_while_the_joint_swings():
+    """No valve opens: each muscle keeps its mass and p V^k as the joint moves its volume."""
+    plant = _plant(initial_pressures_pa=(2e5, 1e5), initial_angle_rad=0.2)
+    k = plant.params.air.polytropic_exponent
+    masses = plant.state["gas_mass_kg"][0].copy()
+    start = [
+        (p + STANDARD_ATMOSPHERE_PA) * v**k
+        for p, v in zip(plant.state["pressure_pa"][0], _volumes(plant), strict=True)
+    ]
+    angles = []
+    for _ in range(300):
+        plant.step()
+        angles.append(plant.angle_rad)
+        invariant = [
+            (p + STANDARD_ATMOSPHERE_PA) * v**k
+            for p, v in zip(plant.state["pressure_pa"][0], _volumes(plant), strict=True)
+        ]
+        assert invariant == pytest.approx(start, rel=1e-9)
+    assert np.ptp(angles) > 0.05  # it did swing (the load's spring pulls it from 0.2 rad)
+    assert (plant.state["gas_mass_kg"][0] == masses).all()
+
+
+def test_a_locked_joint_fills_towards_supply_and_vents_to_atmosphere():
+    plant = _plant(load=LoadParameters(locked=True, locked_angle_rad=0.0))
+    for _ in range(1500):
+        plant.set_duties(0, 1.0, 0.0)
+        plant.step()
+    filled = plant.muscles[0].pressure_pa
+    assert 0.95 * 400e3 < filled <= 400e3 + 1.0  # near the supply, never above it
+    for _ in range(1500):
+        plant.set_duties(0, 0.0, 1.0)
+        plant.step()
+    assert -1.0 <= plant.muscles[0].pressure_pa < 0.02 * 400e3  # RK4_UNDERSHOOT_PA below
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)), min_size=5, max_size=30))
+def test_pressure_stays_within_supply_and_above_atmosphere(commands):
+    plant = _plant()
+    for inlet, exhaust in commands:
+        for muscle in (0, 1):
+            plant.set_duties(muscle, inlet, 0.0 if inlet > 0 else exhaust)
+        for _ in range(20):
+            plant.step()
+            pressures = plant.state["pressure_pa"][0]
+            assert (pressures <= 400e3 + 1e-6).all() and (pressures >= -RK4_UNDERSHOOT_PA).all()
+
+
+def test_the_ideal_model_is_the_default_and_unchanged_by_the_option():
+    ideal = JointPlant(PlantParameters(sensors=QUIET))
+    physical = JointPlant(dataclasses.replace(ideal.params, model="physical"))
+    for plant in (ideal, physical):
+        for _ in range(200):
+            plant.set_duties(0, 0.6, 0.0)
+            plant.step()
+    # Eq 4 from empty, 200 ms at duty 0.6, of which the net dead time (0.45 - 0.2 ms of each
+    # 2.5 ms period) takes 0.1: Ps (1 - exp(-0.5 t / tau)), tau 0.1 s.
+    assert ideal.muscles[0].pressure_pa == pytest.approx(400e3 * (1 - np.exp(-1.0)), rel=1e-3)
+    assert physical.muscles[0].pressure_pa != ideal.muscles[0].pressure_pa
+    with pytest.raises(ValueError, match="plant model"):
+        JointPlant(PlantParameters(model="exact"))
