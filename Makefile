@@ -36,12 +36,12 @@ setup: $(DEV_STAMP)
 demo: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.graph.demo $(ARGS)
 
-# The paper's experiments into runs/reproduce/ (REPORT.md, results.json, figures); about 5 min here.
+# The paper's experiments into runs/reproduce/ (REPORT.md, results.json, figures); about 2 min on two cores.
 reproduce: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.experiments.reproduce $(ARGS)
 
-# Performance figures against their baselines, one invocation: runs/bench/bench.json, and
-# docs/performance/latest.md with one JSON per run in docs/performance/runs/.
+# Performance figures against their baselines, one invocation (about 3 min on two cores):
+# runs/bench/bench.json, and docs/performance/latest.md with one JSON per run in docs/performance/runs/.
 bench: $(BENCH_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.bench.benchmarks all --publish docs/performance $(ARGS)
 
