@@ -185,6 +185,7 @@ TRUE_STATE_LAYOUT = _layout(
     ("exhaust_1_open", "fraction"),
     ("inlet_2_open", "fraction"),
     ("exhaust_2_open", "fraction"),
+    ("closed_valve_stiffness_nm_per_rad", "N m/rad"),
 )
 PLANT_STATUS_LAYOUT = _layout(
     ("steps", "count"),

@@ -57,6 +57,7 @@ CLOSED_LOOP_COLUMNS = (
     "exhaust_1",
     "inlet_2",
     "exhaust_2",
+    "true_closed_valve_stiffness_nm_per_rad",
 )
 
 
@@ -163,6 +164,7 @@ def closed_loop_steps(
             commands[0].exhaust_duty,
             commands[1].inlet_duty,
             commands[1].exhaust_duty,
+            truth.closed_valve_stiffness_nm_per_rad,
         )
         for j in range(len(row)):
             columns[j, k] = row[j]

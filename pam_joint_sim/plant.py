@@ -23,6 +23,7 @@ import numpy as np
 from pam_joint_control.core.kernels import kernel, record, records, scalar_fields
 from pam_joint_control.core.muscle import (
     MuscleGeometry,
+    force_per_pressure,
     joint_stiffness,
     joint_torque,
     muscle_force,
@@ -204,6 +205,9 @@ class TrueState(NamedTuple):
     torque_nm: float
     stiffness_nm_per_rad: float
     valve_open_fractions: tuple  # (inlet 1, exhaust 1, inlet 2, exhaust 2) over the last period
+    # -dT/dtheta with the valves closed, the gas masses fixed (the physical model's air spring,
+    # which eq 3 and eq 6 leave out); the ideal model's air does not feel the volume: eq 6.
+    closed_valve_stiffness_nm_per_rad: float
 
 
 class SensorReadings(NamedTuple):
@@ -529,6 +533,25 @@ def plant_step(state, constants) -> None:
 
 
 @kernel
+def closed_valve_joint_stiffness(constants, gauge_pressures, lengths) -> float:
+    """Return the physical plant's joint stiffness -dT/dtheta at fixed gas masses [N m/rad].
+
+    Each muscle: dF/dL = phi'(L) p + k p_abs phi(L)^2 / V, eq 3's term and the air spring's
+    (stretched by dL, a closed muscle's volume falls by phi dL and its pressure rises by
+    k p_abs phi dL / V); the joint: r^2 (dF1/dL1 + dF2/dL2), as eq 6.
+    """
+    c = constants[0]
+    total = 0.0
+    for i in range(2):
+        length, gauge = lengths[i], gauge_pressures[i]
+        phi = max(force_per_pressure(length, c), 0.0)
+        volume = braid_volume(length, c.braid_length_m, c.braid_turns) + c.dead_volume_m3
+        air_spring = c.polytropic_exponent * (gauge + c.atmosphere_pa) * phi * phi / volume
+        total += muscle_stiffness(gauge, length, c) + air_spring
+    return c.pulley_radius_m * c.pulley_radius_m * total
+
+
+@kernel
 def true_state(state, constants) -> TrueState:
     """Return the noise-free state now."""
     s, geometry = state[0], constants[0]
@@ -545,6 +568,11 @@ def true_state(state, constants) -> TrueState:
         geometry,
     )
     fractions = s.valve_open_fractions
+    closed_valve_stiffness = (
+        closed_valve_joint_stiffness(constants, pressures, lengths)
+        if geometry.physical
+        else stiffness
+    )
     return TrueState(
         s.clock_ns[TIME] * 1e-9,
         angle,
@@ -555,6 +583,7 @@ def true_state(state, constants) -> TrueState:
         joint_torque(forces[0], forces[1], geometry),
         stiffness,
         (fractions[0], fractions[1], fractions[2], fractions[3]),
+        closed_valve_stiffness,
     )
 
 

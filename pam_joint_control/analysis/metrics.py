@@ -91,6 +91,27 @@ def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s:
                 "_measured",
             )
         )
+    closed = signals.get("true_closed_valve_stiffness_nm_per_rad")
+    if closed is not None:  # the plant's own -dT/dtheta at fixed gas masses (bags since it exists)
+        metrics.update(
+            tracking_metrics(
+                "stiffness",
+                "nm_per_rad",
+                time_s,
+                signals["stiffness_ref"],
+                closed,
+                settle_s,
+                pwm_period_s,
+                "_closed_valves",
+            )
+        )
+        mask = evaluation_window(time_s, settle_s, pwm_period_s)
+        eq6 = np.asarray(signals["true_stiffness_nm_per_rad"])[mask]
+        closed = np.asarray(closed)[mask]
+        # How much of the closed-valve stiffness is the air spring, which eq 6 leaves out.
+        metrics["stiffness_air_spring_share"] = (
+            float(np.mean(closed - eq6) / np.mean(closed)) if closed.size else float("nan")
+        )
     return metrics
 
 

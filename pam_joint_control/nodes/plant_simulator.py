@@ -215,6 +215,7 @@ class PlantSimulator(Node):
                             truth.torque_nm,
                             truth.stiffness_nm_per_rad,
                             *truth.valve_open_fractions,
+                            truth.closed_valve_stiffness_nm_per_rad,
                         ),
                     ),
                 )

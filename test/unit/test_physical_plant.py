@@ -66,7 +66,11 @@ def test_a_locked_joint_fills_towards_supply_and_vents_to_atmosphere():
 
 @settings(max_examples=15, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)), min_size=5, max_size=30))
-def test_pressure_stays_within_supply_and_above_atmosphere(commands):
+def test_pressure_stays_within_supply_and_the_air_physical(commands):
+    """Keep the pressure within the supply, and the air's absolute pressure and mass positive.
+
+    A sealed muscle that lengthens may dip below the atmosphere: nothing flows in.
+    """
     plant = _plant()
     for inlet, exhaust in commands:
         for muscle in (0, 1):
@@ -74,7 +78,9 @@ def test_pressure_stays_within_supply_and_above_atmosphere(commands):
         for _ in range(20):
             plant.step()
             pressures = plant.state["pressure_pa"][0]
-            assert (pressures <= 400e3 + 1e-6).all() and (pressures >= -RK4_UNDERSHOOT_PA).all()
+            assert (pressures <= 400e3 + 1e-6).all()
+            assert (pressures + STANDARD_ATMOSPHERE_PA > 0).all()
+            assert (plant.state["gas_mass_kg"][0] > 0).all()
 
 
 def test_the_ideal_model_is_the_default_and_unchanged_by_the_option():
@@ -90,3 +96,43 @@ def test_the_ideal_model_is_the_default_and_unchanged_by_the_option():
     assert physical.muscles[0].pressure_pa != ideal.muscles[0].pressure_pa
     with pytest.raises(ValueError, match="plant model"):
         JointPlant(PlantParameters(model="exact"))
+
+
+def _torque_at_fixed_masses(plant: JointPlant, angle: float) -> float:
+    """Joint torque [N m] with each muscle's air compressed from the present state to ``angle``.
+
+    Written from eq 1, eq 5 and p V^k = const, not with the plant's stiffness code.
+    """
+    geometry, air = plant.geometry, plant.params.air
+    dead = float(plant.constants["dead_volume_m3"][0])
+    b, n, r = geometry.braid_length_m, geometry.braid_turns, geometry.pulley_radius_m
+
+    def volume(length):
+        return braid_volume(length, b, n) + dead
+
+    now = muscle_lengths(plant.angle_rad, geometry)
+    then = muscle_lengths(angle, geometry)
+    forces = []
+    for i in range(2):
+        absolute = plant.state["pressure_pa"][0][i] + air.atmosphere_pa
+        absolute *= (volume(now[i]) / volume(then[i])) ** air.polytropic_exponent
+        phi = (3 * then[i] ** 2 - b**2) / (4 * np.pi * n**2)
+        forces.append(max(phi, 0.0) * (absolute - air.atmosphere_pa))
+    return r * (forces[0] - forces[1])
+
+
+def test_the_closed_valve_stiffness_is_minus_dt_dtheta_at_fixed_gas_masses():
+    plant = _plant(initial_pressures_pa=(1.5e5, 0.4e5), initial_angle_rad=0.05)
+    delta = 1e-6
+    by_difference = -(
+        _torque_at_fixed_masses(plant, plant.angle_rad + delta)
+        - _torque_at_fixed_masses(plant, plant.angle_rad - delta)
+    ) / (2 * delta)
+    truth = plant.true_state()
+    assert truth.closed_valve_stiffness_nm_per_rad == pytest.approx(by_difference, rel=1e-6)
+    # Several times eq 6 of the same pressures: the air spring eq 2 and eq 6 leave out.
+    assert truth.closed_valve_stiffness_nm_per_rad > 2 * truth.stiffness_nm_per_rad
+    ideal = JointPlant(dataclasses.replace(plant.params, model="ideal"))
+    assert ideal.true_state().closed_valve_stiffness_nm_per_rad == (
+        ideal.true_state().stiffness_nm_per_rad
+    )
