@@ -58,53 +58,43 @@ def tracking_metrics(
     }
 
 
-def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s: float) -> dict:
-    """Return torque and stiffness tracking metrics, true and ``_measured``.
+# The plant's own -dT/dtheta at fixed gas masses, beside eq 6 of its true pressures.
+CLOSED_VALVE_STIFFNESS = "true_closed_valve_stiffness_nm_per_rad"
+# (quantity, unit, signal, metric suffix) of every tracking metric, in the order they are listed.
+TRACKED_SIGNALS = (
+    ("torque", "nm", "true_torque_nm", ""),
+    ("torque", "nm", "measured_torque_nm", "_measured"),
+    ("stiffness", "nm_per_rad", "true_stiffness_nm_per_rad", ""),
+    ("stiffness", "nm_per_rad", "measured_stiffness_nm_per_rad", "_measured"),
+    ("stiffness", "nm_per_rad", CLOSED_VALVE_STIFFNESS, "_closed_valves"),
+)
 
-    The signals are named as RunSignals names them. Keys read: ``torque_ref``,
-    ``true_torque_nm``, ``measured_torque_nm`` and the same for ``stiffness`` with unit
-    ``nm_per_rad``. The bag scorer and the batch loop both use this.
+
+def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s: float) -> dict:
+    """Return torque and stiffness tracking metrics: true, ``_measured`` and ``_closed_valves``.
+
+    The signals are named as RunSignals names them (TRACKED_SIGNALS, and ``torque_ref``,
+    ``stiffness_ref``); with the plant's closed-valve stiffness also the share of it that eq 6
+    leaves out. The bag scorer and the batch loop both use this.
     """
     metrics = {}
-    for name, unit in (("torque", "nm"), ("stiffness", "nm_per_rad")):
-        reference = signals[f"{name}_ref"]
+    for name, unit, signal, suffix in TRACKED_SIGNALS:
+        if signal == CLOSED_VALVE_STIFFNESS and signal not in signals:
+            continue  # a bag recorded before the plant reported it
         metrics.update(
             tracking_metrics(
                 name,
                 unit,
                 time_s,
-                reference,
-                signals[f"true_{name}_{unit}"],
+                signals[f"{name}_ref"],
+                signals[signal],
                 settle_s,
                 pwm_period_s,
+                suffix,
             )
         )
-        metrics.update(
-            tracking_metrics(
-                name,
-                unit,
-                time_s,
-                reference,
-                signals[f"measured_{name}_{unit}"],
-                settle_s,
-                pwm_period_s,
-                "_measured",
-            )
-        )
-    closed = signals.get("true_closed_valve_stiffness_nm_per_rad")
-    if closed is not None:  # the plant's own -dT/dtheta at fixed gas masses (bags since it exists)
-        metrics.update(
-            tracking_metrics(
-                "stiffness",
-                "nm_per_rad",
-                time_s,
-                signals["stiffness_ref"],
-                closed,
-                settle_s,
-                pwm_period_s,
-                "_closed_valves",
-            )
-        )
+    closed = signals.get(CLOSED_VALVE_STIFFNESS)
+    if closed is not None:
         mask = evaluation_window(time_s, settle_s, pwm_period_s)
         eq6 = np.asarray(signals["true_stiffness_nm_per_rad"])[mask]
         closed = np.asarray(closed)[mask]

@@ -12,8 +12,8 @@ from pam_joint_sim.air import STANDARD_ATMOSPHERE_PA, braid_volume
 from pam_joint_sim.plant import JointPlant, LoadParameters, PlantParameters, SensorParameters
 
 QUIET = SensorParameters(noise_enabled=False)
-# Near the atmosphere the subsonic flow's sqrt(1 - x^2) has an infinite slope; an RK4 step can
-# overshoot it by a fraction of a pascal, which the exhaust's backflow then returns.
+# Near equal pressures the subsonic flow's sqrt(1 - x^2) has an infinite slope; an RK4 step can
+# overshoot the supply or the atmosphere by a fraction of a pascal, which backflow then returns.
 RK4_UNDERSHOOT_PA = 1.0
 
 
@@ -66,20 +66,22 @@ def test_a_locked_joint_fills_towards_supply_and_vents_to_atmosphere():
 
 @settings(max_examples=15, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)), min_size=5, max_size=30))
-def test_pressure_stays_within_supply_and_the_air_physical(commands):
-    """Keep the pressure within the supply, and the air's absolute pressure and mass positive.
+def test_valves_keep_a_locked_muscle_between_atmosphere_and_supply(commands):
+    """Fill a locked muscle at most to the supply and vent it at least to the atmosphere.
 
-    A sealed muscle that lengthens may dip below the atmosphere: nothing flows in.
+    To within RK4's overshoot at the flow's sqrt singularity. The joint is locked: free, a sealed
+    muscle that the load stretches or slackens is compressed above the supply or expanded below
+    the atmosphere (hypothesis found both), which is physics, not a valve fault.
     """
-    plant = _plant()
+    plant = _plant(load=LoadParameters(locked=True, locked_angle_rad=0.1))
     for inlet, exhaust in commands:
         for muscle in (0, 1):
             plant.set_duties(muscle, inlet, 0.0 if inlet > 0 else exhaust)
         for _ in range(20):
             plant.step()
             pressures = plant.state["pressure_pa"][0]
-            assert (pressures <= 400e3 + 1e-6).all()
-            assert (pressures + STANDARD_ATMOSPHERE_PA > 0).all()
+            assert (pressures <= 400e3 + RK4_UNDERSHOOT_PA).all()
+            assert (pressures >= -RK4_UNDERSHOOT_PA).all()
             assert (plant.state["gas_mass_kg"][0] > 0).all()
 
 
