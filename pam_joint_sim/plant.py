@@ -7,9 +7,11 @@ sensor noise, encoder quantization) so model mismatch can be studied.
 Joint: J theta'' = r (F1 - F2) - c theta' - k_load (theta - theta_rest)
                    - T_offset - m g l sin(theta) + T_end_stops,
 integrated with classic RK4 at ``joint_substeps`` per control period using the
-exact pressure trajectory inside the period. The joint does not feed back on
-the pressures (eq 4 neglects the volume change), so the pressure is exact and
-only the joint carries an integration error of RK4 order.
+exact pressure trajectory inside the period. In the ideal model (plant_model ideal) the joint
+does not feed back on the pressures (eq 4 neglects the volume change), so the pressure is exact
+and only the joint carries an integration error of RK4 order. The physical model (air.py)
+integrates joint and air together instead (advance_physical); it does not use the fill and vent
+time constants nor joint_substeps.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from pam_joint_sim.air import (
     air_constant_fields,
     braid_volume,
     chamber_derivatives,
+    dead_volume,
     gas_mass,
 )
 from pam_joint_sim.pneumatics import (
@@ -119,6 +122,30 @@ class PlantParameters:
     air_substep_s: float = 1e-4  # its RK4 step, at most
 
 
+# How far past its end stops the joint may be pushed when the air volume is checked [rad].
+END_STOP_MARGIN_RAD = 0.1
+
+
+def _check_air_volume(params: PlantParameters) -> None:
+    """Raise ValueError unless each muscle keeps a positive air volume over the joint's range.
+
+    A filler larger than the braid's volume would leave none (negative pressures, NaN after).
+    The volume is V(L) plus the dead volume; V rises, then falls with L, so the ends of the
+    reachable lengths bound it.
+    """
+    geometry, load, dead = params.geometry, params.load, dead_volume(params.air)
+    swing = geometry.pulley_radius_m * (
+        max(abs(load.lower_limit_rad), abs(load.upper_limit_rad)) + END_STOP_MARGIN_RAD
+    )
+    for length in (geometry.working_length_m - swing, geometry.working_length_m + swing):
+        volume = braid_volume(length, geometry.braid_length_m, geometry.braid_turns) + dead
+        if not volume > 0.0:
+            raise ValueError(
+                f"plant: a muscle of length {length:.4f} m would hold {volume * 1e6:.1f} cm^3 of "
+                "air (braid minus filler plus tube): reduce the filler or the joint's range"
+            )
+
+
 def plant_constants(params: PlantParameters) -> np.ndarray:
     """Return the record (kernels.record) the plant kernels read.
 
@@ -146,6 +173,8 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
         "control_period_s": float(params.control_period_s),
         "encoder_resolution_rad": 2.0 * math.pi / sensors.encoder_counts_per_rev,
     }
+    if params.model == "physical":
+        _check_air_volume(params)
     physical = {
         **air_constant_fields(params.air, params.supply_pressure_pa),
         "physical": params.model == "physical",

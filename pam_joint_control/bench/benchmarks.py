@@ -260,6 +260,7 @@ def plant_comparison() -> dict:
 def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
     """Every figure, each machine-dependent one beside its baseline from this same invocation."""
     out.mkdir(parents=True, exist_ok=True)
+    commit = source_commit()  # of the code measured: read before the run, not after
     with tempfile.TemporaryDirectory(prefix="pam_joint_bench_") as scratch:
         scratch = Path(scratch)
         floor, ring3 = [], []
@@ -305,7 +306,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         rtf / 1e-3 for rtf in recording["rtf_recorder_off"]
     ]  # 1 kHz: one step per simulated ms
     figures = {
-        "commit": source_commit(),
+        "commit": commit,
         "machine": {
             "cpus": os.cpu_count(),
             "python": sys.version.split()[0],

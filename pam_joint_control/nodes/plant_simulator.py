@@ -40,7 +40,7 @@ from pam_joint_msgs_py.topics import (
     muscle_topics,
 )
 from pam_joint_sim.command_timing import CommandTiming, periods_elapsed
-from pam_joint_sim.plant import JointPlant
+from pam_joint_sim.plant import BOTH_VALVES_OPEN, DUTY_REASONS, JointPlant
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
 _STATUS_PERIOD_NS = 100_000_000  # counters every 0.1 s of simulated time
@@ -126,13 +126,16 @@ class PlantSimulator(Node):
             # output for it: the command that stands is the newest by stamp; this driver has its
             # own watchdog.
             return
-        if not self.lockstep:
-            self.timing.duty_arrived(stamp_ns, index, time.monotonic())
         check = self.plant.set_duties(index, inlet, exhaust)
         if check.rejected_reason:
+            # Both valves are closed now; a refused command is no command: it feeds no watchdog
+            # and closes no lockstep step, so a controller that sends only garbage goes safe.
             self.rejections.reject(topic.name, check.rejected_reason)
             self.rejected_duty_commands += 1
-            self.both_open_commands += check.rejected_reason == "both valves commanded open"
+            self.both_open_commands += check.rejected_reason == DUTY_REASONS[BOTH_VALVES_OPEN]
+            return
+        if not self.lockstep:
+            self.timing.duty_arrived(stamp_ns, index, time.monotonic())
         self.latest_duty_stamp_ns[index] = stamp_ns
         self.last_duty_wall[index] = time.monotonic()
         if not self.commanding[index]:
@@ -244,6 +247,8 @@ class PlantSimulator(Node):
         )
 
     def _advance(self, stamp_ns: int) -> None:
+        for guard in self.command_sources:
+            guard.watch()
         self.plant.step()
         self.steps += 1
         if self.plant.time_ns % _STATUS_PERIOD_NS < self.plant.step_ns:

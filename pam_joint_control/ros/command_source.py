@@ -34,6 +34,15 @@ class CommandSourceGuard:
         self._matched = -1  # the publisher count the cached verdict was judged at
         self._refusal = ""
 
+    def watch(self) -> None:
+        """Forget the cached verdict once the matched count changed, whether messages come or not.
+
+        Call it every control period: the accepted controller can leave and another node match
+        between two messages, leaving the count where it was (1, then 0, then 1 again).
+        """
+        if self.subscription.get_publisher_count() != self._matched:
+            self._matched = -1
+
     def refusal(self) -> str:
         """Say why a message on the topic is refused now ("" to accept it).
 
@@ -44,6 +53,8 @@ class CommandSourceGuard:
         matched = self.subscription.get_publisher_count()
         if matched == self._matched:
             return self._refusal
+        if matched == 0:  # a message still queued from a publisher that has left
+            return "no publisher matched any more: command refused"
         endpoints = self.node.get_publishers_info_by_topic(self.topic_name)
         names = sorted({qualified_node_name(e.node_namespace, e.node_name) for e in endpoints})
         # The graph can list an endpoint before it learns the node that owns it: that name is a

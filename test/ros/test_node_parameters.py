@@ -61,3 +61,29 @@ def test_simulator_resends_a_step_byte_for_byte_without_new_noise():
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_a_refused_duty_is_no_command_for_the_watchdog_or_the_lockstep_step():
+    """A controller that sends only garbage must go safe: a refused duty feeds nothing."""
+    import math
+
+    from pam_joint_control.nodes.plant_simulator import PlantSimulator
+    from pam_joint_msgs_py.topics import muscle_topics
+
+    rclpy.init(args=["--ros-args", "-r", "__node:=plant_simulator_refusal_test"])
+    try:
+        node = PlantSimulator()
+        node.command_sources[0].refusal = lambda: ""  # no graph here: the source is accepted
+        layout = muscle_topics(1)["valve_duty"].layout
+        node.commanding[0], node.last_duty_wall[0] = False, -1.0  # the watchdog had tripped
+        for duties in ((math.nan, 0.0), (5.0, -3.0), (0.4, 0.3)):
+            node._on_duty(0, layout.serialize(1_000_000, duties))
+            assert node.plant._duties[0].tolist() == [0.0, 0.0]  # both valves closed
+            assert node.latest_duty_stamp_ns[0] == -1 and node.last_duty_wall[0] == -1.0
+            assert not node.commanding[0]
+        assert node.rejected_duty_commands == 3 and node.both_open_commands == 1
+        node._on_duty(0, layout.serialize(1_000_000, (0.4, 0.0)))  # a valid one is a command
+        assert node.commanding[0] and node.latest_duty_stamp_ns[0] == 1_000_000
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -23,6 +23,7 @@ def test_every_kernel_module_in_every_subfolder_is_keyed():
         "pam_joint_control/core/force_loop.py",
         "pam_joint_sim/plant.py",
         "pam_joint_sim/pneumatics.py",
+        "pam_joint_sim/air.py",
         "pam_joint_sim/batch.py",
         "pam_joint_control/bench/plant_reference.py",
     } <= keyed

@@ -138,3 +138,10 @@ def test_the_closed_valve_stiffness_is_minus_dt_dtheta_at_fixed_gas_masses():
     assert ideal.true_state().closed_valve_stiffness_nm_per_rad == (
         ideal.true_state().stiffness_nm_per_rad
     )
+
+
+def test_a_filler_that_leaves_no_air_is_refused_at_start():
+    from pam_joint_sim.air import AirParameters
+
+    with pytest.raises(ValueError, match="would hold .* cm\\^3 of air"):
+        _plant(air=AirParameters(filler_diameter_m=0.04))
