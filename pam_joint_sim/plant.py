@@ -420,6 +420,23 @@ def _record_segment(state, muscle: int, start_s: float, end_s: float) -> None:
 
 
 @kernel
+def _derivatives_along(constants, x, direction, step: float, valves):
+    """Return coupled_derivatives at x + step * direction (one RK4 stage; step 0: at x itself)."""
+    if step == 0.0:
+        return coupled_derivatives(constants, x[0], x[1], x[2], x[3], x[4], x[5], valves)
+    return coupled_derivatives(
+        constants,
+        x[0] + step * direction[0],
+        x[1] + step * direction[1],
+        x[2] + step * direction[2],
+        x[3] + step * direction[3],
+        x[4] + step * direction[4],
+        x[5] + step * direction[5],
+        valves,
+    )
+
+
+@kernel
 def integrate_coupled(state, constants, start_s: float, end_s: float) -> None:
     """Integrate joint and air of the physical plant over [start_s, end_s], the valves fixed.
 
@@ -439,49 +456,30 @@ def integrate_coupled(state, constants, start_s: float, end_s: float) -> None:
     steps = max(1, int(math.ceil((end_s - start_s) / c.air_substep_s - 1e-9)))
     h = (end_s - start_s) / steps
     atmosphere = c.atmosphere_pa
-    x0, x1 = s.joint[ANGLE], s.joint[VELOCITY]
-    x2, x3 = s.pressure_pa[0] + atmosphere, s.gas_mass_kg[0]
-    x4, x5 = s.pressure_pa[1] + atmosphere, s.gas_mass_kg[1]
+    x = (
+        s.joint[ANGLE],
+        s.joint[VELOCITY],
+        s.pressure_pa[0] + atmosphere,
+        s.gas_mass_kg[0],
+        s.pressure_pa[1] + atmosphere,
+        s.gas_mass_kg[1],
+    )
     highest = s.max_pressure_pa
     for _ in range(steps):
-        a0, a1, a2, a3, a4, a5 = coupled_derivatives(constants, x0, x1, x2, x3, x4, x5, valves)
-        b0, b1, b2, b3, b4, b5 = coupled_derivatives(
-            constants,
-            x0 + 0.5 * h * a0,
-            x1 + 0.5 * h * a1,
-            x2 + 0.5 * h * a2,
-            x3 + 0.5 * h * a3,
-            x4 + 0.5 * h * a4,
-            x5 + 0.5 * h * a5,
-            valves,
+        a = _derivatives_along(constants, x, x, 0.0, valves)
+        b = _derivatives_along(constants, x, a, 0.5 * h, valves)
+        d = _derivatives_along(constants, x, b, 0.5 * h, valves)
+        e = _derivatives_along(constants, x, d, h, valves)
+        x = (
+            x[0] + h / 6.0 * (a[0] + 2.0 * b[0] + 2.0 * d[0] + e[0]),
+            x[1] + h / 6.0 * (a[1] + 2.0 * b[1] + 2.0 * d[1] + e[1]),
+            x[2] + h / 6.0 * (a[2] + 2.0 * b[2] + 2.0 * d[2] + e[2]),
+            x[3] + h / 6.0 * (a[3] + 2.0 * b[3] + 2.0 * d[3] + e[3]),
+            x[4] + h / 6.0 * (a[4] + 2.0 * b[4] + 2.0 * d[4] + e[4]),
+            x[5] + h / 6.0 * (a[5] + 2.0 * b[5] + 2.0 * d[5] + e[5]),
         )
-        d0, d1, d2, d3, d4, d5 = coupled_derivatives(
-            constants,
-            x0 + 0.5 * h * b0,
-            x1 + 0.5 * h * b1,
-            x2 + 0.5 * h * b2,
-            x3 + 0.5 * h * b3,
-            x4 + 0.5 * h * b4,
-            x5 + 0.5 * h * b5,
-            valves,
-        )
-        e0, e1, e2, e3, e4, e5 = coupled_derivatives(
-            constants,
-            x0 + h * d0,
-            x1 + h * d1,
-            x2 + h * d2,
-            x3 + h * d3,
-            x4 + h * d4,
-            x5 + h * d5,
-            valves,
-        )
-        x0 += h / 6.0 * (a0 + 2.0 * b0 + 2.0 * d0 + e0)
-        x1 += h / 6.0 * (a1 + 2.0 * b1 + 2.0 * d1 + e1)
-        x2 += h / 6.0 * (a2 + 2.0 * b2 + 2.0 * d2 + e2)
-        x3 += h / 6.0 * (a3 + 2.0 * b3 + 2.0 * d3 + e3)
-        x4 += h / 6.0 * (a4 + 2.0 * b4 + 2.0 * d4 + e4)
-        x5 += h / 6.0 * (a5 + 2.0 * b5 + 2.0 * d5 + e5)
-        highest = max(highest, x2 - atmosphere, x4 - atmosphere)
+        highest = max(highest, x[2] - atmosphere, x[4] - atmosphere)
+    x0, x1, x2, x3, x4, x5 = x
     s.joint[ANGLE], s.joint[VELOCITY] = x0, x1
     s.pressure_pa[0], s.gas_mass_kg[0] = x2 - atmosphere, x3
     s.pressure_pa[1], s.gas_mass_kg[1] = x4 - atmosphere, x5
