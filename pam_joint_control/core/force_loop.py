@@ -1,6 +1,7 @@
 """One muscle's force loop: a control law, duty map and valve dead-time compensation.
 
-The control law is sliding mode, or the PID baseline; the same duty map and compensation are also
+The control law is sliding mode, or a baseline: the PID law, or the paper's sliding mode as
+printed (paper_sliding_mode.py); the same duty map and compensation are also
 driven open loop (identification, Fig. 5).
 
 ``force_loop_update`` and ``open_loop_command`` are kernels (kernels.py): the nodes'
@@ -20,6 +21,11 @@ from pam_joint_control.core.duty_maps import (
 )
 from pam_joint_control.core.kernels import kernel, record, scalar_fields
 from pam_joint_control.core.muscle import MuscleGeometry, force_per_pressure
+from pam_joint_control.core.paper_sliding_mode import (
+    PaperSlidingModeForceController,
+    PaperSlidingModeGains,
+    paper_sliding_mode_update,
+)
 from pam_joint_control.core.pid import PidForceController, PidGains, pid_update
 from pam_joint_control.core.setpoints import MuscleTarget
 from pam_joint_control.core.sliding_mode import (
@@ -35,7 +41,12 @@ from pam_joint_control.core.sliding_mode import (
 # force error would blow up; 1e-5 m^2 is 0.4 % of phi at the working length.
 MIN_FORCE_PER_PRESSURE_M2 = 1e-5
 # Compiled code picks a law by number.
-SLIDING_MODE_LAW, PID_LAW = 0, 1
+SLIDING_MODE_LAW, PID_LAW, PAPER_SLIDING_MODE_LAW = 0, 1, 2
+LAW_CODES = {
+    SlidingModeGains: SLIDING_MODE_LAW,
+    PidGains: PID_LAW,
+    PaperSlidingModeGains: PAPER_SLIDING_MODE_LAW,
+}
 
 
 class ValveTimingModel(NamedTuple):
@@ -82,14 +93,15 @@ def valve_duties(
 def force_loop_constants(gains, duty_map: str, valves: ValveTimingModel, geometry: MuscleGeometry):
     """Return the record (kernels.record) force_loop_update reads.
 
-    Its fields: law_code and duty_map_code, the law's gains under their own names (the other law's
-    fields zero), the valve timing's and the geometry's fields.
+    Its fields: law_code and duty_map_code, the law's gains under their own names (the other
+    laws' fields at their defaults, so that every law's record has one layout and the kernels
+    compile once), the valve timing's and the geometry's fields.
     """
-    law_code = SLIDING_MODE_LAW if isinstance(gains, SlidingModeGains) else PID_LAW
-    law_gains = {
-        **dict.fromkeys(SlidingModeGains._fields + PidGains._fields, 0.0),
-        **scalar_fields(gains),
-    }
+    law_code = LAW_CODES[type(gains)]
+    law_gains = {}
+    for law in LAW_CODES:
+        law_gains.update(scalar_fields(law()))
+    law_gains.update(scalar_fields(gains))
     return record(
         {"law_code": law_code, "duty_map_code": DUTY_MAP_CODES[duty_map]},
         law_gains,
@@ -145,8 +157,20 @@ def force_loop_update(
             pressure_pa,
             force_n,
         )
-    else:
+    elif c.law_code == PID_LAW:
         law = pid_update(
+            c,
+            law_state,
+            dt_s,
+            force_target_n,
+            pressure_target_pa,
+            pressure_target_rate_pa_per_s,
+            phi,
+            pressure_pa,
+            force_n,
+        )
+    else:
+        law = paper_sliding_mode_update(
             c,
             law_state,
             dt_s,
@@ -191,11 +215,13 @@ def open_loop_command(constants, control_input: float, pressure_pa: float) -> Va
 
 
 def control_law_for(gains):
-    """Return the force-control law these gains belong to: SlidingModeGains or PidGains."""
+    """Return the force-control law these gains belong to (a type of LAW_CODES)."""
     if isinstance(gains, SlidingModeGains):
         return SlidingModeForceController(gains)
     if isinstance(gains, PidGains):
         return PidForceController(gains)
+    if isinstance(gains, PaperSlidingModeGains):
+        return PaperSlidingModeForceController(gains)
     raise TypeError(f"no control law takes {type(gains).__name__}")
 
 

@@ -10,7 +10,10 @@ so u_ff = Pd/Ps) to the PID term:
 with the derivative taken on a first-order filtered error (time constant
 T_d/N, N = 10) and the integral frozen while the output is saturated in the
 direction the error pushes (conditional integration). The feed-forward makes
-the baseline stronger than a bare PID; it is the fairest comparison we know.
+the baseline stronger than a bare PID. With ``model_feedforward`` it is the
+sliding-mode law's model terms instead, u_ff = (tau dPd/dt + P)/Ps (eq 17'
+without its force integral), so that the two laws compare with the same
+feed-forward and differ only in their feedback.
 It returns the same output record as the sliding-mode law (equivalent_input
 holds the feed-forward, switching_input the PID term, surface_pa the error).
 """
@@ -40,6 +43,8 @@ class PidGains(NamedTuple):
         integral_time_s: T_i [s] (0: no integral).
         derivative_time_s: T_d [s] (0: no derivative).
         max_step_s: longest dt integrated in one step [s].
+        model_feedforward: feed forward (tau dPd/dt + P)/Ps instead of Pd/Ps.
+        time_constant_s: the average model's tau [s] (eq 12), for that feed-forward.
     """
 
     supply_pressure_pa: float = 400e3
@@ -47,6 +52,8 @@ class PidGains(NamedTuple):
     integral_time_s: float = 0.05
     derivative_time_s: float = 0.0
     max_step_s: float = 0.01
+    model_feedforward: bool = False
+    time_constant_s: float = 0.1
 
 
 @kernel
@@ -64,7 +71,8 @@ def pid_update(
     """Compute u from the force error.
 
     ``state`` (sliding_mode.new_law_state) holds integral e/T_i dt [Pa] and the filtered error
-    [Pa], updated in place. Same arguments as sliding_mode_update; the rate is unused.
+    [Pa], updated in place. Same arguments as sliding_mode_update; the rate is used only by the
+    model feed-forward.
     """
     g = gains
     dt = min(max(dt_s, 0.0), g.max_step_s)
@@ -79,7 +87,12 @@ def pid_update(
             dt / (filter_time_s + dt) if dt > 0.0 else 0.0
         )
         derivative = (state[FILTERED_ERROR] - previous) / dt if dt > 0.0 else 0.0
-    feedforward = pressure_target_pa / g.supply_pressure_pa
+    if g.model_feedforward:
+        feedforward = (
+            g.time_constant_s * pressure_target_rate_pa_per_s + pressure_pa
+        ) / g.supply_pressure_pa
+    else:
+        feedforward = pressure_target_pa / g.supply_pressure_pa
     if g.integral_time_s <= 0.0:
         state[INTEGRAL] = 0.0  # "no integral" also drops what a previous T_i accumulated
     feedback = g.proportional_gain_per_pa * (
@@ -110,10 +123,7 @@ class PidForceController(ForceLaw):
         pressure_pa: float,
         force_n: float,
     ) -> SlidingModeOutput:
-        """Take the same arguments as SlidingModeForceController.update (units there).
-
-        The rate is unused.
-        """
+        """Take the same arguments as SlidingModeForceController.update (units there)."""
         return pid_update(
             self.gains,
             self.state,

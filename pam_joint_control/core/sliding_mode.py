@@ -50,6 +50,8 @@ class SlidingModeGains(NamedTuple):
         smoothing_factor_per_pa: Y [1/Pa].
         integral_time_s: T_i [s]; larger means a weaker force-error integral.
         max_step_s: longest dt integrated in one step [s] (guards pauses).
+        rate_feedforward: keep tau dPd/dt in u_eq (eq 17'); False drops it as eq 17 does (a
+            baseline that shows what the term is worth).
     """
 
     supply_pressure_pa: float = 400e3
@@ -58,6 +60,7 @@ class SlidingModeGains(NamedTuple):
     smoothing_factor_per_pa: float = 1e-4
     integral_time_s: float = 0.05
     max_step_s: float = 0.01
+    rate_feedforward: bool = True
 
 
 class SlidingModeOutput(NamedTuple):
@@ -101,8 +104,9 @@ def sliding_mode_update(
     )
 
     surface = (pressure_target_pa - pressure_pa) + state[INTEGRAL]
+    rate = pressure_target_rate_pa_per_s if g.rate_feedforward else 0.0
     equivalent = (g.time_constant_s / g.supply_pressure_pa) * (
-        pressure_target_rate_pa_per_s + pressure_pa / g.time_constant_s + force_error_as_pressure
+        rate + pressure_pa / g.time_constant_s + force_error_as_pressure
     )
     switching = g.switching_gain * math.tanh(g.smoothing_factor_per_pa * surface)
     raw = equivalent + switching

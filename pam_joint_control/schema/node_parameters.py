@@ -9,6 +9,7 @@ from __future__ import annotations
 from pam_joint_control.core.duty_maps import DUTY_MAPS
 from pam_joint_control.core.force_loop import MuscleForceLoop, ValveTimingModel
 from pam_joint_control.core.muscle import MuscleGeometry
+from pam_joint_control.core.paper_sliding_mode import PaperSlidingModeGains
 from pam_joint_control.core.pid import PidGains
 from pam_joint_control.core.references import REFERENCE_KINDS
 from pam_joint_control.core.setpoints import SETPOINT_MODES
@@ -210,7 +211,7 @@ ALLOCATOR = ParameterSchema(
 
 # sliding_mode: the paper's law (eq 14-19); pid: the baseline of its refs [13]-[15] (pid.py);
 # open_loop: no law, u from the reference generator's excitation (identification, Fig. 5).
-CONTROL_LAWS = ("sliding_mode", "pid", "open_loop")
+CONTROL_LAWS = ("sliding_mode", "pid", "paper_sliding_mode", "open_loop")
 
 SMC = ParameterSchema(
     MODEL,
@@ -228,7 +229,8 @@ SMC = ParameterSchema(
             "control_law",
             "sliding_mode",
             "",
-            "sliding_mode (paper), pid (baseline) or open_loop (u from muscle_<i>/excitation)",
+            "sliding_mode (eq 14'-19), pid (baseline), paper_sliding_mode (eq 14-19 as "
+            "printed, baseline) or open_loop (u from muscle_<i>/excitation)",
             choices=CONTROL_LAWS,
             read_only=True,
         ),
@@ -259,6 +261,29 @@ SMC = ParameterSchema(
             100.0,
         ),
         P(
+            "rate_feedforward",
+            True,
+            "",
+            "sliding_mode: keep tau dPd/dt in u_eq (eq 17'); false drops it as eq 17 does",
+        ),
+        P(
+            "paper_smoothing_factor",
+            0.01,
+            "1/unit",
+            "paper_sliding_mode: Y of eq 19 per paper_pressure_unit_pa (Table I: 0.01)",
+            0.0,
+            1e3,
+        ),
+        P(
+            "paper_pressure_unit_pa",
+            1e3,
+            "Pa",
+            "paper_sliding_mode: the unit its pressures are written in (1000: kPa, 1: Pa); the "
+            "printed law depends on it and Table I does not say",
+            1.0,
+            1e6,
+        ),
+        P(
             "pid_proportional_gain_per_pa",
             2e-5,
             "1/Pa",
@@ -281,6 +306,13 @@ SMC = ParameterSchema(
             "PID: derivative time T_d (0: no derivative)",
             0.0,
             10.0,
+        ),
+        P(
+            "pid_model_feedforward",
+            False,
+            "",
+            "PID: feed forward (tau dPd/dt + P)/Ps, the sliding mode's model terms, instead of "
+            "Pd/Ps",
         ),
         P(
             "duty_map",
@@ -430,6 +462,18 @@ def gains_from(values: dict) -> SlidingModeGains:
         values["smoothing_factor_per_pa"],
         values["integral_time_s"],
         values["max_step_s"],
+        values["rate_feedforward"],
+    )
+
+
+def paper_gains_from(values: dict) -> PaperSlidingModeGains:
+    return PaperSlidingModeGains(
+        values["supply_pressure_pa"],
+        values["time_constant_s"],
+        values["switching_gain"],
+        values["paper_smoothing_factor"],
+        values["paper_pressure_unit_pa"],
+        values["max_step_s"],
     )
 
 
@@ -440,15 +484,23 @@ def pid_gains_from(values: dict) -> PidGains:
         values["pid_integral_time_s"],
         values["pid_derivative_time_s"],
         values["max_step_s"],
+        values["pid_model_feedforward"],
+        values["time_constant_s"],
     )
 
 
 def force_loop_from(values: dict) -> MuscleForceLoop:
     """Return the muscle's force loop as the smc node's parameters configure it.
 
-    PID gains for control_law pid.
+    The gains of its control_law (open_loop takes sliding mode's: its law is never run).
     """
-    gains = pid_gains_from(values) if values["control_law"] == "pid" else gains_from(values)
+    law = values["control_law"]
+    if law == "pid":
+        gains = pid_gains_from(values)
+    elif law == "paper_sliding_mode":
+        gains = paper_gains_from(values)
+    else:
+        gains = gains_from(values)
     return MuscleForceLoop(
         gains, geometry_from(values), values["duty_map"], valve_timing_from(values)
     )

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from pam_joint_control.core.force_loop import MuscleForceLoop
 from pam_joint_control.core.muscle import MuscleGeometry
+from pam_joint_control.core.paper_sliding_mode import PaperSlidingModeForceController
 from pam_joint_control.core.pid import PidForceController, PidGains
 from pam_joint_control.core.setpoints import MuscleTarget
 from pam_joint_control.core.sliding_mode import SlidingModeForceController
@@ -66,3 +67,24 @@ def test_control_law_parameter_selects_the_law():
     assert isinstance(loop.law, PidForceController)
     assert loop.law.gains.proportional_gain_per_pa == values["pid_proportional_gain_per_pa"]
     assert SMC.check("control_law", "bang_bang")
+
+
+def test_model_feedforward_is_the_sliding_modes_model_terms():
+    # u = (tau dPd/dt + P)/Ps + Kp e: (0.1 * 20e3 + 140e3)/400e3 + 1e-5 * (10 N / 0.01 N/Pa)
+    #   = 0.355 + 0.01 = 0.365; with the static feed-forward it is Pd/Ps + Kp e = 0.385.
+    gains = PidGains(proportional_gain_per_pa=1e-5, integral_time_s=0.0)
+    step = (0.0, 150e3 * PHI, 150e3, 20e3, PHI, 140e3, 150e3 * PHI - 10.0)  # 10 N short
+    model = PidForceController(gains._replace(model_feedforward=True, time_constant_s=0.1))
+    static = PidForceController(gains)
+    assert model.update(*step).control_input == pytest.approx(0.365, rel=1e-12)
+    assert static.update(*step).control_input == pytest.approx(0.385, rel=1e-12)
+
+
+def test_control_law_parameter_selects_every_law():
+    values = SMC.defaults()
+    values.update(control_law="paper_sliding_mode", paper_pressure_unit_pa=1.0)
+    loop = force_loop_from(values)
+    assert isinstance(loop.law, PaperSlidingModeForceController)
+    assert loop.law.gains.paper_pressure_unit_pa == 1.0
+    values.update(control_law="pid", pid_model_feedforward=True)
+    assert force_loop_from(values).law.gains.model_feedforward

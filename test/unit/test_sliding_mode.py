@@ -112,3 +112,12 @@ def test_force_loop_outputs_are_safe_for_any_finite_input(
     assert 0.0 <= command.inlet_duty <= 1.0 and 0.0 <= command.exhaust_duty <= 1.0
     assert command.inlet_duty == 0.0 or command.exhaust_duty == 0.0
     assert math.isfinite(command.law.control_input)
+
+
+def test_without_the_rate_feedforward_u_eq_loses_exactly_tau_rate_over_ps():
+    # The by-hand case above without dPd/dt: u_eq = 0.25e-6 * (1.4e6 + 200e3) = 0.4, and the
+    # switching term is unchanged: 0.4 + 0.1 tanh(1) = 0.4761594.
+    law = SlidingModeForceController(GAINS._replace(rate_feedforward=False))
+    out = law.update(0.0, PHI * 150e3, 150e3, 20e3, PHI, 140e3, PHI * 140e3)
+    assert out.equivalent_input == pytest.approx(0.4, rel=1e-12)
+    assert out.control_input == pytest.approx(0.4 + 0.1 * math.tanh(1.0), rel=1e-12)
