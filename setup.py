@@ -16,7 +16,9 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "numba", "rosbags", "matplotlib", "tqdm"],
+    install_requires=[
+        "setuptools", "numpy", "numba", "rosbags", "matplotlib", "tqdm", "joblib"
+    ],
     extras_require={"test": ["pytest", "hypothesis", "mcap", "mcap-ros2-support"]},
     zip_safe=True,
     maintainer="pam_joint maintainers",

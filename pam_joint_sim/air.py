@@ -407,6 +407,34 @@ def gas_mass(pressure_pa: float, volume_m3: float, temperature_k: float) -> floa
     return pressure_pa * volume_m3 / (GAS_CONSTANT_AIR_J_PER_KG_K * temperature_k)
 
 
+# ISO 8778's standard reference atmosphere (ANR), in which pneumatic flows and air consumption are
+# stated: 20 degC (293.15 K), 100 kPa absolute. Of dry air (R = 287.05 J/(kg K)):
+# rho_N = 100e3 / (287.05 * 293.15) = 1.18837 kg/m^3.
+NORMAL_PRESSURE_PA = 100e3
+NORMAL_TEMPERATURE_K = 293.15
+NORMAL_GAS_CONSTANT_J_PER_KG_K = 287.05
+NORMAL_DENSITY_KG_PER_M3 = NORMAL_PRESSURE_PA / (
+    NORMAL_GAS_CONSTANT_J_PER_KG_K * NORMAL_TEMPERATURE_K
+)
+
+
+def normal_litres(mass_kg: float) -> float:
+    """Return the volume [NL] a mass of air [kg] takes at ISO 8778's standard reference atmosphere.
+
+    That is 20 degC and 100 kPa absolute; of dry air, rho_N = 100e3 / (287.05 * 293.15)
+    = 1.18837 kg/m^3, so 1 NL is 1.18837e-3 kg (1 g is 0.8415 NL). ISO 8778 also states a
+    relative humidity of 65 %, with which its density is ISO 6358's 1.185 kg/m^3
+    (ISO_REFERENCE_DENSITY_KG_PER_M3), 0.3 % lower; the plant's supply is dry air.
+
+    "NL/min", normal litres per minute, is therefore a mass flow written as a volume flow: the
+    litres per minute the air would fill at the reference atmosphere, whatever pressure it flows
+    at (1 NL/min = 1.98062e-5 kg/s). Other references give other "normal" litres: DIN 1343's
+    0 degC and 101.325 kPa (1.2923 kg/m^3 dry) makes the same mass 8 % fewer of them, so a
+    datasheet's figure needs its reference.
+    """
+    return mass_kg / NORMAL_DENSITY_KG_PER_M3 * 1e3
+
+
 def air_constant_fields(air: AirParameters, supply_gauge_pa: float) -> dict:
     """Return the fields chamber_rates and supply_pipe_rates read besides the braid's.
 

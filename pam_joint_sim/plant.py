@@ -6,7 +6,9 @@ sensor noise, encoder quantization) so model mismatch can be studied.
 
 Joint: J theta'' = r (F1 - F2) - c theta' - k_load (theta - theta_rest)
                    - T_offset - m g l sin(theta) + T_end_stops,
-integrated with classic RK4 at ``joint_substeps`` per control period using the
+or, on the test rig (RigParameters), J theta'' = r (F1 - F2) + T_rig + T_end_stops, the joint
+driven by a stiff position source instead of its spring load (rig_torque); integrated with classic
+RK4 at ``joint_substeps`` per control period using the
 exact pressure trajectory inside the period. In the ideal model (plant_model ideal) the joint
 does not feed back on the pressures (eq 4 neglects the volume change), so the pressure is exact
 and only the joint carries an integration error of RK4 order. The physical model (air.py)
@@ -101,6 +103,60 @@ class LoadParameters(NamedTuple):
     locked_angle_rad: float = 0.0
 
 
+# The test rig's commanded motion (RigParameters.motion), by its integer code in the constants:
+# off: the joint drives its load (LoadParameters); sine and steps: a position-controlled motor
+# moves it (rig_command_angle).
+RIG_MOTIONS = ("off", "sine", "steps")
+RIG_OFF, RIG_SINE, RIG_STEPS = 0, 1, 2
+# The longest RK4 step the rig's servo may take, as h |lambda| of its fastest mode (rig_check):
+# RK4's error per step on that mode is about (h |lambda|)^5 / 120, 2.6e-4 at 0.5.
+RIG_MAX_STEP_PHASE = 0.5
+
+
+class RigParameters(NamedTuple):
+    """A test rig that imposes the joint angle, to measure the joint's dynamic stiffness.
+
+    The joint is disconnected from its spring load (the spring, viscous friction, offset and
+    gravity of LoadParameters drop out; its end stops stay) and coupled to a position-controlled
+    motor, a stiff spring-damper to a commanded angle (rig_torque):
+
+        T_rig = K_rig (theta_cmd - theta) + D_rig (theta_cmd' - theta').
+
+    The damper acts on the velocity relative to the command's (the servo's velocity feed-forward):
+    damping to ground, -D_rig theta', would make the joint lag its command by D_rig / K_rig = 1 ms,
+    2 pi f x 1 ms of phase (3.6 degrees at 10 Hz; the stiffness, torque against the measured
+    angle, would not see it, a command-referenced one would); this way the joint is off its
+    command only by the torque it meets, theta_cmd - theta =
+    (J theta'' - r (F1 - F2)) / K_rig, less D_rig / K_rig times that difference's rate.
+
+    Defaults: K_rig = 2e4 N m/rad, 1000 times the load spring; with the 0.01 kg m^2 inertia the
+    servo's natural frequency is sqrt(K_rig / J) = 1414 rad/s (225 Hz), and D_rig = 20 N m s/rad
+    gives a damping ratio D_rig / (2 sqrt(K_rig J)) = 0.707, poles at -1000 +- 1000j 1/s. The
+    RK4 steps see h |lambda| = 0.18 (physical, 0.125 ms) and 0.35 (ideal, 1 ms / 4 substeps),
+    below RIG_MAX_STEP_PHASE; the muscles' stiffness (tens of N m/rad) moves them by 0.05 %.
+
+    motion: off (the load of LoadParameters), sine: theta_cmd = center + amplitude
+    sin(2 pi frequency t), steps: a square wave from center to center + step and back, period
+    step_period_s, the first step up at half a period. The command is sampled at each control
+    period's ends and followed linearly between them (a first-order hold, as a servo drive
+    interpolates its setpoints): a step becomes a ramp over the control period that reaches its
+    new level at the edge, and a sine's chords lie inside it by |theta_cmd''| dt^2 / 12 on average
+    (4e-6 rad at 5 Hz and 0.05 rad), which the servo follows. The fed-forward rate puts a zero at
+    -K_rig / D_rig in the servo's response, so a step overshoots by 19 % (not the 4 % of damping to
+    ground) and settles within 15 ms. With the rig on, the joint starts at the command
+    (initial_angle_rad is not used) at the command's rate.
+    """
+
+    motion: str = "off"  # RIG_MOTIONS
+    stiffness_nm_per_rad: float = 2e4
+    damping_nm_s_per_rad: float = 20.0
+    center_rad: float = 0.0
+    amplitude_rad: float = 0.02
+    frequency_hz: float = 1.0
+    step_rad: float = 0.02
+    step_period_s: float = 1.0
+
+
 class SensorParameters(NamedTuple):
     """Encoder, pressure sensors and load cells; noise is Gaussian, seeded.
 
@@ -141,6 +197,7 @@ class PlantParameters:
     air: AirParameters = field(default_factory=AirParameters)  # the physical model's air path
     braid: BraidParameters = field(default_factory=BraidParameters)  # and its muscles' force
     air_substep_s: float = 1.25e-4  # its RK4 step, at most
+    rig: RigParameters = field(default_factory=RigParameters)  # the test rig (off: the load)
 
 
 def effective_valve_delays(params: PlantParameters) -> tuple:
@@ -193,6 +250,91 @@ def _check_air_volume(params: PlantParameters) -> None:
             )
 
 
+def rig_step_s(params: PlantParameters) -> float:
+    """Return the longest RK4 step the joint takes [s].
+
+    air_substep_s in the physical model, the control period over joint_substeps in the ideal one.
+    """
+    if params.model == "physical":
+        return float(params.air_substep_s)
+    return params.control_period_s / params.joint_substeps
+
+
+def rig_fastest_rate(params: PlantParameters) -> float:
+    """Return |lambda| of the rig servo's fastest mode [1/s]: a root of J s^2 + D s + K.
+
+    sqrt(K / J) when underdamped (1414 1/s at the defaults), (D + sqrt(D^2 - 4 J K)) / (2 J) when
+    not. The muscles' own stiffness is left out (it is about a thousandth of K_rig).
+    """
+    rig, inertia = params.rig, params.load.inertia_kg_m2
+    discriminant = rig.damping_nm_s_per_rad**2 - 4.0 * inertia * rig.stiffness_nm_per_rad
+    if discriminant < 0.0:
+        return math.sqrt(rig.stiffness_nm_per_rad / inertia)
+    return (rig.damping_nm_s_per_rad + math.sqrt(discriminant)) / (2.0 * inertia)
+
+
+def rig_check(params: PlantParameters) -> None:
+    """Raise ValueError, with a one-line reason, unless the test rig's settings make sense.
+
+    The rig excludes a locked joint; its command must stay inside the end stops (which the air
+    volume check assumes, and against which the rig would only fight); its servo must be one
+    the RK4 step follows (RIG_MAX_STEP_PHASE).
+    """
+    rig, load = params.rig, params.load
+    if rig.motion not in RIG_MOTIONS:
+        raise ValueError(f"plant: rig motion {rig.motion!r} not in {RIG_MOTIONS}")
+    if rig.motion == "off":
+        return
+    if load.locked:
+        raise ValueError(
+            f"plant: rig_motion {rig.motion} and joint_locked exclude each other (a locked joint "
+            "cannot follow the rig's motor): unlock the joint or set rig_motion off"
+        )
+    if not (rig.stiffness_nm_per_rad > 0.0 and rig.damping_nm_s_per_rad >= 0.0):
+        raise ValueError(
+            f"plant: the rig needs a stiffness > 0 and a damping >= 0, not "
+            f"{rig.stiffness_nm_per_rad:g} N m/rad and {rig.damping_nm_s_per_rad:g} N m s/rad"
+        )
+    if rig.motion == "sine":
+        if not rig.frequency_hz >= 0.0:
+            raise ValueError(f"plant: rig frequency {rig.frequency_hz:g} Hz must be >= 0")
+        low = rig.center_rad - abs(rig.amplitude_rad)
+        high = rig.center_rad + abs(rig.amplitude_rad)
+    else:
+        if not round(rig.step_period_s * 1e9) >= 2:
+            raise ValueError(f"plant: rig step period {rig.step_period_s:g} s must be > 0")
+        low = min(rig.center_rad, rig.center_rad + rig.step_rad)
+        high = max(rig.center_rad, rig.center_rad + rig.step_rad)
+    if low < load.lower_limit_rad or high > load.upper_limit_rad:
+        raise ValueError(
+            f"plant: the rig's command spans [{low:g}, {high:g}] rad, outside the end stops "
+            f"[{load.lower_limit_rad:g}, {load.upper_limit_rad:g}] rad"
+        )
+    phase = rig_step_s(params) * rig_fastest_rate(params)
+    if phase > RIG_MAX_STEP_PHASE:
+        raise ValueError(
+            f"plant: the rig's servo is too fast for the RK4 step (h |lambda| = {phase:.3g} > "
+            f"{RIG_MAX_STEP_PHASE:g}): lower rig_stiffness_nm_per_rad or shorten the step"
+        )
+
+
+def rig_constant_fields(rig: RigParameters) -> dict:
+    """Return the rig's constants: its motion as an integer code (RIG_OFF ...) and its numbers.
+
+    The step period in integer nanoseconds (rig_step_period_ns), on the plant's clock.
+    """
+    return {
+        "rig_motion": int(RIG_MOTIONS.index(rig.motion)),
+        "rig_stiffness_nm_per_rad": float(rig.stiffness_nm_per_rad),
+        "rig_damping_nm_s_per_rad": float(rig.damping_nm_s_per_rad),
+        "rig_center_rad": float(rig.center_rad),
+        "rig_amplitude_rad": float(rig.amplitude_rad),
+        "rig_frequency_hz": float(rig.frequency_hz),
+        "rig_step_rad": float(rig.step_rad),
+        "rig_step_period_ns": max(int(round(rig.step_period_s * 1e9)), 1),
+    }
+
+
 def sensor_lag_weight(time_constant_s: float, period_s: float) -> float:
     """Return 1 - exp(-period / tau), the weight of one sample in a first-order lag (read_sensors).
 
@@ -210,10 +352,11 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
     It holds the pneumatics' constants (pneumatics_constant_fields), the geometry's and the load's
     fields under their own names, the sensor deviations and lag weights (sensor_lag_weight), and
     the clock: step_ns (control period) and pwm_period_ns [ns], joint_substeps, control_period_s,
-    encoder_resolution_rad.
+    encoder_resolution_rad; and the test rig's (rig_constant_fields, checked by rig_check).
     """
     if params.model not in PLANT_MODELS:
         raise ValueError(f"plant model {params.model!r} not in {PLANT_MODELS}")
+    rig_check(params)
     sensors = params.sensors
     pneumatics = pneumatics_constant_fields(
         params.supply_pressure_pa,
@@ -252,6 +395,7 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
         scalar_fields(params.load),
         sensing_and_clock,
         physical,
+        rig_constant_fields(params.rig),
     )
 
 
@@ -263,7 +407,13 @@ def plant_constants(params: PlantParameters) -> np.ndarray:
 #   both_open_steps: periods in which both valves of a muscle were physically open;
 #   max_pressure_pa: the highest pressure so far [Pa];
 #   sensed_pressures_pa, sensed_forces_n: [2]: each pressure sensor's and load cell's lagged
-#   output before noise (read_sensors; the physical model only) [Pa], [N].
+#   output before noise (read_sensors; the physical model only) [Pa], [N];
+#   rig_command: [2]: the test rig's commanded angle now [rad] and its rate over the control
+#   period being advanced [rad/s] (plant_step writes it; zero with the rig off);
+#   supply_air_kg: the air drawn from the supply so far, net of any backflow [kg] (the physical
+#   model; NaN in the ideal one, whose eq 4 has no mass);
+#   and, from the pneumatics, valve_switchings: int64[4]: the physical transitions of inlet 1,
+#   exhaust 1, inlet 2, exhaust 2 so far, opening or closing (pop_transition).
 def plant_state_dtype(params: PlantParameters) -> np.dtype:
     """Return the plant state layout (PLANT_STATE_FIELDS, below) and the pneumatics' buffers.
 
@@ -290,6 +440,8 @@ PLANT_STATE_FIELDS = [
     ("supply_pipe", np.float64, (2 * SUPPLY_PIPE_SEGMENTS,)),
     ("sensed_pressures_pa", np.float64, (2,)),
     ("sensed_forces_n", np.float64, (2,)),
+    ("rig_command", np.float64, (2,)),
+    ("supply_air_kg", np.float64),
 ]
 ANGLE, VELOCITY, ENCODER_ANGLE = 0, 1, 2
 TIME, NEXT_PWM = 0, 1
@@ -310,6 +462,9 @@ class TrueState(NamedTuple):
     # -dT/dtheta with the valves closed, the gas masses fixed (the physical model's air spring,
     # which eq 3 and eq 6 leave out); the ideal model's air does not feel the volume: eq 6.
     closed_valve_stiffness_nm_per_rad: float
+    # Physical valve transitions so far, either way: (inlet 1, exhaust 1, inlet 2, exhaust 2).
+    valve_switchings: tuple
+    supply_air_kg: float  # the air drawn from the supply so far [kg]; NaN in the ideal model
 
 
 class SensorReadings(NamedTuple):
@@ -379,15 +534,71 @@ def external_torque(load, angle: float, velocity: float) -> float:
         - load.offset_torque_nm
         - load.gravity_torque_nm * math.sin(angle)
     )
+    return torque + end_stop_torque(load, angle, velocity)
+
+
+@kernel
+def end_stop_torque(load, angle: float, velocity: float) -> float:
+    """Return the end stops' torque on the joint [N m]: 0 between them.
+
+    A spring beyond each limit, and a damper that only resists going further in.
+    """
     if angle > load.upper_limit_rad:
-        torque -= load.end_stop_stiffness_nm_per_rad * (
-            angle - load.upper_limit_rad
-        ) + load.end_stop_damping_nm_s_per_rad * max(velocity, 0.0)
-    elif angle < load.lower_limit_rad:
-        torque -= load.end_stop_stiffness_nm_per_rad * (
-            angle - load.lower_limit_rad
-        ) + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0)
-    return torque
+        return -(
+            load.end_stop_stiffness_nm_per_rad * (angle - load.upper_limit_rad)
+            + load.end_stop_damping_nm_s_per_rad * max(velocity, 0.0)
+        )
+    if angle < load.lower_limit_rad:
+        return -(
+            load.end_stop_stiffness_nm_per_rad * (angle - load.lower_limit_rad)
+            + load.end_stop_damping_nm_s_per_rad * min(velocity, 0.0)
+        )
+    return 0.0
+
+
+@kernel
+def rig_command_angle(constants, time_ns) -> float:
+    """Return the test rig's commanded angle at ``time_ns`` [rad] (RigParameters); NaN when off.
+
+    ``constants``: the plant's record element. Steps: up from the second half of each period on
+    (at half a period first), on the integer-nanosecond clock so that an edge on the control
+    grid is not split by rounding.
+    """
+    c = constants
+    if c.rig_motion == RIG_SINE:
+        phase = 2.0 * math.pi * c.rig_frequency_hz * (time_ns * 1e-9)
+        return c.rig_center_rad + c.rig_amplitude_rad * math.sin(phase)
+    if c.rig_motion == RIG_STEPS:
+        if 2 * (time_ns % c.rig_step_period_ns) >= c.rig_step_period_ns:
+            return c.rig_center_rad + c.rig_step_rad
+        return c.rig_center_rad
+    return math.nan
+
+
+@kernel
+def rig_torque(
+    constants, angle: float, velocity: float, command_rad: float, command_rate: float
+) -> float:
+    """Return the rig's torque on the joint [N m]: K_rig (cmd - theta) + D_rig (cmd' - theta')."""
+    return constants.rig_stiffness_nm_per_rad * (
+        command_rad - angle
+    ) + constants.rig_damping_nm_s_per_rad * (command_rate - velocity)
+
+
+@kernel
+def load_torque(
+    constants, angle: float, velocity: float, command_rad: float, command_rate: float
+) -> float:
+    """Return what drives the joint besides its muscles [N m].
+
+    The load (external_torque), or on the test rig the rig's motor (rig_torque) and the end stops;
+    ``command_rad``, ``command_rate``: the rig's command now and its rate (unused when off).
+    """
+    if constants.rig_motion == RIG_OFF:
+        return external_torque(constants, angle, velocity)
+    return rig_torque(constants, angle, velocity, command_rad, command_rate) + end_stop_torque(
+        constants, angle, velocity
+    )
 
 
 @kernel
@@ -397,10 +608,13 @@ def joint_acceleration(
     extensor_pressure_pa: float,
     angle: float,
     velocity: float,
+    command_rad: float,
+    command_rate: float,
 ) -> float:
-    """Return J theta'' from eq 1 and 5 and the load [rad/s^2].
+    """Return theta'' from eq 1 and 5 and the load, or the rig (load_torque) [rad/s^2].
 
-    ``constants``: the plant's record element, which has the geometry's and the load's fields.
+    ``constants``: the plant's record element, which has the geometry's, the load's and the
+    rig's fields; ``command_rad``, ``command_rate``: the rig's command now (unused when off).
     """
     length_1, length_2 = muscle_lengths(angle, constants)
     torque = joint_torque(
@@ -408,7 +622,8 @@ def joint_acceleration(
         muscle_force(extensor_pressure_pa, length_2, constants),
         constants,
     )
-    return (torque + external_torque(constants, angle, velocity)) / constants.inertia_kg_m2
+    drive = load_torque(constants, angle, velocity, command_rad, command_rate)
+    return (torque + drive) / constants.inertia_kg_m2
 
 
 @kernel
@@ -416,9 +631,11 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
     """Integrate the joint with classic RK4 over [start_s, end_s] in joint_substeps steps.
 
     It runs on the exact pressures of the interval, each stage time's pressures looked up once (RK4
-    asks for t + h/2 twice).
+    asks for t + h/2 twice), and on the rig's command, which moves from rig_command's angle at
+    ``start_s`` at its rate.
     """
     pneumatics, joint, c = state, state[0].joint, constants[0]
+    command, rate = state[0].rig_command[0], state[0].rig_command[1]
     substeps = c.joint_substeps
     h = (end_s - start_s) / substeps
     angle, velocity = joint[ANGLE], joint[VELOCITY]
@@ -430,13 +647,16 @@ def integrate_joint(state, constants, start_s: float, end_s: float) -> None:
             pressure_at(pneumatics, 1, t + 0.5 * h),
         )
         p1_end, p2_end = pressure_at(pneumatics, 0, t + h), pressure_at(pneumatics, 1, t + h)
-        k1v, k1a = velocity, joint_acceleration(c, p1_start, p2_start, angle, velocity)
+        cmd_start = command + rate * (i * h)
+        cmd_mid, cmd_end = cmd_start + rate * (0.5 * h), cmd_start + rate * h
+        k1v = velocity
+        k1a = joint_acceleration(c, p1_start, p2_start, angle, velocity, cmd_start, rate)
         k2v = velocity + 0.5 * h * k1a
-        k2a = joint_acceleration(c, p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v)
+        k2a = joint_acceleration(c, p1_mid, p2_mid, angle + 0.5 * h * k1v, k2v, cmd_mid, rate)
         k3v = velocity + 0.5 * h * k2a
-        k3a = joint_acceleration(c, p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v)
+        k3a = joint_acceleration(c, p1_mid, p2_mid, angle + 0.5 * h * k2v, k3v, cmd_mid, rate)
         k4v = velocity + h * k3a
-        k4a = joint_acceleration(c, p1_end, p2_end, angle + h * k3v, k4v)
+        k4a = joint_acceleration(c, p1_end, p2_end, angle + h * k3v, k4v, cmd_end, rate)
         angle += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         velocity += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
     joint[ANGLE], joint[VELOCITY] = angle, velocity
@@ -451,10 +671,13 @@ def physical_joint_acceleration(
     friction_2: float,
     angle,
     velocity,
+    command_rad,
+    command_rate,
 ) -> float:
     """Return theta'' of the physical plant [rad/s^2]: its muscles' tensions (braid.py), the load.
 
-    ``constants``: the plant's record element; gauge pressures [Pa], friction states z.
+    ``constants``: the plant's record element; gauge pressures [Pa], friction states z; the rig's
+    command and its rate (load_torque; unused when off).
     """
     length_1, length_2 = muscle_lengths(angle, constants)
     torque = joint_torque(
@@ -462,25 +685,39 @@ def physical_joint_acceleration(
         braid_tension(gauge_2, length_2, friction_2, constants),
         constants,
     )
-    return (torque + external_torque(constants, angle, velocity)) / constants.inertia_kg_m2
+    drive = load_torque(constants, angle, velocity, command_rad, command_rate)
+    return (torque + drive) / constants.inertia_kg_m2
 
 
 # The physical plant's state vector: angle [rad], velocity [rad/s], then per muscle its absolute
 # pressure [Pa], gas mass [kg] and braid friction state z, then the supply pipe from PIPE: its
 # lumps' absolute pressures [Pa] and the mass flows into them [kg/s] (air.supply_pipe_rates).
+# That is COUPLED_STATES, what the references integrate (bench/plant_reference.py). The plant's
+# own vector has PLANT_VECTOR_STATES: after those, the rig's commanded angle [rad] (its rate the
+# next entry), its rate [rad/s] (constant over the control period: the command is piecewise
+# linear), and the air drawn from the supply so far [kg] (its rate the flow out of the supply),
+# none of which feeds back on the first COUPLED_STATES unless the rig is on.
 PIPE = 8
 COUPLED_STATES = PIPE + 2 * SUPPLY_PIPE_SEGMENTS
+RIG_ANGLE, RIG_RATE, SUPPLY_AIR = COUPLED_STATES, COUPLED_STATES + 1, COUPLED_STATES + 2
+PLANT_VECTOR_STATES = COUPLED_STATES + 3
 
 
 @kernel
 def coupled_derivatives(constants, x, valves_open, rates) -> None:
-    """Write the rates of the physical plant's state x (COUPLED_STATES) into ``rates``.
+    """Write the rates of the physical plant's state x into ``rates`` (as long as x).
 
-    ``valves_open``: (inlet 1, exhaust 1, inlet 2, exhaust 2). The muscles' lengths, and so their
-    volumes, follow the joint; a locked joint does not move. Both inlets draw on the supply pipe's
-    last lump (the supply itself when the pipe has no length).
+    ``x``: COUPLED_STATES entries, or PLANT_VECTOR_STATES with the rig's command and the supply's
+    draw (which a plant on the rig needs); ``valves_open``: (inlet 1, exhaust 1, inlet 2,
+    exhaust 2). The muscles' lengths, and so their volumes, follow the joint; a locked joint does
+    not move. Both inlets draw on the supply pipe's last lump (the supply itself when the pipe
+    has no length).
     """
     c = constants[0]
+    extended = x.shape[0] >= PLANT_VECTOR_STATES
+    on_rig = c.rig_motion != RIG_OFF
+    if on_rig and not extended:
+        raise ValueError("plant: on the test rig the state vector holds the rig's command")
     angle, velocity = x[0], x[1]
     length_1, length_2 = muscle_lengths(angle, c)
     contraction_1 = c.pulley_radius_m * velocity  # L1 = L0 - r theta, L2 = L0 + r theta
@@ -502,19 +739,25 @@ def coupled_derivatives(constants, x, valves_open, rates) -> None:
     else:
         for i in range(PIPE, COUPLED_STATES):
             rates[i] = 0.0
+    command, command_rate = 0.0, 0.0
+    if extended:
+        command, command_rate = x[RIG_ANGLE], x[RIG_RATE]
+        rates[RIG_ANGLE], rates[RIG_RATE] = command_rate, 0.0
+        # What leaves the supply: into the pipe's first lump, or straight into the inlets.
+        rates[SUPPLY_AIR] = x[PIPE + SUPPLY_PIPE_SEGMENTS] if piped else drawn_1 + drawn_2
     if c.locked:
         rates[0], rates[1] = 0.0, 0.0
         return
     atmosphere = c.atmosphere_pa
     rates[0] = velocity
     rates[1] = physical_joint_acceleration(
-        c, x[2] - atmosphere, x[4], x[5] - atmosphere, x[7], angle, velocity
+        c, x[2] - atmosphere, x[4], x[5] - atmosphere, x[7], angle, velocity, command, command_rate
     )
 
 
 def coupled_rates(constants, x, valves_open) -> np.ndarray:
-    """Return coupled_derivatives' rates as a new array (for references and tests)."""
-    rates = np.empty(COUPLED_STATES)
+    """Return coupled_derivatives' rates as a new array as long as x (for references and tests)."""
+    rates = np.empty(len(x))
     coupled_derivatives(constants, np.asarray(x, dtype=np.float64), tuple(valves_open), rates)
     return rates
 
@@ -568,7 +811,10 @@ def rk4_step(constants, x, h: float, valves, work) -> None:
 
 @kernel
 def physical_state(state, constants, x) -> None:
-    """Copy the plant state record's physical part into the vector x (COUPLED_STATES)."""
+    """Copy the plant state record's physical part into the vector x (as much as it holds).
+
+    COUPLED_STATES entries, or PLANT_VECTOR_STATES with the rig's command and the supply's draw.
+    """
     s, atmosphere = state[0], constants[0].atmosphere_pa
     x[0], x[1] = s.joint[ANGLE], s.joint[VELOCITY]
     for muscle in range(2):
@@ -578,11 +824,14 @@ def physical_state(state, constants, x) -> None:
     for j in range(SUPPLY_PIPE_SEGMENTS):
         x[PIPE + j] = s.supply_pipe[j] + atmosphere
         x[PIPE + SUPPLY_PIPE_SEGMENTS + j] = s.supply_pipe[SUPPLY_PIPE_SEGMENTS + j]
+    if x.shape[0] >= PLANT_VECTOR_STATES:
+        x[RIG_ANGLE], x[RIG_RATE] = s.rig_command[0], s.rig_command[1]
+        x[SUPPLY_AIR] = s.supply_air_kg
 
 
 @kernel
 def store_physical_state(state, constants, x) -> None:
-    """Copy the vector x (COUPLED_STATES) back into the plant state record."""
+    """Copy the vector x (as physical_state fills it) back into the plant state record."""
     s, atmosphere = state[0], constants[0].atmosphere_pa
     s.joint[ANGLE], s.joint[VELOCITY] = x[0], x[1]
     for muscle in range(2):
@@ -592,14 +841,18 @@ def store_physical_state(state, constants, x) -> None:
     for j in range(SUPPLY_PIPE_SEGMENTS):
         s.supply_pipe[j] = x[PIPE + j] - atmosphere
         s.supply_pipe[SUPPLY_PIPE_SEGMENTS + j] = x[PIPE + SUPPLY_PIPE_SEGMENTS + j]
+    if x.shape[0] >= PLANT_VECTOR_STATES:
+        s.rig_command[0] = x[RIG_ANGLE]
+        s.supply_air_kg = x[SUPPLY_AIR]
 
 
 @kernel
 def integrate_coupled(state, constants, start_s: float, end_s: float) -> None:
     """Integrate joint, air and supply pipe of the physical plant over [start_s, end_s].
 
-    The valves stay fixed. Classic RK4 in equal steps of at most air_substep_s; the highest gauge
-    pressure is noted at every step.
+    The valves stay fixed. Classic RK4 in equal steps of at most air_substep_s, on the plant's
+    whole vector (PLANT_VECTOR_STATES: the rig's command and the supply's draw with the rest); the
+    highest gauge pressure is noted at every step.
     """
     s, c = state[0], constants[0]
     for muscle in range(2):
@@ -614,8 +867,8 @@ def integrate_coupled(state, constants, start_s: float, end_s: float) -> None:
     steps = max(1, int(math.ceil((end_s - start_s) / c.air_substep_s - 1e-9)))
     h = (end_s - start_s) / steps
     atmosphere = c.atmosphere_pa
-    x = np.empty(COUPLED_STATES)
-    work = np.empty((5, COUPLED_STATES))
+    x = np.empty(PLANT_VECTOR_STATES)
+    work = np.empty((5, PLANT_VECTOR_STATES))
     physical_state(state, constants, x)
     highest = s.max_pressure_pa
     for _ in range(steps):
@@ -658,11 +911,20 @@ def plant_step(state, constants) -> None:
     """Advance one control period with the duties held.
 
     PWM periods start on an integer-nanosecond grid and latch the duties held at that instant.
-    ``state``: a one-element plant_state_dtype array; ``constants``: the plant_constants record.
+    On the test rig the command is sampled at the period's start and end and followed linearly
+    between them (rig_command). ``state``: a one-element plant_state_dtype array; ``constants``:
+    the plant_constants record.
     """
     s, c = state[0], constants[0]
     clock = s.clock_ns
     start_ns, end_ns = clock[TIME], clock[TIME] + c.step_ns
+    on_rig = c.rig_motion != RIG_OFF
+    command_end = 0.0
+    if on_rig:
+        command_start = rig_command_angle(c, start_ns)
+        command_end = rig_command_angle(c, end_ns)
+        s.rig_command[0] = command_start
+        s.rig_command[1] = (command_end - command_start) / c.control_period_s
     period_s = c.pwm_period_ns * 1e-9
     while clock[NEXT_PWM] < end_ns:
         latch_s = clock[NEXT_PWM] * 1e-9
@@ -695,6 +957,8 @@ def plant_step(state, constants) -> None:
         s.both_open_steps += 1
     if not c.locked and not c.physical:
         integrate_joint(state, constants, start_s, end_s)
+    if on_rig:
+        s.rig_command[0] = command_end  # what the integration reached, but exactly
     clock[TIME] = end_ns
 
 
@@ -755,7 +1019,7 @@ def true_state(state, constants) -> TrueState:
             c,
         )
         closed_valve_stiffness = stiffness
-    fractions = s.valve_open_fractions
+    fractions, switchings = s.valve_open_fractions, s.valve_switchings
     return TrueState(
         s.clock_ns[TIME] * 1e-9,
         angle,
@@ -767,6 +1031,8 @@ def true_state(state, constants) -> TrueState:
         stiffness,
         (fractions[0], fractions[1], fractions[2], fractions[3]),
         closed_valve_stiffness,
+        (switchings[0], switchings[1], switchings[2], switchings[3]),
+        s.supply_air_kg,
     )
 
 
@@ -834,12 +1100,21 @@ def new_plant_state(params: PlantParameters, constants: np.ndarray) -> np.ndarra
     state = records(np.zeros(1, plant_state_dtype(params)))
     load = params.load
     angle = float(load.locked_angle_rad if load.locked else params.initial_angle_rad)
+    velocity = 0.0
+    if params.rig.motion != "off":
+        # On the rig the joint starts at the command, moving with it.
+        c, step_ns = constants[0], int(constants["step_ns"][0])
+        angle = float(rig_command_angle(c, 0))
+        velocity = (float(rig_command_angle(c, step_ns)) - angle) / params.control_period_s
+        state["rig_command"][0] = (angle, velocity)
     state["pressure_pa"][0] = params.initial_pressures_pa
     state["joint"][0] = (
         angle,
-        0.0,
+        velocity,
         encoder_angle(angle, float(constants["encoder_resolution_rad"][0])),
     )
+    # The physical model counts the air it draws from the supply; eq 4 has no mass to count.
+    state["supply_air_kg"][0] = 0.0 if params.model == "physical" else math.nan
     state["max_pressure_pa"][0] = max(params.initial_pressures_pa)
     lengths = muscle_lengths(angle, params.geometry)
     state["gas_mass_kg"][0] = [
@@ -914,6 +1189,26 @@ class JointPlant:
     @property
     def max_pressure_pa(self) -> float:
         return float(self.state["max_pressure_pa"][0])
+
+    @property
+    def valve_switchings(self) -> tuple:
+        """Physical transitions so far, either way: (inlet 1, exhaust 1, inlet 2, exhaust 2)."""
+        return tuple(int(n) for n in self.state["valve_switchings"][0])
+
+    @property
+    def supply_air_kg(self) -> float:
+        """The air drawn from the supply so far, net of backflow [kg]; NaN in the ideal model.
+
+        air.normal_litres converts it to normal litres.
+        """
+        return float(self.state["supply_air_kg"][0])
+
+    @property
+    def rig_command_rad(self) -> float:
+        """The test rig's commanded angle now [rad]; NaN with the rig off."""
+        if self.params.rig.motion == "off":
+            return math.nan
+        return float(self.state["rig_command"][0, 0])
 
     def set_duties(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""

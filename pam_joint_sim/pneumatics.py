@@ -91,6 +91,12 @@ def pneumatics_state_fields(muscles: int, sizes: tuple[int, int]) -> list:
         in time order, always alternating.
     segments: [muscles, segments, 7]: the last advanced interval's segments (START_S...).
     segment_count: int64[muscles].
+    valve_switchings: int64[2 * muscles], per valve (muscle 1 inlet, muscle 1 exhaust, muscle 2
+        inlet, ...; index 2 muscle + valve): every physical transition so far, opening or
+        closing, counted where it happens (pop_transition). A duty of 1 held over PWM periods
+        keeps the valve open throughout (latch_pwm_period commands no edge between them), so
+        it counts one opening, not an edge pair per period; a pulse that the delays swallow
+        (command_valve) never happens and is not counted.
     """
     queue, segments = sizes
     return [
@@ -99,6 +105,7 @@ def pneumatics_state_fields(muscles: int, sizes: tuple[int, int]) -> list:
         ("pending", np.float64, (muscles, 2, queue, 2)),
         ("segments", np.float64, (muscles, segments, 7)),
         ("segment_count", np.int64, (muscles,)),
+        ("valve_switchings", np.int64, (2 * muscles,)),
     ]
 
 
@@ -198,7 +205,9 @@ def latch_pwm_period(
 ) -> None:
     """Command both valves of a muscle for one PWM period starting at ``start_s``.
 
-    Duties are in [0, 1].
+    Duties are in [0, 1]. A duty of 1 opens at the period's start and commands no closing: held
+    over several periods, the valve stays open through them (one opening, no edge pair per
+    period); a duty of 0 commands it closed.
     """
     for valve in range(2):
         duty = inlet_duty if valve == INLET else exhaust_duty
@@ -240,9 +249,17 @@ def _append_segment(
 
 @kernel
 def pop_transition(state, muscle: int, valve: int) -> None:
-    """Make a valve's first pending transition physical."""
-    flags, queue = state[0].valve_flags[muscle, valve], state[0].pending[muscle, valve]
-    flags[PHYSICALLY_OPEN] = 1 if queue[0, 1] == 1.0 else 0
+    """Make a valve's first pending transition physical, and count it (valve_switchings).
+
+    The queue alternates from the physical state (command_valve), so every transition flips the
+    valve; one that would not is not counted.
+    """
+    s = state[0]
+    flags, queue = s.valve_flags[muscle, valve], s.pending[muscle, valve]
+    opens = 1 if queue[0, 1] == 1.0 else 0
+    if opens != flags[PHYSICALLY_OPEN]:
+        s.valve_switchings[2 * muscle + valve] += 1
+    flags[PHYSICALLY_OPEN] = opens
     count = flags[PENDING]
     for k in range(1, count):
         queue[k - 1, 0], queue[k - 1, 1] = queue[k, 0], queue[k, 1]
@@ -370,6 +387,12 @@ class MusclePneumatics:
         command_valve(
             self.state, self.index, valve, float(time_s), bool(want_open), self.constants
         )
+
+    @property
+    def valve_switchings(self) -> tuple:
+        """Return (inlet, exhaust): each valve's physical transitions so far, either way."""
+        counts = self.state["valve_switchings"][0]
+        return int(counts[2 * self.index + INLET]), int(counts[2 * self.index + EXHAUST])
 
     def pending_transitions(self, valve: int) -> list:
         """Return the valve's future physical transitions as (time_s, opens)."""

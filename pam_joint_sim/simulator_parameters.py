@@ -11,10 +11,100 @@ from pam_joint_control.schema.parameters import ParameterSchema
 from pam_joint_control.schema.parameters import ParameterSpec as P
 from pam_joint_sim.air import AirParameters
 from pam_joint_sim.braid import BraidParameters
-from pam_joint_sim.plant import PLANT_MODELS, LoadParameters, PlantParameters, SensorParameters
+from pam_joint_sim.plant import (
+    PLANT_MODELS,
+    RIG_MOTIONS,
+    LoadParameters,
+    PlantParameters,
+    RigParameters,
+    SensorParameters,
+    rig_check,
+)
 
 CLOCK_MODES = ("lockstep", "realtime")
 _SENSORS = SensorParameters()
+
+_RIG = RigParameters()
+# The test rig (plant.RigParameters): a position-controlled motor that imposes the joint angle so
+# that the joint's dynamic stiffness can be measured; off, the joint drives its load.
+_RIG_PARAMETERS = (
+    P(
+        "rig_motion",
+        _RIG.motion,
+        "",
+        "test rig: off (the joint drives its load), sine or steps (a position-controlled motor "
+        "imposes the angle through rig_stiffness_nm_per_rad and rig_damping_nm_s_per_rad; the "
+        "load's spring, friction, offset and gravity drop out, its end stops stay; the joint "
+        "starts at the command, not at initial_angle_rad); not with joint_locked",
+        choices=RIG_MOTIONS,
+        read_only=True,
+    ),
+    P(
+        "rig_stiffness_nm_per_rad",
+        _RIG.stiffness_nm_per_rad,
+        "N m/rad",
+        "test rig: stiffness of the motor's position servo (2e4: natural frequency 225 Hz with "
+        "the 0.01 kg m^2 inertia)",
+        1.0,
+        1e6,
+        read_only=True,
+    ),
+    P(
+        "rig_damping_nm_s_per_rad",
+        _RIG.damping_nm_s_per_rad,
+        "N m s/rad",
+        "test rig: the servo's damping, on the velocity relative to the command's (20: damping "
+        "ratio 0.71 with 2e4 N m/rad and 0.01 kg m^2)",
+        0.0,
+        1e4,
+        read_only=True,
+    ),
+    P(
+        "rig_center_rad",
+        _RIG.center_rad,
+        "rad",
+        "test rig: the command's centre (sine) or low level (steps)",
+        -3.0,
+        3.0,
+        read_only=True,
+    ),
+    P(
+        "rig_amplitude_rad",
+        _RIG.amplitude_rad,
+        "rad",
+        "test rig, sine: amplitude of the commanded angle",
+        0.0,
+        3.0,
+        read_only=True,
+    ),
+    P(
+        "rig_frequency_hz",
+        _RIG.frequency_hz,
+        "Hz",
+        "test rig, sine: frequency of the commanded angle",
+        0.0,
+        1000.0,
+        read_only=True,
+    ),
+    P(
+        "rig_step_rad",
+        _RIG.step_rad,
+        "rad",
+        "test rig, steps: height of the square wave above rig_center_rad",
+        -3.0,
+        3.0,
+        read_only=True,
+    ),
+    P(
+        "rig_step_period_s",
+        _RIG.step_period_s,
+        "s",
+        "test rig, steps: period of the square wave, the first step up at half of it",
+        1e-3,
+        1e4,
+        read_only=True,
+    ),
+)
 
 _AIR = AirParameters()
 # The physical model's air path (plant_model physical), each with its source.
@@ -533,6 +623,7 @@ PLANT_SIMULATOR = ParameterSchema(
         ),
         P("joint_locked", False, "", "clamp the joint (Fig. 6 force experiment)", read_only=True),
         P("locked_angle_rad", 0.0, "rad", "angle of the clamped joint", -3.0, 3.0, read_only=True),
+        *_RIG_PARAMETERS,
         P(
             "encoder_counts_per_rev",
             8000,
@@ -595,7 +686,11 @@ PLANT_SIMULATOR = ParameterSchema(
 
 
 def plant_parameters_from(values: dict) -> PlantParameters:
-    """PlantParameters from resolved simulator parameter values."""
+    """PlantParameters from resolved simulator parameter values.
+
+    Raise ValueError, with the reason, for a test rig that cannot run (plant.rig_check: with the
+    joint locked, say).
+    """
     geometry = MuscleGeometry(
         values["plant_braid_length_m"],
         values["plant_braid_turns"],
@@ -625,7 +720,17 @@ def plant_parameters_from(values: dict) -> PlantParameters:
         values["pressure_sensor_time_constant_s"],
         values["load_cell_time_constant_s"],
     )
-    return PlantParameters(
+    rig = RigParameters(
+        values["rig_motion"],
+        values["rig_stiffness_nm_per_rad"],
+        values["rig_damping_nm_s_per_rad"],
+        values["rig_center_rad"],
+        values["rig_amplitude_rad"],
+        values["rig_frequency_hz"],
+        values["rig_step_rad"],
+        values["rig_step_period_s"],
+    )
+    params = PlantParameters(
         geometry=geometry,
         supply_pressure_pa=values["plant_supply_pressure_pa"],
         fill_time_constant_s=values["plant_fill_time_constant_s"],
@@ -646,4 +751,7 @@ def plant_parameters_from(values: dict) -> PlantParameters:
             **{name: values[f"plant_{name}"] for name in BraidParameters._fields}
         ),
         air_substep_s=values["plant_air_substep_s"],
+        rig=rig,
     )
+    rig_check(params)
+    return params

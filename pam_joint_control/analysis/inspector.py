@@ -13,6 +13,9 @@
                                                eq 1's b, n, L0 and the friction loop from
                                                static calibration runs; FILE: a parameter YAML
                                                the controllers load (--params-file)
+    pam_joint_inspect stiffness BAG [BAG ...] [--start S] [--frequency HZ]
+                                               dynamic stiffness -dT/dtheta of imposed-angle
+                                               sine runs: frequency, |K|, phase, one row a bag
 
 Bad input (not a bag, a bag of another graph, a missing topic) is one line on
 stderr and exit status 2, never a traceback.
@@ -175,6 +178,39 @@ def command_identify(arguments) -> int:
     return 0
 
 
+def command_stiffness(arguments) -> int:
+    from pam_joint_control.analysis.dynamic_stiffness import STIFFNESS_TOPICS, stiffness_from_bag
+
+    rows = []
+    for path in arguments.bags:
+        bag = read_bag(path, STIFFNESS_TOPICS, progress=True)
+        k = stiffness_from_bag(bag, arguments.start, arguments.frequency)
+        rows.append(
+            (
+                path,
+                f"{k.frequency_hz:.4g}",
+                f"{k.magnitude_nm_per_rad:.4g}",
+                f"{k.phase_deg:.2f}",
+                f"{k.storage_nm_per_rad:.4g}",
+                f"{k.loss_nm_per_rad:.4g}",
+                f"{k.angle_amplitude_rad:.4g}",
+                k.periods,
+            )
+        )
+    headers = (
+        "bag",
+        "frequency [Hz]",
+        "|K| [N m/rad]",
+        "phase [deg]",
+        "storage [N m/rad]",
+        "loss [N m/rad]",
+        "angle amplitude [rad]",
+        "periods",
+    )
+    print(format_table(rows, headers))
+    return 0
+
+
 def argument_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pam_joint_inspect",
@@ -226,6 +262,24 @@ def argument_parser() -> argparse.ArgumentParser:
     add_parameter_file_arguments(calibrate)  # the model whose L0 and r give the lengths
     calibrate.add_argument("--write", type=Path, help="parameter YAML to write the fit to")
     calibrate.set_defaults(run=command_calibrate)
+    stiffness = commands.add_parser(
+        "stiffness",
+        help="dynamic stiffness -dT/dtheta (restoring positive) of runs whose joint angle is "
+        "imposed as a sine: encoder angle against the load cells' torque r (F1 - F2)",
+    )
+    stiffness.add_argument("bags", type=Path, nargs="+", metavar="BAG")
+    stiffness.add_argument(
+        "--start",
+        type=float,
+        default=1.0,
+        help="seconds from the first stamp before the fit starts (default 1.0)",
+    )
+    stiffness.add_argument(
+        "--frequency",
+        type=float,
+        help="the imposed frequency [Hz] (default: found from the angle's spectrum)",
+    )
+    stiffness.set_defaults(run=command_stiffness)
     return parser
 
 

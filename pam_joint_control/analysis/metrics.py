@@ -7,6 +7,8 @@ the window).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from pam_joint_control.analysis.identification import sine_component
@@ -105,6 +107,46 @@ def joint_tracking_metrics(time_s, signals: dict, settle_s: float, pwm_period_s:
     return metrics
 
 
+class SineFit(NamedTuple):
+    """Least-squares fit of ``offset + a sin(w t) + b cos(w t)`` to a signal, in its unit.
+
+    ``amplitude`` is a + jb: for A sin(w t + phi) it is A exp(j phi), so the ratio of two of them
+    is gain and phase. ``residual_rms`` is the RMS of what the fit leaves.
+    """
+
+    amplitude: complex
+    offset: float
+    residual_rms: float
+
+
+def sine_fit(time_s, signal, frequency_hz: float) -> SineFit:
+    """Fit offset + sine + cosine at ``frequency_hz`` to ``signal`` (with sine_component).
+
+    The offset and the residual follow from sine_component's coefficients: at the least-squares
+    solution the residual is orthogonal to the constant column, so the offset is the mean of the
+    signal less its fitted sinusoid.
+    """
+    time_s, signal = np.asarray(time_s, dtype=float), np.asarray(signal, dtype=float)
+    amplitude = sine_component(time_s, signal, frequency_hz)
+    phase = 2.0 * np.pi * frequency_hz * time_s
+    remainder = signal - (amplitude.real * np.sin(phase) + amplitude.imag * np.cos(phase))
+    offset = float(np.mean(remainder))
+    residual = remainder - offset
+    return SineFit(amplitude, offset, float(np.sqrt(np.mean(residual * residual))))
+
+
+def complex_gain(time_s, reference, response, frequency_hz: float, mask) -> complex:
+    """Return response / reference of their components at ``frequency_hz`` over ``mask``.
+
+    Unitless when both are in one unit; its angle is negative when the response lags.
+    """
+    t = np.asarray(time_s, dtype=float)[mask]
+    return (
+        sine_fit(t, np.asarray(response, dtype=float)[mask], frequency_hz).amplitude
+        / sine_fit(t, np.asarray(reference, dtype=float)[mask], frequency_hz).amplitude
+    )
+
+
 def tracking_phase_lag(
     time_s, reference, actual, frequency_hz: float, settle_s: float, pwm_period_s: float
 ):
@@ -113,10 +155,7 @@ def tracking_phase_lag(
     Over the metrics window (positive lag: actual comes later).
     """
     mask = evaluation_window(time_s, settle_s, pwm_period_s)
-    t = np.asarray(time_s)[mask]
-    response = sine_component(t, np.asarray(actual)[mask], frequency_hz) / sine_component(
-        t, np.asarray(reference)[mask], frequency_hz
-    )
+    response = complex_gain(time_s, reference, actual, frequency_hz, mask)
     return -float(np.degrees(np.angle(response))), float(abs(response))
 
 
