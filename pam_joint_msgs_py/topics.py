@@ -147,6 +147,14 @@ JOINT_SETPOINT_LAYOUT = _layout(
     ("stiffness_nm_per_rad", "N m/rad"),
     ("stiffness_rate_nm_per_rad_s", "N m/(rad s)"),
 )
+IMPEDANCE_SETPOINT_LAYOUT = _layout(
+    ("angle_rad", "rad"),
+    ("angle_rate_rad_per_s", "rad/s"),
+    ("stiffness_nm_per_rad", "N m/rad"),
+    ("stiffness_rate_nm_per_rad_s", "N m/(rad s)"),
+    ("feedforward_torque_nm", "N m"),
+    ("feedforward_torque_rate_nm_per_s", "N m/s"),
+)
 MUSCLE_FORCE_SETPOINT_LAYOUT = _layout(
     ("force_1_n", "N"),
     ("force_1_rate_n_per_s", "N/s"),
@@ -247,6 +255,16 @@ JOINT_SETPOINT = Topic(
     "torque and stiffness setpoint with rates",
     JOINT_SETPOINT_LAYOUT,
 )
+IMPEDANCE_SETPOINT = Topic(
+    "impedance_setpoint",
+    Float64MultiArray,
+    "std_msgs/msg/Float64MultiArray",
+    "reference_generator (impedance)",
+    "allocator (impedance)",
+    "equilibrium angle, stiffness and feed-forward torque with rates; the allocator commands "
+    "torque S_d (theta_d - theta) + T_ff and stiffness S_d at the measured angle theta",
+    IMPEDANCE_SETPOINT_LAYOUT,
+)
 MUSCLE_FORCE_SETPOINT = Topic(
     "muscle_force_setpoint",
     Float64MultiArray,
@@ -344,6 +362,7 @@ def all_topics() -> list:
         DIAGNOSTICS,
         JOINT_STATES,
         JOINT_SETPOINT,
+        IMPEDANCE_SETPOINT,
         MUSCLE_FORCE_SETPOINT,
         TRUE_STATE,
         PLANT_STATUS,

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pam_joint_control.core.allocator import target_inputs, target_values
+from pam_joint_control.core.allocator import impedance_joint_values, target_inputs, target_values
 from pam_joint_control.core.force_loop import force_loop_update
 from pam_joint_control.core.kernels import kernel
 from pam_joint_control.core.muscle import (
@@ -26,6 +26,7 @@ from pam_joint_control.core.muscle import (
     muscle_stiffness,
 )
 from pam_joint_control.core.setpoint_generator import SetpointGenerator
+from pam_joint_control.core.setpoints import SETPOINT_KIND_IMPEDANCE, SETPOINT_KIND_JOINT
 from pam_joint_control.schema.node_parameters import force_loop_from, geometry_from
 from pam_joint_sim.plant import (
     JointPlant,
@@ -74,7 +75,7 @@ def closed_loop_steps(
     plant_state,
     plant_constants,
     setpoints,
-    joint_setpoint: bool,
+    setpoint_kind: int,
     noise,
     supply_pa: float,
     geometry,
@@ -87,8 +88,10 @@ def closed_loop_steps(
 
     Each sample is recorded into ``time_s`` and ``columns`` (CLOSED_LOOP_COLUMNS by row).
 
-    setpoints[k]: the four setpoint values at sample k (allocator.target_values;
-    ``joint_setpoint`` says which kind); noise[k]: the sensors' four standard normal draws;
+    setpoints[k]: the six setpoint values at sample k (allocator.target_values; ``setpoint_kind``,
+    a setpoints.SETPOINT_KIND_*, says which kind). An impedance setpoint becomes the joint
+    setpoint at the sample's measured angle first, as in the allocator node, and its torque_ref and
+    stiffness_ref are that joint setpoint's. noise[k]: the sensors' four standard normal draws;
     law_states[i]: muscle i's law state; force_loop_constants: both muscles'
     (muscle_controller.force_loop_constants).
     The duties of sample k are held over the period that follows it, then the plant steps.
@@ -99,15 +102,18 @@ def closed_loop_steps(
     for k in range(samples):
         sensors = read_sensors(plant_state, plant_constants, noise[k])
         truth = true_state(plant_state, plant_constants)
+        # A joint setpoint (T_d, dT_d/dt, S_d, dS_d/dt) or the forces; an impedance command becomes
+        # the joint setpoint at the measured angle first, as in the allocator node.
+        kind = setpoint_kind
+        first, second = setpoints[k, 0], setpoints[k, 1]
+        third, fourth = setpoints[k, 2], setpoints[k, 3]
+        if kind == SETPOINT_KIND_IMPEDANCE:
+            first, second, third, fourth = impedance_joint_values(
+                first, second, third, fourth, setpoints[k, 4], setpoints[k, 5], sensors.angle_rad
+            )
+            kind = SETPOINT_KIND_JOINT
         target_1, target_2, projected = target_values(
-            joint_setpoint,
-            setpoints[k, 0],
-            setpoints[k, 1],
-            setpoints[k, 2],
-            setpoints[k, 3],
-            sensors.angle_rad,
-            supply_pa,
-            geometry,
+            kind, first, second, third, fourth, 0.0, 0.0, sensors.angle_rad, supply_pa, geometry
         )
         projected_steps += projected
         commands = (
@@ -141,10 +147,10 @@ def closed_loop_steps(
         lengths = muscle_lengths(sensors.angle_rad, geometry)
         time_s[k] = sensors.time_s
         row = (
-            setpoints[k, 0] if joint_setpoint else 0.0,
+            first if kind == SETPOINT_KIND_JOINT else 0.0,
             truth.torque_nm,
             joint_torque(sensors.forces_n[0], sensors.forces_n[1], geometry),
-            setpoints[k, 2] if joint_setpoint else 0.0,
+            third if kind == SETPOINT_KIND_JOINT else 0.0,
             truth.stiffness_nm_per_rad,
             joint_stiffness(
                 muscle_stiffness(sensors.pressures_pa[0], lengths[0], geometry),
@@ -173,17 +179,16 @@ def closed_loop_steps(
     return projected_steps
 
 
-def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, bool]:
+def setpoint_values(generator: SetpointGenerator, times_s) -> tuple[np.ndarray, int]:
     """Return the setpoints at ``times_s`` as allocator.target_values takes them.
 
-    A tuple (float64[len(times_s), 4] of the setpoints at those times, whether they are joint
-    setpoints).
+    A tuple (float64[len(times_s), 6] of the setpoints at those times, their kind: a
+    setpoints.SETPOINT_KIND_*).
     """
-    values = np.zeros((len(times_s), 4))
-    joint = True
-    for k, t in enumerate(times_s):
-        joint, values[k] = target_inputs(generator.at(t))
-    return values, joint
+    inputs = [target_inputs(generator.at(t)) for t in times_s]
+    # One array of them all: faster than filling its rows one by one.
+    values = np.array([values for _, values in inputs], dtype=float).reshape(len(inputs), 6)
+    return values, inputs[-1][0] if inputs else SETPOINT_KIND_JOINT
 
 
 def run_closed_loop(
@@ -195,8 +200,10 @@ def run_closed_loop(
     """Run the closed loop in the batch loop for ``duration_s``.
 
     ``controller``: the smc nodes' resolved parameters (node_parameters.SMC): law, gains, duty map,
-    valve timing and the controller's model of the muscles, which the allocator shares. ``wall_s``
-    is the loop's own time, setpoints and noise included.
+    valve timing and the controller's model of the muscles, which the allocator shares.
+    ``generator``: mode torque_stiffness, muscle_force or impedance (its torque_ref and
+    stiffness_ref columns: the T_d and S_d allocated at each measured angle). ``wall_s`` is the
+    loop's own time, setpoints and noise included.
     """
     if controller["control_law"] == "open_loop" or generator.mode == "open_loop":
         raise ValueError(
@@ -210,7 +217,7 @@ def run_closed_loop(
     sample_times_s = [
         k * plant.step_ns * 1e-9 for k in range(steps + 1)
     ]  # the plant's clock, exactly
-    setpoints, joint_setpoint = setpoint_values(generator, sample_times_s)
+    setpoints, setpoint_kind = setpoint_values(generator, sample_times_s)
     noise = (
         plant.rng.standard_normal((steps + 1, 4))
         if plant_params.sensors.noise_enabled
@@ -222,7 +229,7 @@ def run_closed_loop(
         plant.state,
         plant.constants,
         setpoints,
-        joint_setpoint,
+        setpoint_kind,
         noise,
         float(controller["supply_pressure_pa"]),
         geometry,

@@ -1,5 +1,8 @@
 """Torque/stiffness to muscle force and pressure targets (paper eq 7-11).
 
+An impedance (equilibrium-point) command becomes such a torque/stiffness setpoint at the measured
+angle first (impedance_joint_values).
+
 Both joint quantities are linear in the two pressures at fixed lengths:
 
     T = r (phi1 P1 - phi2 P2)                 (eq 1, 5)
@@ -20,7 +23,14 @@ from dataclasses import dataclass
 
 from pam_joint_control.core.kernels import kernel
 from pam_joint_control.core.muscle import MuscleGeometry, force_per_pressure, muscle_lengths
-from pam_joint_control.core.setpoints import JointSetpoint, MuscleTarget
+from pam_joint_control.core.setpoints import (
+    SETPOINT_KIND_FORCES,
+    SETPOINT_KIND_IMPEDANCE,
+    SETPOINT_KIND_JOINT,
+    ImpedanceSetpoint,
+    JointSetpoint,
+    MuscleTarget,
+)
 
 _EPS = 1e-12
 # |dPd/dt| is clamped to this many supply pressures per second: far beyond what any valve can do
@@ -293,76 +303,158 @@ def muscle_force_targets(
 
 
 @kernel
+def impedance_joint_values(
+    angle_rad: float,
+    angle_rate_rad_per_s: float,
+    stiffness_nm_per_rad: float,
+    stiffness_rate_nm_per_rad_s: float,
+    feedforward_torque_nm: float,
+    feedforward_torque_rate_nm_per_s: float,
+    joint_angle_rad: float,
+):
+    """Return the joint setpoint of an impedance command at the measured angle theta.
+
+    The joint is to be a spring of stiffness S_d about the equilibrium angle theta_d, plus the
+    feed-forward torque T_ff:
+
+        T_d = S_d (theta_d - theta) + T_ff
+        dT_d/dt = dS_d/dt (theta_d - theta) + S_d dtheta_d/dt + dT_ff/dt
+
+    and S_d is also the stiffness setpoint of eq 7-11. The rate leaves out -S_d dtheta/dt: it
+    needs the joint velocity, which the allocator does not have and an incremental encoder gives
+    only as a noisy difference quotient; the force loops' feedback covers it, as it covers the
+    lengths' own rate (pressure_rates_for_setpoint_rates).
+
+    Args:
+        angle_rad, angle_rate_rad_per_s: theta_d [rad], dtheta_d/dt [rad/s].
+        stiffness_nm_per_rad, stiffness_rate_nm_per_rad_s: S_d [N m/rad], dS_d/dt [N m/(rad s)].
+        feedforward_torque_nm, feedforward_torque_rate_nm_per_s: T_ff [N m], dT_ff/dt [N m/s].
+        joint_angle_rad: measured joint angle theta [rad].
+    Returns:
+        (T_d, dT_d/dt, S_d, dS_d/dt), a JointSetpoint's fields.
+    """
+    deflection = angle_rad - joint_angle_rad
+    return (
+        stiffness_nm_per_rad * deflection + feedforward_torque_nm,
+        stiffness_rate_nm_per_rad_s * deflection
+        + stiffness_nm_per_rad * angle_rate_rad_per_s
+        + feedforward_torque_rate_nm_per_s,
+        stiffness_nm_per_rad,
+        stiffness_rate_nm_per_rad_s,
+    )
+
+
+def joint_setpoint_at(setpoint: ImpedanceSetpoint, joint_angle_rad: float) -> JointSetpoint:
+    """Return the JointSetpoint an impedance command asks for at the measured angle.
+
+    See impedance_joint_values, which computes it.
+    """
+    return JointSetpoint(
+        *impedance_joint_values(
+            float(setpoint.angle_rad),
+            float(setpoint.angle_rate_rad_per_s),
+            float(setpoint.stiffness_nm_per_rad),
+            float(setpoint.stiffness_rate_nm_per_rad_s),
+            float(setpoint.feedforward_torque_nm),
+            float(setpoint.feedforward_torque_rate_nm_per_s),
+            float(joint_angle_rad),
+        )
+    )
+
+
+@kernel
 def target_values(
-    joint_setpoint: bool,
+    kind: int,
     first: float,
     second: float,
     third: float,
     fourth: float,
+    fifth: float,
+    sixth: float,
     joint_angle_rad: float,
     supply_pa: float,
     geometry: MuscleGeometry,
 ):
-    """Both muscles' targets as plain numbers, for either kind of setpoint.
+    """Both muscles' targets as plain numbers, for any kind of setpoint.
 
     Args:
-        joint_setpoint: True for (T_d, dT_d/dt, S_d, dS_d/dt) = (first, second, third, fourth),
-            eq 7-11; False for muscle forces (F1d, F2d, dF1d/dt, dF2d/dt), passed per muscle.
+        kind: setpoints.SETPOINT_KIND_JOINT for (T_d, dT_d/dt, S_d, dS_d/dt) = (first, second,
+            third, fourth), eq 7-11; SETPOINT_KIND_FORCES for muscle forces (F1d, F2d, dF1d/dt,
+            dF2d/dt), passed per muscle; both ignore fifth and sixth. SETPOINT_KIND_IMPEDANCE for
+            (theta_d, dtheta_d/dt, S_d, dS_d/dt, T_ff, dT_ff/dt): turned into the joint setpoint at
+            ``joint_angle_rad`` (impedance_joint_values), then as a joint one.
     Returns:
         ((F1d, P1d, dP1d/dt, L1), (F2d, P2d, dP2d/dt, L2), projected)
     """
-    if joint_setpoint:
-        pressures, rates, forces, lengths, _, _, torque_clamped, stiffness_clamped = (
-            allocation_values(first, second, third, fourth, joint_angle_rad, supply_pa, geometry)
+    if kind == SETPOINT_KIND_FORCES:
+        length_1, length_2 = muscle_lengths(joint_angle_rad, geometry)
+        force_1, pressure_1, rate_1, clamped_1 = muscle_force_targets(
+            first, third, length_1, supply_pa, geometry
+        )
+        force_2, pressure_2, rate_2, clamped_2 = muscle_force_targets(
+            second, fourth, length_2, supply_pa, geometry
         )
         return (
-            (forces[0], pressures[0], rates[0], lengths[0]),
-            (forces[1], pressures[1], rates[1], lengths[1]),
-            torque_clamped or stiffness_clamped,
+            (force_1, pressure_1, rate_1, length_1),
+            (force_2, pressure_2, rate_2, length_2),
+            clamped_1 or clamped_2,
         )
-    length_1, length_2 = muscle_lengths(joint_angle_rad, geometry)
-    force_1, pressure_1, rate_1, clamped_1 = muscle_force_targets(
-        first, third, length_1, supply_pa, geometry
-    )
-    force_2, pressure_2, rate_2, clamped_2 = muscle_force_targets(
-        second, fourth, length_2, supply_pa, geometry
+    if kind == SETPOINT_KIND_IMPEDANCE:
+        first, second, third, fourth = impedance_joint_values(
+            first, second, third, fourth, fifth, sixth, joint_angle_rad
+        )
+    pressures, rates, forces, lengths, _, _, torque_clamped, stiffness_clamped = (
+        allocation_values(first, second, third, fourth, joint_angle_rad, supply_pa, geometry)
     )
     return (
-        (force_1, pressure_1, rate_1, length_1),
-        (force_2, pressure_2, rate_2, length_2),
-        clamped_1 or clamped_2,
+        (forces[0], pressures[0], rates[0], lengths[0]),
+        (forces[1], pressures[1], rates[1], lengths[1]),
+        torque_clamped or stiffness_clamped,
     )
 
 
 def target_inputs(setpoint):
-    """Return a JointSetpoint or MuscleForceSetpoint as target_values takes it.
+    """Return a JointSetpoint, ImpedanceSetpoint or MuscleForceSetpoint as target_values takes it.
 
-    That is (joint_setpoint, (first, second, third, fourth)).
+    That is (kind, (first, second, third, fourth, fifth, sixth)): the kind's code
+    (setpoints.SETPOINT_KIND_*) and six numbers, the last two zero for joint and force setpoints.
     """
     if isinstance(setpoint, JointSetpoint):
-        return True, (
+        return SETPOINT_KIND_JOINT, (
             float(setpoint.torque_nm),
             float(setpoint.torque_rate_nm_per_s),
             float(setpoint.stiffness_nm_per_rad),
             float(setpoint.stiffness_rate_nm_per_rad_s),
+            0.0,
+            0.0,
         )
+    if isinstance(setpoint, ImpedanceSetpoint):
+        return SETPOINT_KIND_IMPEDANCE, tuple(float(value) for value in setpoint)
     forces, rates = setpoint.forces_n, setpoint.force_rates_n_per_s
-    return False, (float(forces[0]), float(forces[1]), float(rates[0]), float(rates[1]))
+    return SETPOINT_KIND_FORCES, (
+        float(forces[0]),
+        float(forces[1]),
+        float(rates[0]),
+        float(rates[1]),
+        0.0,
+        0.0,
+    )
 
 
 def targets_for_setpoint(
     setpoint, joint_angle_rad: float, supply_pa: float, geometry: MuscleGeometry
 ):
-    """Both muscles' targets for either kind of setpoint, and whether it was projected.
+    """Both muscles' targets for any kind of setpoint, and whether it was projected.
 
     Args:
-        setpoint: a JointSetpoint (eq 7-11) or a MuscleForceSetpoint (forces passed per muscle).
+        setpoint: a JointSetpoint (eq 7-11), an ImpedanceSetpoint (its joint setpoint at
+            ``joint_angle_rad``, then eq 7-11) or a MuscleForceSetpoint (forces passed per muscle).
         joint_angle_rad: measured joint angle [rad].
     Returns:
         (MuscleTarget for muscle 1, MuscleTarget for muscle 2, projected: bool)
     """
-    joint_setpoint, values = target_inputs(setpoint)
+    kind, values = target_inputs(setpoint)
     first, second, projected = target_values(
-        joint_setpoint, *values, float(joint_angle_rad), float(supply_pa), geometry
+        kind, *values, float(joint_angle_rad), float(supply_pa), geometry
     )
     return MuscleTarget(*first), MuscleTarget(*second), projected

@@ -7,6 +7,7 @@ from pam_joint_control.core.setpoints import (
     SETPOINT_MODES,
     SIGNALS_OF_MODE,
     Excitation,
+    ImpedanceSetpoint,
     JointSetpoint,
     MuscleForceSetpoint,
 )
@@ -15,10 +16,10 @@ from pam_joint_control.core.setpoints import (
 class SetpointGenerator:
     """Evaluates the configured references at a time.
 
-    ``config`` holds, for each signal name (torque, stiffness, force_1,
-    force_2), the keys ``<name>_kind``, ``<name>_offset``, ``<name>_amplitude``,
-    ``<name>_frequency_hz``, plus the shared ``end_frequency_hz``,
-    ``start_s``, ``duration_s`` (see node_parameters.REFERENCE_GENERATOR).
+    ``config`` holds, for each signal name of its mode (SIGNALS_OF_MODE: torque, stiffness,
+    force_1, force_2, excitation_1, excitation_2, angle), the keys ``<name>_kind``,
+    ``<name>_offset``, ``<name>_amplitude``, ``<name>_frequency_hz``, plus the shared
+    ``end_frequency_hz``, ``start_s``, ``duration_s`` (see node_parameters.REFERENCE_GENERATOR).
     """
 
     def __init__(self, mode: str, config: dict):
@@ -42,6 +43,16 @@ class SetpointGenerator:
         ]
 
     def at(self, time_s: float):
+        if self.mode == "impedance":
+            angle, stiffness, torque = self.references
+            return ImpedanceSetpoint(
+                angle.value(time_s),
+                angle.rate(time_s),
+                stiffness.value(time_s),
+                stiffness.rate(time_s),
+                torque.value(time_s),
+                torque.rate(time_s),
+            )
         first, second = self.references
         if self.mode == "torque_stiffness":
             return JointSetpoint(

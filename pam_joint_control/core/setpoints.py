@@ -1,19 +1,28 @@
 """The values that pass between the stages of the loop.
 
-What the reference generator publishes (joint or per-muscle setpoints with their rates, or the
-open-loop excitation of the valves for identification) and what the allocator asks of each muscle.
+What the reference generator publishes (joint, impedance or per-muscle setpoints with their rates,
+or the open-loop excitation of the valves for identification) and what the allocator asks of each
+muscle.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-SETPOINT_MODES = ("torque_stiffness", "muscle_force", "open_loop")
+SETPOINT_MODES = ("torque_stiffness", "muscle_force", "open_loop", "impedance")
 SIGNALS_OF_MODE = {
     "torque_stiffness": ("torque", "stiffness"),
     "muscle_force": ("force_1", "force_2"),
     "open_loop": ("excitation_1", "excitation_2"),
+    # Equilibrium angle theta_d, stiffness S_d, feed-forward torque T_ff (ImpedanceSetpoint).
+    "impedance": ("angle", "stiffness", "torque"),
 }
+
+# The kind of a setpoint as the allocator's kernels take it (allocator.target_values). JOINT is 1
+# and FORCES 0, so True and False of the former joint/force flag still mean the same.
+SETPOINT_KIND_FORCES = 0
+SETPOINT_KIND_JOINT = 1
+SETPOINT_KIND_IMPEDANCE = 2
 
 
 class JointSetpoint(NamedTuple):
@@ -23,6 +32,23 @@ class JointSetpoint(NamedTuple):
     torque_rate_nm_per_s: float
     stiffness_nm_per_rad: float
     stiffness_rate_nm_per_rad_s: float
+
+
+class ImpedanceSetpoint(NamedTuple):
+    """An equilibrium-point command: the joint as a spring of stiffness S_d about theta_d.
+
+    theta_d [rad], dtheta_d/dt [rad/s], S_d [N m/rad], dS_d/dt [N m/(rad s)], and a feed-forward
+    torque T_ff [N m] with dT_ff/dt [N m/s]. The allocator turns it, at the measured angle theta,
+    into the joint setpoint T_d = S_d (theta_d - theta) + T_ff with stiffness S_d
+    (allocator.impedance_joint_values). Fields come in (value, rate) pairs, as in JointSetpoint.
+    """
+
+    angle_rad: float
+    angle_rate_rad_per_s: float
+    stiffness_nm_per_rad: float
+    stiffness_rate_nm_per_rad_s: float
+    feedforward_torque_nm: float
+    feedforward_torque_rate_nm_per_s: float
 
 
 class MuscleForceSetpoint(NamedTuple):

@@ -205,7 +205,11 @@ class Bringup:
                 for leaf in ("excitation", "valve_duty")
             ]
         mode = self._parameters("reference_generator").get("mode", "torque_stiffness")
-        topics = ["joint_setpoint" if mode == "torque_stiffness" else "muscle_force_setpoint"]
+        topics = [
+            {"torque_stiffness": "joint_setpoint", "impedance": "impedance_setpoint"}.get(
+                mode, "muscle_force_setpoint"
+            )
+        ]
         for index in (1, 2):
             topics += [f"muscle_{index}/target", f"muscle_{index}/valve_duty"]
             if self._parameters(f"smc_{index}").get("publish_controller_state"):

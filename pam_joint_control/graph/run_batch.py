@@ -24,7 +24,9 @@ def main(argv=None) -> int:
     add_parameter_file_arguments(parser)
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
     parser.add_argument(
-        "--scenario", choices=["fig7_torque_stiffness"], default="fig7_torque_stiffness"
+        "--scenario",
+        choices=["fig7_torque_stiffness", "impedance_stiffness", "impedance_tracking"],
+        default="fig7_torque_stiffness",
     )
     parser.add_argument("--duty-map", choices=("averaging", "paper"), default=None)
     parser.add_argument(

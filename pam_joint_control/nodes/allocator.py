@@ -4,6 +4,10 @@ One step per joint_states message (the encoder sets the pace, as on
 hardware), using the setpoint synchronised by input_sync: in lockstep the
 one of the same stamp, on the wall clock the newest, moved to the
 measurement's time with its own rates.
+
+In mode impedance the setpoint (equilibrium angle, stiffness, feed-forward torque) becomes a
+torque/stiffness setpoint at the step's measured angle first, before the supervisor, so holding a
+lost setpoint and ramping to the safe torque and stiffness work as in mode torque_stiffness.
 """
 
 from __future__ import annotations
@@ -13,10 +17,14 @@ import time
 
 from rclpy.node import Node
 
-from pam_joint_control.core.allocator import targets_for_setpoint
+from pam_joint_control.core.allocator import joint_setpoint_at, targets_for_setpoint
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
 from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
-from pam_joint_control.core.setpoints import JointSetpoint, MuscleForceSetpoint
+from pam_joint_control.core.setpoints import (
+    ImpedanceSetpoint,
+    JointSetpoint,
+    MuscleForceSetpoint,
+)
 from pam_joint_control.core.supervision import (
     FRESH,
     HOLDING,
@@ -33,6 +41,7 @@ from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
 from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
+    IMPEDANCE_SETPOINT,
     JOINT_SETPOINT,
     JOINT_STATES,
     MUSCLE_FORCE_SETPOINT,
@@ -44,6 +53,7 @@ _MAX_EXTRAPOLATION_S = 0.01
 # Beyond these a setpoint is not a request to project but garbage: refused (and counted).
 _PLAUSIBLE_SETPOINT = 1e4  # |torque| [N m], |stiffness| [N m/rad], |force| [N]
 _PLAUSIBLE_SETPOINT_RATE = 1e6  # per second
+_PLAUSIBLE_ANGLE_RAD = 10.0  # |equilibrium angle|, as for the measured one
 
 
 def setpoint_at(setpoint, age_s: float):
@@ -60,6 +70,15 @@ def setpoint_at(setpoint, age_s: float):
             setpoint.torque_rate_nm_per_s,
             setpoint.stiffness_nm_per_rad + setpoint.stiffness_rate_nm_per_rad_s * age_s,
             setpoint.stiffness_rate_nm_per_rad_s,
+        )
+    if isinstance(setpoint, ImpedanceSetpoint):
+        return ImpedanceSetpoint(
+            setpoint.angle_rad + setpoint.angle_rate_rad_per_s * age_s,
+            setpoint.angle_rate_rad_per_s,
+            setpoint.stiffness_nm_per_rad + setpoint.stiffness_rate_nm_per_rad_s * age_s,
+            setpoint.stiffness_rate_nm_per_rad_s,
+            setpoint.feedforward_torque_nm + setpoint.feedforward_torque_rate_nm_per_s * age_s,
+            setpoint.feedforward_torque_rate_nm_per_s,
         )
     return MuscleForceSetpoint(
         tuple(f + r * age_s for f, r in zip(setpoint.forces_n, setpoint.force_rates_n_per_s)),
@@ -79,6 +98,7 @@ class Allocator(Node):
             MuscleForceSetpoint((0.0, 0.0), (0.0, 0.0)),
         ):
             targets_for_setpoint(setpoint, 0.0, self.supply_pa, self.geometry)
+        joint_setpoint_at(ImpedanceSetpoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
         self.rejections = RejectionLog(self.get_logger())
         self.steps = 0
         self.projected_steps = 0
@@ -99,9 +119,24 @@ class Allocator(Node):
         # the simulator's; any other still parses
         self.joint_state_codec = JointStateCodec("", "joint")
         self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
+        # The largest |value| of each (value, rate) pair of the setpoint that is not garbage.
+        self.plausible_values = (_PLAUSIBLE_SETPOINT, _PLAUSIBLE_SETPOINT)
+        self.implausible = "implausible setpoint (|value| > 1e4 or |rate| > 1e6)"
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
             self.hot.subscribe(JOINT_SETPOINT, self._on_joint_setpoint, raw=True)
+        elif self.params["mode"] == "impedance":
+            self.setpoint_topic = IMPEDANCE_SETPOINT
+            self.plausible_values = (
+                _PLAUSIBLE_ANGLE_RAD,
+                _PLAUSIBLE_SETPOINT,
+                _PLAUSIBLE_SETPOINT,
+            )
+            self.implausible = (
+                "implausible setpoint (|angle| > 10 rad, |stiffness| or |torque| > 1e4 or "
+                "|rate| > 1e6)"
+            )
+            self.hot.subscribe(IMPEDANCE_SETPOINT, self._on_impedance_setpoint, raw=True)
         else:
             self.setpoint_topic = MUSCLE_FORCE_SETPOINT
             self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint, raw=True)
@@ -112,7 +147,7 @@ class Allocator(Node):
 
     def _safe_setpoint(self):
         values = self.params.values
-        if values["mode"] == "torque_stiffness":
+        if values["mode"] in ("torque_stiffness", "impedance"):  # impedance: after conversion
             return JointSetpoint(
                 values["safe_torque_nm"], 0.0, values["safe_stiffness_nm_per_rad"], 0.0
             )
@@ -150,13 +185,11 @@ class Allocator(Node):
             self._step_without_fresh_setpoint()
 
     def _plausible(self, values) -> bool:
-        if all(abs(v) <= _PLAUSIBLE_SETPOINT for v in values[0::2]) and all(
+        if all(abs(v) <= limit for v, limit in zip(values[0::2], self.plausible_values)) and all(
             abs(v) <= _PLAUSIBLE_SETPOINT_RATE for v in values[1::2]
         ):
             return True
-        self.rejections.reject(
-            self.setpoint_topic.name, "implausible setpoint (|value| > 1e4 or |rate| > 1e6)"
-        )
+        self.rejections.reject(self.setpoint_topic.name, self.implausible)
         return False
 
     def _on_joint_setpoint(self, data: bytes) -> None:
@@ -164,6 +197,12 @@ class Allocator(Node):
         if unpacked is not None and self._plausible(unpacked[1]):
             stamp_ns, values = unpacked
             self._on_setpoint(stamp_ns, JointSetpoint(*values))
+
+    def _on_impedance_setpoint(self, data: bytes) -> None:
+        unpacked = self.rejections.decode(self.setpoint_topic, data)
+        if unpacked is not None and self._plausible(unpacked[1]):
+            stamp_ns, values = unpacked
+            self._on_setpoint(stamp_ns, ImpedanceSetpoint(*values))
 
     def _on_force_setpoint(self, data: bytes) -> None:
         unpacked = self.rejections.decode(self.setpoint_topic, data)
@@ -227,6 +266,10 @@ class Allocator(Node):
         age_s = (stamp_ns - setpoint_stamp_ns) * 1e-9
         if age_s <= self.params["setpoint_timeout_s"]:
             setpoint = setpoint_at(setpoint, age_s)
+        if isinstance(setpoint, ImpedanceSetpoint):
+            # The joint setpoint at this step's measured angle, before the supervisor: it holds,
+            # ramps and blends torque/stiffness setpoints, and its safe one is of that kind.
+            setpoint = joint_setpoint_at(setpoint, joint_angle_rad)
         setpoint = self.supervisor.effective(stamp_ns * 1e-9, setpoint, setpoint_stamp_ns * 1e-9)
         targets = targets_for_setpoint(setpoint, joint_angle_rad, self.supply_pa, self.geometry)
         projected = targets[2]

@@ -1,6 +1,8 @@
-"""reference_generator: publishes the setpoint (torque/stiffness or per-muscle force) with rates.
+"""reference_generator: publishes the setpoint with rates.
 
-Or, in mode open_loop, each muscle's valve excitation (identification, Fig. 5).
+Torque/stiffness (joint_setpoint), per-muscle force (muscle_force_setpoint) or impedance: the
+equilibrium angle, stiffness and feed-forward torque (impedance_setpoint). Or, in mode open_loop,
+each muscle's valve excitation (identification, Fig. 5).
 
 With use_sim_time (lockstep) it publishes once per sample on joint_states,
 stamped with that sample, so the allocator always has the setpoint of the step
@@ -14,7 +16,7 @@ from rclpy.node import Node
 
 from pam_joint_control.core.health import Health
 from pam_joint_control.core.setpoint_generator import SetpointGenerator
-from pam_joint_control.core.setpoints import Excitation, JointSetpoint
+from pam_joint_control.core.setpoints import Excitation, ImpedanceSetpoint, JointSetpoint
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
@@ -24,11 +26,19 @@ from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR
 from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
+    IMPEDANCE_SETPOINT,
     JOINT_SETPOINT,
     JOINT_STATES,
     MUSCLE_FORCE_SETPOINT,
     muscle_topics,
 )
+
+# The setpoint topic of each closed-loop mode.
+SETPOINT_TOPICS = {
+    "torque_stiffness": JOINT_SETPOINT,
+    "muscle_force": MUSCLE_FORCE_SETPOINT,
+    "impedance": IMPEDANCE_SETPOINT,
+}
 
 
 class ReferenceGenerator(Node):
@@ -40,7 +50,7 @@ class ReferenceGenerator(Node):
         if mode == "open_loop":
             topics = [muscle_topics(index)["excitation"] for index in (1, 2)]
         else:
-            topics = [JOINT_SETPOINT if mode == "torque_stiffness" else MUSCLE_FORCE_SETPOINT]
+            topics = [SETPOINT_TOPICS[mode]]
         self.layout = topics[0].layout
         self.setpoint_publishers = [create_publisher(self, topic) for topic in topics]
         self.published = 0
@@ -96,7 +106,9 @@ class ReferenceGenerator(Node):
                 publisher.publish(self.layout.serialize(stamp_ns, (control_input, frequency)))
             self.published += 1
             return
-        if isinstance(setpoint, JointSetpoint):
+        if isinstance(setpoint, ImpedanceSetpoint):
+            values = setpoint  # the fields in IMPEDANCE_SETPOINT_LAYOUT's order
+        elif isinstance(setpoint, JointSetpoint):
             values = (
                 setpoint.torque_nm,
                 setpoint.torque_rate_nm_per_s,

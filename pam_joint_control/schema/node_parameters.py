@@ -59,6 +59,9 @@ MODEL = (
     ),
 )
 
+# Mode impedance takes its feed-forward torque T_ff from the torque reference, its stiffness S_d
+# from the stiffness one and its equilibrium angle theta_d from the angle one (within +-3 rad, as
+# the simulator's test-rig angles).
 _SIGNALS = []
 for _name, _kind, _offset, _amplitude, _unit, _low, _high in (
     ("torque", "sine", 6.8, 1.0, "N m", -200.0, 200.0),
@@ -67,6 +70,7 @@ for _name, _kind, _offset, _amplitude, _unit, _low, _high in (
     ("force_2", "constant", 0.0, 0.0, "N", -1e4, 1e4),
     ("excitation_1", "stepped_sine", 0.75, 0.1, "duty", 0.0, 1.0),
     ("excitation_2", "constant", 0.0, 0.0, "duty", 0.0, 1.0),
+    ("angle", "constant", 0.0, 0.05, "rad", -3.0, 3.0),
 ):
     _SIGNALS += [
         P(f"{_name}_kind", _kind, "", f"shape of the {_name} reference", choices=REFERENCE_KINDS),
@@ -102,9 +106,10 @@ REFERENCE_GENERATOR = ParameterSchema(
             "mode",
             "torque_stiffness",
             "",
-            "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6) or "
+            "joint torque/stiffness (Fig. 7), per-muscle force (Fig. 6), "
             "open_loop: valve excitation u per muscle for identification "
-            "(Fig. 5; the smc nodes in open_loop)",
+            "(Fig. 5; the smc nodes in open_loop), or impedance: equilibrium angle, stiffness "
+            "and feed-forward torque (the angle, stiffness and torque references)",
             choices=SETPOINT_MODES,
             read_only=True,
         ),
@@ -149,7 +154,8 @@ ALLOCATOR = ParameterSchema(
             "mode",
             "torque_stiffness",
             "",
-            "which setpoint topic drives the targets",
+            "which setpoint topic drives the targets (impedance: impedance_setpoint, turned "
+            "into torque S_d (theta_d - theta) + T_ff and stiffness S_d at the measured angle)",
             choices=SETPOINT_MODES,
             read_only=True,
         ),
@@ -178,12 +184,19 @@ ALLOCATOR = ParameterSchema(
             1e-3,
             60.0,
         ),
-        P("safe_torque_nm", 0.0, "N m", "safe joint torque when setpoints stop", -200.0, 200.0),
+        P(
+            "safe_torque_nm",
+            0.0,
+            "N m",
+            "safe joint torque when setpoints stop (torque_stiffness, impedance)",
+            -200.0,
+            200.0,
+        ),
         P(
             "safe_stiffness_nm_per_rad",
             2.0,
             "N m/rad",
-            "safe joint stiffness when setpoints stop",
+            "safe joint stiffness when setpoints stop (torque_stiffness, impedance)",
             0.0,
             1e3,
         ),

@@ -1,7 +1,35 @@
-"""The named scenarios of the paper's experiments.
+"""The named scenarios of the paper's experiments, and of the impedance command mode.
 
 Each is the parameter overrides, per node, that turn the default graph into one of the experiments.
 """
+
+# The impedance scenarios' feed-forward torque T_ff [N m]. The default load (LoadParameters in
+# pam_joint_sim/plant.py: a spring of 20 N m/rad about -0.34 rad, no offset or gravity torque)
+# puts T_load(theta) = -20 (theta + 0.34) N m on the joint at rest. The muscles give
+# T_d = S_d (theta_d - theta) + T_ff, so the joint rests where
+#     S_d (theta_d - theta) + T_ff = 20 (theta + 0.34),
+#     theta = (S_d theta_d + T_ff - 6.8) / (S_d + 20).
+# At theta = theta_d = 0 the spring term of T_d vanishes and T_ff must hold the load alone:
+# T_ff = 20 N m/rad x 0.34 rad = 6.8 N m, whatever S_d. Then theta = S_d theta_d / (S_d + 20), and
+# about that rest angle the joint is as stiff as S_d (the actuator) + 20 N m/rad (the load spring).
+_IMPEDANCE_FEEDFORWARD_TORQUE_NM = 20.0 * 0.34
+_IMPEDANCE_STIFFNESS_NM_PER_RAD = 10.0
+
+
+def _impedance(angle: dict) -> dict:
+    """Return the overrides of an impedance scenario: S_d, T_ff constant, theta_d ``angle``."""
+    return {
+        "reference_generator": {
+            "mode": "impedance",
+            **{f"angle_{key}": value for key, value in angle.items()},
+            "stiffness_kind": "constant",
+            "stiffness_offset": _IMPEDANCE_STIFFNESS_NM_PER_RAD,
+            "torque_kind": "constant",
+            "torque_offset": _IMPEDANCE_FEEDFORWARD_TORQUE_NM,
+        },
+        "allocator": {"mode": "impedance"},
+    }
+
 
 SCENARIOS = {
     # Fig. 7: torque 6.8 +- 1 N m and stiffness 5 +- 0.5 N m/rad at 1.5 Hz, joint free.
@@ -42,4 +70,14 @@ SCENARIOS = {
         "smc_2": {"control_law": "open_loop", "duty_map": "averaging"},
         "plant_simulator": {"joint_locked": True, "locked_angle_rad": 0.0},
     },
+    # Impedance (equilibrium-point) command: a spring of S_d = 10 N m/rad about theta_d = 0, T_ff
+    # = 6.8 N m holding the load spring there (see above), so the joint rests at 0. The joint is
+    # free: its own load, not a test rig, sets where it goes.
+    "impedance_stiffness": _impedance({"kind": "constant", "offset": 0.0}),
+    # theta_d = 0.05 sin(2 pi 0.5 t) rad, S_d = 10 N m/rad, T_ff = 6.8 N m: the joint follows the
+    # equilibrium of the two springs, theta = S_d theta_d / (S_d + 20) = theta_d / 3 (+- 0.0167
+    # rad; 0.5 Hz is far below the joint's resonance, sqrt(30 / 0.01) rad/s = 8.7 Hz).
+    "impedance_tracking": _impedance(
+        {"kind": "sine", "offset": 0.0, "amplitude": 0.05, "frequency_hz": 0.5}
+    ),
 }

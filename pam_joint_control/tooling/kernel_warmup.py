@@ -70,17 +70,18 @@ def warm_up() -> None:
     numba compiles a function whole, and the law, the duty map and the kind of setpoint are values,
     not types.
     """
-    from pam_joint_control.core.allocator import targets_for_setpoint
+    from pam_joint_control.core.allocator import joint_setpoint_at, targets_for_setpoint
     from pam_joint_control.core.force_loop import MuscleForceLoop
     from pam_joint_control.core.muscle import MuscleGeometry
-    from pam_joint_control.core.setpoints import MuscleForceSetpoint
+    from pam_joint_control.core.setpoints import ImpedanceSetpoint, MuscleForceSetpoint
     from pam_joint_control.core.sliding_mode import SlidingModeGains
     from pam_joint_control.schema.config_file import default_config
     from pam_joint_sim.batch import run_from_config
     from pam_joint_sim.plant import JointPlant, PlantParameters
 
     run_from_config(default_config(), 0.01)
-    # What only the nodes call: the plant's object view, the open-loop drive, force setpoints.
+    # What only the nodes call: the plant's object view, the open-loop drive, force setpoints, the
+    # allocator's conversion of an impedance setpoint.
     plant = JointPlant(PlantParameters())
     plant.set_duties(0, 0.5, 0.0)
     plant.step()
@@ -89,6 +90,7 @@ def warm_up() -> None:
     targets_for_setpoint(
         MuscleForceSetpoint((100.0, 50.0), (0.0, 0.0)), 0.0, 400e3, MuscleGeometry()
     )
+    joint_setpoint_at(ImpedanceSetpoint(0.0, 0.0, 10.0, 0.0, 6.8, 0.0), 0.0)
 
 
 def main() -> int:

@@ -18,6 +18,7 @@ from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_control.analysis.run_metrics import run_metrics
 from pam_joint_control.graph.bringup import Bringup, GraphSpec
 from pam_joint_control.schema.config_file import default_config
+from pam_joint_control.schema.scenarios import SCENARIOS
 from pam_joint_sim.batch import run_from_config
 
 
@@ -251,3 +252,51 @@ def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout, plan
     ]
     assert result["final_pressures_pa"] == [batch.columns["p1"][-1], batch.columns["p2"][-1]]
     assert result["final_angle_rad"] == batch.columns["angle"][-1]
+
+
+def test_lockstep_graph_equals_the_batch_loop_in_mode_impedance(tmp_path):
+    """Scenario impedance_tracking, each node its own process: every step is the batch loop's.
+
+    The reference generator publishes impedance_setpoint; the allocator turns each into T_d =
+    S_d (theta_d - theta) + T_ff at the step's measured angle, with the kernel the batch loop
+    calls. The graph has no torque_ref topic, so the per-step series are compared: the true state
+    and every target and duty, bit for bit.
+    """
+    plant = {"plant_model": "ideal"}
+    _run(
+        GraphSpec(
+            duration_s=1.0,
+            scenario="impedance_tracking",
+            record=tmp_path / "bag",
+            log_dir=tmp_path / "logs",
+            overrides={"plant_simulator": plant},
+        )
+    )
+    overrides = {node: dict(values) for node, values in SCENARIOS["impedance_tracking"].items()}
+    batch = run_from_config(default_config(), 1.0, {**overrides, "plant_simulator": plant})
+    bag = read_bag(tmp_path / "bag")
+    assert not bag.has("joint_setpoint")
+    steps = np.round(batch.time_s * 1e9).astype(np.int64)
+
+    def on_steps(name, column):
+        series = bag.series(name)
+        stamps, first = np.unique(series.stamp_ns, return_index=True)  # re-sends are identical
+        assert np.array_equal(stamps, steps), name
+        return series.column(column)[first]
+
+    theta_d = on_steps("impedance_setpoint", "angle_rad")
+    assert theta_d == pytest.approx(0.05 * np.sin(np.pi * batch.time_s), abs=1e-12)
+    assert (on_steps("impedance_setpoint", "stiffness_nm_per_rad") == 10.0).all()
+    for name, column, batch_column in (
+        ("plant/true_state", "angle_rad", "angle"),
+        ("plant/true_state", "pressure_1_pa", "p1"),
+        ("plant/true_state", "pressure_2_pa", "p2"),
+        ("muscle_1/target", "force_n", "f1_ref"),
+        ("muscle_2/target", "force_n", "f2_ref"),
+        ("muscle_1/target", "pressure_pa", "p1_ref"),
+        ("muscle_2/target", "pressure_pa", "p2_ref"),
+        ("muscle_1/valve_duty", "inlet_duty", "inlet_1"),
+        ("muscle_2/valve_duty", "exhaust_duty", "exhaust_2"),
+    ):
+        assert np.array_equal(on_steps(name, column), batch.columns[batch_column]), column
+    assert on_steps("muscle_1/target", "projected").sum() == batch.projected_steps == 0

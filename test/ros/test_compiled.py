@@ -52,6 +52,7 @@ def _run(law: str, duty_map: str, scenario: str, jit: bool) -> dict:
         ("sliding_mode", "averaging", "fig7_torque_stiffness"),
         ("pid", "paper", "fig7_torque_stiffness"),
         ("sliding_mode", "averaging", "fig6_force"),  # force targets
+        ("sliding_mode", "averaging", "impedance_tracking"),  # impedance setpoints
     ],
 )
 def test_compiled_batch_loop_equals_the_interpreted_one_bit_for_bit(law, duty_map, scenario):

@@ -1,6 +1,6 @@
 """A running node refuses an invalid parameter with a reason and keeps the old value.
 
-In-process rclpy.
+And an invalid message, counted. In-process rclpy.
 """
 
 import pytest
@@ -84,6 +84,91 @@ def test_a_refused_duty_is_no_command_for_the_watchdog_or_the_lockstep_step():
         assert node.rejected_duty_commands == 3 and node.both_open_commands == 1
         node._on_duty(0, layout.serialize(1_000_000, (0.4, 0.0)))  # a valid one is a command
         assert node.commanding[0] and node.latest_duty_stamp_ns[0] == 1_000_000
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_the_allocator_in_mode_impedance_refuses_garbage_and_allocates_at_the_measured_angle():
+    """A NaN or implausible impedance setpoint is refused and counted; a valid one is allocated.
+
+    At the measured angle theta: T_d = S_d (theta_d - theta) + T_ff, stiffness S_d.
+    """
+    import math
+
+    from pam_joint_control.core.allocator import targets_for_setpoint
+    from pam_joint_control.core.setpoints import JointSetpoint
+    from pam_joint_control.nodes.allocator import Allocator
+    from pam_joint_msgs_py.topics import IMPEDANCE_SETPOINT, muscle_topics
+
+    rclpy.init(args=["--ros-args", "-r", "__node:=allocator_test", "-p", "mode:=impedance"])
+    try:
+        node = Allocator()
+        assert node.setpoint_topic is IMPEDANCE_SETPOINT
+        layout = IMPEDANCE_SETPOINT.layout
+        for values in (
+            (math.nan, 0.0, 10.0, 0.0, 6.8, 0.0),  # non-finite angle
+            (0.0, 0.0, 10.0, 0.0, math.inf, 0.0),  # non-finite torque
+            (20.0, 0.0, 10.0, 0.0, 6.8, 0.0),  # |theta_d| > 10 rad
+            (0.0, 0.0, 1e5, 0.0, 6.8, 0.0),  # |S_d| > 1e4
+            (0.0, 0.0, 10.0, 0.0, 6.8, 1e7),  # |dT_ff/dt| > 1e6
+        ):
+            node._on_impedance_setpoint(layout.serialize(1_000_000, values))
+        assert node.inputs.latest["setpoint"] is None  # none of them got through
+        assert node.rejections.total == 5
+        assert node.rejections.counts["impedance_setpoint: non-finite value"] == 2
+        assert sum(k.startswith("impedance_setpoint: implausible") for k in node.rejections.counts)
+        # A valid one, then a measurement at theta = 0.02 of the same stamp: one step.
+        node._on_impedance_setpoint(layout.serialize(1_000_000, (0.05, 0.0, 10.0, 0.0, 6.8, 0.0)))
+        node._offer("measurement", 1_000_000, 0.02)
+        assert node.steps == 1 and node.rejections.total == 5
+        # T_d = 10 x (0.05 - 0.02) + 6.8 = 7.1 N m, S_d = 10 N m/rad.
+        expected = targets_for_setpoint(
+            JointSetpoint(10.0 * (0.05 - 0.02) + 6.8, 0.0, 10.0, 0.0), 0.02, 400e3, node.geometry
+        )
+        target_layout = muscle_topics(1)["target"].layout
+        for message, target in zip(node.cached_targets, expected[:2]):
+            assert target_layout.deserialize(message) == (1_000_000, (*target, 0.0))
+        # The safe setpoint the supervisor ramps to is a joint one, as in torque_stiffness.
+        assert node._safe_setpoint() == JointSetpoint(0.0, 0.0, 2.0, 0.0)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_the_reference_generator_in_mode_impedance_publishes_the_impedance_setpoint():
+    from pam_joint_control.nodes.reference_generator import ReferenceGenerator
+    from pam_joint_msgs_py.topics import IMPEDANCE_SETPOINT
+
+    rclpy.init(
+        args=[
+            "--ros-args",
+            "-r",
+            "__node:=reference_generator_test",
+            "-p",
+            "mode:=impedance",
+            "-p",
+            "angle_kind:=constant",
+            "-p",
+            "angle_offset:=0.1",
+        ]
+    )
+    try:
+        node = ReferenceGenerator()
+        assert [p.topic_name for p in node.setpoint_publishers] == ["/" + IMPEDANCE_SETPOINT.name]
+        sent = []
+
+        class Capture:
+            publish = sent.append
+
+        node.setpoint_publishers = [Capture]
+        node.publish_at(2_000_000)
+        # theta_d = 0.1 (constant); S_d and T_ff: the default Fig. 7 sines at t = 0.
+        assert IMPEDANCE_SETPOINT.layout.deserialize(sent[0]) == (
+            2_000_000,
+            tuple(node.generator.at(0.0)),
+        )
+        assert node.generator.at(0.0)[:2] == (0.1, 0.0)
         node.destroy_node()
     finally:
         rclpy.shutdown()
