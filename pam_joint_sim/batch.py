@@ -59,6 +59,10 @@ CLOSED_LOOP_COLUMNS = (
     "inlet_2",
     "exhaust_2",
     "true_closed_valve_stiffness_nm_per_rad",
+    # Cumulative: physical valve transitions of all four valves, and the air drawn from the
+    # supply [kg] (NaN on the ideal plant).
+    "valve_switchings",
+    "supply_air_kg",
 )
 
 
@@ -171,6 +175,13 @@ def closed_loop_steps(
             commands[1].inlet_duty,
             commands[1].exhaust_duty,
             truth.closed_valve_stiffness_nm_per_rad,
+            float(
+                truth.valve_switchings[0]
+                + truth.valve_switchings[1]
+                + truth.valve_switchings[2]
+                + truth.valve_switchings[3]
+            ),
+            truth.supply_air_kg,
         )
         for j in range(len(row)):
             columns[j, k] = row[j]

@@ -89,6 +89,23 @@ class ProfileCheck:
     min_pressure_margin_pa: float
 
 
+def allocated_profile(
+    torques_nm, stiffnesses_nm_per_rad, angles_rad, supply_pa: float, geometry: MuscleGeometry
+):
+    """Run the allocator on each sample; return (projected: bool array, pressures [n, 2] [Pa])."""
+    count = len(torques_nm)
+    projected, pressures = np.zeros(count, dtype=bool), np.zeros((count, 2))
+    for k, (torque, stiffness, angle) in enumerate(
+        zip(torques_nm, stiffnesses_nm_per_rad, angles_rad)
+    ):
+        allocated, torque_clamped, stiffness_clamped = allocate_pressures(
+            torque, stiffness, muscle_lengths(angle, geometry), supply_pa, geometry
+        )
+        projected[k] = torque_clamped or stiffness_clamped
+        pressures[k] = allocated
+    return projected, pressures
+
+
 def check_profile(
     torques_nm, stiffnesses_nm_per_rad, angles_rad, supply_pa: float, geometry: MuscleGeometry
 ) -> ProfileCheck:
@@ -96,12 +113,12 @@ def check_profile(
 
     Count projections and the closest approach to the box edges.
     """
-    projected, margin = 0, np.inf
-    for torque, stiffness, angle in zip(torques_nm, stiffnesses_nm_per_rad, angles_rad):
-        pressures, torque_clamped, stiffness_clamped = allocate_pressures(
-            torque, stiffness, muscle_lengths(angle, geometry), supply_pa, geometry
-        )
-        projected += int(torque_clamped or stiffness_clamped)
-        for pressure in pressures:
-            margin = min(margin, pressure, supply_pa - pressure)
-    return ProfileCheck(len(torques_nm), projected, float(margin))
+    projected, pressures = allocated_profile(
+        torques_nm, stiffnesses_nm_per_rad, angles_rad, supply_pa, geometry
+    )
+    margin = (
+        float(np.min(np.minimum(pressures, supply_pa - pressures)))
+        if len(pressures)
+        else (float("inf"))
+    )
+    return ProfileCheck(len(torques_nm), int(np.sum(projected)), margin)

@@ -147,31 +147,3 @@ def figure_bode(identification: Identification, title: str):
         axis.grid(alpha=0.3, which="both")
         axis.legend(fontsize=7)
     return figure
-
-
-def figure_bandwidth(rows: list):
-    """Draw RMS torque error and phase lag against frequency.
-
-    ``rows``: dicts with controller, frequency_hz, torque_rms_error_pct, torque_phase_lag_deg.
-    """
-    figure, (error, lag) = plt.subplots(2, 1, figsize=(9.0, 7.0), dpi=DPI, sharex=True)
-    figure.suptitle(
-        "Closed-loop torque tracking against frequency (1 N m amplitude, nominal plant)",
-        fontsize=10,
-    )
-    for controller in dict.fromkeys(row["controller"] for row in rows):
-        mine = [row for row in rows if row["controller"] == controller]
-        frequencies = [row["frequency_hz"] for row in mine]
-        error.plot(
-            frequencies, [row["torque_rms_error_pct"] for row in mine], "o-", label=controller
-        )
-        lag.plot(
-            frequencies, [row["torque_phase_lag_deg"] for row in mine], "o-", label=controller
-        )
-    error.set_ylabel("torque RMS error [% of amplitude]")
-    lag.set_ylabel("phase lag of the true torque [deg]")
-    lag.set_xlabel("reference frequency [Hz]")
-    for axis in (error, lag):
-        axis.grid(alpha=0.3)
-        axis.legend(fontsize=8)
-    return figure

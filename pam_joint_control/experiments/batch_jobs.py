@@ -10,6 +10,7 @@ the engine: a job depends on nothing but its own data (seeded noise included).
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import sys
 import time
@@ -22,6 +23,7 @@ from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S, SETTLE_S
 from pam_joint_control.core.kernels import KERNEL_CACHE_DIR, WARM_MARKER
 from pam_joint_control.schema.config_file import parameters_for
 from pam_joint_control.tooling.kernel_warmup import ensure_compiled
+from pam_joint_sim.air import normal_litres
 from pam_joint_sim.batch import run_from_config
 from pam_joint_sim.plant import plant_state_dtype
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
@@ -115,17 +117,38 @@ def _warm(job: Job) -> None:
     _WARM_LAYOUTS.add(layout)
 
 
+def valve_wear_and_air(result, settle_s: float) -> dict:
+    """Return the valves' switchings per second and the air drawn [NL/min] after ``settle_s``.
+
+    Switchings: physical transitions of all four valves, either way (a valve's life is counted
+    in them). Air: normal litres (air.normal_litres, ISO 8778) per minute; NaN on the ideal
+    plant, whose eq 4 has no mass.
+    """
+    time_s, columns = result.time_s, result.columns
+    first = int(np.searchsorted(time_s, settle_s - 1e-12))
+    span_s = time_s[-1] - time_s[first]
+    if not span_s > 0.0:
+        return {"valve_switchings_per_s": math.nan, "air_normal_litres_per_min": math.nan}
+    switchings = columns["valve_switchings"][-1] - columns["valve_switchings"][first]
+    air_kg = columns["supply_air_kg"][-1] - columns["supply_air_kg"][first]
+    return {
+        "valve_switchings_per_s": float(switchings / span_s),
+        "air_normal_litres_per_min": float(normal_litres(air_kg) / span_s * 60.0),
+    }
+
+
 def tracking(result, job: Job) -> dict:
-    """Torque and stiffness tracking (joint_metrics) and what the run cost.
+    """Measure torque and stiffness tracking (joint_metrics) and what the run cost.
 
     joint_metrics: RMS errors, true, measured and closed-valve; the highest true muscle pressure
-    [kPa] and the allocator's projected steps.
+    [kPa], the allocator's projected steps, valve switchings and air (valve_wear_and_air).
     """
     columns = result.columns
     return {
         **joint_metrics(result, job.settle_s, PWM_PERIOD_S),
         "max_pressure_kpa": max(float(np.max(columns["p1"])), float(np.max(columns["p2"]))) / 1e3,
         "projected_steps": result.projected_steps,
+        **valve_wear_and_air(result, job.settle_s),
     }
 
 
@@ -163,8 +186,38 @@ def dynamic_stiffness(result, job: Job) -> dict:
     }
 
 
+def frequency_response(result, job: Job) -> dict:
+    """Measure the gain and phase of one column against its reference at one frequency.
+
+    measure_args: ``frequency_hz``, ``reference`` and ``response`` (column names, e.g.
+    torque_ref and true_torque_nm), over whole periods after the settling time; also the RMS
+    error of the response in % of the reference's amplitude (metrics.tracking_metrics).
+    """
+    from pam_joint_control.analysis.frequency_response import gain_phase_at
+    from pam_joint_control.analysis.metrics import tracking_metrics
+
+    args, columns = job.measure_args, result.columns
+    reference, response = columns[args["reference"]], columns[args["response"]]
+    measured = gain_phase_at(
+        result.time_s, reference, response, args["frequency_hz"], start_s=job.settle_s
+    )
+    error = tracking_metrics(
+        "tracking", "abs", result.time_s, reference, response, job.settle_s, PWM_PERIOD_S
+    )
+    return {
+        "gain": measured.gain,
+        "phase_deg": measured.phase_deg,
+        "rms_error_pct": error["tracking_rms_error_pct"],
+        "projected_steps": result.projected_steps,
+    }
+
+
 # What a job's row measures, by name (Job.measure): f(BatchResult, Job) -> {name: number}.
-MEASUREMENTS = {"tracking": tracking, "dynamic_stiffness": dynamic_stiffness}
+MEASUREMENTS = {
+    "tracking": tracking,
+    "dynamic_stiffness": dynamic_stiffness,
+    "frequency_response": frequency_response,
+}
 
 
 def _run(job: Job) -> tuple:
@@ -265,5 +318,3 @@ def run_jobs(jobs, scheduler: str | None = None, n_jobs: int = -1) -> list:
     this package and numba, not ROS); ``n_jobs`` is then ignored.
     """
     return run_jobs_timed(jobs, scheduler, n_jobs)[0]
-
-

@@ -5,63 +5,19 @@ from __future__ import annotations
 import platform
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 
-from pam_joint_control.analysis.report_figures import (
-    DPI,
-    figure_bandwidth,
-    figure_bode,
-    figure_feasibility,
-)
-
-
-def _table(headers, rows) -> str:
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
-def _save(figure, path: Path) -> str:
-    figure.savefig(path, dpi=DPI)
-    plt.close(figure)
-    return path.name
-
-
-def _pct(value: float) -> str:
-    return f"{value:.2f} %"
-
-
-def _verdict(rows: list, plants: list) -> str:
-    """Which law wins on which plant (averaging map, torque + stiffness error), in words."""
-    total = {
-        (r["controller"], r["plant"]): r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"]
-        for r in rows
-        if r["duty_map"] == "averaging"
-    }
-    wins = [p for p in plants if total[("sliding mode", p)] < total[("PID", p)]]
-    losses = [p for p in plants if p not in wins]
-    text = (
-        "With the averaging map, the sliding-mode law has the lower torque + stiffness error on: "
-        + (
-            ", ".join(
-                f"{p} ({total[('sliding mode', p)]:.2f} vs {total[('PID', p)]:.2f} %)"
-                for p in wins
-            )
-            or "none"
-        )
-    )
-    if losses:
-        text += "; PID has it on: " + ", ".join(
-            f"{p} ({total[('PID', p)]:.2f} vs {total[('sliding mode', p)]:.2f} %)" for p in losses
-        )
-    return text + "."
+from pam_joint_control.analysis.report_figures import figure_bode, figure_feasibility
+from pam_joint_control.experiments.report_claims import claims_sections
+from pam_joint_control.experiments.report_markdown import pct as _pct
+from pam_joint_control.experiments.report_markdown import save as _save
+from pam_joint_control.experiments.report_markdown import table as _table
 
 
 def _physical_section(physical: dict, fig7: dict, fig6: dict) -> list:
     """Return the report's lines on the physical plant, beside the ideal plant's runs."""
     alone = physical["torque_stiffness_without_friction"]
-    p7, p6 = physical["torque_stiffness"], physical["force_tracking"]
+    p7, p6 = physical["torque_stiffness"], physical.get("force_tracking")
     rows = [
         ("Fig. 7 torque RMS error", "torque_rms_error_pct"),
         (
@@ -85,12 +41,12 @@ def _physical_section(physical: dict, fig7: dict, fig6: dict) -> list:
         (
             "Fig. 6 force RMS error",
             _pct(fig6["force_1_rms_error_pct"]),
-            _pct(p6["force_1_rms_error_pct"]),
+            _pct(p6["force_1_rms_error_pct"]) if p6 else "- (not run in this plan)",
         )
     )
     response = physical["response"]
     return [
-        "## 7. The physical plant",
+        "## 5. The physical plant",
         "",
         "The sections above run the ideal plant, the controller's own eq 4. Here the simulator "
         "is the physical plant (ISO 6358 valves, polytropic air in a volume that moves with the "
@@ -132,7 +88,7 @@ def _physical_section(physical: dict, fig7: dict, fig6: dict) -> list:
 
 
 def write_report(
-    out: Path, results: dict, identified, profile: dict, geometry, model: dict
+    out: Path, results: dict, identified, profile: dict, geometry, model: dict, figures_data: dict
 ) -> Path:
     """Draw the report's own figures into ``out`` and write ``out/REPORT.md``; return its path."""
     feasibility_png = _save(
@@ -151,12 +107,9 @@ def write_report(
         ),
         out / "identification_bode.png",
     )
-    bandwidth_png = _save(figure_bandwidth(results["bandwidth"]), out / "bandwidth.png")
     fig7, fig6 = results["torque_stiffness"], results["force_tracking"]
     feasible = results["feasibility"]
-    summary = results["baseline_summary"]
-    tuning = results["tuning"]
-    plant, controller, reference = results["plant"], results["controller"], results["reference"]
+    plant, reference = results["plant"], results["reference"]
     lines = [
         "# pam_joint: the paper's experiments, reproduced",
         "",
@@ -289,119 +242,8 @@ def write_report(
         "",
         "![torque and stiffness](fig7_torque_stiffness/torque_stiffness.png)",
         "",
-        "## 5. Baselines under model mismatch",
-        "",
-        f"The controllers keep the nominal model (tau {controller['time_constant_s']:g} s, valve "
-        "delays "
-        f"{controller['valve_open_delay_s'] * 1e3:g}/{controller['valve_close_delay_s'] * 1e3:g} "
-        "ms); the plant changes. Fig. 7 profile, batch loop (the nodes' core objects without "
-        f"ROS), {results['batch_duration_s']:.0f} s each. PID (pid.py): u = Pd/Ps + Kp (e + "
-        "integral e/T_i + T_d de/dt) on the force error as a pressure, with the static "
-        "feed-forward of eq 12 (a stronger baseline than a bare PID, though without the tau "
-        "dPd/dt term the sliding-mode u_eq has) and anti-windup. Both laws are tuned by the same "
-        "grid search on the nominal plant with the averaging map, minimising torque plus "
-        f"stiffness RMS error % over {tuning['pid']['duration_s']:.0f} s (all rows in "
-        "results.json); both then face the mismatched plants with those gains.",
-        "",
-        _table(
-            ("law", "grid", "chosen", "objective", "config/pam_joint.yaml"),
-            [
-                (
-                    law,
-                    f"{len(tuning[law]['grid'])} sets of " + ", ".join(tuning[law]["gains"]),
-                    ", ".join(f"{name} {value:g}" for name, value in tuning[law]["gains"].items()),
-                    _pct(min(row["objective_pct"] for row in tuning[law]["grid"])),
-                    "same"
-                    if tuning[law]["gains"] == tuning[law]["config_values"]
-                    else ", ".join(
-                        f"{name} {value:g}" for name, value in tuning[law]["config_values"].items()
-                    ),
-                )
-                for law in tuning
-            ],
-        ),
-        "",
-        "Torque / stiffness RMS error, % of amplitude:",
-        "",
-    ]
-    plants = list(dict.fromkeys(row["plant"] for row in results["baselines"]))
-    combos = list(
-        dict.fromkeys((row["controller"], row["duty_map"]) for row in results["baselines"])
-    )
-    cells = {(r["controller"], r["duty_map"], r["plant"]): r for r in results["baselines"]}
-    lines.append(
-        _table(
-            ("controller", "duty map", *plants),
-            [
-                (
-                    controller,
-                    duty_map,
-                    *(
-                        f"{cells[(controller, duty_map, p)]['torque_rms_error_pct']:.2f} / "
-                        f"{cells[(controller, duty_map, p)]['stiffness_rms_error_pct']:.2f}"
-                        for p in plants
-                    ),
-                )
-                for controller, duty_map in combos
-            ],
-        )
-    )
-    lines += ["", _verdict(results["baselines"], plants)]
-    lines += [
-        "",
-        f"Mean of torque + stiffness error over the {len(plants) - 1} mismatched plants:",
-        "",
-        _table(
-            ("", "averaging map", "paper's map (eq 13)"),
-            [
-                (
-                    "sliding mode",
-                    _pct(summary["mismatch_mean_error_pct_sliding_mode_averaging"]),
-                    _pct(summary["mismatch_mean_error_pct_sliding_mode_paper"]),
-                ),
-                (
-                    "PID",
-                    _pct(summary["mismatch_mean_error_pct_pid_averaging"]),
-                    _pct(summary["mismatch_mean_error_pct_pid_paper"]),
-                ),
-                (
-                    "PID / sliding mode",
-                    f"{summary['pid_over_sliding_mode_mismatch_averaging']:.2f}x",
-                    f"{summary['pid_over_sliding_mode_mismatch_paper']:.2f}x",
-                ),
-            ],
-        ),
-        "",
-        "The paper's map over the exact one (ratio of errors, >1: the exact map is better): "
-        f"sliding mode {summary['paper_over_averaging_nominal_sliding_mode']:.2f}x nominal, "
-        f"{summary['paper_over_averaging_mismatch_sliding_mode']:.2f}x under mismatch; PID "
-        f"{summary['paper_over_averaging_nominal_pid']:.2f}x nominal, "
-        f"{summary['paper_over_averaging_mismatch_pid']:.2f}x under mismatch.",
-        "",
-        "## 6. Bandwidth",
-        "",
-        f"![bandwidth]({bandwidth_png})",
-        "",
-        f"Torque {reference['torque_offset']:g} +- {reference['torque_amplitude']:g} N m at each "
-        f"frequency, stiffness held at {reference['stiffness_offset']:g} N m/rad, nominal plant, "
-        "batch loop. Phase lag of the true torque behind the reference at the reference "
-        "frequency.",
-        "",
-        _table(
-            ("controller", "frequency", "torque RMS error", "phase lag", "gain"),
-            [
-                (
-                    row["controller"],
-                    f"{row['frequency_hz']:g} Hz",
-                    _pct(row["torque_rms_error_pct"]),
-                    f"{row['torque_phase_lag_deg']:.2f} deg",
-                    f"{row['torque_gain']:.3f}",
-                )
-                for row in results["bandwidth"]
-            ],
-        ),
-        "",
         *_physical_section(results["physical"], fig7, fig6),
+        *claims_sections(out, results, figures_data, geometry, model),
         "## Timings",
         "",
         _table(

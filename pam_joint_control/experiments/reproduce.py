@@ -1,42 +1,79 @@
-"""make reproduce: the paper's experiments, regenerated into one folder with a report.
+"""make reproduce: the paper's experiments, and what it claims, measured into one report.
 
     python -m pam_joint_control.experiments.reproduce [--out runs/reproduce] [--quick]
+        [--scheduler ADDRESS]
 
-Writes ``<out>/REPORT.md`` (figures and tables), ``<out>/results.json``
-(every number in the tables) and the figures. Experiments:
+Writes ``<out>/REPORT.md`` (figures and tables), ``<out>/results.json`` (every number in the
+tables) and the figures. Through the node graph, recorded, scored from the bags:
 
-1. Feasibility map (Fig. 1) from the allocator's own functions, with the Fig. 7 profile on it.
-2. Identification (Fig. 5): the node graph drives muscle 1 open loop with a stepped-sine u,
-   recorded; the frequency response and a first-order-plus-delay fit come from the bag alone.
-3. Force tracking (Fig. 6) and 4. torque and stiffness tracking (Fig. 7): the node graph, recorded.
-5. Baselines: the PID controller and the sliding-mode law, each tuned by the same grid search on
-   the nominal plant (TUNING_GRIDS), each with both duty maps, on the nominal and on mismatched
-   plants.
-6. Bandwidth: torque tracking at 0.5-5 Hz.
-Experiments 5 and 6 use the ROS-free batch loop (the same core objects the nodes run).
+1. Fig. 7 torque and stiffness, 2. Fig. 6 force tracking, 3. Fig. 5 identification (ideal
+   plant, the controller's own model), 4. the physical plant identified from its own recorded
+   runs (static calibration, Fig. 5), then Fig. 6 and 7 on it, 5. the test rig's stiffness run,
+   inspected from its bag.
+
+In the ROS-free batch loop (the nodes' own kernels), on every core (joblib) or on a Dask cluster
+(``--scheduler``), on the physical plant with the identified controller, the ideal plant beside:
+
+6. Fig. 1 feasibility, and a partly infeasible profile's projections;
+7. the laws compared (experiments/laws.py), each tuned by the same search;
+8. stiffness measured on the test rig, torque mode against impedance mode (stiffness.py);
+9. robustness over a population of plants (robustness.py, monte_carlo.py);
+10. PWM frequency, valve switchings and air (pwm_sweep.py);
+11. responses: steps, an external torque step, a large motion (responses.py);
+12. the Bode plot of torque and force tracking (bandwidth.py).
+
 ``--quick`` shortens every experiment (for the test suite); its numbers are not the report's.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
-import math
 import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.analysis.calibration import calibrate_runs
-from pam_joint_control.analysis.feasibility import check_profile
+from pam_joint_control.analysis.dynamic_stiffness import stiffness_from_bag
+from pam_joint_control.analysis.feasibility import allocated_profile, check_profile
 from pam_joint_control.analysis.identify_bag import identify_run, ramp_run_from_bag
-from pam_joint_control.analysis.metrics import joint_metrics, tracking_phase_lag
+from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S, SETTLE_S, run_signals
+from pam_joint_control.experiments.bandwidth import (
+    BODE_FREQUENCIES_HZ,
+    bode_jobs,
+    corner_frequencies,
+)
+from pam_joint_control.experiments.batch_jobs import run_jobs
+from pam_joint_control.experiments.conclusions import conclusions
+from pam_joint_control.experiments.laws import (
+    LAWS,
+    TUNING_GRIDS,
+    tracking_objective_pct,
+    tune_laws,
+)
+from pam_joint_control.experiments.monte_carlo import job_grid
+from pam_joint_control.experiments.pwm_sweep import PWM_FREQUENCIES_HZ, pwm_jobs
+from pam_joint_control.experiments.responses import (
+    INFEASIBLE_PROFILE,
+    disturbance_rejection,
+    large_motion,
+    projection_run,
+    reference_steps,
+)
+from pam_joint_control.experiments.robustness import run_population, summarize_population
+from pam_joint_control.experiments.stiffness import (
+    COMMANDED_STIFFNESSES_NM_PER_RAD,
+    RIG_AMPLITUDE_RAD,
+    RIG_SETTLE_S,
+    STIFFNESS_FREQUENCIES_HZ,
+    stiffness_jobs,
+)
 from pam_joint_control.graph.bringup import GraphSpec, run_to_end
 from pam_joint_control.graph.demo import run_and_score
 from pam_joint_control.graph.plant_identification import (
@@ -60,204 +97,72 @@ from pam_joint_control.schema.scenarios import SCENARIOS
 from pam_joint_sim.batch import run_from_config
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
 
-# Plants for the mismatch table, as plant_simulator overrides; the controllers keep the nominal
-# model (tau 0.1 s, valve delays 0.45/0.2 ms).
-PLANTS = {
-    "nominal": {},
-    "tau +30%": {"plant_fill_time_constant_s": 0.13, "plant_vent_time_constant_s": 0.13},
-    "tau -30%": {"plant_fill_time_constant_s": 0.07, "plant_vent_time_constant_s": 0.07},
-    "valve delay 3 ms": {"plant_valve_open_delay_s": 0.003, "plant_valve_close_delay_s": 0.003},
-    "tau +30%, 3 ms": {
-        "plant_fill_time_constant_s": 0.13,
-        "plant_vent_time_constant_s": 0.13,
-        "plant_valve_open_delay_s": 0.003,
-        "plant_valve_close_delay_s": 0.003,
-    },
-    "tau -30%, 3 ms": {
-        "plant_fill_time_constant_s": 0.07,
-        "plant_vent_time_constant_s": 0.07,
-        "plant_valve_open_delay_s": 0.003,
-        "plant_valve_close_delay_s": 0.003,
-    },
-}
-CONTROLLERS = {"sliding mode": "sliding_mode", "PID": "pid"}
+PHYSICAL = {"plant_model": "physical"}
+IDEAL = {"plant_model": "ideal"}
 DUTY_MAPS = ("averaging", "paper")
-BANDWIDTH_FREQUENCIES_HZ = (0.5, 1.5, 3.0, 5.0)
-# Tuning grids, the same search for both laws: the objective is the Fig. 7 torque plus stiffness
-# RMS error (%) on the nominal plant with the averaging map. Sliding mode: Y [1/Pa] and T_i [s]
-# (lambda stays at Table I's 0.1: lambda and Y trade off, only their product matters inside the
-# boundary layer). PID: Kp [duty/Pa], T_i [s], T_d [s].
-TUNING_GRIDS = {
-    "sliding_mode": {
-        "smoothing_factor_per_pa": (2.5e-5, 5e-5, 1e-4, 2e-4, 4e-4),
-        "integral_time_s": (0.01, 0.02, 0.05, 0.1, 0.2),
-    },
-    "pid": {
-        "pid_proportional_gain_per_pa": (5e-6, 1e-5, 2e-5, 4e-5, 8e-5),
-        "pid_integral_time_s": (0.002, 0.005, 0.01, 0.02, 0.05),
-        "pid_derivative_time_s": (0.0, 0.002),
-    },
-}
+# The laws the Bode plot and the PWM sweep compare: ours, and the strongest baseline (the PID with
+# the same feed-forward).
+BODE_LAWS = ("sliding mode", "PID with model feed-forward")
+POPULATION_SEED = 1
+
+
+def quick_grid(grid: dict) -> dict:
+    """Return a grid cut to two values of its first parameter and the middle of the others."""
+    cut = {}
+    for index, (name, values) in enumerate(grid.items()):
+        middle = len(values) // 2
+        cut[name] = values[max(middle - 1, 0) : middle + 1] if index == 0 else values[middle:][:1]
+    return cut
 
 
 @dataclass(frozen=True)
 class Plan:
-    """How long each experiment runs [s of simulated time] and how fine its grids are."""
+    """How long each experiment runs [s of simulated time], how many plants, how fine its grids."""
 
     fig7_s: float = 10.0
     fig6_s: float = 5.0
-    batch_s: float = 5.0
-    tuning_s: float = 4.0
     sweep: dict = None
-    tuning_grids: dict = None
-    bandwidth_hz: tuple = BANDWIDTH_FREQUENCIES_HZ
     calibration_angles_rad: tuple = CALIBRATION_ANGLES_RAD
+    calibration_s: float = CALIBRATION_DURATION_S
+    physical_fig6: bool = True  # Fig. 6 through the graph on the physical plant too
+    tuning_s: float = 4.0
+    tuning_grids: dict = None
+    nominal_s: float = 5.0
+    plants: int = 200
+    population_s: float = 4.0
+    stiffness_hz: tuple = STIFFNESS_FREQUENCIES_HZ
+    stiffnesses: tuple = COMMANDED_STIFFNESSES_NM_PER_RAD
+    rig_graph_s: float = 4.0
+    pwm_hz: tuple = PWM_FREQUENCIES_HZ
+    pwm_s: float = 5.0
+    bode_hz: tuple = BODE_FREQUENCIES_HZ
 
 
 FULL = Plan(sweep={}, tuning_grids=TUNING_GRIDS)
 QUICK = Plan(
     fig7_s=2.0,
     fig6_s=2.0,
-    batch_s=2.0,
-    tuning_s=2.0,
     sweep={
         "excitation_1_frequency_hz": 0.5,
         "end_frequency_hz": 5.0,
         "sweep_steps": 3,
         "sweep_min_measure_s": 1.0,
     },
-    tuning_grids={
-        "sliding_mode": {"integral_time_s": (0.02, 0.05)},
-        "pid": {"pid_proportional_gain_per_pa": (1e-5, 2e-5), "pid_integral_time_s": (0.005,)},
-    },
-    bandwidth_hz=(1.5, 5.0),
-    calibration_angles_rad=(-0.3, 0.0, 0.3),
+    calibration_angles_rad=(-0.3, 0.2),
+    calibration_s=7.5,
+    physical_fig6=False,
+    tuning_s=2.0,
+    tuning_grids={law: quick_grid(grid) for law, grid in TUNING_GRIDS.items()},
+    nominal_s=3.0,
+    plants=16,
+    population_s=2.0,
+    stiffness_hz=(0.2, 2.0, 5.0),
+    stiffnesses=(10.0,),
+    rig_graph_s=2.0,
+    pwm_hz=(400.0, 1000.0),
+    pwm_s=2.0,
+    bode_hz=(1.0, 10.0, 30.0),
 )
-PHYSICAL = {"plant_model": "physical"}
-
-
-def batch_run(
-    config: Path,
-    duration_s: float,
-    controller: dict,
-    plant: dict | None = None,
-    reference: dict | None = None,
-) -> dict:
-    """Run the Fig. 7 closed loop in the batch loop.
-
-    Return the torque/stiffness metrics, phase lag and wall time.
-    """
-    overrides = {
-        "smc_1": controller,
-        "plant_simulator": plant or {},
-        "reference_generator": reference or {},
-    }
-    result = run_from_config(config, duration_s, overrides)
-    metrics = joint_metrics(result, SETTLE_S, PWM_PERIOD_S)
-    frequency = parameters_for("reference_generator", REFERENCE_GENERATOR, config, reference)[
-        "torque_frequency_hz"
-    ]
-    metrics["torque_phase_lag_deg"], metrics["torque_gain"] = tracking_phase_lag(
-        result.time_s,
-        result.columns["torque_ref"],
-        result.columns["true_torque_nm"],
-        frequency,
-        SETTLE_S,
-        PWM_PERIOD_S,
-    )
-    metrics["wall_s"] = result.wall_s
-    return metrics
-
-
-def objective(metrics: dict) -> float:
-    return metrics["torque_rms_error_pct"] + metrics["stiffness_rms_error_pct"]
-
-
-def tune(config: Path, plan: Plan, law: str) -> tuple[dict, list]:
-    """Grid-search one law's gains on the nominal plant (averaging map).
-
-    Return (best gains, every row).
-    """
-    rows = []
-    grid = plan.tuning_grids[law]
-    names = list(grid)
-    for values in itertools.product(*grid.values()):
-        gains = dict(zip(names, values))
-        metrics = batch_run(config, plan.tuning_s, {"control_law": law, **gains})
-        score = objective(metrics)
-        rows.append({**gains, "objective_pct": score if math.isfinite(score) else float("inf")})
-    best = min(rows, key=lambda row: row["objective_pct"])
-    return {name: best[name] for name in names}, rows
-
-
-def baselines(config: Path, plan: Plan, tuned: dict) -> list:
-    """Every controller with both duty maps on every plant; ``tuned``: law -> gains."""
-    rows = []
-    for (controller, law), duty_map, (plant, overrides) in itertools.product(
-        CONTROLLERS.items(), DUTY_MAPS, PLANTS.items()
-    ):
-        settings = {"control_law": law, "duty_map": duty_map, **tuned[law]}
-        metrics = batch_run(config, plan.batch_s, settings, overrides)
-        rows.append(
-            {
-                "controller": controller,
-                "duty_map": duty_map,
-                "plant": plant,
-                "torque_rms_error_pct": metrics["torque_rms_error_pct"],
-                "stiffness_rms_error_pct": metrics["stiffness_rms_error_pct"],
-            }
-        )
-    return rows
-
-
-def bandwidth(config: Path, plan: Plan, tuned: dict) -> list:
-    rows = []
-    for (controller, law), frequency in itertools.product(CONTROLLERS.items(), plan.bandwidth_hz):
-        settings = {"control_law": law, **tuned[law]}
-        reference = {"torque_frequency_hz": frequency, "stiffness_kind": "constant"}
-        metrics = batch_run(config, plan.batch_s, settings, reference=reference)
-        rows.append(
-            {
-                "controller": controller,
-                "frequency_hz": frequency,
-                "torque_rms_error_pct": metrics["torque_rms_error_pct"],
-                "torque_phase_lag_deg": metrics["torque_phase_lag_deg"],
-                "torque_gain": metrics["torque_gain"],
-            }
-        )
-    return rows
-
-
-def summarize_baselines(rows: list) -> dict:
-    """Return the mean errors per controller and map over the mismatched plants.
-
-    Also the ratios the issue asks.
-    """
-
-    def mean(controller, duty_map, nominal):
-        picked = [
-            r["torque_rms_error_pct"] + r["stiffness_rms_error_pct"]
-            for r in rows
-            if r["controller"] == controller
-            and r["duty_map"] == duty_map
-            and (r["plant"] == "nominal") == nominal
-        ]
-        return float(np.mean(picked)) if picked else float("nan")
-
-    summary = {}
-    for duty_map in DUTY_MAPS:
-        smc, pid = mean("sliding mode", duty_map, False), mean("PID", duty_map, False)
-        summary[f"mismatch_mean_error_pct_sliding_mode_{duty_map}"] = smc
-        summary[f"mismatch_mean_error_pct_pid_{duty_map}"] = pid
-        summary[f"pid_over_sliding_mode_mismatch_{duty_map}"] = pid / smc
-    for controller in CONTROLLERS:
-        key = controller.replace(" ", "_").lower()
-        averaging, paper = mean(controller, "averaging", False), mean(controller, "paper", False)
-        summary[f"paper_over_averaging_mismatch_{key}"] = paper / averaging
-        summary[f"paper_over_averaging_nominal_{key}"] = mean(controller, "paper", True) / mean(
-            controller, "averaging", True
-        )
-    return summary
 
 
 def feasibility(config: Path, fig7_run) -> dict:
@@ -313,10 +218,18 @@ def configured_valve_delay_s(plant: dict, controller: dict) -> float:
     return plant["plant_valve_close_delay_s"] + compensation
 
 
-def record_run(config: Path, run_dir: Path, scenario: str, duration_s: float, overrides: dict):
+def record_run(
+    config: Path,
+    run_dir: Path,
+    scenario: str,
+    duration_s: float,
+    overrides: dict,
+    params_files: tuple = (),
+):
     """Run ``scenario`` through the graph, recorded to ``run_dir/bag`` (replaced); the bag."""
     spec = GraphSpec(
         config=config,
+        params_files=tuple(params_files),
         duration_s=duration_s,
         scenario=scenario,
         record=run_dir / "bag",
@@ -341,24 +254,40 @@ def record_identification(config: Path, run_dir: Path, plan: Plan, plant: dict |
     return identify_run(bag, muscle=1), duration, reference
 
 
-def record_calibration(config: Path, run_dir: Path, angle_rad: float, plant: dict):
-    """Record one static calibration run at a locked angle through the graph; its RampRun."""
-    overrides = {"plant_simulator": {**plant, "locked_angle_rad": angle_rad}}
-    bag = record_run(config, run_dir, "static_calibration", CALIBRATION_DURATION_S, overrides)
+def record_calibration(
+    config: Path, run_dir: Path, angle_rad: float, plant: dict, duration_s: float
+):
+    """Record one static calibration run at a locked angle through the graph; its RampRun.
+
+    The ramps take ``duration_s`` for one and a half periods, up and down again (the scenario's
+    0.1 Hz for CALIBRATION_DURATION_S).
+    """
+    ramp_hz = 1.5 / duration_s
+    overrides = {
+        "plant_simulator": {**plant, "locked_angle_rad": angle_rad},
+        "reference_generator": {
+            "excitation_1_frequency_hz": ramp_hz,
+            "excitation_2_frequency_hz": ramp_hz,
+        },
+    }
+    bag = record_run(config, run_dir, "static_calibration", duration_s, overrides)
     return ramp_run_from_bag(bag)
 
 
-def physical_plant(config: Path, out: Path, plan: Plan) -> dict:
+def physical_plant(config: Path, out: Path, plan: Plan) -> tuple:
     """Identify the physical plant from recorded runs, then track Fig. 6 and 7 on it.
 
     The static calibration (one bag per locked angle) and Fig. 5's run go through the graph and
     are fitted from the bags; the identified parameters go to a file that the Fig. 6 and 7 runs'
     controllers load. One batch run of Fig. 7 without braid friction measures what limits it.
+    Return (the results, the identified parameter file).
     """
     root = out / "physical"
     model = parameters_for("allocator", ALLOCATOR, config)
     runs = [
-        record_calibration(config, root / f"calibration_{angle:+.2f}rad", angle, PHYSICAL)
+        record_calibration(
+            config, root / f"calibration_{angle:+.2f}rad", angle, PHYSICAL, plan.calibration_s
+        )
         for angle in plan.calibration_angles_rad
     ]
     calibration = calibrate_runs(runs, model["working_length_m"], model["pulley_radius_m"])
@@ -377,10 +306,10 @@ def physical_plant(config: Path, out: Path, plan: Plan) -> dict:
         "calibration_samples": calibration.samples,
         "calibration_rms_residual_n": calibration.rms_residual_n,
     }
-    for scenario, duration, key in (
-        ("fig7_torque_stiffness", plan.fig7_s, "torque_stiffness"),
-        ("fig6_force", plan.fig6_s, "force_tracking"),
-    ):
+    graph_runs = [("fig7_torque_stiffness", plan.fig7_s, "torque_stiffness")]
+    if plan.physical_fig6:
+        graph_runs.append(("fig6_force", plan.fig6_s, "force_tracking"))
+    for scenario, duration, key in graph_runs:
         spec = GraphSpec(
             config=config,
             params_files=(params,),
@@ -397,7 +326,7 @@ def physical_plant(config: Path, out: Path, plan: Plan) -> dict:
     results["torque_stiffness_without_friction"] = joint_metrics(
         without_friction, SETTLE_S, PWM_PERIOD_S
     )
-    return results
+    return results, params
 
 
 def identification(config: Path, out: Path, plan: Plan) -> tuple[dict, object]:
@@ -452,6 +381,177 @@ def graph_experiment(
     return metrics, run_signals(read_bag(run_dir / "bag"))
 
 
+def _configs(*paths) -> list:
+    return [str(path) for path in paths]
+
+
+def projection(config: Path) -> dict:
+    """Run the partly infeasible profile on the ideal plant; which samples the allocator projected.
+
+    The map is the allocator's own (the controller's model), so the plant that moves the joint
+    matters little; each sample is re-allocated at the joint's angle to tell which it projected.
+    """
+    model = parameters_for("allocator", ALLOCATOR, config)
+    run = projection_run(_configs(config), {}, IDEAL)
+    flags, _ = allocated_profile(
+        run["torque_ref"],
+        run["stiffness_ref"],
+        run["angle_rad"],
+        model["supply_pressure_pa"],
+        geometry_from(model),
+    )
+    return {**run, "projected": flags}
+
+
+def compare_laws(config: Path, params: Path, plan: Plan, engine: dict) -> dict:
+    """Tune every law (laws.py) on the identified physical plant; run each, both maps, both plants.
+
+    The physical plant's controller loads ``params`` (identified); the ideal plant's is the
+    config's own model, which is that plant's truth. The same gains on both.
+    """
+    physical = _configs(config, params)
+    tuned, grid_rows = tune_laws(
+        physical,
+        LAWS,
+        plan.tuning_grids,
+        plan.tuning_s,
+        {"plant_simulator": dict(PHYSICAL)},
+        **engine,
+    )
+    jobs = [
+        *_tagged(job_grid([PHYSICAL], tuned, DUTY_MAPS, physical, plan.nominal_s), "physical"),
+        *_tagged(job_grid([IDEAL], tuned, DUTY_MAPS, _configs(config), plan.nominal_s), "ideal"),
+    ]
+    rows = run_jobs(jobs, **engine)
+    for row in rows:
+        row["objective_pct"] = tracking_objective_pct(row)
+    return {
+        "tuned": tuned,
+        "tuning_rows": grid_rows,
+        "tuning_s": plan.tuning_s,
+        "grids": {
+            law: {k: list(v) for k, v in grid.items()} for law, grid in plan.tuning_grids.items()
+        },
+        "nominal_rows": rows,
+        "nominal_s": plan.nominal_s,
+    }
+
+
+def _tagged(jobs: list, plant: str) -> list:
+    """Return ``jobs`` with their plant tag set to the plant's name (job_grid tags an index)."""
+    return [replace(job, tags={**job.tags, "plant": plant}) for job in jobs]
+
+
+def measured_stiffness(config: Path, params: Path, out: Path, plan: Plan, tuned: dict, engine):
+    """Run the test rig in torque and impedance mode on both plants; and once through the graph.
+
+    The graph run (scenario stiffness_rig, the physical plant, the identified controller) is
+    estimated from its bag alone, as `pam_joint_inspect stiffness` does, and set against the
+    batch loop's row for the same case.
+    """
+    controller = tuned["sliding mode"]
+    jobs = stiffness_jobs(
+        _configs(config),
+        {"ideal": IDEAL},
+        controller,
+        stiffnesses=plan.stiffnesses,
+        frequencies=plan.stiffness_hz,
+    ) + stiffness_jobs(
+        _configs(config, params),
+        {"physical": PHYSICAL},
+        controller,
+        stiffnesses=plan.stiffnesses,
+        frequencies=plan.stiffness_hz,
+    )
+    rows = run_jobs(jobs, **engine)
+    scenario = SCENARIOS["stiffness_rig"]
+    bag = record_run(
+        config,
+        out / "stiffness_rig",
+        "stiffness_rig",
+        plan.rig_graph_s,
+        {"plant_simulator": dict(PHYSICAL), "smc_1": dict(controller), "smc_2": dict(controller)},
+        params_files=(params,),
+    )
+    from_bag = stiffness_from_bag(bag, start_s=RIG_SETTLE_S)
+    rig = scenario["plant_simulator"]
+    return {
+        "rows": rows,
+        "amplitude_rad": RIG_AMPLITUDE_RAD,
+        "graph": {
+            "frequency_hz": from_bag.frequency_hz,
+            "rig_frequency_hz": rig["rig_frequency_hz"],
+            "commanded_stiffness_nm_per_rad": scenario["reference_generator"]["stiffness_offset"],
+            "magnitude_nm_per_rad": from_bag.magnitude_nm_per_rad,
+            "phase_deg": from_bag.phase_deg,
+            "periods": from_bag.periods,
+            "duration_s": plan.rig_graph_s,
+        },
+    }
+
+
+def robustness(config: Path, params: Path, plan: Plan, tuned: dict, engine: dict) -> dict:
+    """Run every tuned law with both maps on ``plan.plants`` sampled physical plants; summarise."""
+    population = run_population(
+        _configs(config, params),
+        tuned,
+        DUTY_MAPS,
+        plan.plants,
+        POPULATION_SEED,
+        plan.population_s,
+        **engine,
+    )
+    return {**population, "summary": summarize_population(population)}
+
+
+def pwm_sweep(config: Path, params: Path, plan: Plan, tuned: dict, engine: dict) -> list:
+    laws = {name: tuned[name] for name in BODE_LAWS}
+    jobs = pwm_jobs(_configs(config, params), laws, DUTY_MAPS, PHYSICAL, plan.pwm_s, plan.pwm_hz)
+    rows = run_jobs(jobs, **engine)
+    for row in rows:
+        row["objective_pct"] = tracking_objective_pct(row)
+    return rows
+
+
+def responses(config: Path, params: Path, tuned: dict) -> dict:
+    """Run the steps, the external torque step and the large motion on both plants."""
+    controller = tuned["sliding mode"]
+    results = {}
+    for plant, configs, overrides in (
+        ("physical", _configs(config, params), PHYSICAL),
+        ("ideal", _configs(config), IDEAL),
+    ):
+        results[plant] = [
+            *reference_steps(configs, controller, overrides),
+            *disturbance_rejection(configs, controller, overrides),
+            large_motion(configs, controller, overrides, SETTLE_S),
+        ]
+    return results
+
+
+def bode(config: Path, params: Path, plan: Plan, tuned: dict, engine: dict) -> dict:
+    laws = {name: tuned[name] for name in BODE_LAWS}
+    rows = []
+    for plant, configs, overrides in (
+        ("physical", _configs(config, params), PHYSICAL),
+        ("ideal", _configs(config), IDEAL),
+    ):
+        for row in run_jobs(bode_jobs(configs, laws, overrides, plan.bode_hz), **engine):
+            rows.append({**row, "plant": plant})
+    return {
+        "rows": rows,
+        "minus_3db_hz": {
+            plant: corner_frequencies([row for row in rows if row["plant"] == plant])
+            for plant in ("physical", "ideal")
+        },
+    }
+
+
+def series_for_json(series: list) -> list:
+    """Return response series without their arrays (results.json keeps the metrics)."""
+    return [{"name": item["name"], "unit": item["unit"], **item["metrics"]} for item in series]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/reproduce"))
@@ -469,14 +569,23 @@ def main(argv=None) -> int:
         help="also copy REPORT.md, results.json and the figures it shows "
         "here (the README links the committed copy in docs/reproduce)",
     )
+    parser.add_argument(
+        "--scheduler",
+        help="run the batch experiments on this Dask scheduler (default: joblib, every core)",
+    )
+    parser.add_argument(
+        "--n-jobs", type=int, default=-1, help="joblib processes (default -1: every core)"
+    )
     arguments = parser.parse_args(argv)
     from pam_joint_control.experiments.report import write_report
 
     plan = QUICK if arguments.quick else FULL
     out, config = arguments.out, arguments.config or default_config()
+    engine = {"scheduler": arguments.scheduler, "n_jobs": arguments.n_jobs}
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
     results, timings = {"plan": "quick" if arguments.quick else "full"}, {}
+    figures_data = {}
 
     def step(name, work):
         print(f"reproduce: {name} ...", flush=True)
@@ -498,38 +607,58 @@ def main(argv=None) -> int:
         results["identification"], identified = step(
             "Fig. 5 identification (graph)", lambda: identification(config, out, plan)
         )
-        results["physical"] = step(
+        results["physical"], params = step(
             "physical plant: identified, then Fig. 6 and 7 (graph)",
             lambda: physical_plant(config, out, plan),
         )
         results["feasibility"], profile, geometry, model = step(
             "Fig. 1 feasibility", lambda: feasibility(config, fig7_run)
         )
-        results["tuning"], tuned = {}, {}
-        defaults = parameters_for("smc_1", SMC, config)
-        for law in CONTROLLERS.values():
-            tuned[law], rows = step(f"{law} tuning (batch)", lambda: tune(config, plan, law))
-            results["tuning"][law] = {
-                "gains": tuned[law],
-                "grid": rows,
-                "duration_s": plan.tuning_s,
-                "config_values": {name: defaults[name] for name in tuned[law]},
-            }
-        results["baselines"] = step("baselines (batch)", lambda: baselines(config, plan, tuned))
-        results["baseline_summary"] = summarize_baselines(results["baselines"])
-        results["bandwidth"] = step("bandwidth (batch)", lambda: bandwidth(config, plan, tuned))
+        figures_data["projection"] = step(
+            "projection of an infeasible profile (batch)", lambda: projection(config)
+        )
+        results["projection"] = {
+            "samples": figures_data["projection"]["samples"],
+            "projected_steps": figures_data["projection"]["projected_steps"],
+            "projected_samples": int(np.sum(figures_data["projection"]["projected"])),
+            "profile": INFEASIBLE_PROFILE,
+        }
+        results["laws"] = step(
+            "laws tuned and compared (batch)", lambda: compare_laws(config, params, plan, engine)
+        )
+        tuned = results["laws"]["tuned"]
+        results["stiffness"] = step(
+            "stiffness on the test rig (batch, and graph)",
+            lambda: measured_stiffness(config, params, out, plan, tuned, engine),
+        )
+        results["robustness"] = step(
+            "robustness over plants (batch)",
+            lambda: robustness(config, params, plan, tuned, engine),
+        )
+        results["pwm_sweep"] = step(
+            "PWM frequency sweep (batch)", lambda: pwm_sweep(config, params, plan, tuned, engine)
+        )
+        figures_data["responses"] = step(
+            "responses (batch)", lambda: responses(config, params, tuned)
+        )
+        results["responses"] = {
+            plant: series_for_json(series) for plant, series in figures_data["responses"].items()
+        }
+        results["bode"] = step(
+            "Bode plot (batch)", lambda: bode(config, params, plan, tuned, engine)
+        )
     except (RuntimeError, ValueError) as error:
         print(f"reproduce: {error}", file=sys.stderr)
         return 1
-    results["batch_duration_s"] = plan.batch_s
     results["settle_s"] = SETTLE_S
     results["plant"] = parameters_for("plant_simulator", PLANT_SIMULATOR, config)
     results["controller"] = parameters_for("smc_1", SMC, config)
     results["reference"] = parameters_for("reference_generator", REFERENCE_GENERATOR, config)
+    results["conclusions"] = conclusions(results)
     results["timings_s"] = timings
     results["total_wall_s"] = time.monotonic() - started
     (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    report = write_report(out, results, identified, profile, geometry, model)
+    report = write_report(out, results, identified, profile, geometry, model, figures_data)
     print(
         f"reproduce: wrote {report} and {out / 'results.json'} in {results['total_wall_s']:.0f} s"
     )

@@ -80,4 +80,25 @@ SCENARIOS = {
     "impedance_tracking": _impedance(
         {"kind": "sine", "offset": 0.0, "amplitude": 0.05, "frequency_hz": 0.5}
     ),
+    # The test rig measures the joint's stiffness (pam_joint_inspect stiffness BAG): the rig
+    # imposes theta = 0.02 sin(2 pi 2 t) rad, the joint is commanded as a spring of 10 N m/rad
+    # about 0 (mode impedance, no feed-forward torque: the rig replaces the load).
+    "stiffness_rig": {
+        "reference_generator": {
+            "mode": "impedance",
+            "angle_kind": "constant",
+            "angle_offset": 0.0,
+            "stiffness_kind": "constant",
+            "stiffness_offset": _IMPEDANCE_STIFFNESS_NM_PER_RAD,
+            "torque_kind": "constant",
+            "torque_offset": 0.0,
+        },
+        "allocator": {"mode": "impedance"},
+        "plant_simulator": {
+            "rig_motion": "sine",
+            "rig_center_rad": 0.0,
+            "rig_amplitude_rad": 0.02,
+            "rig_frequency_hz": 2.0,
+        },
+    },
 }

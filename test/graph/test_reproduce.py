@@ -11,6 +11,7 @@ import pytest
 
 from pam_joint_control.analysis import inspector
 from pam_joint_control.experiments import reproduce
+from pam_joint_control.experiments.laws import LAWS
 
 
 @pytest.fixture(scope="module")
@@ -26,13 +27,21 @@ def test_every_experiment_has_its_numbers(quick_run):
     assert results["feasibility"]["projected_samples"] == 0
     assert results["torque_stiffness"]["torque_rms_error_pct"] < 5.0
     assert results["force_tracking"]["force_1_rms_error_pct"] < 5.0
-    plants = {row["plant"] for row in results["baselines"]}
-    assert len(results["baselines"]) == 2 * 2 * len(plants) == 24
-    assert {row["controller"] for row in results["baselines"]} == {"sliding mode", "PID"}
-    assert len(results["bandwidth"]) == 2 * len(reproduce.QUICK.bandwidth_hz)
-    for law, tuning in results["tuning"].items():
-        best = min(tuning["grid"], key=lambda row: row["objective_pct"])
-        assert tuning["gains"] == {name: best[name] for name in tuning["gains"]}, law
+    laws = results["laws"]
+    assert set(laws["tuned"]) == set(LAWS)
+    for law, grid in laws["grids"].items():  # the tuned gains are the grid's best point
+        mine = [row for row in laws["tuning_rows"] if row["law"] == law]
+        best = min(mine, key=lambda row: row["objective_pct"])
+        assert {name: laws["tuned"][law][name] for name in grid} == {n: best[n] for n in grid}
+    # every law x map on both nominal plants; the physical plant's air is measured, the ideal's
+    # eq 4 has none
+    assert len(laws["nominal_rows"]) == len(LAWS) * 2 * 2
+    for row in laws["nominal_rows"]:
+        assert (row["air_normal_litres_per_min"] > 0.0) == (row["plant"] == "physical")
+    population = results["robustness"]
+    assert len(population["rows"]) == reproduce.QUICK.plants * len(LAWS) * 2
+    assert len(results["bode"]["rows"]) == 2 * 2 * 2 * len(reproduce.QUICK.bode_hz)
+    assert len(results["pwm_sweep"]) == 2 * 2 * len(reproduce.QUICK.pwm_hz)
 
 
 def test_identification_from_the_bag_matches_the_plant(quick_run):
@@ -52,7 +61,12 @@ def test_report_shows_every_figure_and_they_exist(quick_run):
     assert {
         "feasibility.png",
         "identification_bode.png",
-        "bandwidth.png",
+        "projection.png",
+        "stiffness.png",
+        "robustness.png",
+        "pwm_sweep.png",
+        "responses_physical.png",
+        "bode_physical.png",
         "fig6_force/forces.png",
         "fig7_torque_stiffness/torque_stiffness.png",
     } <= set(images)
@@ -117,3 +131,50 @@ def test_inspector_calibrates_from_the_bags_alone(quick_run, tmp_path):
     for name in ("braid_length_m", "braid_turns", "working_length_m"):
         # The same samples and fit; LAPACK's threads may round the last digits differently.
         assert values[name] == pytest.approx(rows[name]["identified"], rel=1e-9)
+
+
+def _conclusion(results, key):
+    (found,) = [item for item in results["conclusions"] if item["key"] == key]
+    return found
+
+
+def test_the_reports_robust_conclusions_hold(quick_run):
+    """What the data support on every plan, asserted (each also a verdict in REPORT.md).
+
+    Impedance mode is a spring of S_d on the ideal plant at every frequency measured (the
+    muscles' intrinsic stiffness is eq 6's there, so the loop and the pair agree); torque mode
+    meets almost no stiffness to a slow push, on both plants (the allocator re-solves T_d at the
+    measured angle); the exact duty map beats eq 13 on the nominal ideal plant, whose eq 4 it
+    averages exactly; and the paper's law as printed, read per kPa, is worse than ours over the
+    population of physical plants.
+    """
+    _, results = quick_run
+    assert _conclusion(results, "impedance_within_tolerance_ideal")["supported"]
+    for plant in ("ideal", "physical"):
+        assert _conclusion(results, f"torque_mode_soft_when_slow_{plant}")["supported"]
+    assert _conclusion(results, "averaging_map_beats_paper_nominal_ideal")["supported"]
+    assert _conclusion(results, "sliding_mode_beats_printed_law_kPa")["supported"]
+
+
+def test_stiffness_measured_through_the_graph_matches_the_batch_loop(quick_run):
+    """The rig run recorded through the graph, estimated from its bag alone, as in the batch loop.
+
+    The same case (physical plant, impedance mode, S_d 10 N m/rad, 2 Hz): the graph's estimate
+    uses the encoder's angle (0.8 mrad counts on a 20 mrad sine) and its own, shorter window,
+    the batch loop's the true angle; within 5 %.
+    """
+    _, results = quick_run
+    stiffness = results["stiffness"]
+    graph = stiffness["graph"]
+    assert graph["frequency_hz"] == pytest.approx(graph["rig_frequency_hz"], rel=1e-3)
+    rows = [
+        row
+        for row in stiffness["rows"]
+        if row["plant"] == "physical"
+        and row["mode"] == "impedance"
+        and row["commanded_stiffness_nm_per_rad"] == graph["commanded_stiffness_nm_per_rad"]
+    ]
+    (same,) = [row for row in rows if row["frequency_hz"] == graph["rig_frequency_hz"]]
+    assert graph["magnitude_nm_per_rad"] == pytest.approx(
+        same["stiffness_magnitude_nm_per_rad"], rel=0.05
+    )

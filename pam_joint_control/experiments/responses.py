@@ -1,0 +1,288 @@
+"""Responses: torque and stiffness steps, an external torque step, a large motion, projection.
+
+Each is one batch-loop run whose time series the report shows, scored by what it tests:
+
+- torque step 6.8 -> 7.8 N m and stiffness step 5 -> 7 N m/rad (the other held): rise time,
+  overshoot and settling of the true value (analysis/step_response.py);
+- an external torque step: the test rig stands in for the load (a spring of the load's 20 N m/rad
+  with the load's 0.5 N m s/rad about the load's rest angle), and its anchor steps by 0.05 rad,
+  which adds a 1 N m step to the torque on the joint. In torque mode the muscles' torque should
+  not move; in impedance mode the joint should settle where the two springs balance, a deflection
+  of 1 N m / (S_d + 20 N m/rad);
+- a larger motion against a softer load: a 2 N m/rad spring and a 6.8 N m constant load torque,
+  so that the Fig. 7 torque sine swings the joint by about +-0.3 rad, where the muscles' lengths
+  change the pressures eq 9 needs (the dQ/dt part of dPd/dt the allocator leaves out);
+- an out-of-phase torque and stiffness profile that leaves the feasible set part of the time: the
+  allocator's projected steps, counted and drawn on the Fig. 1 map.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pam_joint_control.analysis.metrics import joint_metrics
+from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S
+from pam_joint_control.analysis.step_response import step_response_metrics
+from pam_joint_sim.batch import run_from_config
+
+STEP_AT_S = 1.5
+STEP_RUN_S = 3.0
+TORQUE_STEP = (6.8, 7.8)  # N m
+STIFFNESS_STEP = (5.0, 7.0)  # N m/rad
+# The load's own spring and damper (plant.LoadParameters), on the rig.
+LOAD_SPRING_NM_PER_RAD, LOAD_DAMPING_NM_S_PER_RAD, LOAD_REST_RAD = 20.0, 0.5, -0.34
+ANCHOR_STEP_RAD = 0.05  # 1 N m on the 20 N m/rad spring
+IMPEDANCE_STIFFNESS_NM_PER_RAD = 10.0
+SOFT_SPRING_NM_PER_RAD = 2.0
+LARGE_MOTION_TORQUE_AMPLITUDE_NM = 0.65
+LARGE_MOTION_FREQUENCY_HZ = 0.25
+LARGE_MOTION_RUN_S = 9.0
+# Torque and stiffness in opposition, 6.8 +- 4 N m against 5 -+ 4 N m/rad at 0.5 Hz: the high
+# torque asks the low stiffness, which the pressure box cannot give.
+INFEASIBLE_PROFILE = {
+    "torque_amplitude": 4.0,
+    "stiffness_amplitude": -4.0,
+    "torque_frequency_hz": 0.5,
+    "stiffness_frequency_hz": 0.5,
+}
+INFEASIBLE_RUN_S = 5.0
+
+
+def _smooth_step(name: str, levels: tuple) -> dict:
+    """Return reference overrides of a step of ``name`` from levels[0] to levels[1] at STEP_AT_S.
+
+    A zero-length smooth_step is a true step (rate 0).
+    """
+    return {
+        f"{name}_kind": "smooth_step",
+        f"{name}_offset": levels[0],
+        f"{name}_amplitude": levels[1] - levels[0],
+        "start_s": STEP_AT_S,
+        "duration_s": 0.0,
+    }
+
+
+def _run(configs, duration_s: float, overrides: dict):
+    return run_from_config(list(configs), duration_s, overrides)
+
+
+def _step_metrics(result, column: str, levels: tuple) -> dict:
+    metrics = step_response_metrics(
+        result.time_s, result.columns[column], STEP_AT_S, levels[0], levels[1]
+    )
+    return metrics._asdict()
+
+
+def reference_steps(configs, controller: dict, plant: dict) -> list:
+    """Return the torque step's and the stiffness step's (series, metrics), each a dict."""
+    cases = (
+        (
+            "torque step",
+            {
+                **_smooth_step("torque", TORQUE_STEP),
+                "stiffness_kind": "constant",
+                "stiffness_offset": STIFFNESS_STEP[0],
+            },
+            "torque_ref",
+            "true_torque_nm",
+            TORQUE_STEP,
+            "N m",
+        ),
+        (
+            "stiffness step",
+            {
+                **_smooth_step("stiffness", STIFFNESS_STEP),
+                "torque_kind": "constant",
+                "torque_offset": TORQUE_STEP[0],
+            },
+            "stiffness_ref",
+            "true_stiffness_nm_per_rad",
+            STIFFNESS_STEP,
+            "N m/rad",
+        ),
+    )
+    series = []
+    for name, reference, reference_column, column, levels, unit in cases:
+        result = _run(
+            configs,
+            STEP_RUN_S,
+            {"reference_generator": reference, "plant_simulator": plant, "smc_1": controller},
+        )
+        series.append(
+            {
+                "name": name,
+                "time_s": result.time_s,
+                "reference": result.columns[reference_column],
+                "response": result.columns[column],
+                "unit": unit,
+                "metrics": _step_metrics(result, column, levels),
+            }
+        )
+    return series
+
+
+def rig_as_load(step_rad: float) -> dict:
+    """Return plant overrides: the rig as the load's spring and damper, its anchor stepping.
+
+    The anchor sits at the load's rest angle and steps up by ``step_rad`` at STEP_AT_S (a square
+    wave of period 2 STEP_AT_S, which steps back at its end).
+    """
+    return {
+        "rig_motion": "steps",
+        "rig_stiffness_nm_per_rad": LOAD_SPRING_NM_PER_RAD,
+        "rig_damping_nm_s_per_rad": LOAD_DAMPING_NM_S_PER_RAD,
+        "rig_center_rad": LOAD_REST_RAD,
+        "rig_step_rad": step_rad,
+        "rig_step_period_s": 2.0 * STEP_AT_S,
+    }
+
+
+def disturbance_rejection(configs, controller: dict, plant: dict) -> list:
+    """Return the external torque step in torque mode and in impedance mode: (series, metrics).
+
+    Torque mode: T_d 6.8 N m and S_d 5 N m/rad held; scored by the largest deviation of the
+    muscles' true torque from T_d after the step and its RMS over the last second. Impedance
+    mode: theta_d 0, S_d 10 N m/rad, T_ff 6.8 N m (which holds the load spring at 0); scored by
+    the joint's final deflection against the two springs' balance, 1 N m / (S_d + 20 N m/rad).
+    """
+    torque_step_nm = LOAD_SPRING_NM_PER_RAD * ANCHOR_STEP_RAD
+    plant_overrides = {**plant, **rig_as_load(ANCHOR_STEP_RAD)}
+    torque_mode = _run(
+        configs,
+        2.0 * STEP_AT_S - PWM_PERIOD_S,
+        {
+            "reference_generator": {
+                "torque_kind": "constant",
+                "torque_offset": TORQUE_STEP[0],
+                "stiffness_kind": "constant",
+                "stiffness_offset": STIFFNESS_STEP[0],
+            },
+            "plant_simulator": plant_overrides,
+            "smc_1": controller,
+        },
+    )
+    impedance_mode = _run(
+        configs,
+        2.0 * STEP_AT_S - PWM_PERIOD_S,
+        {
+            "reference_generator": {
+                "mode": "impedance",
+                "angle_kind": "constant",
+                "angle_offset": 0.0,
+                "stiffness_kind": "constant",
+                "stiffness_offset": IMPEDANCE_STIFFNESS_NM_PER_RAD,
+                "torque_kind": "constant",
+                "torque_offset": LOAD_SPRING_NM_PER_RAD * -LOAD_REST_RAD,
+            },
+            "allocator": {"mode": "impedance"},
+            "plant_simulator": plant_overrides,
+            "smc_1": controller,
+        },
+    )
+    time_s = torque_mode.time_s
+    after = time_s >= STEP_AT_S
+    last_second = time_s >= time_s[-1] - 1.0
+    deviation = torque_mode.columns["true_torque_nm"] - torque_mode.columns["torque_ref"]
+    predicted_deflection = torque_step_nm / (
+        IMPEDANCE_STIFFNESS_NM_PER_RAD + LOAD_SPRING_NM_PER_RAD
+    )
+    angle = impedance_mode.columns["angle"]
+    before = (time_s >= STEP_AT_S - 0.5) & (time_s < STEP_AT_S)
+    deflection = float(np.mean(angle[last_second]) - np.mean(angle[before]))
+    return [
+        {
+            "name": "external 1 N m step, torque mode",
+            "time_s": time_s,
+            "reference": torque_mode.columns["torque_ref"],
+            "response": torque_mode.columns["true_torque_nm"],
+            "unit": "N m",
+            "metrics": {
+                "torque_step_nm": torque_step_nm,
+                "peak_torque_deviation_nm": float(np.max(np.abs(deviation[after]))),
+                "final_rms_torque_deviation_nm": float(
+                    np.sqrt(np.mean(deviation[last_second] ** 2))
+                ),
+            },
+        },
+        {
+            "name": "external 1 N m step, impedance mode",
+            "time_s": impedance_mode.time_s,
+            "reference": np.where(impedance_mode.time_s >= STEP_AT_S, predicted_deflection, 0.0),
+            "response": angle,
+            "unit": "rad",
+            "metrics": {
+                "predicted_deflection_rad": predicted_deflection,
+                "deflection_rad": deflection,
+                "deflection_error_pct": 100.0 * (deflection / predicted_deflection - 1.0),
+            },
+        },
+    ]
+
+
+def large_motion(configs, controller: dict, plant: dict, settle_s: float) -> dict:
+    """Return the Fig. 7 profile against a 2 N m/rad load: (series of the angle, metrics).
+
+    The spring rests at 0 and an offset torque of the load balances the 6.8 N m there (a
+    gravity-like constant load, which a 2 N m/rad spring alone could only give 3.4 rad away).
+    """
+    result = _run(
+        configs,
+        LARGE_MOTION_RUN_S,
+        {
+            "reference_generator": {
+                "torque_amplitude": LARGE_MOTION_TORQUE_AMPLITUDE_NM,
+                "torque_frequency_hz": LARGE_MOTION_FREQUENCY_HZ,
+                "stiffness_frequency_hz": LARGE_MOTION_FREQUENCY_HZ,
+            },
+            "plant_simulator": {
+                **plant,
+                "load_spring_stiffness_nm_per_rad": SOFT_SPRING_NM_PER_RAD,
+                "load_spring_rest_angle_rad": 0.0,
+                "load_offset_torque_nm": TORQUE_STEP[0],
+                "initial_angle_rad": 0.0,
+            },
+            "smc_1": controller,
+        },
+    )
+    window = result.time_s >= settle_s
+    angle = result.columns["angle"][window]
+    tracking = joint_metrics(result, settle_s, PWM_PERIOD_S)
+    return {
+        "name": "large motion, soft load",
+        "time_s": result.time_s,
+        "reference": result.columns["torque_ref"],
+        "response": result.columns["true_torque_nm"],
+        "unit": "N m",
+        "metrics": {
+            "torque_rms_error_pct": tracking["torque_rms_error_pct"],
+            "stiffness_rms_error_pct": tracking["stiffness_rms_error_pct"],
+            "angle_min_rad": float(np.min(angle)),
+            "angle_max_rad": float(np.max(angle)),
+        },
+    }
+
+
+def projection_run(configs, controller: dict, plant: dict) -> dict:
+    """Return the partly infeasible profile's run: references, angle, projected flags, metrics.
+
+    A sample is projected where the allocator's targets differ from what eq 9 asks, i.e. where the
+    reference lies outside the (T, S) set at the measured angle (analysis/feasibility's check
+    tells which, sample by sample).
+    """
+    result = _run(
+        configs,
+        INFEASIBLE_RUN_S,
+        {
+            "reference_generator": dict(INFEASIBLE_PROFILE),
+            "plant_simulator": plant,
+            "smc_1": controller,
+        },
+    )
+    return {
+        "time_s": result.time_s,
+        "torque_ref": result.columns["torque_ref"],
+        "stiffness_ref": result.columns["stiffness_ref"],
+        "angle_rad": result.columns["angle"],
+        "projected_steps": result.projected_steps,
+        "samples": int(result.time_s.size),
+    }
