@@ -89,25 +89,4 @@ def paper_sliding_mode_update(
 class PaperSlidingModeForceController(ForceLaw):
     """Eq 14-19 as printed for one muscle; holds integral (Fd - F) dt [N s]."""
 
-    def update(
-        self,
-        dt_s: float,
-        force_target_n: float,
-        pressure_target_pa: float,
-        pressure_target_rate_pa_per_s: float,
-        force_per_pressure_m2: float,
-        pressure_pa: float,
-        force_n: float,
-    ) -> SlidingModeOutput:
-        """Take the same arguments as SlidingModeForceController.update (units there)."""
-        return paper_sliding_mode_update(
-            self.gains,
-            self.state,
-            float(dt_s),
-            float(force_target_n),
-            float(pressure_target_pa),
-            float(pressure_target_rate_pa_per_s),
-            float(force_per_pressure_m2),
-            float(pressure_pa),
-            float(force_n),
-        )
+    kernel = staticmethod(paper_sliding_mode_update)

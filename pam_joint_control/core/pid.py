@@ -113,25 +113,4 @@ class PidForceController(ForceLaw):
     Holds integral e/T_i dt [Pa] (continuous when T_i changes live) and the filtered error [Pa].
     """
 
-    def update(
-        self,
-        dt_s: float,
-        force_target_n: float,
-        pressure_target_pa: float,
-        pressure_target_rate_pa_per_s: float,
-        force_per_pressure_m2: float,
-        pressure_pa: float,
-        force_n: float,
-    ) -> SlidingModeOutput:
-        """Take the same arguments as SlidingModeForceController.update (units there)."""
-        return pid_update(
-            self.gains,
-            self.state,
-            float(dt_s),
-            float(force_target_n),
-            float(pressure_target_pa),
-            float(pressure_target_rate_pa_per_s),
-            float(force_per_pressure_m2),
-            float(pressure_pa),
-            float(force_n),
-        )
+    kernel = staticmethod(pid_update)

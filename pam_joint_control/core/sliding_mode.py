@@ -120,10 +120,14 @@ def sliding_mode_update(
 
 
 class ForceLaw:
-    """What a force law holds: its gains and its state (new_law_state).
+    """What a force law holds: its gains and its state (new_law_state); its step, ``update``.
 
-    The state's integral [Pa] is readable and settable (a rebuilt law keeps it: bumpless).
+    A law is its kernel (``kernel``: gains, state and the arguments of sliding_mode_update ->
+    SlidingModeOutput). The state's integral is readable and settable (a rebuilt law keeps it:
+    bumpless).
     """
+
+    kernel = None
 
     def __init__(self, gains):
         self.gains = gains
@@ -137,10 +141,6 @@ class ForceLaw:
     def integral_pa(self, value: float) -> None:
         self.state[INTEGRAL] = value
 
-
-class SlidingModeForceController(ForceLaw):
-    """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
-
     def update(
         self,
         dt_s: float,
@@ -151,11 +151,11 @@ class SlidingModeForceController(ForceLaw):
         pressure_pa: float,
         force_n: float,
     ) -> SlidingModeOutput:
-        """Advance the integral by dt and return the control input u.
+        """Advance the law's state by dt and return the control input u.
 
-        Arguments: see sliding_mode_update.
+        Arguments and units: see sliding_mode_update.
         """
-        return sliding_mode_update(
+        return self.kernel(
             self.gains,
             self.state,
             float(dt_s),
@@ -166,3 +166,9 @@ class SlidingModeForceController(ForceLaw):
             float(pressure_pa),
             float(force_n),
         )
+
+
+class SlidingModeForceController(ForceLaw):
+    """Eq 14'-19 for one muscle; holds the integral of the weighted force error."""
+
+    kernel = staticmethod(sliding_mode_update)

@@ -167,15 +167,17 @@ def conclusions(results: dict) -> list:
     faster = [row for row in sweep if row["pwm_frequency_hz"] > 400.0]
     if at_400 and faster:  # undecided without a faster PWM to compare with
         fastest = faster[-1]
-        gain = at_400[0]["objective_pct"] / fastest["objective_pct"]
+        gain = at_400[0]["torque_rms_error_pct"] / fastest["torque_rms_error_pct"]
         found.append(
             _decided(
-                "The 400 Hz PWM bounds the tracking error (a faster PWM lowers it by more than "
-                "10 %; sliding mode, averaging map, physical plant)",
+                "The 400 Hz PWM bounds the torque tracking error (a faster PWM lowers it by more "
+                "than 10 %; sliding mode, averaging map, physical plant)",
                 gain > 1.1,
-                f"error at 400 Hz {at_400[0]['objective_pct']:.2f} %, at "
-                f"{fastest['pwm_frequency_hz']:g} Hz {fastest['objective_pct']:.2f} % (ratio "
-                f"{gain:.2f}); valve switchings {at_400[0]['valve_switchings_per_s']:.0f} -> "
+                f"torque error at 400 Hz {at_400[0]['torque_rms_error_pct']:.2f} %, at "
+                f"{fastest['pwm_frequency_hz']:g} Hz {fastest['torque_rms_error_pct']:.2f} % "
+                f"(ratio {gain:.2f}); stiffness error {at_400[0]['stiffness_rms_error_pct']:.2f} "
+                f"-> {fastest['stiffness_rms_error_pct']:.2f} %; valve switchings "
+                f"{at_400[0]['valve_switchings_per_s']:.0f} -> "
                 f"{fastest['valve_switchings_per_s']:.0f} per second",
                 key="pwm_bounds_the_error",
                 ratio=gain,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -70,6 +71,19 @@ class Distribution:
             return float(self.low + u * (self.high - self.low))
         if self.kind == "log_factor":
             return float(nominal * self.low ** (1.0 - u) * self.high**u)
+        raise ValueError(f"{self.name}: a {self.kind} distribution has no factor")
+
+    def nominal_factor(self, nominal: float) -> float:
+        """Return the factor u at which the distribution gives ``nominal`` (maybe outside 0-1).
+
+        The plant the controller's model was identified on sits there.
+        """
+        if self.kind == "relative":
+            return float(-self.low / (self.high - self.low))
+        if self.kind == "uniform":
+            return float((nominal - self.low) / (self.high - self.low))
+        if self.kind == "log_factor":
+            return float(math.log(1.0 / self.low) / math.log(self.high / self.low))
         raise ValueError(f"{self.name}: a {self.kind} distribution has no factor")
 
     def value_range(self, nominal: float) -> tuple:
@@ -164,6 +178,12 @@ DISTRIBUTIONS = (
         "sensor noise seed: each plant its own noise, so no plant shares another's luck",
     ),
 )
+
+
+def nominal_factors(config, table=DISTRIBUTIONS) -> list:
+    """Return, per factor (factor_names' order), the u of the configured (nominal) plant."""
+    nominal = nominal_plant(config)
+    return [d.nominal_factor(nominal[d.name]) for d in table if d.kind != "distinct_integer"]
 
 
 def factor_names(table=DISTRIBUTIONS) -> tuple:

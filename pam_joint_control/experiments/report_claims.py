@@ -283,25 +283,29 @@ def robustness_section(out: Path, results: dict) -> list:
         name for name in ("sliding mode", "PID with model feed-forward") if name in sensitivity
     ]
     if shown:
-        factors = sensitivity[shown[0]]["ranking"]
+        ranked = sensitivity[shown[0]]["ranking"]
+
+        def cell(controller, factor):
+            entry = sensitivity[controller]["factors"][factor]
+            return (
+                f"{entry['standardized_coefficient']:+.2f} ({entry['spearman']:+.2f}) / "
+                f"{entry['value_spearman']:+.2f}"
+            )
+
         lines += [
-            "Which factor matters (averaging map): the standardised regression coefficient of "
-            "the error on each factor (all factors at once; R^2 says how much a linear model "
-            "explains) and the factor's Spearman rank correlation with the error:",
+            "Which factor matters (averaging map). The controller's model is the nominal "
+            "plant's, so the error grows with a plant's distance from it either way: a "
+            "regression of the error on every factor's distance from the nominal, "
+            "|u - u_nominal| (u the factor in [0, 1)), standardised coefficients, with the "
+            "distance's Spearman rank correlation in brackets; after the slash the Spearman "
+            "correlation of the factor's own value (which way hurts more); R^2 is what the "
+            "regression explains. Errors are in % of the references' amplitudes (1 N m, "
+            "0.5 N m/rad), so a model that is 1 % off in the stiffness level, 0.05 N m/rad of "
+            "5, costs 10 % of the amplitude.",
             "",
             table(
-                ("factor", *(f"{name}: coefficient / Spearman" for name in shown)),
-                [
-                    (
-                        factor,
-                        *(
-                            f"{sensitivity[name]['factors'][factor]['standardized_coefficient']:+.2f}"
-                            f" / {sensitivity[name]['factors'][factor]['spearman']:+.2f}"
-                            for name in shown
-                        ),
-                    )
-                    for factor in factors
-                ]
+                ("factor", *(f"{name}: distance (Spearman) / value's Spearman" for name in shown)),
+                [(factor, *(cell(name, factor) for name in shown)) for factor in ranked]
                 + [("R^2", *(f"{sensitivity[name]['r_squared']:.2f}" for name in shown))],
             ),
             "",

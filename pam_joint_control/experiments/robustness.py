@@ -16,6 +16,7 @@ from pam_joint_control.analysis.statistics import (
     paired_ratio_ci,
     percentile_summary,
     sensitivity,
+    spearman_correlation,
 )
 from pam_joint_control.experiments.batch_jobs import run_jobs
 from pam_joint_control.experiments.laws import tracking_objective_pct
@@ -23,6 +24,7 @@ from pam_joint_control.experiments.monte_carlo import (
     FACTOR_NAMES,
     distribution_table,
     job_grid,
+    nominal_factors,
     sample_plants,
 )
 
@@ -56,6 +58,7 @@ def run_population(
         "distributions": distribution_table(configs),
         "factor_names": list(FACTOR_NAMES),
         "factors": factors.tolist(),
+        "nominal_factors": nominal_factors(configs),
         "plants": plants,
         "rows": rows,
     }
@@ -78,8 +81,11 @@ def summarize_population(population: dict, confidence: float = 0.95) -> dict:
     - ``against_reference``: per controller and map, the paired ratio of its combined error to
       sliding mode's on the same map (median and CI; > 1: sliding mode is better);
     - ``map_ratio``: per controller, the paired ratio paper map / averaging map;
-    - ``sensitivity``: per controller on the averaging map, the factors' standardised regression
-      coefficients, variance shares and Spearman correlations with the combined error.
+    - ``sensitivity``: per controller on the averaging map, a regression of the combined error
+      on every factor's distance from the nominal plant, |u - u_nominal| (the controller's model
+      is the nominal plant's, so the error grows both ways from it, which the factor's own value
+      cannot show): standardised coefficients, variance shares, the distance's Spearman rank
+      correlation, and the factor's own (``value_spearman``: which way hurts more).
     """
     rows = population["rows"]
     controllers = list(dict.fromkeys(row["controller"] for row in rows))
@@ -125,14 +131,21 @@ def summarize_population(population: dict, confidence: float = 0.95) -> dict:
         if REFERENCE_MAP in duty_maps:
             values = _errors(rows, controller, REFERENCE_MAP)
             finite = np.isfinite(values)
-            result = sensitivity(
-                {name: factors[finite, j] for j, name in enumerate(population["factor_names"])},
-                values[finite],
-            )
+            distances = {
+                name: np.abs(factors[finite, j] - population["nominal_factors"][j])
+                for j, name in enumerate(population["factor_names"])
+            }
+            result = sensitivity(distances, values[finite])
             summary["sensitivity"][controller] = {
                 "r_squared": result.r_squared,
                 "n": result.n,
-                "factors": {name: dict(value._asdict()) for name, value in result.factors.items()},
+                "factors": {
+                    name: {
+                        **value._asdict(),
+                        "value_spearman": spearman_correlation(factors[finite, j], values[finite]),
+                    }
+                    for j, (name, value) in enumerate(result.factors.items())
+                },
                 "ranking": result.ranking(),
             }
     return summary

@@ -172,3 +172,12 @@ def test_without_distributed_a_scheduler_fails_in_one_line(monkeypatch, sampled)
     with pytest.raises(RuntimeError, match=r"dask\[distributed\]") as error:
         batch_jobs.run_jobs([job], scheduler="tcp://127.0.0.1:1")
     assert "\n" not in str(error.value)
+
+
+def test_the_nominal_plant_sits_at_its_nominal_factors():
+    """Each distribution gives the configured value back at nominal_factors' u."""
+    config = [str(default_config())]
+    nominal = mc.nominal_plant(config)
+    table = [d for d in mc.DISTRIBUTIONS if d.kind != "distinct_integer"]
+    for d, u in zip(table, mc.nominal_factors(config), strict=True):
+        assert d.value(nominal[d.name], u) == pytest.approx(nominal[d.name], rel=1e-12), d.name
