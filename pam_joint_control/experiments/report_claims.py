@@ -357,8 +357,9 @@ def responses_section(out: Path, results: dict, data: dict) -> list:
         "## 11. Responses",
         "",
         "Sliding mode as tuned. Torque step 6.8 -> 7.8 N m (S_d 5 held) and stiffness step "
-        "5 -> 7 N m/rad (T_d 6.8 held) at 1.5 s: 10-90 % rise, overshoot, 2 % settling of the "
-        "true value. An external 1 N m torque step: the rig stands in for the load (its 20 N "
+        "5 -> 7 N m/rad (T_d 6.8 held) at 1.5 s: 10-90 % rise, overshoot and 5 % settling of the "
+        "true value, averaged over two PWM periods (the valves' ripple is no part of the step "
+        "response). An external 1 N m torque step: the rig stands in for the load (its 20 N "
         "m/rad spring and 0.5 N m s/rad damper about its rest angle) and its anchor steps by "
         "0.05 rad; in torque mode the muscles' torque should not move, in impedance mode (S_d 10 "
         "N m/rad about 0) the joint should settle where the springs balance. A larger motion: "

@@ -3,7 +3,7 @@
 Each is one batch-loop run whose time series the report shows, scored by what it tests:
 
 - torque step 6.8 -> 7.8 N m and stiffness step 5 -> 7 N m/rad (the other held): rise time,
-  overshoot and settling of the true value (analysis/step_response.py);
+  overshoot and 5 % settling of the true value over two PWM periods (step_response.py);
 - an external torque step: the test rig stands in for the load (a spring of the load's 20 N m/rad
   with the load's 0.5 N m s/rad about the load's rest angle), and its anchor steps by 0.05 rad,
   which adds a 1 N m step to the torque on the joint. In torque mode the muscles' torque should
@@ -66,9 +66,27 @@ def _run(configs, duration_s: float, overrides: dict):
     return run_from_config(list(configs), duration_s, overrides)
 
 
+# The step metrics read the response averaged over two PWM periods (5 samples at 1 kHz: a
+# boxcar with nulls at 200 and 400 Hz), so that the valves' ripple, which is no part of the
+# loop's response, cannot hold the settling band open for ever. The band is 5 % of the step: the
+# joint's own wander under the loop (friction, the load spring) is about 1 % of these steps.
+RIPPLE_WINDOW_S = 2.0 * PWM_PERIOD_S
+SETTLING_BAND = 0.05
+
+
+def pwm_period_mean(time_s, signal) -> np.ndarray:
+    """Return ``signal`` averaged over a centred window of RIPPLE_WINDOW_S (edges: shorter)."""
+    step_s = float(np.median(np.diff(time_s)))
+    width = max(1, int(round(RIPPLE_WINDOW_S / step_s)))
+    kernel = np.ones(width) / width
+    padded = np.pad(np.asarray(signal, dtype=float), (width // 2, width - 1 - width // 2), "edge")
+    return np.convolve(padded, kernel, mode="valid")
+
+
 def _step_metrics(result, column: str, levels: tuple) -> dict:
+    response = pwm_period_mean(result.time_s, result.columns[column])
     metrics = step_response_metrics(
-        result.time_s, result.columns[column], STEP_AT_S, levels[0], levels[1]
+        result.time_s, response, STEP_AT_S, levels[0], levels[1], settle_band=SETTLING_BAND
     )
     return metrics._asdict()
 

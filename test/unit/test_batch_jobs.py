@@ -62,3 +62,15 @@ def test_frequency_response_of_a_known_lag():
     row = frequency_response(_result(time_s, ref=reference, out=response), job)
     assert row["gain"] == pytest.approx(0.5, rel=1e-6)
     assert row["phase_deg"] == pytest.approx(-30.0, abs=1e-4)
+
+
+def test_the_pwm_period_mean_removes_the_valves_ripple_and_keeps_a_step():
+    from pam_joint_control.experiments.responses import pwm_period_mean
+
+    time_s = np.arange(2001) * 1e-3
+    step = np.where(time_s >= 1.0, 1.0, 0.0)
+    ripple = 0.05 * np.sin(2 * math.pi * 400.0 * time_s + 0.3)
+    smoothed = pwm_period_mean(time_s, step + ripple)
+    assert smoothed.shape == time_s.shape
+    settled = (np.abs(time_s - 1.0) > 0.004) & (time_s > 0.004) & (time_s < 1.996)
+    assert np.max(np.abs(smoothed - step)[settled]) < 1e-12  # 2 whole ripple periods averaged
