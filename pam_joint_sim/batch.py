@@ -63,6 +63,7 @@ CLOSED_LOOP_COLUMNS = (
     # supply [kg] (NaN on the ideal plant).
     "valve_switchings",
     "supply_air_kg",
+    "projected",  # 1 where the allocator projected the setpoint onto the feasible set, else 0
 )
 
 
@@ -182,6 +183,7 @@ def closed_loop_steps(
                 + truth.valve_switchings[3]
             ),
             truth.supply_air_kg,
+            1.0 if projected else 0.0,
         )
         for j in range(len(row)):
             columns[j, k] = row[j]

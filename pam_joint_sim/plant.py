@@ -155,6 +155,10 @@ class RigParameters(NamedTuple):
     frequency_hz: float = 1.0
     step_rad: float = 0.02
     step_period_s: float = 1.0
+    # Damp the joint's own velocity, -D_rig theta', not the one relative to the command: the rig
+    # as a load (a spring and a damper to ground whose anchor moves), so that a step of the
+    # anchor adds a torque step K_rig step and no impulse D_rig step / dt.
+    damping_to_ground: bool = False
 
 
 class SensorParameters(NamedTuple):
@@ -332,6 +336,7 @@ def rig_constant_fields(rig: RigParameters) -> dict:
         "rig_frequency_hz": float(rig.frequency_hz),
         "rig_step_rad": float(rig.step_rad),
         "rig_step_period_ns": max(int(round(rig.step_period_s * 1e9)), 1),
+        "rig_damping_to_ground": bool(rig.damping_to_ground),
     }
 
 
@@ -579,10 +584,14 @@ def rig_command_angle(constants, time_ns) -> float:
 def rig_torque(
     constants, angle: float, velocity: float, command_rad: float, command_rate: float
 ) -> float:
-    """Return the rig's torque on the joint [N m]: K_rig (cmd - theta) + D_rig (cmd' - theta')."""
+    """Return the rig's torque on the joint [N m]: K_rig (cmd - theta) + D_rig (cmd' - theta').
+
+    With rig_damping_to_ground, D_rig damps theta' alone (the rig as a load, RigParameters).
+    """
+    reference_rate = 0.0 if constants.rig_damping_to_ground else command_rate
     return constants.rig_stiffness_nm_per_rad * (
         command_rad - angle
-    ) + constants.rig_damping_nm_s_per_rad * (command_rate - velocity)
+    ) + constants.rig_damping_nm_s_per_rad * (reference_rate - velocity)
 
 
 @kernel

@@ -60,6 +60,14 @@ _RIG_PARAMETERS = (
         read_only=True,
     ),
     P(
+        "rig_damping_to_ground",
+        _RIG.damping_to_ground,
+        "",
+        "test rig: damp the joint's own velocity instead (the rig as a spring-damper load whose "
+        "anchor moves: an anchor step is a torque step, no impulse)",
+        read_only=True,
+    ),
+    P(
         "rig_center_rad",
         _RIG.center_rad,
         "rad",
@@ -729,6 +737,7 @@ def plant_parameters_from(values: dict) -> PlantParameters:
         values["rig_frequency_hz"],
         values["rig_step_rad"],
         values["rig_step_period_s"],
+        values["rig_damping_to_ground"],
     )
     params = PlantParameters(
         geometry=geometry,

@@ -308,7 +308,7 @@ def rig_signals(bag) -> RigSignals:
     stamps as run_metrics.run_signals puts them (exact where stamps coincide, else linear).
     """
     from pam_joint_control.analysis.bag_reader import BagError
-    from pam_joint_control.analysis.run_metrics import _on_stamps
+    from pam_joint_control.analysis.run_metrics import values_on_stamps
 
     model = {spec.name: spec.default for spec in MODEL}
     model.update(bag.description.get("model", {}))
@@ -320,7 +320,9 @@ def rig_signals(bag) -> RigSignals:
         raise BagError(f"{bag.path}: fewer than 8 usable joint_states angles")
     order = np.argsort(joint_states.stamp_ns[keep], kind="stable")
     stamps = joint_states.stamp_ns[keep][order]
-    forces = [_on_stamps(bag.series(f"muscle_{i}/sensors"), "force_n", stamps) for i in (1, 2)]
+    forces = [
+        values_on_stamps(bag.series(f"muscle_{i}/sensors"), "force_n", stamps) for i in (1, 2)
+    ]
     return RigSignals(
         (stamps - stamps[0]) * 1e-9,
         position[keep][order],

@@ -18,8 +18,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from pam_joint_control.analysis.feasibility import pair_region_corners  # noqa: E402
+from pam_joint_control.analysis.report_figures import DPI  # noqa: E402
 
-DPI = 100
 PAPER_PWM_FREQUENCY_HZ = 400.0  # the valves' PWM frequency in the paper
 MODE_STYLES = {"impedance": "-", "torque": "--"}  # other modes: dash-dot
 

@@ -92,6 +92,9 @@ def minus_3db_frequency(frequencies_hz, gains, reference_gain: float = 1.0) -> f
     gains = np.asarray(gains, dtype=float)
     if frequencies.shape != gains.shape or frequencies.ndim != 1:
         raise ValueError("frequencies and gains must be 1-D arrays of one length")
+    if not (np.all(np.isfinite(frequencies)) and np.all(np.isfinite(gains))):
+        # a NaN gain compares as "not below" and would move the corner silently
+        raise ValueError("frequencies and gains must be finite (a run that diverged has no gain)")
     if np.any(frequencies <= 0.0) or np.any(gains <= 0.0):
         raise ValueError("frequencies and gains must be positive (log interpolation)")
     order = np.argsort(frequencies, kind="stable")

@@ -37,7 +37,7 @@ class RunSignals:
         return "torque_ref" in self.signals
 
 
-def _on_stamps(series, column: str, stamps_ns: np.ndarray) -> np.ndarray:
+def values_on_stamps(series, column: str, stamps_ns: np.ndarray) -> np.ndarray:
     """``column`` of ``series`` at ``stamps_ns`` (exact where stamps coincide, else linear).
 
     Samples that are not finite or lie outside the run's stamps (what a broken or foreign
@@ -72,18 +72,18 @@ def run_signals(bag: BagContents) -> RunSignals:
     for name in truth.fields:
         s[f"true_{name}"] = truth.column(name)[order]
     joint_states = bag.series("joint_states")
-    s["measured_angle_rad"] = _on_stamps(joint_states, "position", stamps)
-    s["measured_torque_nm"] = _on_stamps(joint_states, "effort", stamps)
+    s["measured_angle_rad"] = values_on_stamps(joint_states, "position", stamps)
+    s["measured_torque_nm"] = values_on_stamps(joint_states, "effort", stamps)
     for i in (1, 2):
         sensors = bag.series(f"muscle_{i}/sensors")
-        s[f"measured_pressure_{i}_pa"] = _on_stamps(sensors, "pressure_pa", stamps)
-        s[f"measured_force_{i}_n"] = _on_stamps(sensors, "force_n", stamps)
+        s[f"measured_pressure_{i}_pa"] = values_on_stamps(sensors, "pressure_pa", stamps)
+        s[f"measured_force_{i}_n"] = values_on_stamps(sensors, "force_n", stamps)
         target = bag.series(f"muscle_{i}/target")
         for column in ("force_n", "pressure_pa", "length_m"):
-            s[f"target_{column.split('_')[0]}_{i}"] = _on_stamps(target, column, stamps)
+            s[f"target_{column.split('_')[0]}_{i}"] = values_on_stamps(target, column, stamps)
         duty = bag.series(f"muscle_{i}/valve_duty")
-        s[f"inlet_duty_{i}"] = _on_stamps(duty, "inlet_duty", stamps)
-        s[f"exhaust_duty_{i}"] = _on_stamps(duty, "exhaust_duty", stamps)
+        s[f"inlet_duty_{i}"] = values_on_stamps(duty, "inlet_duty", stamps)
+        s[f"exhaust_duty_{i}"] = values_on_stamps(duty, "exhaust_duty", stamps)
     s["measured_stiffness_nm_per_rad"] = joint_stiffness(
         muscle_stiffness(s["measured_pressure_1_pa"], s["target_length_1"], geometry),
         muscle_stiffness(s["measured_pressure_2_pa"], s["target_length_2"], geometry),
@@ -91,12 +91,12 @@ def run_signals(bag: BagContents) -> RunSignals:
     )
     if bag.has("joint_setpoint"):
         setpoint = bag.series("joint_setpoint")
-        s["torque_ref"] = _on_stamps(setpoint, "torque_nm", stamps)
-        s["stiffness_ref"] = _on_stamps(setpoint, "stiffness_nm_per_rad", stamps)
+        s["torque_ref"] = values_on_stamps(setpoint, "torque_nm", stamps)
+        s["stiffness_ref"] = values_on_stamps(setpoint, "stiffness_nm_per_rad", stamps)
     if bag.has("muscle_force_setpoint"):
         setpoint = bag.series("muscle_force_setpoint")
-        s["force_1_ref"] = _on_stamps(setpoint, "force_1_n", stamps)
-        s["force_2_ref"] = _on_stamps(setpoint, "force_2_n", stamps)
+        s["force_1_ref"] = values_on_stamps(setpoint, "force_1_n", stamps)
+        s["force_2_ref"] = values_on_stamps(setpoint, "force_2_n", stamps)
     run.receive_span_s = float((truth.receive_ns.max() - truth.receive_ns.min()) * 1e-9)
     status = bag.series("plant/status")
     run.counters = dict(zip(status.fields, status.values[np.argmax(status.stamp_ns)]))

@@ -69,14 +69,22 @@ class Sensitivity(NamedTuple):
         )
 
 
-def _finite(values) -> np.ndarray:
+def _known(values) -> np.ndarray:
+    """Return ``values`` without NaN.
+
+    An unknown is left out; an infinity (a run that diverged, scored as the worst) stays in and
+    pulls the statistics its way.
+    """
     values = np.asarray(values, dtype=float).reshape(-1)
-    return values[np.isfinite(values)]
+    return values[~np.isnan(values)]
 
 
 def percentile_summary(values) -> PercentileSummary:
-    """Return median, p5, p95, mean and n of the finite ``values`` (NaN and n = 0 if none)."""
-    values = _finite(values)
+    """Return median, p5, p95, mean and n of ``values`` less NaN (all NaN and n = 0 if none).
+
+    Infinities stay in (``_known``).
+    """
+    values = _known(values)
     if values.size == 0:
         return PercentileSummary(np.nan, np.nan, np.nan, np.nan, 0)
     median, p5, p95 = np.percentile(values, [50.0, 5.0, 95.0])
@@ -111,7 +119,7 @@ def bootstrap_ci(
     for speed, an ``axis`` keyword (numpy's reductions do). Raises ValueError with fewer than two
     finite values or a confidence outside (0, 1).
     """
-    values = _finite(values)
+    values = _known(values)
     if values.size < 2:
         raise ValueError(f"a bootstrap needs at least two finite values, got {values.size}")
     if not 0.0 < confidence < 1.0:
@@ -153,29 +161,13 @@ def paired_ratio_ci(
     """Return the bootstrap interval of ``statistic`` (the median) of the paired ratios a_i / b_i.
 
     a_i and b_i are measured on the same draw (seed, parameters), so the pairs are resampled
-    together; pairs whose ratio is not finite (b_i = 0, NaN) are left out. Arguments as for
-    bootstrap_ci.
+    together; a pair whose ratio is unknown (NaN: both infinite, 0/0) is left out, an infinite
+    ratio (a_i diverged, b_i did not) stays in. Arguments as for bootstrap_ci.
     """
     a, b = _pairs(a, b)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = a / b
     return bootstrap_ci(ratio, statistic, confidence, resamples, seed)
-
-
-def paired_difference_ci(
-    a,
-    b,
-    statistic: Callable = np.median,
-    confidence: float = 0.95,
-    resamples: int = 2000,
-    seed: int = 0,
-) -> ConfidenceInterval:
-    """Return the bootstrap interval of ``statistic`` (the median) of the paired a_i - b_i.
-
-    In the unit of a and b; pairs as for paired_ratio_ci.
-    """
-    a, b = _pairs(a, b)
-    return bootstrap_ci(a - b, statistic, confidence, resamples, seed)
 
 
 def ranks(values) -> np.ndarray:

@@ -79,11 +79,18 @@ def bode_jobs(configs, laws: dict, plant: dict, frequencies=BODE_FREQUENCIES_HZ)
 
 
 def corner_frequencies(rows: list) -> dict:
-    """Return {"loop / law": the -3 dB frequency [Hz], NaN if not reached} from bode rows."""
+    """Return {"loop / law": the -3 dB frequency [Hz]} from bode rows.
+
+    NaN if it is not reached, and also if a run has no gain (it diverged): then the corner is
+    unknown, not somewhere else.
+    """
     corners = {}
     for loop, law in dict.fromkeys((row["loop"], row["law"]) for row in rows):
         mine = [row for row in rows if row["loop"] == loop and row["law"] == law]
-        corners[f"{loop} / {law}"] = minus_3db_frequency(
-            [row["frequency_hz"] for row in mine], [row["gain"] for row in mine]
+        gains = [row["gain"] for row in mine]
+        corners[f"{loop} / {law}"] = (
+            minus_3db_frequency([row["frequency_hz"] for row in mine], gains)
+            if all(math.isfinite(gain) for gain in gains)
+            else math.nan
         )
     return corners

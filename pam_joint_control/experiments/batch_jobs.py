@@ -140,12 +140,14 @@ def valve_wear_and_air(result, settle_s: float) -> dict:
 def tracking(result, job: Job) -> dict:
     """Measure torque and stiffness tracking (joint_metrics) and what the run cost.
 
-    joint_metrics: RMS errors, true, measured and closed-valve; the highest true muscle pressure
+    joint_metrics: RMS errors, true, measured and closed-valve, over whole PWM periods
+    (measure_args' ``pwm_period_s``, else the configured 2.5 ms); the highest true muscle pressure
     [kPa], the allocator's projected steps, valve switchings and air (valve_wear_and_air).
     """
     columns = result.columns
+    pwm_period_s = job.measure_args.get("pwm_period_s", PWM_PERIOD_S)
     return {
-        **joint_metrics(result, job.settle_s, PWM_PERIOD_S),
+        **joint_metrics(result, job.settle_s, pwm_period_s),
         "max_pressure_kpa": max(float(np.max(columns["p1"])), float(np.max(columns["p2"]))) / 1e3,
         "projected_steps": result.projected_steps,
         **valve_wear_and_air(result, job.settle_s),
@@ -186,6 +188,27 @@ def dynamic_stiffness(result, job: Job) -> dict:
     }
 
 
+def step_stiffness(result, job: Job) -> dict:
+    """Measure -delta T / delta theta after the rig's angle steps, at a few delays.
+
+    From the true angle and the load cells' torque after the settling time
+    (dynamic_stiffness.stiffness_from_steps): the median over the steps at each delay of
+    STEP_DELAYS_S, as ``stiffness_after_<ms>ms_nm_per_rad``, and how many steps were found.
+    """
+    from pam_joint_control.analysis.dynamic_stiffness import STEP_DELAYS_S, stiffness_from_steps
+
+    window = result.time_s >= job.settle_s
+    steps = stiffness_from_steps(
+        result.time_s[window],
+        result.columns["angle"][window],
+        result.columns["measured_torque_nm"][window],
+    )
+    row = {"steps": int(steps.step_time_s.size), "projected_steps": result.projected_steps}
+    for delay_s, value in zip(STEP_DELAYS_S, steps.median_nm_per_rad(), strict=True):
+        row[f"stiffness_after_{delay_s * 1e3:g}ms_nm_per_rad"] = float(value)
+    return row
+
+
 def frequency_response(result, job: Job) -> dict:
     """Measure the gain and phase of one column against its reference at one frequency.
 
@@ -216,6 +239,7 @@ def frequency_response(result, job: Job) -> dict:
 MEASUREMENTS = {
     "tracking": tracking,
     "dynamic_stiffness": dynamic_stiffness,
+    "step_stiffness": step_stiffness,
     "frequency_response": frequency_response,
 }
 

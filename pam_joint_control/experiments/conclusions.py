@@ -63,12 +63,14 @@ def _torque_mode_low(rows, plant: str) -> dict:
 
 
 def _ratio(summary_rows, controller: str, duty_map: str | None = None) -> dict:
+    """Return the summary row of ``controller`` (and ``duty_map``); a missing one is an error.
+
+    (A comparison whose data are absent must not read as "not supported".)
+    """
     for row in summary_rows:
-        if row["controller"] == controller and (
-            duty_map is None or row.get("duty_map") == duty_map
-        ):
+        if row["controller"] == controller and duty_map in (None, row.get("duty_map")):
             return row
-    return {"estimate": math.nan, "low": math.nan, "high": math.nan}
+    raise ValueError(f"conclusions: no comparison of {controller!r} ({duty_map or 'any map'})")
 
 
 def _decided(statement: str, supported: bool, evidence: str, **numbers) -> dict:

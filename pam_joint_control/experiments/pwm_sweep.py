@@ -41,6 +41,7 @@ def pwm_jobs(
                 },
                 duration_s=float(duration_s),
                 tags={"law": law, "duty_map": duty_map, "pwm_frequency_hz": float(frequency)},
+                measure_args={"pwm_period_s": 1.0 / float(frequency)},
             )
         )
     return jobs

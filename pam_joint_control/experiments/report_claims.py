@@ -56,10 +56,8 @@ def projection_section(out: Path, results: dict, data: dict, geometry, model: di
         f"{profile['stiffness_amplitude']:+g} sin at {profile['torque_frequency_hz']:g} Hz, in "
         "opposition: the high torque asks for a low stiffness, which the pressure box cannot "
         "give. The allocator projects onto the feasible set, torque first (docs/design.md 2.6); "
-        f"it projected **{projection['projected_steps']}** of {projection['samples']} steps in "
-        "the batch loop, and re-allocating each sample at the joint's angle flags "
-        f"{projection['projected_samples']} (the loop allocates at the encoder's angle, a count "
-        "away).",
+        f"it projected **{projection['projected_steps']}** of {projection['samples']} steps "
+        "(batch loop, ideal plant), drawn in red at the references they were asked for.",
         "",
         f"![projection]({png})",
         "",
@@ -173,6 +171,32 @@ def stiffness_section(out: Path, results: dict) -> list:
                     *(_stiffness_cell(cells[(plant, mode, commanded, f)]) for f in frequencies),
                 )
                 for plant, mode, commanded in cases
+            ],
+        ),
+        "",
+    ]
+    step_rows = stiffness["step_rows"]
+    delays = (
+        [key for key in step_rows[0] if key.startswith("stiffness_after_")] if step_rows else []
+    )
+    lines += [
+        f"Steps of the imposed angle ({stiffness['step_rad']:g} rad, up and down every second, "
+        "S_d 10 N m/rad): -delta T / delta theta a few delays after each step, the median over "
+        "the steps (analysis/dynamic_stiffness.stiffness_from_steps), [N m/rad]:",
+        "",
+        table(
+            (
+                "plant",
+                "mode",
+                "steps",
+                *(
+                    key.removeprefix("stiffness_after_").removesuffix("_nm_per_rad")
+                    for key in delays
+                ),
+            ),
+            [
+                (row["plant"], row["mode"], row["steps"], *(f"{row[key]:.2f}" for key in delays))
+                for row in step_rows
             ],
         ),
         "",

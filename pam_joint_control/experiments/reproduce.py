@@ -40,7 +40,7 @@ import numpy as np
 from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.analysis.calibration import calibrate_runs
 from pam_joint_control.analysis.dynamic_stiffness import stiffness_from_bag
-from pam_joint_control.analysis.feasibility import allocated_profile, check_profile
+from pam_joint_control.analysis.feasibility import check_profile
 from pam_joint_control.analysis.identify_bag import identify_run, ramp_run_from_bag
 from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S, SETTLE_S, run_signals
@@ -71,7 +71,9 @@ from pam_joint_control.experiments.stiffness import (
     COMMANDED_STIFFNESSES_NM_PER_RAD,
     RIG_AMPLITUDE_RAD,
     RIG_SETTLE_S,
+    RIG_STEP_RAD,
     STIFFNESS_FREQUENCIES_HZ,
+    step_stiffness_jobs,
     stiffness_jobs,
 )
 from pam_joint_control.graph.bringup import GraphSpec, run_to_end
@@ -386,21 +388,12 @@ def _configs(*paths) -> list:
 
 
 def projection(config: Path) -> dict:
-    """Run the partly infeasible profile on the ideal plant; which samples the allocator projected.
+    """Run the partly infeasible profile on the ideal plant; which steps the allocator projected.
 
     The map is the allocator's own (the controller's model), so the plant that moves the joint
-    matters little; each sample is re-allocated at the joint's angle to tell which it projected.
+    matters little.
     """
-    model = parameters_for("allocator", ALLOCATOR, config)
-    run = projection_run(_configs(config), {}, IDEAL)
-    flags, _ = allocated_profile(
-        run["torque_ref"],
-        run["stiffness_ref"],
-        run["angle_rad"],
-        model["supply_pressure_pa"],
-        geometry_from(model),
-    )
-    return {**run, "projected": flags}
+    return projection_run(_configs(config), {}, IDEAL)
 
 
 def compare_laws(config: Path, params: Path, plan: Plan, engine: dict) -> dict:
@@ -464,6 +457,11 @@ def measured_stiffness(config: Path, params: Path, out: Path, plan: Plan, tuned:
         frequencies=plan.stiffness_hz,
     )
     rows = run_jobs(jobs, **engine)
+    step_rows = run_jobs(
+        step_stiffness_jobs(_configs(config), {"ideal": IDEAL}, controller)
+        + step_stiffness_jobs(_configs(config, params), {"physical": PHYSICAL}, controller),
+        **engine,
+    )
     scenario = SCENARIOS["stiffness_rig"]
     bag = record_run(
         config,
@@ -477,6 +475,8 @@ def measured_stiffness(config: Path, params: Path, out: Path, plan: Plan, tuned:
     rig = scenario["plant_simulator"]
     return {
         "rows": rows,
+        "step_rows": step_rows,
+        "step_rad": RIG_STEP_RAD,
         "amplitude_rad": RIG_AMPLITUDE_RAD,
         "graph": {
             "frequency_hz": from_bag.frequency_hz,
@@ -620,7 +620,6 @@ def main(argv=None) -> int:
         results["projection"] = {
             "samples": figures_data["projection"]["samples"],
             "projected_steps": figures_data["projection"]["projected_steps"],
-            "projected_samples": int(np.sum(figures_data["projection"]["projected"])),
             "profile": INFEASIBLE_PROFILE,
         }
         results["laws"] = step(

@@ -23,15 +23,15 @@ import numpy as np
 from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S
 from pam_joint_control.analysis.step_response import step_response_metrics
+from pam_joint_control.schema.config_file import parameters_for
 from pam_joint_sim.batch import run_from_config
+from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
 
 STEP_AT_S = 1.5
 STEP_RUN_S = 3.0
 TORQUE_STEP = (6.8, 7.8)  # N m
 STIFFNESS_STEP = (5.0, 7.0)  # N m/rad
-# The load's own spring and damper (plant.LoadParameters), on the rig.
-LOAD_SPRING_NM_PER_RAD, LOAD_DAMPING_NM_S_PER_RAD, LOAD_REST_RAD = 20.0, 0.5, -0.34
-ANCHOR_STEP_RAD = 0.05  # 1 N m on the 20 N m/rad spring
+ANCHOR_STEP_RAD = 0.05  # 1 N m on the default load's 20 N m/rad spring
 IMPEDANCE_STIFFNESS_NM_PER_RAD = 10.0
 SOFT_SPRING_NM_PER_RAD = 2.0
 LARGE_MOTION_TORQUE_AMPLITUDE_NM = 0.65
@@ -84,11 +84,26 @@ def pwm_period_mean(time_s, signal) -> np.ndarray:
 
 
 def _step_metrics(result, column: str, levels: tuple) -> dict:
-    response = pwm_period_mean(result.time_s, result.columns[column])
+    """Return the step metrics of ``column`` for a step of levels[1] - levels[0] at STEP_AT_S.
+
+    From where the response stood before the step (its mean over the 0.5 s before), so that a
+    static bias of the loop is not read as overshoot or as a band never reached; the steady-state
+    error is then against the commanded final level.
+    """
+    time_s = result.time_s
+    response = pwm_period_mean(time_s, result.columns[column])
+    before = (time_s >= STEP_AT_S - 0.5) & (time_s < STEP_AT_S)
+    start = float(np.mean(response[before]))
     metrics = step_response_metrics(
-        result.time_s, response, STEP_AT_S, levels[0], levels[1], settle_band=SETTLING_BAND
-    )
-    return metrics._asdict()
+        time_s,
+        response,
+        STEP_AT_S,
+        start,
+        start + levels[1] - levels[0],
+        settle_band=SETTLING_BAND,
+    )._asdict()
+    metrics["steady_state_error"] = levels[1] - metrics["steady_state_value"]
+    return metrics
 
 
 def reference_steps(configs, controller: dict, plant: dict) -> list:
@@ -139,19 +154,31 @@ def reference_steps(configs, controller: dict, plant: dict) -> list:
     return series
 
 
-def rig_as_load(step_rad: float) -> dict:
+def load_of(configs) -> dict:
+    """Return the configured load's spring [N m/rad], damper [N m s/rad] and rest angle [rad]."""
+    plant = parameters_for("plant_simulator", PLANT_SIMULATOR, list(configs))
+    return {
+        "spring_nm_per_rad": plant["load_spring_stiffness_nm_per_rad"],
+        "damping_nm_s_per_rad": plant["load_viscous_friction_nm_s_per_rad"],
+        "rest_rad": plant["load_spring_rest_angle_rad"],
+    }
+
+
+def rig_as_load(load: dict, step_rad: float) -> dict:
     """Return plant overrides: the rig as the load's spring and damper, its anchor stepping.
 
     The anchor sits at the load's rest angle and steps up by ``step_rad`` at STEP_AT_S (a square
-    wave of period 2 STEP_AT_S, which steps back at its end).
+    wave of period 2 STEP_AT_S, which steps back at its end); the damper acts to ground, as the
+    load's does.
     """
     return {
         "rig_motion": "steps",
-        "rig_stiffness_nm_per_rad": LOAD_SPRING_NM_PER_RAD,
-        "rig_damping_nm_s_per_rad": LOAD_DAMPING_NM_S_PER_RAD,
-        "rig_center_rad": LOAD_REST_RAD,
+        "rig_stiffness_nm_per_rad": load["spring_nm_per_rad"],
+        "rig_damping_nm_s_per_rad": load["damping_nm_s_per_rad"],
+        "rig_center_rad": load["rest_rad"],
         "rig_step_rad": step_rad,
         "rig_step_period_s": 2.0 * STEP_AT_S,
+        "rig_damping_to_ground": True,
     }
 
 
@@ -163,8 +190,9 @@ def disturbance_rejection(configs, controller: dict, plant: dict) -> list:
     mode: theta_d 0, S_d 10 N m/rad, T_ff 6.8 N m (which holds the load spring at 0); scored by
     the joint's final deflection against the two springs' balance, 1 N m / (S_d + 20 N m/rad).
     """
-    torque_step_nm = LOAD_SPRING_NM_PER_RAD * ANCHOR_STEP_RAD
-    plant_overrides = {**plant, **rig_as_load(ANCHOR_STEP_RAD)}
+    load = load_of(configs)
+    torque_step_nm = load["spring_nm_per_rad"] * ANCHOR_STEP_RAD
+    plant_overrides = {**plant, **rig_as_load(load, ANCHOR_STEP_RAD)}
     torque_mode = _run(
         configs,
         2.0 * STEP_AT_S - PWM_PERIOD_S,
@@ -190,7 +218,7 @@ def disturbance_rejection(configs, controller: dict, plant: dict) -> list:
                 "stiffness_kind": "constant",
                 "stiffness_offset": IMPEDANCE_STIFFNESS_NM_PER_RAD,
                 "torque_kind": "constant",
-                "torque_offset": LOAD_SPRING_NM_PER_RAD * -LOAD_REST_RAD,
+                "torque_offset": load["spring_nm_per_rad"] * -load["rest_rad"],
             },
             "allocator": {"mode": "impedance"},
             "plant_simulator": plant_overrides,
@@ -202,7 +230,7 @@ def disturbance_rejection(configs, controller: dict, plant: dict) -> list:
     last_second = time_s >= time_s[-1] - 1.0
     deviation = torque_mode.columns["true_torque_nm"] - torque_mode.columns["torque_ref"]
     predicted_deflection = torque_step_nm / (
-        IMPEDANCE_STIFFNESS_NM_PER_RAD + LOAD_SPRING_NM_PER_RAD
+        IMPEDANCE_STIFFNESS_NM_PER_RAD + load["spring_nm_per_rad"]
     )
     angle = impedance_mode.columns["angle"]
     before = (time_s >= STEP_AT_S - 0.5) & (time_s < STEP_AT_S)
@@ -281,11 +309,9 @@ def large_motion(configs, controller: dict, plant: dict, settle_s: float) -> dic
 
 
 def projection_run(configs, controller: dict, plant: dict) -> dict:
-    """Return the partly infeasible profile's run: references, angle, projected flags, metrics.
+    """Return the partly infeasible profile's run: references, angle, the steps projected, metrics.
 
-    A sample is projected where the allocator's targets differ from what eq 9 asks, i.e. where the
-    reference lies outside the (T, S) set at the measured angle (analysis/feasibility's check
-    tells which, sample by sample).
+    ``projected`` is the allocator's own flag at each step (the batch loop records it).
     """
     result = _run(
         configs,
@@ -301,6 +327,7 @@ def projection_run(configs, controller: dict, plant: dict) -> dict:
         "torque_ref": result.columns["torque_ref"],
         "stiffness_ref": result.columns["stiffness_ref"],
         "angle_rad": result.columns["angle"],
+        "projected": result.columns["projected"] > 0.5,
         "projected_steps": result.projected_steps,
         "samples": int(result.time_s.size),
     }

@@ -27,6 +27,9 @@ RIG_AMPLITUDE_RAD = 0.02
 COMMAND_MODES = ("torque", "impedance")
 RIG_SETTLE_S = 1.0
 MIN_MEASURE_S, MIN_MEASURE_PERIODS = 2.0, 3
+# Small steps of the imposed angle, up and down every second, eight after settling: the torque
+# steps by S_d x 0.05 rad, several times the loop's own wander about its reference.
+RIG_STEP_RAD, RIG_STEP_PERIOD_S, RIG_STEP_RUN_S = 0.05, 2.0, RIG_SETTLE_S + 8.0
 
 
 def command_overrides(mode: str, stiffness_nm_per_rad: float) -> dict:
@@ -107,6 +110,51 @@ def stiffness_jobs(
                 },
                 measure="dynamic_stiffness",
                 measure_args={"frequency_hz": float(frequency)},
+            )
+        )
+    return jobs
+
+
+def rig_steps(step_rad: float = RIG_STEP_RAD) -> dict:
+    """Return the plant_simulator overrides of the rig's square wave of steps about theta = 0."""
+    return {
+        "rig_motion": "steps",
+        "rig_center_rad": -0.5 * float(step_rad),
+        "rig_step_rad": float(step_rad),
+        "rig_step_period_s": RIG_STEP_PERIOD_S,
+    }
+
+
+def step_stiffness_jobs(
+    configs, plants: dict, controller: dict, modes=COMMAND_MODES, stiffnesses=(10.0,)
+) -> list:
+    """Return the rig's step runs: every plant x mode x S_d, as step_stiffness Jobs.
+
+    The rig steps the angle by RIG_STEP_RAD up and down; the rows give -delta T / delta theta a
+    few delays after each step (the fast intrinsic stiffness first, then what the loop makes of
+    it).
+    """
+    jobs = []
+    for (plant, plant_overrides), mode, stiffness in itertools.product(
+        plants.items(), modes, stiffnesses
+    ):
+        jobs.append(
+            Job(
+                label=f"rig steps {plant} {mode} S_d {stiffness:g}",
+                configs=tuple(str(path) for path in configs),
+                overrides={
+                    **command_overrides(mode, stiffness),
+                    "plant_simulator": {**plant_overrides, **rig_steps()},
+                    "smc_1": dict(controller),
+                },
+                duration_s=RIG_STEP_RUN_S,
+                settle_s=RIG_SETTLE_S,
+                tags={
+                    "plant": plant,
+                    "mode": mode,
+                    "commanded_stiffness_nm_per_rad": float(stiffness),
+                },
+                measure="step_stiffness",
             )
         )
     return jobs

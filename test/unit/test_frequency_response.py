@@ -102,3 +102,8 @@ def test_sine_fit_offset_and_residual():
     assert cmath.phase(fit.amplitude) == pytest.approx(0.3, abs=1e-3)
     assert fit.offset == pytest.approx(0.4, abs=1e-3)
     assert fit.residual_rms == pytest.approx(0.01, rel=0.05)
+
+
+def test_minus_3db_refuses_a_gain_that_is_not_a_number():
+    with pytest.raises(ValueError, match="finite"):
+        minus_3db_frequency([1.0, 2.0, 4.0], [1.0, float("nan"), 0.5])

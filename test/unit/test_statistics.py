@@ -7,7 +7,6 @@ import pytest
 
 from pam_joint_control.analysis.statistics import (
     bootstrap_ci,
-    paired_difference_ci,
     paired_ratio_ci,
     percentile_summary,
     ranks,
@@ -17,8 +16,11 @@ from pam_joint_control.analysis.statistics import (
 
 
 def test_percentile_summary_of_1_to_101_and_nan_left_out():
-    summary = percentile_summary(np.append(np.arange(1.0, 102.0), [np.nan, np.inf]))
+    summary = percentile_summary(np.append(np.arange(1.0, 102.0), [np.nan]))
     assert summary == (51.0, 6.0, 96.0, 51.0, 101)
+    # A diverged run (inf) is the worst, not absent: it stays in and moves the median up.
+    diverged = percentile_summary(np.append(np.arange(1.0, 101.0), [np.inf, np.nan]))
+    assert diverged.n == 101 and diverged.median == 51.0 and diverged.mean == np.inf
     assert percentile_summary([]).n == 0 and math.isnan(percentile_summary([np.nan]).median)
 
 
@@ -58,10 +60,10 @@ def test_paired_ratio_and_difference():
     # The scatter of the ratio is 5 %; its median's interval is about 2 * 1.96 * 1.25 * 0.075
     # / sqrt(500) = 0.016 wide. Resampling pairs keeps the spread of b out of it.
     assert ratio.high - ratio.low < 0.03
-    difference = paired_difference_ci(a, b)
-    assert difference.low < np.median(a - b) < difference.high
-    b[0] = 0.0  # an infinite ratio is left out
+    a[0] = b[0] = np.inf  # both diverged: the ratio is unknown and left out
     assert paired_ratio_ci(a, b).n == 499
+    a[0], b[0] = np.inf, 1.0  # only a diverged: the ratio is infinite, the worst, and stays
+    assert paired_ratio_ci(a, b).n == 500
     with pytest.raises(ValueError, match="one length"):
         paired_ratio_ci(a, b[:-1])
 

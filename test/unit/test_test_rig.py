@@ -291,3 +291,22 @@ def test_the_physical_rates_need_the_rig_command_on_the_rig():
     assert rates[-2] == 0.0
     with pytest.raises(ValueError, match="rig's command"):
         coupled_rates(plant.constants, x[:-3], (False,) * 4)
+
+
+@pytest.mark.parametrize("to_ground", (False, True))
+def test_the_rigs_damper_acts_on_the_relative_or_on_the_joints_own_velocity(to_ground):
+    """The rig's torque by hand, damping relative to the command or to ground.
+
+    K (cmd - theta) + D (cmd' - theta'), or K (cmd - theta) - D theta' to ground, so that a step
+    of the anchor (cmd' = step / dt for one period) adds no impulse.
+    """
+    rig = RigParameters(
+        motion="steps",
+        stiffness_nm_per_rad=20.0,
+        damping_nm_s_per_rad=0.5,
+        damping_to_ground=to_ground,
+    )
+    c = plant_constants(_params("ideal", rig))[0]
+    torque = load_torque(c, 0.01, 0.2, 0.05, 50.0)
+    expected = 20.0 * (0.05 - 0.01) + 0.5 * ((0.0 if to_ground else 50.0) - 0.2)
+    assert torque == pytest.approx(expected, rel=1e-12)
