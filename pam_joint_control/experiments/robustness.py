@@ -30,6 +30,20 @@ from pam_joint_control.experiments.monte_carlo import (
 
 REFERENCE_LAW = "sliding mode"
 REFERENCE_MAP = "averaging"
+# What results.json keeps of each of the population's rows (thousands of them): which plant, law
+# and map, and what the summary and the report read.
+POPULATION_ROW_KEYS = (
+    "plant",
+    "controller",
+    "duty_map",
+    "torque_rms_error_pct",
+    "stiffness_rms_error_pct",
+    "objective_pct",
+    "max_pressure_kpa",
+    "projected_steps",
+    "valve_switchings_per_s",
+    "air_normal_litres_per_min",
+)
 
 
 def run_population(
@@ -44,13 +58,15 @@ def run_population(
 ) -> dict:
     """Run every law x map on ``plant_count`` sampled plants; return plants, factors and rows.
 
-    Each row gets ``objective_pct`` (torque + stiffness RMS error, laws.tracking_objective_pct).
+    Each row gets ``objective_pct`` (torque + stiffness RMS error, laws.tracking_objective_pct)
+    and keeps POPULATION_ROW_KEYS.
     """
     plants, factors = sample_plants(plant_count, seed, configs)
     jobs = job_grid(plants, laws, duty_maps, configs, duration_s)
-    rows = run_jobs(jobs, scheduler, n_jobs)
-    for row in rows:
+    rows = []
+    for row in run_jobs(jobs, scheduler, n_jobs):
         row["objective_pct"] = tracking_objective_pct(row)
+        rows.append({key: row[key] for key in POPULATION_ROW_KEYS})
     return {
         "seed": seed,
         "plant_count": plant_count,
