@@ -274,6 +274,13 @@ MUSCLE_FORCE_SETPOINT = Topic(
     "per-muscle force setpoint with rates (Fig. 6)",
     MUSCLE_FORCE_SETPOINT_LAYOUT,
 )
+# Which setpoint topic carries each reference mode (open_loop has none: the excitation goes to
+# the controllers directly).
+SETPOINT_TOPIC_OF_MODE = {
+    "torque_stiffness": JOINT_SETPOINT,
+    "muscle_force": MUSCLE_FORCE_SETPOINT,
+    "impedance": IMPEDANCE_SETPOINT,
+}
 TRUE_STATE = Topic(
     "plant/true_state",
     Float64MultiArray,

@@ -421,6 +421,16 @@ PLANT_SIMULATOR = ParameterSchema(
             100,
             read_only=True,
         ),
+        P(
+            "min_analysis_subscribers",
+            0,
+            "-",
+            "subscribers plant/true_state and plant/status must have before the first step (the "
+            "bringup sets 1 with a recorder, so that the bag holds them from the first step)",
+            0,
+            100,
+            read_only=True,
+        ),
         P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
         P(
             "summary_path",

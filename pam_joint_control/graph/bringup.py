@@ -36,6 +36,7 @@ from pam_joint_control.schema.config_file import (
     yaml_value,
 )
 from pam_joint_control.schema.scenarios import SCENARIOS
+from pam_joint_msgs_py.topics import SETPOINT_TOPIC_OF_MODE
 
 CONTROLLER_NODES = (
     ("reference_generator", "pam_joint_control.nodes.reference_generator"),
@@ -171,6 +172,7 @@ class Bringup:
             values.setdefault("clock_mode", spec.clock_mode)
             values.setdefault("duration_s", float(spec.duration_s))
             values.setdefault("min_subscribers", 2 if spec.record else 1)
+            values.setdefault("min_analysis_subscribers", 1 if spec.record else 0)
             # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep
             # the reference generator, which publishes one setpoint per sample.
             values.setdefault(
@@ -205,11 +207,7 @@ class Bringup:
                 for leaf in ("excitation", "valve_duty")
             ]
         mode = self._parameters("reference_generator").get("mode", "torque_stiffness")
-        topics = [
-            {"torque_stiffness": "joint_setpoint", "impedance": "impedance_setpoint"}.get(
-                mode, "muscle_force_setpoint"
-            )
-        ]
+        topics = [SETPOINT_TOPIC_OF_MODE[mode].name]
         for index in (1, 2):
             topics += [f"muscle_{index}/target", f"muscle_{index}/valve_duty"]
             if self._parameters(f"smc_{index}").get("publish_controller_state"):

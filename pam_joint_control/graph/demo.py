@@ -72,6 +72,7 @@ RUN_ONLY_SIMULATOR_PARAMETERS = {
     "locked_angle_rad",
     "min_subscribers",
     "min_joint_states_subscribers",
+    "min_analysis_subscribers",
     "summary_path",
     "safe_valve_state",
 }

@@ -256,12 +256,18 @@ class PlantSimulator(Node):
 
     # -- lockstep --------------------------------------------------------------------------
     def _wait_for_graph(self, executor, stop) -> bool:
-        """Before step 0: every duty topic has a publisher, every sensor topic its subscribers."""
+        """Before step 0: every duty topic has a publisher, every sensor topic its subscribers.
+
+        The analysis topics (true state, status) too, as many as min_analysis_subscribers: a
+        message sent before the recorder matched its publisher would be lost.
+        """
         deadline = time.monotonic() + self.params["startup_timeout_s"]
         needed = self.params["min_subscribers"]
         joint_needed = self.params["min_joint_states_subscribers"]
         required = [(self.joint_publisher, needed if joint_needed < 0 else joint_needed)]
         required += [(p, needed) for p in self.sensor_publishers]
+        analysis = self.params["min_analysis_subscribers"]
+        required += [(p, analysis) for p in (self.truth_publisher, self.status_publisher)]
 
         def ready() -> bool:
             return all(s.get_publisher_count() > 0 for s in self.duty_subscriptions) and all(

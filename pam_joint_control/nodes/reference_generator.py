@@ -25,20 +25,7 @@ from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR
 from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import (
-    IMPEDANCE_SETPOINT,
-    JOINT_SETPOINT,
-    JOINT_STATES,
-    MUSCLE_FORCE_SETPOINT,
-    muscle_topics,
-)
-
-# The setpoint topic of each closed-loop mode.
-SETPOINT_TOPICS = {
-    "torque_stiffness": JOINT_SETPOINT,
-    "muscle_force": MUSCLE_FORCE_SETPOINT,
-    "impedance": IMPEDANCE_SETPOINT,
-}
+from pam_joint_msgs_py.topics import JOINT_STATES, SETPOINT_TOPIC_OF_MODE, muscle_topics
 
 
 class ReferenceGenerator(Node):
@@ -50,7 +37,7 @@ class ReferenceGenerator(Node):
         if mode == "open_loop":
             topics = [muscle_topics(index)["excitation"] for index in (1, 2)]
         else:
-            topics = [SETPOINT_TOPICS[mode]]
+            topics = [SETPOINT_TOPIC_OF_MODE[mode]]
         self.layout = topics[0].layout
         self.setpoint_publishers = [create_publisher(self, topic) for topic in topics]
         self.published = 0
