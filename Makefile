@@ -36,7 +36,7 @@ setup: $(DEV_STAMP)
 demo: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.graph.demo $(ARGS)
 
-# The paper's experiments into runs/reproduce/ (REPORT.md, results.json, figures); about 2 min on two cores.
+# The paper's experiments and the measured claims into runs/reproduce/ (REPORT.md, results.json, figures); about 7 min on two cores.
 reproduce: $(RUNTIME_STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(DEMO_DOMAIN_ID)} $(PY) -m pam_joint_control.experiments.reproduce $(ARGS)
 
