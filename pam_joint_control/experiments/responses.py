@@ -24,6 +24,7 @@ from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_control.analysis.run_metrics import PWM_PERIOD_S
 from pam_joint_control.analysis.step_response import step_response_metrics
 from pam_joint_control.schema.config_file import parameters_for
+from pam_joint_control.schema.scenarios import impedance_command
 from pam_joint_sim.batch import run_from_config
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
 
@@ -211,16 +212,9 @@ def disturbance_rejection(configs, controller: dict, plant: dict) -> list:
         configs,
         2.0 * STEP_AT_S - PWM_PERIOD_S,
         {
-            "reference_generator": {
-                "mode": "impedance",
-                "angle_kind": "constant",
-                "angle_offset": 0.0,
-                "stiffness_kind": "constant",
-                "stiffness_offset": IMPEDANCE_STIFFNESS_NM_PER_RAD,
-                "torque_kind": "constant",
-                "torque_offset": load["spring_nm_per_rad"] * -load["rest_rad"],
-            },
-            "allocator": {"mode": "impedance"},
+            **impedance_command(
+                IMPEDANCE_STIFFNESS_NM_PER_RAD, load["spring_nm_per_rad"] * -load["rest_rad"]
+            ),
             "plant_simulator": plant_overrides,
             "smc_1": controller,
         },

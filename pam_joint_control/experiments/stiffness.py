@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 
 from pam_joint_control.experiments.batch_jobs import Job
+from pam_joint_control.schema.scenarios import impedance_command
 
 STIFFNESS_FREQUENCIES_HZ = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 COMMANDED_STIFFNESSES_NM_PER_RAD = (5.0, 10.0, 20.0)
@@ -35,24 +36,22 @@ RIG_STEP_RAD, RIG_STEP_PERIOD_S, RIG_STEP_RUN_S = 0.05, 2.0, RIG_SETTLE_S + 8.0
 def command_overrides(mode: str, stiffness_nm_per_rad: float) -> dict:
     """Return the reference generator and allocator overrides that command S_d about theta = 0.
 
-    Torque mode: T_d = 0 and S_d held. Impedance mode: theta_d = 0, S_d, no feed-forward torque.
+    Torque mode: T_d = 0 and S_d held. Impedance mode: theta_d = 0, S_d, no feed-forward torque
+    (scenarios.impedance_command).
     """
-    held = {
-        "torque_kind": "constant",
-        "torque_offset": 0.0,
-        "stiffness_kind": "constant",
-        "stiffness_offset": float(stiffness_nm_per_rad),
-    }
-    if mode == "torque":
-        setpoint_mode = "torque_stiffness"
-    elif mode == "impedance":
-        setpoint_mode = "impedance"
-        held.update(angle_kind="constant", angle_offset=0.0)
-    else:
+    if mode == "impedance":
+        return impedance_command(stiffness_nm_per_rad)
+    if mode != "torque":
         raise ValueError(f"command mode {mode!r} not in {COMMAND_MODES}")
     return {
-        "reference_generator": {"mode": setpoint_mode, **held},
-        "allocator": {"mode": setpoint_mode},
+        "reference_generator": {
+            "mode": "torque_stiffness",
+            "torque_kind": "constant",
+            "torque_offset": 0.0,
+            "stiffness_kind": "constant",
+            "stiffness_offset": float(stiffness_nm_per_rad),
+        },
+        "allocator": {"mode": "torque_stiffness"},
     }
 
 

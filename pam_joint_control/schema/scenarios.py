@@ -16,19 +16,35 @@ _IMPEDANCE_FEEDFORWARD_TORQUE_NM = 20.0 * 0.34
 _IMPEDANCE_STIFFNESS_NM_PER_RAD = 10.0
 
 
-def _impedance(angle: dict) -> dict:
-    """Return the overrides of an impedance scenario: S_d, T_ff constant, theta_d ``angle``."""
+def impedance_command(
+    stiffness_nm_per_rad: float,
+    feedforward_torque_nm: float = 0.0,
+    angle: dict | None = None,
+) -> dict:
+    """Return reference generator and allocator overrides of an impedance command.
+
+    S_d and T_ff held, theta_d the reference ``angle`` ({kind, offset, amplitude, frequency_hz}
+    of the angle reference; default a constant 0 rad).
+    """
+    angle = angle or {"kind": "constant", "offset": 0.0}
     return {
         "reference_generator": {
             "mode": "impedance",
             **{f"angle_{key}": value for key, value in angle.items()},
             "stiffness_kind": "constant",
-            "stiffness_offset": _IMPEDANCE_STIFFNESS_NM_PER_RAD,
+            "stiffness_offset": float(stiffness_nm_per_rad),
             "torque_kind": "constant",
-            "torque_offset": _IMPEDANCE_FEEDFORWARD_TORQUE_NM,
+            "torque_offset": float(feedforward_torque_nm),
         },
         "allocator": {"mode": "impedance"},
     }
+
+
+def _impedance(angle: dict) -> dict:
+    """Return the overrides of an impedance scenario: S_d, T_ff constant, theta_d ``angle``."""
+    return impedance_command(
+        _IMPEDANCE_STIFFNESS_NM_PER_RAD, _IMPEDANCE_FEEDFORWARD_TORQUE_NM, angle
+    )
 
 
 SCENARIOS = {
@@ -84,16 +100,7 @@ SCENARIOS = {
     # imposes theta = 0.02 sin(2 pi 2 t) rad, the joint is commanded as a spring of 10 N m/rad
     # about 0 (mode impedance, no feed-forward torque: the rig replaces the load).
     "stiffness_rig": {
-        "reference_generator": {
-            "mode": "impedance",
-            "angle_kind": "constant",
-            "angle_offset": 0.0,
-            "stiffness_kind": "constant",
-            "stiffness_offset": _IMPEDANCE_STIFFNESS_NM_PER_RAD,
-            "torque_kind": "constant",
-            "torque_offset": 0.0,
-        },
-        "allocator": {"mode": "impedance"},
+        **impedance_command(_IMPEDANCE_STIFFNESS_NM_PER_RAD),
         "plant_simulator": {
             "rig_motion": "sine",
             "rig_center_rad": 0.0,
