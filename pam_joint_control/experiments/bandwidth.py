@@ -14,7 +14,7 @@ import itertools
 import math
 
 from pam_joint_control.analysis.frequency_response import minus_3db_frequency
-from pam_joint_control.experiments.batch_jobs import Job
+from pam_joint_control.experiments.batch_jobs import Job, sine_run_s
 
 BODE_FREQUENCIES_HZ = (0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0)
 BODE_SETTLE_S = 1.0
@@ -36,8 +36,7 @@ FREQUENCY_PARAMETER = {"torque": "torque_frequency_hz", "force": "force_1_freque
 
 def bode_duration_s(frequency_hz: float) -> float:
     """Return a run's length [s]: the settling time, then >= 5 whole periods and >= 1 s."""
-    period_s = 1.0 / frequency_hz
-    return BODE_SETTLE_S + max(MIN_MEASURE_PERIODS, math.ceil(MIN_MEASURE_S / period_s)) * period_s
+    return sine_run_s(frequency_hz, BODE_SETTLE_S, MIN_MEASURE_S, MIN_MEASURE_PERIODS)
 
 
 def bode_jobs(configs, laws: dict, plant: dict, frequencies=BODE_FREQUENCIES_HZ) -> list:

@@ -29,6 +29,17 @@ from pam_joint_sim.plant import plant_state_dtype
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
 
+def sine_run_s(
+    frequency_hz: float, settle_s: float, min_measure_s: float, min_periods: int
+) -> float:
+    """Return a sine run's length [s]: ``settle_s``, then whole periods of ``frequency_hz``.
+
+    As many as make at least ``min_measure_s`` and at least ``min_periods``.
+    """
+    period_s = 1.0 / frequency_hz
+    return settle_s + max(min_periods, math.ceil(min_measure_s / period_s)) * period_s
+
+
 @dataclass(frozen=True)
 class Job:
     """One closed-loop run, as plain data (what a worker needs, picklable, JSON-able by asdict).

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import itertools
 
-from pam_joint_control.experiments.batch_jobs import Job
+from pam_joint_control.experiments.batch_jobs import Job, sine_run_s
 from pam_joint_control.schema.scenarios import impedance_command
 
 STIFFNESS_FREQUENCIES_HZ = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
@@ -67,9 +67,7 @@ def rig_sine(frequency_hz: float, amplitude_rad: float = RIG_AMPLITUDE_RAD) -> d
 
 def rig_duration_s(frequency_hz: float) -> float:
     """Return the run's length [s]: the settling time, then whole periods, >= 3 and >= 2 s."""
-    period_s = 1.0 / frequency_hz
-    periods = max(MIN_MEASURE_PERIODS, int(-(-MIN_MEASURE_S // period_s)))
-    return RIG_SETTLE_S + periods * period_s
+    return sine_run_s(frequency_hz, RIG_SETTLE_S, MIN_MEASURE_S, MIN_MEASURE_PERIODS)
 
 
 def stiffness_jobs(
