@@ -354,6 +354,8 @@ class PlantSimulator(Node):
                         )
                         return 2
                     self._publish_step(stamp_ns)
+                # what a caller waits for to know the loop runs (not only that the graph matched)
+                self.get_logger().info("first lockstep step closed")
             elif not self._wait_for_duties(executor, stop, stamp_ns, timeout_s):
                 if stop.requested:
                     break

@@ -53,7 +53,9 @@ class Graph:
         )
         _GRAPHS_STARTED.append(self)
         self.bringup.start()
-        self.wait_for_log("plant_simulator", "stepping started", 60.0)
+        # "stepping started" only says the graph matched: step 0 may be re-sent for seconds while
+        # discovery completes, and a fault injected then would never meet a running loop
+        self.wait_for_log("plant_simulator", "first lockstep step closed", 60.0)
 
     def node(self, name: str):
         return [p for p in self.bringup.processes if p.name == name][-1]

@@ -115,10 +115,11 @@ def test_bringup_stops_every_node_on_sigint(tmp_path):
     simulator_log = tmp_path / "logs" / "root_plant_simulator.log"
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline and not (
-        simulator_log.exists() and "stepping started" in simulator_log.read_text(errors="replace")
+        simulator_log.exists()
+        and "first lockstep step closed" in simulator_log.read_text(errors="replace")
     ):
         time.sleep(0.1)
-    time.sleep(1.0)
+    time.sleep(1.0)  # let the loop run (the condition above is the synchronisation)
     started = time.monotonic()
     process.send_signal(signal.SIGINT)
     output, _ = process.communicate(timeout=30)
