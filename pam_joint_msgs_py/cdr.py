@@ -40,10 +40,15 @@ def serialize_clock(stamp_ns: int) -> bytes:
     return ENCAPSULATION + _STAMP.pack(*_stamp_fields(stamp_ns))
 
 
+class JointNotInMessage(ValueError):
+    """A JointState without the joint a node reads (another joint's, on a shared topic)."""
+
+
 class JointStateCodec:
     """sensor_msgs/JointState of one named joint: (stamp_ns, position, velocity, effort)."""
 
     def __init__(self, frame_id: str, joint_name: str):
+        self.joint_name = joint_name
         body = _string(b"\0" * 8, frame_id)
         body = _pad(body, 4) + struct.pack("<I", 1)
         body = _string(body, joint_name)
@@ -71,9 +76,12 @@ class JointStateCodec:
         )
 
     def parse(self, data: bytes):
-        """Return (stamp_ns, position, velocity, effort) of a serialized JointState's first joint.
+        """Return (stamp_ns, position, velocity, effort) of this codec's joint in a JointState.
 
-        Any serialized JointState is accepted; nan where a field is empty.
+        Any serialized JointState is accepted (the fast path is this codec's own one-joint frame);
+        the joint is found by name, and nan stands where its field is empty. Raises
+        JointNotInMessage if the message has no joint of that name, so another joint's values are
+        never taken for ours.
         """
         if len(data) == self.size:
             (
@@ -97,13 +105,19 @@ class JointStateCodec:
         from sensor_msgs.msg import JointState
 
         message = deserialize_message(data, JointState)
+        try:
+            index = list(message.name).index(self.joint_name)
+        except ValueError:
+            raise JointNotInMessage(
+                f"no joint {self.joint_name!r} in JointState of {list(message.name)}"
+            ) from None
 
-        def first(values):
-            return float(values[0]) if len(values) else float("nan")
+        def field(values):
+            return float(values[index]) if index < len(values) else float("nan")
 
         return (
             _stamp_ns(message.header.stamp.sec, message.header.stamp.nanosec),
-            first(message.position),
-            first(message.velocity),
-            first(message.effort),
+            field(message.position),
+            field(message.velocity),
+            field(message.effort),
         )

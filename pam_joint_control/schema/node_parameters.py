@@ -100,8 +100,33 @@ for _name, _kind, _offset, _amplitude, _unit, _low, _high in (
         ),
     ]
 
+# How a node pairs its inputs, and which joint of a sensor_msgs/JointState is its own: for the
+# nodes that read several input topics or a JointState (the simulator has its own joint_name).
+INPUT_SYNC_CHOICES = ("exact", "latest")
+INPUT_SYNC = P(
+    "input_sync",
+    "latest",
+    "",
+    "exact: a step waits for the inputs of its own stamp (lockstep; the bringup sets it); "
+    "latest: a step uses the newest of each input (real time, or a sim-time stack whose /clock "
+    "and setpoints come from other nodes)",
+    choices=INPUT_SYNC_CHOICES,
+    read_only=True,
+)
+JOINT_NAME = P(
+    "joint_name",
+    "",
+    "",
+    "this joint's name in sensor_msgs/JointState; a message without it is ignored and counted "
+    "('': the namespace's last part, 'joint' at the root)",
+    read_only=True,
+)
+
+
 REFERENCE_GENERATOR = ParameterSchema(
     (
+        INPUT_SYNC,
+        JOINT_NAME,
         P(
             "mode",
             "torque_stiffness",
@@ -150,6 +175,8 @@ REFERENCE_GENERATOR = ParameterSchema(
 ALLOCATOR = ParameterSchema(
     MODEL,
     (
+        INPUT_SYNC,
+        JOINT_NAME,
         P(
             "mode",
             "torque_stiffness",
@@ -229,6 +256,7 @@ CONTROL_LAWS = ("sliding_mode", "pid", "paper_sliding_mode", "open_loop")
 SMC = ParameterSchema(
     MODEL,
     (
+        INPUT_SYNC,
         P(
             "muscle_index",
             1,
@@ -456,6 +484,11 @@ RECORDER = ParameterSchema(
         ),
     ),
 )
+
+
+def joint_name_of(values: dict, namespace: str) -> str:
+    """Return the joint_name parameter, or the namespace's last part if it is '' ('joint' at /)."""
+    return values["joint_name"] or namespace.strip("/").rsplit("/", 1)[-1] or "joint"
 
 
 def geometry_from(values: dict) -> MuscleGeometry:

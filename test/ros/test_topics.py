@@ -95,7 +95,7 @@ def test_direct_cdr_equals_rclpy_for_the_standard_messages():
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
+    from pam_joint_msgs_py.cdr import JointNotInMessage, JointStateCodec, serialize_clock
 
     stamp_ns = 12 * 1_000_000_000 + 345
     assert deserialize_message(serialize_clock(stamp_ns), Clock).clock.nanosec == 345
@@ -110,5 +110,14 @@ def test_direct_cdr_equals_rclpy_for_the_standard_messages():
     assert joint.parse(joint.serialize(stamp_ns, 0.1, -0.2, 6.8)) == (stamp_ns, 0.1, -0.2, 6.8)
     several = JointState()
     several.name, several.position, several.velocity = ["elbow", "wrist"], [0.3, 0.4], []
-    stamp, position, velocity, effort = joint.parse(serialize_message(several))
-    assert (stamp, position) == (0, 0.3) and math.isnan(velocity) and math.isnan(effort)
+    stamp, position, velocity, effort = JointStateCodec("", "wrist").parse(
+        serialize_message(several)
+    )
+    assert (stamp, position) == (0, 0.4) and math.isnan(velocity) and math.isnan(effort)
+    # another joint's message, even one of exactly our frame's size, is never read as ours
+    with pytest.raises(JointNotInMessage, match="no joint 'joint'"):
+        joint.parse(serialize_message(several))
+    other = JointStateCodec("", "jo1nt").serialize(stamp_ns, 0.5, 0.0, 0.0)
+    assert len(other) == joint.size
+    with pytest.raises(JointNotInMessage):
+        joint.parse(other)
