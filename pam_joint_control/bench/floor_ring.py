@@ -30,7 +30,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.node_runtime import default_loopback_environment, run_node
 from pam_joint_msgs_py.cdr import JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
@@ -191,6 +191,7 @@ class FloorRing(Node):
 
 
 def main(args=None) -> int:
+    default_loopback_environment()  # a bench, started by hand too: it stays on this machine
     return run_node(FloorRing, args)
 
 

@@ -6,6 +6,15 @@ sees within ``poll_s`` (a HotLoop node's within its service period, 0.1 s, when
 no message wakes it sooner), after which the node's ``shutdown()`` runs (valves
 safe, bag closed), the node is destroyed and the context shut down (one process
 of the DDS domain at a time: one_middleware_teardown_at_a_time).
+
+A node honours the user's ROS environment (ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE,
+ROS_STATIC_PEERS, ROS_LOCALHOST_ONLY) and logs, at start, the domain and discovery range it really
+uses; only orchestration (the bringup, the composed graph, the bench, the Makefile, the tests)
+defaults discovery to loopback, with default_loopback_environment.
+
+Exit codes of run_node: 0 after a stop or a finished run, EXIT_INVALID_PARAMETERS (2) when a
+start-up parameter is invalid (one line names every invalid parameter, its value and what is
+allowed; no traceback), EXIT_START_UP_ERROR (1) on any other error.
 """
 
 from __future__ import annotations
@@ -30,7 +39,12 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from pam_joint_control.ros.declared_parameters import InvalidStartupParameters
+from pam_joint_control.schema.parameters import InvalidParameters
 from pam_joint_msgs_py.endpoints import contract_publishers
+
+EXIT_START_UP_ERROR = 1
+EXIT_INVALID_PARAMETERS = 2
 
 
 class StopFlag:
@@ -44,7 +58,11 @@ class StopFlag:
 
 
 def default_loopback_environment() -> None:
-    """Keep DDS discovery on this machine unless the user chose otherwise."""
+    """Keep DDS discovery on this machine unless the user chose otherwise.
+
+    For orchestration only (bringup, composed graph, bench, tests), never in a node: a node on one
+    machine and its peer on another must be able to meet when the user says so.
+    """
     if (
         "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ
         and "ROS_LOCALHOST_ONLY" not in os.environ
@@ -72,19 +90,57 @@ def settle_garbage_collector() -> None:
     gc.freeze()
 
 
+DISCOVERY_RANGES = ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT")
+
+
+def discovery_in_effect(environ=None) -> str:
+    """Return the discovery range rcl (Jazzy) derives from ``environ``, and why, in words.
+
+    As rcl_init does: ROS_LOCALHOST_ONLY=1 (deprecated) wins and ignores the range and the static
+    peers; ROS_AUTOMATIC_DISCOVERY_RANGE unset or empty is SUBNET; a value other than the four
+    (case matters) is LOCALHOST; ROS_STATIC_PEERS adds peers to any range but OFF.
+    """
+    environ = os.environ if environ is None else environ
+    if environ.get("ROS_LOCALHOST_ONLY") == "1":
+        return "LOCALHOST (ROS_LOCALHOST_ONLY=1; ROS_AUTOMATIC_DISCOVERY_RANGE ignored)"
+    value = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")
+    if not value:
+        discovery = "SUBNET (ROS_AUTOMATIC_DISCOVERY_RANGE unset)"
+    elif value in DISCOVERY_RANGES:
+        discovery = value
+    else:
+        discovery = f"LOCALHOST (ROS_AUTOMATIC_DISCOVERY_RANGE={value!r} is not one of them)"
+    peers = environ.get("ROS_STATIC_PEERS", "")
+    if peers and value != "OFF":
+        discovery += f", static peers {peers}"
+    return discovery
+
+
 def log_start(node) -> None:
-    """Log the node's DDS domain and discovery range, before its loop starts.
+    """Log the DDS domain the node's context uses and its discovery range, before its loop starts.
 
     rclpy's first log call in a process costs tens of milliseconds (finding its caller's source);
     made at start, it cannot stall a 1 kHz loop the first time a bad message is rejected.
     """
-    domain = os.environ.get("ROS_DOMAIN_ID", "0 (unset)")
-    discovery = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or (
-        "LOCALHOST (ROS_LOCALHOST_ONLY)"
-        if os.environ.get("ROS_LOCALHOST_ONLY") == "1"
-        else "SUBNET (default)"
+    domain = node.context.get_domain_id()
+    source = "" if os.environ.get("ROS_DOMAIN_ID") else " (ROS_DOMAIN_ID unset)"
+    node.get_logger().info(
+        f"ROS_DOMAIN_ID {domain}{source}, discovery range {discovery_in_effect()}"
     )
-    node.get_logger().info(f"ROS_DOMAIN_ID {domain}, discovery range {discovery}")
+
+
+def refuse_to_start(error: InvalidParameters, label: str) -> int:
+    """Say in one line, no traceback, which start-up parameters are invalid; return the exit code.
+
+    Through the half-built node's logger when there is one (console and log file, node named),
+    else on stderr after ``label``.
+    """
+    node = getattr(error, "node", None)
+    if node is not None:
+        node.get_logger().fatal(str(error))
+    else:
+        print(f"{label}: {error}", file=sys.stderr, flush=True)
+    return EXIT_INVALID_PARAMETERS
 
 
 def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
@@ -92,20 +148,25 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
 
     A node may define ``run(executor, stop)`` to drive its own loop (the
     lockstep simulator), or a ``hot`` HotLoop that serves it; otherwise it is
-    spun. Returns the exit code.
+    spun. Returns the exit code (see the module's docstring). The ROS environment is the user's:
+    nothing here changes it.
     """
-    default_loopback_environment()
     stop = StopFlag()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     dump_stacks_on_request()
     node = None
+    unfinished = []  # a node whose construction failed: destroyed, never shut down
     code = 0
     try:
-        rclpy.init(
-            args=args if args is not None else sys.argv,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
+        try:
+            rclpy.init(
+                args=args if args is not None else sys.argv,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
+        except Exception as error:  # unparsable --ros-args, say: the user's input, no traceback
+            print(f"{node_class.__name__}: ROS did not start: {error}", file=sys.stderr)
+            return EXIT_START_UP_ERROR
         node = node_class()
         log_start(node)
         executor = SingleThreadedExecutor()
@@ -122,16 +183,20 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
                 executor.spin_once(timeout_sec=poll_s)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception as error:  # a start-up error: say it in one line, exit non-zero
+    except InvalidParameters as error:  # the user's values: one line naming them, no traceback
+        code = refuse_to_start(error, node_class.__name__)
+        if isinstance(error, InvalidStartupParameters) and error.node is not node:
+            unfinished.append(error.node)
+    except Exception as error:  # any other error: where it happened, then one line
         message = f"{node_class.__name__}: {error}"
         traceback.print_exc()
         if node is not None:
             node.get_logger().fatal(message)
         else:
             print(message, file=sys.stderr)
-        code = 1
+        code = EXIT_START_UP_ERROR
     finally:
-        close_nodes([node] if node is not None else [], ack_budget_for(stop))
+        close_nodes([node] if node is not None else [], ack_budget_for(stop), unfinished)
     return code
 
 
@@ -149,12 +214,13 @@ def ack_budget_for(stop: StopFlag) -> float:
     return STOP_ACK_BUDGET_S if stop.requested else FINISHED_ACK_BUDGET_S
 
 
-def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
+def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S, unfinished=()) -> None:
     """Call each node's ``shutdown()``, then destroy the nodes and shut the context down.
 
     In between, wait up to ``ack_budget_s`` in all for the readers to acknowledge what was
     published (a process that ends while the middleware still delivers loses its last messages to a
-    slower reader, say a recorder).
+    slower reader, say a recorder). ``unfinished`` nodes (their construction failed, e.g.
+    InvalidStartupParameters.node) are only destroyed, with the others.
     """
     for node in nodes:
         if hasattr(node, "shutdown"):
@@ -164,7 +230,7 @@ def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S) -> None:
         for publisher in contract_publishers(node):
             publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
     with one_middleware_teardown_at_a_time():
-        for node in nodes:
+        for node in (*nodes, *unfinished):
             node.destroy_node()
         rclpy.try_shutdown()
 

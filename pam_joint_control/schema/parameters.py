@@ -1,14 +1,24 @@
 """Parameters declared once: type, default, range, unit, description; validation derived from it.
 
-The rclpy glue (declared_parameters.py) declares ROS parameters from these specs
-and rejects invalid sets with the reason :meth:`ParameterSpec.check` gives;
-the README's parameter tables are printed from the same specs.
+The rclpy glue (declared_parameters.py) declares ROS parameters from these specs,
+refuses to start a node on any value :meth:`ParameterSpec.check` rejects and
+rejects invalid sets at run time with the same reason; docs/parameters.md is
+printed from the same specs. An integer is a valid value of a float parameter
+(``duration_s:=10``), stored as a float (:meth:`ParameterSpec.coerce`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+
+class InvalidParameters(ValueError):
+    """Values their specs refuse; ``problems`` holds one reason per value, each naming it all."""
+
+    def __init__(self, problems, summary: str = ""):
+        self.problems = tuple(problems)
+        super().__init__(summary + "; ".join(self.problems))
 
 
 @dataclass(frozen=True)
@@ -40,6 +50,8 @@ class ParameterSpec:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.value_type is bool:
             return "true or false"
+        if self.value_type is str:
+            return "any string"
         low = "-inf" if self.minimum is None else f"{self.minimum:g}"
         high = "inf" if self.maximum is None else f"{self.maximum:g}"
         return f"[{low}, {high}]"
@@ -49,23 +61,27 @@ class ParameterSpec:
         expected = self.value_type
         if expected is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        # "-" marks a dimensionless number in the tables; in a sentence it reads as a stray dash.
+        allowed = f"{self.allowed()} {self.unit if self.unit != '-' else ''}".rstrip()
         if not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
             return (
                 f"{self.name}={value!r} has type {type(value).__name__}, "
-                f"expected {expected.__name__}"
+                f"expected {expected.__name__}; allowed {allowed}"
             )
         if expected in (int, float):
             if not math.isfinite(value):
-                return (
-                    f"{self.name}={value!r} is not finite; allowed {self.allowed()} {self.unit}"
-                ).rstrip()
+                return f"{self.name}={value!r} is not finite; allowed {allowed}"
             if (self.minimum is not None and value < self.minimum) or (
                 self.maximum is not None and value > self.maximum
             ):
-                return f"{self.name}={value!r} outside {self.allowed()} {self.unit}".rstrip()
+                return f"{self.name}={value!r} outside {allowed}"
         if self.choices and value not in self.choices:
             return f"{self.name}={value!r} is not {self.allowed()}"
         return ""
+
+    def coerce(self, value):
+        """Return a value :meth:`check` accepted in the spec's type (an int given for a float)."""
+        return float(value) if self.value_type is float else value
 
 
 class ParameterSchema:
@@ -91,14 +107,14 @@ class ParameterSchema:
         return f"unknown parameter {name!r}" if spec is None else spec.check(value)
 
     def resolve(self, overrides: dict) -> dict:
-        """Defaults updated by ``overrides``; raises ValueError listing every invalid entry."""
+        """Defaults updated by ``overrides``; raises InvalidParameters naming every invalid one."""
         values = self.defaults()
         problems = [self.check(name, value) for name, value in overrides.items()]
         problems = [p for p in problems if p]
         if problems:
-            raise ValueError("; ".join(problems))
+            raise InvalidParameters(problems)
         for name, value in overrides.items():
-            values[name] = float(value) if self.specs[name].value_type is float else value
+            values[name] = self.specs[name].coerce(value)
         return values
 
     def markdown_table(self) -> str:

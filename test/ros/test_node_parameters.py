@@ -1,6 +1,7 @@
-"""A running node refuses an invalid parameter with a reason and keeps the old value.
+"""A node refuses invalid start-up values; a running one refuses an invalid set and keeps the old.
 
-And an invalid message, counted. In-process rclpy.
+Integers are accepted for floats, at start and at run time. And an invalid message, counted.
+In-process rclpy (test_fail_fast.py starts the nodes as processes).
 """
 
 import pytest
@@ -8,20 +9,70 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from pam_joint_control.nodes.muscle_force_controller import MuscleForceController
+from pam_joint_control.ros.declared_parameters import InvalidStartupParameters
 
 
 @pytest.fixture
 def smc_node():
-    rclpy.init(args=["--ros-args", "-r", "__node:=smc_test", "-p", "switching_gain:=5.0"])
+    rclpy.init(args=["--ros-args", "-r", "__node:=smc_test"])
     node = MuscleForceController()
     yield node
     node.destroy_node()
     rclpy.shutdown()
 
 
-def test_invalid_startup_value_is_rejected_and_default_kept(smc_node):
-    assert smc_node.params["switching_gain"] == 0.1
-    assert smc_node.params.rejections == 1
+def test_invalid_startup_values_are_all_named_and_the_node_is_not_built():
+    rclpy.init(args=["--ros-args", "-r", "__node:=smc_refused"])
+    try:
+        with pytest.raises(InvalidStartupParameters) as refused:
+            MuscleForceController(
+                cli_args=[
+                    "--ros-args",
+                    "-p",
+                    "switching_gain:=5.0",
+                    "-p",
+                    "duty_map:=bang_bang",
+                    "-p",
+                    "time_constant_s:=0.2",  # valid: not among the problems
+                ]
+            )
+        problems = refused.value.problems
+        assert len(problems) == 2
+        assert "switching_gain=5.0 outside [0, 1]" in problems[0]
+        assert "duty_map='bang_bang' is not one of 'paper', 'averaging'" in problems[1]
+        assert refused.value.node.get_name() == "smc_refused"  # run_node destroys it
+        refused.value.node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_an_integer_for_a_float_is_taken_as_that_float_at_start():
+    """``duration_s:=1`` used to be refused by rclpy's static typing and replaced by 0.0."""
+    from pam_joint_control.nodes.plant_simulator import PlantSimulator
+
+    rclpy.init(args=["--ros-args", "-r", "__node:=plant_simulator_int_test"])
+    try:
+        node = PlantSimulator(cli_args=["--ros-args", "-p", "duration_s:=1", "-p", "seed:=7"])
+        assert node.params["duration_s"] == 1.0 and type(node.params["duration_s"]) is float
+        assert node.get_parameter("duration_s").type_ is Parameter.Type.DOUBLE
+        assert node.get_parameter("duration_s").value == 1.0
+        assert node.params["seed"] == 7 and type(node.params["seed"]) is int  # ints stay ints
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_an_integer_set_on_a_float_at_run_time_is_taken_as_that_float(smc_node):
+    """``ros2 param set /smc_1 pwm_frequency_hz 500`` sends an integer."""
+    assert smc_node.set_parameters([Parameter("pwm_frequency_hz", value=500)])[0].successful
+    assert smc_node.params["pwm_frequency_hz"] == 500.0
+    assert type(smc_node.params["pwm_frequency_hz"]) is float
+    assert smc_node.get_parameter("pwm_frequency_hz").type_ is Parameter.Type.DOUBLE
+    # Out of range ([1, 10000] Hz) as an integer: still refused, the old value kept.
+    assert not smc_node.set_parameters([Parameter("pwm_frequency_hz", value=20000)])[0].successful
+    assert smc_node.params["pwm_frequency_hz"] == 500.0
+    # A word for a number: refused by type.
+    assert not smc_node.set_parameters([Parameter("pwm_frequency_hz", value="fast")])[0].successful
 
 
 def test_live_change_validated_and_applied_between_steps(smc_node):
