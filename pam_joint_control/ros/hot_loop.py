@@ -27,7 +27,6 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from pam_joint_msgs_py import qos
 from pam_joint_msgs_py.endpoints import contract_publishers, create_subscription
 from pam_joint_msgs_py.topics import CLOCK
 
@@ -80,12 +79,13 @@ class HotLoop:
         self._holding_handles = False
 
     def subscribe(
-        self, topic, callback, profile=qos.CONTROL, raw: bool = False, with_info: bool = False
+        self, topic, callback, profile=None, raw: bool = False, with_info: bool = False
     ):
         """Subscribe to a contract Topic; ``callback(message)`` runs in this loop.
 
         With ``with_info`` it is ``callback(message, info)``; ``info`` is the middleware's dict
-        (received_timestamp, publication_sequence_number, ...).
+        (received_timestamp, publication_sequence_number, ...). ``profile`` None: the one of the
+        node's mode (endpoints.create_subscription; lockstep deep, real time the newest only).
         """
         subscription = create_subscription(
             self.node, topic, callback, profile, raw=raw, callback_group=self.group

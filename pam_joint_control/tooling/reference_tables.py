@@ -26,12 +26,59 @@ NODE_SCHEMAS = (
 )
 
 
+def _modes_of(profile) -> str:
+    """Return who subscribes with ``profile``: the modes (qos.READER_OF_MODE) that pick it."""
+    from pam_joint_msgs_py import qos
+    modes = [f"`{mode}`" for mode, reader in qos.READER_OF_MODE.items() if reader is profile]
+    return f"a node whose {' or '.join(qos.MODE_PARAMETERS)} is {' or '.join(modes)}"
+
+
+def qos_table() -> str:
+    """Return the QoS of each role (pam_joint_msgs_py/qos.py) as a markdown table."""
+    # Imported here: qos.py needs rclpy, and this layer imports without ROS (test_layers).
+    from pam_joint_msgs_py import qos
+    rows = [
+        ("publisher (every topic)", "every node", qos.CONTROL),
+        (
+            "subscription, lockstep",
+            _modes_of(qos.LOCKSTEP_READER),
+            qos.LOCKSTEP_READER,
+        ),
+        (
+            "subscription, real time",
+            _modes_of(qos.REALTIME_READER),
+            qos.REALTIME_READER,
+        ),
+        ("subscription, no mode", "a node declaring neither (tools, benchmarks)", qos.CONTROL),
+        ("subscription, recording", "recorder (every topic)", qos.RECORDING),
+    ]
+    lines = ["| role | who | QoS (all volatile) |", "|---|---|---|"]
+    lines += [f"| {role} | {who} | {qos.describe(profile)} |" for role, who, profile in rows]
+    return "\n".join(lines)
+
+
 def topics_page() -> str:
-    """docs/topics.md: every topic of one joint's namespace."""
+    """docs/topics.md: every topic of one joint's namespace, and the QoS of each role."""
+    from pam_joint_msgs_py import qos
+    overridable = "|".join(qos.OVERRIDABLE)
     return (
-        f"# Topics\n\nGenerated from `pam_joint_msgs_py/topics.py` by `{REGENERATE}`; "
-        f"do not edit.\n"
-        f"Every name is relative: one namespace holds one joint.\n\n{markdown_table()}\n"
+        f"# Topics\n\nGenerated from `pam_joint_msgs_py/topics.py` and `pam_joint_msgs_py/qos.py` "
+        f"by `{REGENERATE}`; do not edit.\n"
+        f"Every name is relative: one namespace holds one joint.\n\n{markdown_table()}\n\n"
+        f"## QoS per role\n\n"
+        f"Reliable on every endpoint; the history depth is each end's own (it is not part of QoS "
+        f"compatibility). A reliable keep-last writer drops a sample for a reader more than its "
+        f"depth behind, so every writer keeps a deep history: a recorder, or a lockstep node "
+        f"catching up after a stall, gets every sample in order. A real-time node keeps only the "
+        f"newest sample of each input: when it falls behind it acts on the newest data, not on a "
+        f"backlog. `/clock` readers are rclpy's own (use_sim_time: best effort, keep-last 1).\n\n"
+        f"{qos_table()}\n\n"
+        f"Every endpoint's QoS is overridable at start-up, per node, with the read-only "
+        f"parameters `qos_overrides.<resolved topic>.<publisher|subscription>.<{overridable}>`, "
+        f"e.g. `--ros-args -p qos_overrides./joint_states.subscription.depth:=50` (in a "
+        f"namespace: `qos_overrides./left_elbow/joint_states...`). A publisher overridden to best "
+        f"effort is never routed in process (a composed graph) and cannot serve reliable "
+        f"readers.\n"
     )
 
 

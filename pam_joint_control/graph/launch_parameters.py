@@ -1,0 +1,135 @@
+"""What ``ros2 launch pam_joint pam_joint.launch.py`` gives each node: the bringup's own choices.
+
+The launch file (launch/pam_joint.launch.py) calls :func:`node_parameter_files` at launch time,
+with the package installed. Its arguments become the bringup's command line, which the bringup
+parses and checks as its own (argument_parser, spec_from_arguments: scenario, plant model, every
+``--set`` checked against the node's schema), and the bringup writes each node's parameter files
+as it does for its own processes (the package YAML, the extra params file, then one file of the
+node's scenario overrides and graph values, input_sync included). So a launched graph and a
+bringup graph of the same choices run on the same parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+from pam_joint_control.graph.bringup import (
+    CONTROLLER_NODES,
+    RECORDER,
+    SIMULATOR,
+    Bringup,
+    argument_parser,
+    node_schema,
+    spec_from_arguments,
+)
+
+# The launch arguments this module reads, with what an empty value means.
+LAUNCH_ARGUMENTS = (
+    "namespace",
+    "params_file",  # '': the package YAML alone
+    "clock_mode",
+    "duration_s",
+    "scenario",
+    "duty_map",  # '': the YAML's (or the scenario's)
+    "control_law",  # '': the YAML's (or the scenario's)
+    "plant_model",  # '': the params file's plant_model, else physical (the bringup's rule)
+    "safe_valve_state",  # '': the YAML's
+    "joint_name",  # '': each node's default (the namespace's last part)
+    "record",  # '': no recorder
+)
+SMC_NODES = tuple(name for name, _module in CONTROLLER_NODES if name.startswith("smc_"))
+
+
+def _yaml_string(text: str) -> str:
+    """Return ``text`` as a single-quoted YAML scalar (so 'true' or '1' stays a string)."""
+    return "'" + text.replace("'", "''") + "'"
+
+
+def bringup_argv(arguments: dict) -> list:
+    """Return the bringup command line that makes the graph the launch ``arguments`` describe.
+
+    ``arguments`` maps every name of LAUNCH_ARGUMENTS to its (string) value.
+    """
+    missing = [name for name in LAUNCH_ARGUMENTS if name not in arguments]
+    if missing:
+        raise ValueError(f"launch arguments missing: {missing}")
+    argv = [
+        "--clock-mode",
+        arguments["clock_mode"],
+        "--duration",
+        arguments["duration_s"],
+        "--scenario",
+        arguments["scenario"],
+        "--namespace",
+        arguments["namespace"],
+    ]
+    if arguments["params_file"]:
+        argv += ["--params-file", arguments["params_file"]]
+    for option, name in (
+        ("--duty-map", "duty_map"),
+        ("--plant-model", "plant_model"),
+        ("--safe-valve-state", "safe_valve_state"),
+    ):
+        if arguments[name]:
+            argv += [option, arguments[name]]
+    if arguments["control_law"]:
+        for node in SMC_NODES:
+            argv += ["--set", f"{node}:control_law={arguments['control_law']}"]
+    if arguments["joint_name"]:
+        for node, _module in (*CONTROLLER_NODES, SIMULATOR):
+            if "joint_name" in node_schema(node):
+                argv += ["--set", f"{node}:joint_name={_yaml_string(arguments['joint_name'])}"]
+    return argv
+
+
+def node_parameter_files(arguments: dict, folder: Path | None = None) -> dict:
+    """Return {node name: [parameter files]} for the nodes this graph starts, in start order.
+
+    The recorder first (only when ``record`` is set), the controllers the scenario needs (no
+    allocator in open loop), the simulator last. The node-specific files are written to
+    ``folder`` (default: a new temporary folder, as launch_ros does with its own). Raises
+    ValueError with the bringup's reason for arguments it refuses.
+    """
+    parser = argument_parser()
+    parser.exit_on_error = False
+    folder = Path(folder or tempfile.mkdtemp(prefix="pam_joint_launch_"))
+    try:
+        parsed = parser.parse_args([*bringup_argv(arguments), "--log-dir", str(folder)])
+        parsed.record = Path(arguments["record"]) if arguments["record"] else None
+        spec = spec_from_arguments(parsed)
+    except (SystemExit, argparse.ArgumentError) as error:  # the bringup's refusal
+        raise ValueError(f"pam_joint launch arguments refused: {error}") from None
+    bringup = Bringup(spec)
+    (namespace,) = spec.namespaces()
+    nodes = [(*RECORDER, _recorder_values(bringup, spec, namespace))] if spec.record else []
+    nodes += [(name, module, None) for name, module in bringup._controller_nodes()]
+    nodes.append((*SIMULATOR, None))
+    files = {}
+    for name, module, extra in nodes:
+        ros_args = bringup._node(name, module, namespace, extra).ros_args
+        files[name] = [
+            value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"
+        ]
+    return files
+
+
+def _recorder_values(bringup: Bringup, spec, namespace: str) -> dict:
+    """Return the recorder's graph values: its bag, the run's description, whom to wait for.
+
+    As Bringup.start gives them to its recorder of one joint.
+    """
+    description = {
+        "scenario": spec.scenario,
+        "clock_mode": spec.clock_mode,
+        "duty_map": spec.duty_map or "averaging",
+        "namespace": namespace,
+        "duration_s": spec.duration_s,
+    }
+    return {
+        "bag_path": str(spec.record),
+        "run_description": json.dumps(description),
+        "wait_for_publishers": ",".join(bringup._controller_topics()),
+    }
