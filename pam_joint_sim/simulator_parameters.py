@@ -431,7 +431,14 @@ PLANT_SIMULATOR = ParameterSchema(
             100,
             read_only=True,
         ),
-        P("joint_name", "joint", "", "name in sensor_msgs/JointState", read_only=True),
+        P(
+            "joint_name",
+            "",
+            "",
+            "this joint's name in the sensor_msgs/JointState it publishes, and its hardware_id in "
+            "diagnostics ('': the namespace's last part, 'joint' at the root)",
+            read_only=True,
+        ),
         P(
             "summary_path",
             "",

@@ -88,6 +88,10 @@ def still(setpoint):
     )
 
 
+def _unchanged(setpoint):
+    return setpoint
+
+
 class SetpointSupervisor:
     """The allocator's rule for a setpoint that stops coming.
 
@@ -97,6 +101,12 @@ class SetpointSupervisor:
     jumps, over as long as the setpoints were missing, at most ``ramp_s``: after a hiccup of 60 ms
     (a loaded machine) the output is back on the setpoint at about the setpoint's own pace, instead
     of tracking a two-second blend.
+
+    A command that stands for a setpoint of another kind, and means something only at the step's
+    own state (mode impedance: a spring about theta_d that is a torque only at the measured angle),
+    is held as it came: ``effective``'s ``resolve`` turns it into the kind of ``safe`` at this
+    step, for the blends (ramp to safe, recovery) and by the caller for a held or fresh one. So a
+    held spring stays a spring, re-evaluated at each angle, not the torque of its last step.
     """
 
     def __init__(self, timeout_s: float, hold_s: float, ramp_s: float, safe):
@@ -119,11 +129,16 @@ class SetpointSupervisor:
         self.ramp_s = max(ramp_s, 1e-9)
         self.safe = safe
 
-    def effective(self, now_s: float, setpoint, setpoint_time_s: float):
+    def effective(self, now_s: float, setpoint, setpoint_time_s: float, resolve=None):
         """Return the setpoint to allocate at ``now_s``.
 
-        ``setpoint`` is the newest one, stamped ``setpoint_time_s``.
+        ``setpoint`` is the newest one, stamped ``setpoint_time_s``. ``resolve(setpoint)``
+        (default: itself) gives a setpoint of ``safe``'s kind at this step; blends are made
+        between resolved ones, while a fresh or held one is returned as it came (the caller
+        resolves it).
         """
+        if resolve is None:
+            resolve = _unchanged
         age = now_s - setpoint_time_s
         if age <= self.timeout_s:
             if self.state in (HOLDING, RAMPING_TO_SAFE):
@@ -136,7 +151,10 @@ class SetpointSupervisor:
                 )
                 if weight < 1.0:
                     output = blend(
-                        self.recover_from, setpoint, weight, weight_rate / self.recover_s
+                        resolve(self.recover_from),
+                        resolve(setpoint),
+                        weight,
+                        weight_rate / self.recover_s,
                     )
                     self.state = RECOVERING
                 else:
@@ -149,7 +167,12 @@ class SetpointSupervisor:
                 self.recover_from = None
                 self.stale_stamp_s = setpoint_time_s
             weight, weight_rate = quintic_blend((age - self.timeout_s - self.hold_s) / self.ramp_s)
-            output = blend(self.stale_from, self.safe, weight, weight_rate / self.ramp_s)
-            self.state = HOLDING if weight == 0.0 else RAMPING_TO_SAFE
+            if weight == 0.0:
+                output, self.state = self.stale_from, HOLDING
+            else:
+                output = blend(
+                    resolve(self.stale_from), self.safe, weight, weight_rate / self.ramp_s
+                )
+                self.state = RAMPING_TO_SAFE
         self.last_output = output
         return output

@@ -3,7 +3,11 @@
 Needs neither ros2cli nor launch. Each node runs as ``python -m <module>
 --ros-args ...`` with the YAML config, any extra parameter YAMLs, its name,
 namespace and overrides;
-its output goes to ``<log_dir>/<namespace>_<node>.log``. On Ctrl-C or
+its output goes to ``<log_dir>/<namespace>_<node>.log``. In lockstep the
+controllers get use_sim_time and input_sync exact (inputs paired by stamp);
+in real time neither. With ``shared_joint_states`` every joint's
+joint_states is remapped onto one /joint_states, each joint named after its
+namespace (joint_1, joint_2). On Ctrl-C or
 SIGTERM, or when the simulator finishes a lockstep run of fixed duration,
 the controllers get SIGINT first, then the recorder (so it drains and closes
 the bag), then anything still alive after a grace period is killed. Children
@@ -36,7 +40,7 @@ from pam_joint_control.schema.config_file import (
     yaml_value,
 )
 from pam_joint_control.schema.scenarios import SCENARIOS
-from pam_joint_msgs_py.topics import SETPOINT_TOPIC_OF_MODE
+from pam_joint_msgs_py.topics import JOINT_STATES, SETPOINT_TOPIC_OF_MODE
 
 CONTROLLER_NODES = (
     ("reference_generator", "pam_joint_control.nodes.reference_generator"),
@@ -45,6 +49,8 @@ CONTROLLER_NODES = (
     ("smc_2", "pam_joint_control.nodes.muscle_force_controller"),
 )
 SIMULATOR = ("plant_simulator", "pam_joint_control.nodes.plant_simulator")
+# The controllers that read joint_states (the reference generator: in lockstep, or stamp-driven).
+JOINT_STATE_READERS = ("allocator", "reference_generator")
 RECORDER = ("recorder", "pam_joint_control.nodes.recorder")
 COMPOSED = "composed"
 CONTROLLERS = "controllers"
@@ -97,7 +103,11 @@ class NodeProcess:
 
 @dataclass
 class GraphSpec:
-    """What to start. ``overrides`` maps node name -> {parameter: value}."""
+    """What to start. ``overrides`` maps node name -> {parameter: value}.
+
+    A key ``/<namespace>/<node>`` (e.g. ``/joint_2/reference_generator``) applies to that joint's
+    node only, after the key of the node's name.
+    """
 
     config: Path = field(default_factory=default_config)
     # Extra parameter YAMLs after ``config``, in order, a later one winning (e.g. controller
@@ -119,6 +129,9 @@ class GraphSpec:
     controllers_composed: bool = False
     # What a controller process that dies does to the graph (ON_NODE_EXIT_POLICIES).
     on_node_exit: str = "stop"
+    # Every joint's joint_states remapped onto one /joint_states, as in a robot stack: each node
+    # reads its own joint by name (joint_name '': the namespace's last part).
+    shared_joint_states: bool = False
 
     def parameter_files(self) -> tuple:
         """Return the parameter YAMLs every node reads, in order: config, then params_files."""
@@ -162,11 +175,17 @@ class Bringup:
         self.processes: list[NodeProcess] = []
         self.restarts: dict = {}  # label -> how often that process was started again
 
-    def _parameters(self, node: str) -> dict:
+    def _parameters(self, node: str, namespace: str = "/") -> dict:
+        """Return ``node``'s parameters in ``namespace`` beyond the YAMLs'.
+
+        The scenario's, the overrides' (by node name, then by namespace and node) and the graph's
+        own.
+        """
         spec = self.spec
         values = {}
         for source in (SCENARIOS[spec.scenario], spec.overrides):
             values.update(source.get(node, {}))
+        values.update(spec.overrides.get(_namespaced(namespace, node), {}))
         sim_time = spec.clock_mode == "lockstep"
         if node == SIMULATOR[0]:
             values.setdefault("clock_mode", spec.clock_mode)
@@ -174,13 +193,27 @@ class Bringup:
             values.setdefault("min_subscribers", 2 if spec.record else 1)
             values.setdefault("min_analysis_subscribers", 1 if spec.record else 0)
             # joint_states readers: the allocator (not in open loop), a recorder, and in lockstep
-            # the reference generator, which publishes one setpoint per sample.
+            # the reference generator, which publishes one setpoint per sample; on a shared
+            # /joint_states those of every joint.
+            readers = (not self._open_loop()) + bool(spec.record) + sim_time
             values.setdefault(
                 "min_joint_states_subscribers",
-                (not self._open_loop()) + bool(spec.record) + sim_time,
+                readers * (spec.joints if spec.shared_joint_states else 1),
             )
         else:
             values.setdefault("use_sim_time", sim_time)
+            schema = node_schema(node)
+            if sim_time and schema is not None and "input_sync" in schema.specs:
+                # Lockstep: a step waits for the inputs of its own stamp. Not implied by
+                # use_sim_time (a sim-time stack with a foreign /clock wants latest, the default).
+                values.setdefault("input_sync", "exact")
+            if spec.shared_joint_states and not sim_time and node in JOINT_STATE_READERS:
+                # A real-time reader may keep only the newest message of a topic; on a shared
+                # /joint_states that is often another joint's, and this joint's newest sample
+                # would be lost under it. One per joint keeps each joint's newest.
+                values.setdefault(
+                    f"qos_overrides./{JOINT_STATES.name}.subscription.depth", spec.joints
+                )
         if node.startswith("smc_"):
             values.setdefault("muscle_index", int(node[-1]))
             if spec.duty_map:
@@ -217,7 +250,7 @@ class Bringup:
     def _node(
         self, name: str, module: str, namespace: str, extra: dict | None = None
     ) -> NodeProcess:
-        values = self._parameters(name)
+        values = self._parameters(name, namespace)
         values.update(extra or {})
         label = namespace.strip("/").replace("/", "_") or "root"
         if isinstance(values.get("summary_path"), str):  # one summary file per joint
@@ -237,6 +270,8 @@ class Bringup:
             "-r",
             f"__ns:={namespace}",
         ]
+        if self.spec.shared_joint_states:
+            ros_args += ["-r", f"{JOINT_STATES.name}:=/{JOINT_STATES.name}"]
         for path in (*self.spec.parameter_files(), overrides):
             ros_args += ["--params-file", str(path)]
         return NodeProcess(
@@ -429,6 +464,11 @@ class Bringup:
         return {node.label: node.process.returncode for node in self.processes}
 
 
+def _namespaced(namespace: str, node: str) -> str:
+    """Return the overrides key of ``node`` in ``namespace``: ``/joint_2/allocator``."""
+    return f"{namespace.rstrip('/')}/{node}" if namespace.strip("/") else f"/{node}"
+
+
 # Parameters rclpy declares on every node itself (not in our schemas).
 RCLPY_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
@@ -461,9 +501,11 @@ def node_schema(node: str):
 def parse_overrides(items) -> dict:
     """Parse 'node:param=value' strings into {node: {param: value}}, values as YAML scalars.
 
-    Each is checked against the node's declared parameters before anything starts (a node would
-    only log the rejection and run on its default). A whole number for a float parameter
-    (rate_hz=200) becomes that float, as rcl would not convert it.
+    ``node`` may name a namespace too, 'joint_2/reference_generator:...': that joint's node only
+    (key '/joint_2/reference_generator', see GraphSpec). Each is checked against the node's
+    declared parameters before anything starts (a node would only log the rejection and run on its
+    default). A whole number for a float parameter (rate_hz=200) becomes that float, as rcl would
+    not convert it.
     """
     from ruamel.yaml import YAML
 
@@ -475,7 +517,10 @@ def parse_overrides(items) -> dict:
         except ValueError:
             raise SystemExit(f"--set {item!r}: expected node:parameter=value")
         value = YAML(typ="safe").load(text)
-        schema = node_schema(node)
+        namespace, _, name = node.rpartition("/")
+        if namespace.strip("/"):
+            node = _namespaced("/" + namespace.strip("/"), name)
+        schema = node_schema(name)
         if (
             schema is not None
             and parameter not in RCLPY_PARAMETERS
@@ -544,6 +589,12 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
         help="the simulator's safe valve state, without commands and on a stop (default: the "
         "YAML's, vent)",
     )
+    parser.add_argument(
+        "--shared-joint-states",
+        action="store_true",
+        help="remap every joint's joint_states onto one /joint_states; each node reads its own "
+        "joint by name (joint_name, default: the namespace's last part)",
+    )
     layout = parser.add_mutually_exclusive_group()
     layout.add_argument(
         "--composed",
@@ -586,6 +637,7 @@ def spec_from_arguments(arguments) -> GraphSpec:
         composed=arguments.composed,
         controllers_composed=arguments.composed_controllers,
         on_node_exit=arguments.on_node_exit,
+        shared_joint_states=arguments.shared_joint_states,
     )
 
 

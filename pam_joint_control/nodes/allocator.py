@@ -1,13 +1,20 @@
 """allocator: per-muscle force and pressure targets from the setpoint and the measured joint angle.
 
-One step per joint_states message (the encoder sets the pace, as on
-hardware), using the setpoint synchronised by input_sync: in lockstep the
-one of the same stamp, on the wall clock the newest, moved to the
-measurement's time with its own rates.
+One step per joint_states sample of its own joint (the encoder sets the pace, as on hardware),
+using the setpoint synchronised as the parameter input_sync says: exact (lockstep; the bringup
+sets it) the one of the same stamp, waiting up to setpoint_wait_s of wall time for it; latest (the
+default: real time, or a sim-time stack whose /clock and setpoints other nodes own) the newest,
+moved to the measurement's time with its own rates. use_sim_time only picks the clock.
+
+Its joint is joint_name ('' : the namespace's last part, 'joint' at the root). On a /joint_states
+that several joints share, a message without it is ignored and counted (ignored_joint_states),
+never read as this joint's.
 
 In mode impedance the setpoint (equilibrium angle, stiffness, feed-forward torque) becomes a
-torque/stiffness setpoint at the step's measured angle first, before the supervisor, so holding a
-lost setpoint and ramping to the safe torque and stiffness work as in mode torque_stiffness.
+torque/stiffness setpoint at each step's measured angle, after the supervisor: a lost setpoint is
+held as the spring S_d (theta_d - theta) + T_ff, re-evaluated at every measured angle, not as the
+torque of its last step; the ramp to safe blends that spring's torque/stiffness at the step's angle
+into safe_torque_nm and safe_stiffness_nm_per_rad, as in mode torque_stiffness.
 """
 
 from __future__ import annotations
@@ -36,9 +43,9 @@ from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.joint_state_input import JointStateInput
 from pam_joint_control.ros.node_runtime import run_node
-from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
-from pam_joint_msgs_py.cdr import JointStateCodec
+from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from, joint_name_of
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
     IMPEDANCE_SETPOINT,
@@ -86,6 +93,20 @@ def setpoint_at(setpoint, age_s: float):
     )
 
 
+def _at_angle(joint_angle_rad: float):
+    """Return resolve(setpoint): an impedance setpoint's joint setpoint at this angle [rad].
+
+    Any other setpoint is returned as it is.
+    """
+
+    def resolve(setpoint):
+        if isinstance(setpoint, ImpedanceSetpoint):
+            return joint_setpoint_at(setpoint, joint_angle_rad)
+        return setpoint
+
+    return resolve
+
+
 class Allocator(Node):
     def __init__(self, cli_args=None):
         super().__init__("allocator", cli_args=cli_args)
@@ -103,7 +124,10 @@ class Allocator(Node):
         self.steps = 0
         self.projected_steps = 0
         self.projected_at_last_report = 0
-        self.exact = bool(self.get_parameter("use_sim_time").value)
+        # Pairing by stamp is asked for, not implied by use_sim_time: a sim-time stack whose /clock
+        # and setpoints come from other nodes has no stamps in common to wait for.
+        self.exact = self.params["input_sync"] == "exact"
+        self.joint_name = joint_name_of(self.params.values, self.get_namespace())
         self.inputs = StampedInputs(
             ("measurement", "setpoint"), trigger="measurement", exact=self.exact
         )
@@ -116,8 +140,7 @@ class Allocator(Node):
         self.target_layout = muscle_topics(1)["target"].layout
         self.cached_targets = None
         self.hot = HotLoop(self)
-        # the simulator's; any other still parses
-        self.joint_state_codec = JointStateCodec("", "joint")
+        self.joint_states = JointStateInput(self.get_logger(), self.joint_name, self.rejections)
         self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
         # The largest |value| of each (value, rate) pair of the setpoint that is not garbage.
         self.plausible_values = (_PLAUSIBLE_SETPOINT, _PLAUSIBLE_SETPOINT)
@@ -142,12 +165,14 @@ class Allocator(Node):
             self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint, raw=True)
         self.measurement_watchdog = Watchdog(self.params["measurement_timeout_s"])
         self.health = Health()
-        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.diagnostics = DiagnosticsReporter(
+            self, self.hot, self.health, self._refresh_health, hardware_id=self.joint_name
+        )
         self.hot.every(0.005, self._watch_setpoint)
 
     def _safe_setpoint(self):
         values = self.params.values
-        if values["mode"] in ("torque_stiffness", "impedance"):  # impedance: after conversion
+        if values["mode"] in ("torque_stiffness", "impedance"):  # impedance: the ramp's end
             return JointSetpoint(
                 values["safe_torque_nm"], 0.0, values["safe_stiffness_nm_per_rad"], 0.0
             )
@@ -169,11 +194,10 @@ class Allocator(Node):
             self.supervisor.configure(*limits)
 
     def _on_joint_states(self, data: bytes) -> None:
-        try:
-            stamp_ns, position, _velocity, _effort = self.joint_state_codec.parse(data)
-        except Exception as error:  # not a JointState after all: count it, keep the loop running
-            self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
+        sample = self.joint_states.parse(data)
+        if sample is None:  # another joint's (ignored) or unreadable (rejected): both counted
             return
+        stamp_ns, position, _velocity, _effort = sample
         if not math.isfinite(position) or abs(position) > 10.0:
             self.rejections.reject(
                 JOINT_STATES.name, "missing, non-finite or implausible (> 10 rad) position"
@@ -229,7 +253,7 @@ class Allocator(Node):
             self.rejections.reject(name, "stamp older than the last one")
 
     def _watch_setpoint(self) -> None:
-        """Lockstep: run a step on the held setpoint when its own is late.
+        """Exact pairing (lockstep): run a step on the held setpoint when its own is late.
 
         A step whose setpoint does not come within setpoint_wait_s runs on the held one.
         """
@@ -266,11 +290,13 @@ class Allocator(Node):
         age_s = (stamp_ns - setpoint_stamp_ns) * 1e-9
         if age_s <= self.params["setpoint_timeout_s"]:
             setpoint = setpoint_at(setpoint, age_s)
-        if isinstance(setpoint, ImpedanceSetpoint):
-            # The joint setpoint at this step's measured angle, before the supervisor: it holds,
-            # ramps and blends torque/stiffness setpoints, and its safe one is of that kind.
-            setpoint = joint_setpoint_at(setpoint, joint_angle_rad)
-        setpoint = self.supervisor.effective(stamp_ns * 1e-9, setpoint, setpoint_stamp_ns * 1e-9)
+        # An impedance setpoint is held as it came and becomes the joint setpoint at this step's
+        # angle only here: the supervisor's blends (ramp to the safe joint setpoint, recovery)
+        # resolve it at this angle too.
+        resolve = _at_angle(joint_angle_rad)
+        setpoint = resolve(
+            self.supervisor.effective(stamp_ns * 1e-9, setpoint, setpoint_stamp_ns * 1e-9, resolve)
+        )
         targets = targets_for_setpoint(setpoint, joint_angle_rad, self.supply_pa, self.geometry)
         projected = targets[2]
         self.projected_steps += projected
@@ -301,6 +327,7 @@ class Allocator(Node):
             setpoint_waits_expired=self.setpoint_waits_expired,
         )
         self.rejections.report(h)
+        self.joint_states.report(h)
         state = self.supervisor.state
         if state == FRESH:
             h.clear("setpoint")
@@ -319,16 +346,18 @@ class Allocator(Node):
         else:
             h.clear("projected")
         if self.measurement_watchdog.check(time.monotonic()) or self.measurement_watchdog.tripped:
-            h.set("measurement", STALE, "no joint_states")
+            h.set("measurement", STALE, self.joint_states.missing())
         elif self.measurement_watchdog.last_fed_s is None:
-            h.set("measurement", STALE, "no joint_states yet")
+            h.set("measurement", STALE, f"{self.joint_states.missing()} yet")
         else:
             h.clear("measurement")
 
     def shutdown(self) -> None:
         self.get_logger().info(
-            f"allocator: {self.steps} steps, {self.projected_steps} projected, "
-            f"{self.rejections.total} messages rejected"
+            f"allocator ({self.joint_name}): {self.steps} steps, {self.projected_steps} "
+            f"projected, {self.rejections.total} messages rejected, "
+            f"{self.joint_states.ignored} joint_states of other joints ignored, "
+            f"{self.setpoint_waits_expired} setpoint waits expired"
         )
 
 

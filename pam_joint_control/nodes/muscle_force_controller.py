@@ -3,9 +3,11 @@
 Which muscle is the read-only parameter ``muscle_index`` (1 or 2); run one
 process per muscle, e.g. ``ros2 run pam_joint smc --ros-args -r __node:=smc_2
 -p muscle_index:=2``. One step per target; the target and the muscle's
-sensors (pressure and force, one message) must carry the same stamp in
-lockstep, and on the wall clock a step waits for its target's sample
-(input_sync). ``control_law`` pid runs
+sensors (pressure and force, one message) must carry the same stamp with
+``input_sync`` exact (lockstep; the bringup sets it), and with latest (the
+default: real time, or a sim-time stack driven by other nodes) a step waits
+for its target's sample at most until the next target (core/input_sync.py);
+use_sim_time only picks the clock. ``control_law`` pid runs
 the PID baseline in its place; open_loop steps on ``muscle_<i>/excitation``
 instead of the target and applies its u through the same duty map
 (identification).
@@ -51,7 +53,8 @@ class MuscleForceController(Node):
         self.saturated_steps = 0
         self.previous_stamp_ns = None
         self.topics = muscle_topics(self.params["muscle_index"])
-        exact = bool(self.get_parameter("use_sim_time").value)
+        # Pairing by stamp is asked for, not implied by use_sim_time (see the allocator).
+        exact = self.params["input_sync"] == "exact"
         self.open_loop = self.params["control_law"] == "open_loop"
         command_input = "excitation" if self.open_loop else "target"
         # The target comes from the same sample as the sensors (one allocator hop later): on the
@@ -81,6 +84,8 @@ class MuscleForceController(Node):
         self.health = Health()
         self.saturated_at_last_report = 0
         self.steps_at_last_report = 0
+        # hardware_id: the joint of this namespace (the smc reads no JointState, so it has no
+        # joint_name of its own).
         self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
         self.hot.every(0.01, self._watch_sensors)
 

@@ -28,6 +28,7 @@ from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.schema.node_parameters import joint_name_of
 from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
@@ -85,7 +86,10 @@ class PlantSimulator(Node):
             CommandSourceGuard(self, subscription, sources[i] if i < len(sources) else "")
             for i, subscription in enumerate(self.duty_subscriptions)
         ]
-        self.joint_state_codec = JointStateCodec("", self.params["joint_name"])
+        # joint_name '' : the namespace's last part, so joints side by side on one shared
+        # /joint_states (bringup --shared-joint-states) are told apart by name.
+        self.joint_name = joint_name_of(self.params.values, self.get_namespace())
+        self.joint_state_codec = JointStateCodec("", self.joint_name)
         self.wall_origin_ns = None
         # time.monotonic_ns() at which the first real-time sample is due
         self.realtime_origin_ns = 0
@@ -100,7 +104,9 @@ class PlantSimulator(Node):
         self.command_watchdog_trips = 0
         self.last_timeout_wall = -1e9
         self.health = Health()
-        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.diagnostics = DiagnosticsReporter(
+            self, self.hot, self.health, self._refresh_health, hardware_id=self.joint_name
+        )
 
     # -- duties in -------------------------------------------------------------------------
     def _on_duty(self, index: int, data: bytes) -> None:

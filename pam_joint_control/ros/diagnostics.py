@@ -1,4 +1,8 @@
-"""rclpy glue: publish a node's Health on /diagnostics at 1 Hz and whenever its summary changes."""
+"""rclpy glue: publish a node's Health on /diagnostics at 1 Hz and whenever its summary changes.
+
+Each status names the node (its fully qualified name) and, as hardware_id, the joint it serves,
+so that an operator watching the /diagnostics of several joints knows which hardware is meant.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +11,33 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from pam_joint_control.core.health import Health
+from pam_joint_control.schema.node_parameters import joint_name_of
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import DIAGNOSTICS
 
 
 class DiagnosticsReporter:
-    def __init__(self, node, hot_loop, health: Health, refresh=None, period_s: float = 1.0):
-        """``refresh()`` (optional) updates conditions and counters just before each publish."""
+    def __init__(
+        self,
+        node,
+        hot_loop,
+        health: Health,
+        refresh=None,
+        period_s: float = 1.0,
+        *,
+        hardware_id: str | None = None,
+    ):
+        """``refresh()`` (optional) updates conditions and counters just before each publish.
+
+        ``hardware_id`` is the joint's name (a node's joint_name); None: the one a joint_name of
+        '' gives in the node's namespace (its last part, 'joint' at the root).
+        """
         self.node = node
+        self.hardware_id = (
+            joint_name_of({"joint_name": ""}, node.get_namespace())
+            if hardware_id is None
+            else hardware_id
+        )
         self.health = health
         self.refresh = refresh
         self.publisher = create_publisher(node, DIAGNOSTICS)
@@ -31,7 +54,7 @@ class DiagnosticsReporter:
         status.level = bytes([level])
         status.name = self.name
         status.message = message
-        status.hardware_id = "pam_joint"
+        status.hardware_id = self.hardware_id
         status.values = [
             KeyValue(key=key, value=str(value)) for key, value in self.health.counters.items()
         ]
