@@ -1,11 +1,13 @@
 """Topics, their message types and the layouts of their Float64MultiArray payloads.
 
 Names are relative (one namespace holds one joint); only /clock is absolute.
-Every Float64MultiArray carries its stamp in its first two fields
+Every Float64MultiArray of the graph carries its stamp in its first two fields
 (``stamp_sec``, ``stamp_nanosec``, exact integers in float64) and one
 dimension whose label lists the fields, e.g.
 ``stamp_sec,stamp_nanosec,inlet_duty,exhaust_duty``. ``unpack`` checks size
-and label, so a message of another layout is rejected, never misread.
+and label, so a message of another layout is rejected, never misread. The external command
+topics (``command/...``) take what a robot stack sends instead: a JointTrajectory, a JointState,
+or a plain array of values with no stamp (stamped on arrival).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory
 
 STAMP_FIELDS = ("stamp_sec", "stamp_nanosec")
 
@@ -243,7 +246,7 @@ JOINT_STATES = Topic(
     JointState,
     "sensor_msgs/msg/JointState",
     "plant_simulator",
-    "allocator, reference_generator (lockstep)",
+    "allocator, reference_generator (input_sync exact)",
     "encoder angle [rad], its difference quotient [rad/s], torque from the load cells [N m]",
 )
 JOINT_SETPOINT = Topic(
@@ -281,6 +284,51 @@ SETPOINT_TOPIC_OF_MODE = {
     "muscle_force": MUSCLE_FORCE_SETPOINT,
     "impedance": IMPEDANCE_SETPOINT,
 }
+
+# External commands (reference_generator with command_source external; core/external_commands.py
+# maps the fields). One joint and a stiffness pseudo-joint (its position is S_d [N m/rad], named by
+# stiffness_joint_name, '<joint>_stiffness' by default).
+_COMMAND_READER = "reference_generator (command_source external)"
+_COMMAND_LATCH = (
+    "; a signal left out keeps its last commanded value (at first: command_stiffness_nm_per_rad, "
+    "command_feedforward_torque_nm); latched (republished) until the next command on any command "
+    "topic, or until command_timeout_s passed after it and its last point (then not published: "
+    "the allocator holds, then ramps to safe); read in order, every one (reliable, keep-last "
+    "1000, whatever input_sync)"
+)
+JOINT_TRAJECTORY_COMMAND = Topic(
+    "command/joint_trajectory",
+    JointTrajectory,
+    "trajectory_msgs/msg/JointTrajectory",
+    "external (robot stack)",
+    _COMMAND_READER,
+    "points for the joint and its stiffness pseudo-joint: impedance: position theta_d [rad], "
+    "effort T_ff [N m]; torque_stiffness: effort T_d [N m]; both: pseudo-joint position S_d "
+    "[N m/rad]. Point i applies at header.stamp (0: on arrival) + time_from_start; between "
+    "points linear, the slope its rate; points already due at once" + _COMMAND_LATCH,
+)
+JOINT_STATE_COMMAND = Topic(
+    "command/joint_state",
+    JointState,
+    "sensor_msgs/msg/JointState",
+    "external (robot stack)",
+    _COMMAND_READER,
+    "the joint and its stiffness pseudo-joint, applied on arrival: as command/joint_trajectory, "
+    "and the velocities are the rates of theta_d [rad/s] and S_d [N m/(rad s)]" + _COMMAND_LATCH,
+)
+ARRAY_COMMAND = Topic(
+    "command/array",
+    Float64MultiArray,
+    "std_msgs/msg/Float64MultiArray",
+    "external (robot stack, ros2 topic pub)",
+    _COMMAND_READER,
+    "plain values, no stamp (stamped on arrival), no label needed (one given must name the "
+    "fields): torque_stiffness: torque_nm [N m], then stiffness_nm_per_rad [N m/rad]; "
+    "impedance: angle_rad [rad], then stiffness_nm_per_rad [N m/rad], then "
+    "feedforward_torque_nm [N m]; the first one alone or more" + _COMMAND_LATCH,
+)
+COMMAND_TOPICS = (JOINT_TRAJECTORY_COMMAND, JOINT_STATE_COMMAND, ARRAY_COMMAND)
+
 TRUE_STATE = Topic(
     "plant/true_state",
     Float64MultiArray,
@@ -371,6 +419,7 @@ def all_topics() -> list:
         JOINT_SETPOINT,
         IMPEDANCE_SETPOINT,
         MUSCLE_FORCE_SETPOINT,
+        *COMMAND_TOPICS,
         TRUE_STATE,
         PLANT_STATUS,
     ]

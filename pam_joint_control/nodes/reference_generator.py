@@ -4,36 +4,113 @@ Torque/stiffness (joint_setpoint), per-muscle force (muscle_force_setpoint) or i
 equilibrium angle, stiffness and feed-forward torque (impedance_setpoint). Or, in mode open_loop,
 each muscle's valve excitation (identification, Fig. 5).
 
-With use_sim_time (lockstep) it publishes once per sample on joint_states,
-stamped with that sample, so the allocator always has the setpoint of the step
-it runs (/clock ticks less often than the steps: clock_period_s); on the wall
-clock it publishes at ``rate_hz``, reference time counted from its start.
+Where the setpoint comes from (``command_source``): ``generator``, the built-in references
+(reference time counted from zero under use_sim_time, else from the first setpoint); or
+``external``, the latched command a robot stack sends on command/joint_trajectory,
+command/joint_state or command/array (core/external_commands.py: field mapping, trajectory
+sampling, latch, dead-man; modes torque_stiffness and impedance).
+
+When it publishes (``input_sync``): exact, once per joint_states sample of its joint, stamped with
+that sample, so the allocator always has the setpoint of the step it runs (lockstep: /clock ticks
+less often than the steps); latest, at ``rate_hz`` wake-ups, stamped with the node's clock (sim
+time under use_sim_time), never twice with one stamp.
 """
 
 from __future__ import annotations
 
 from rclpy.node import Node
 
-from pam_joint_control.core.health import Health
+from pam_joint_control.core.external_commands import (
+    ACTIVE,
+    EXTERNAL_COMMAND_MODES,
+    NO_COMMAND,
+    TIMED_OUT,
+    CommandLatch,
+    CommandRejected,
+)
+from pam_joint_control.core.health import ERROR, STALE, Health
 from pam_joint_control.core.setpoint_generator import SetpointGenerator
-from pam_joint_control.core.setpoints import Excitation, ImpedanceSetpoint, JointSetpoint
+from pam_joint_control.core.setpoints import (
+    SIGNALS_OF_MODE,
+    Excitation,
+    ImpedanceSetpoint,
+    JointSetpoint,
+)
+from pam_joint_control.ros.command_inputs import CommandReader
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.node_runtime import run_node
-from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR
-from pam_joint_msgs_py.cdr import JointStateCodec
+from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, joint_name_of
+from pam_joint_msgs_py import qos
+from pam_joint_msgs_py.cdr import JointNotInMessage, JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import JOINT_STATES, SETPOINT_TOPIC_OF_MODE, muscle_topics
+from pam_joint_msgs_py.topics import (
+    ARRAY_COMMAND,
+    JOINT_STATE_COMMAND,
+    JOINT_STATES,
+    JOINT_TRAJECTORY_COMMAND,
+    SETPOINT_TOPIC_OF_MODE,
+    muscle_topics,
+)
+
+
+def setpoint_values(setpoint) -> tuple:
+    """Return a setpoint's fields in its topic's layout order (after the stamp)."""
+    if isinstance(setpoint, ImpedanceSetpoint):
+        return tuple(setpoint)  # the fields in IMPEDANCE_SETPOINT_LAYOUT's order
+    if isinstance(setpoint, JointSetpoint):
+        return (
+            setpoint.torque_nm,
+            setpoint.torque_rate_nm_per_s,
+            setpoint.stiffness_nm_per_rad,
+            setpoint.stiffness_rate_nm_per_rad_s,
+        )
+    return (
+        setpoint.forces_n[0],
+        setpoint.force_rates_n_per_s[0],
+        setpoint.forces_n[1],
+        setpoint.force_rates_n_per_s[1],
+    )
 
 
 class ReferenceGenerator(Node):
     def __init__(self, cli_args=None):
         super().__init__("reference_generator", cli_args=cli_args)
         self.params = DeclaredParameters(self, REFERENCE_GENERATOR, on_change=self._rebuild)
-        self.generator = SetpointGenerator(self.params["mode"], self.params.values)
         mode = self.params["mode"]
+        self.joint_name = joint_name_of(self.params.values, self.get_namespace())
+        self.external = self.params["command_source"] == "external"
+        self.rejections = RejectionLog(self.get_logger())
+        self.hot = HotLoop(self)
+        self.generator = self.latch = None
+        if self.external:
+            if mode not in EXTERNAL_COMMAND_MODES:
+                raise ValueError(
+                    f"command_source 'external' needs mode in {EXTERNAL_COMMAND_MODES}, "
+                    f"not {mode!r}"
+                )
+            self.latch = CommandLatch(
+                mode, self._fallback_values(), self.params["command_timeout_s"]
+            )
+            self.stiffness_joint_name = (
+                self.params["stiffness_joint_name"] or f"{self.joint_name}_stiffness"
+            )
+            self.reader = CommandReader(mode, self.joint_name, self.stiffness_joint_name)
+            self.commands_accepted = {}
+            for topic, read in (
+                (JOINT_TRAJECTORY_COMMAND, self.reader.from_trajectory),
+                (JOINT_STATE_COMMAND, self.reader.from_joint_state),
+                (ARRAY_COMMAND, self.reader.from_array),
+            ):
+                self.commands_accepted[topic.name] = 0
+                # Deep in either input_sync (not the real-time newest-only reader): commands are
+                # sparse, and each one counts, a rejected one too; taken in order, the newest wins.
+                self.hot.subscribe(topic, self._command_callback(topic, read), qos.CONTROL)
+            self.reported_timeouts = 0
+        else:
+            self.generator = SetpointGenerator(mode, self.params.values)
         if mode == "open_loop":
             topics = [muscle_topics(index)["excitation"] for index in (1, 2)]
         else:
@@ -41,31 +118,101 @@ class ReferenceGenerator(Node):
         self.layout = topics[0].layout
         self.setpoint_publishers = [create_publisher(self, topic) for topic in topics]
         self.published = 0
-        self.origin_ns = None
-        self.rejections = RejectionLog(self.get_logger())
-        self.last_sample_ns = -1
-        self.hot = HotLoop(self)
-        if self.get_parameter("use_sim_time").value:
-            self.origin_ns = 0  # simulated time starts at zero
-            self.joint_state_codec = JointStateCodec(
-                "", "joint"
-            )  # the simulator's; any other still parses
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.origin_ns = 0 if sim_time else None  # simulated time starts at zero
+        # The newest stamp published; under sim time a reading of 0 is "no /clock yet".
+        self.last_stamp_ns = 0 if sim_time else -1
+        self.exact = self.params["input_sync"] == "exact"
+        if self.exact:
+            self.last_sample_ns = -1
+            self.joint_state_codec = JointStateCodec("", self.joint_name)
             self.hot.subscribe(JOINT_STATES, self._on_sample, raw=True)
         else:
             self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
         self.health = Health()
-        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.diagnostics = DiagnosticsReporter(
+            self, self.hot, self.health, self._refresh_health, hardware_id=self.joint_name
+        )
+        if self.external:
+            self.get_logger().info(
+                f"external commands for joint {self.joint_name!r} (stiffness pseudo-joint "
+                f"{self.stiffness_joint_name!r}), dead-man "
+                f"{self.params['command_timeout_s']:g} s (0: latched forever)"
+            )
+
+    def _fallback_values(self) -> tuple:
+        """Return each signal of the mode before a command gave it (None: each command does)."""
+        fallbacks = {
+            "angle": None,
+            "stiffness": self.params["command_stiffness_nm_per_rad"],
+            "torque": (
+                self.params["command_feedforward_torque_nm"]
+                if self.params["mode"] == "impedance"
+                else None
+            ),
+        }
+        return tuple(fallbacks[name] for name in SIGNALS_OF_MODE[self.params["mode"]])
 
     def _refresh_health(self) -> None:
-        self.health.counters.update(published=self.published, mode=self.params["mode"])
+        self.health.counters.update(
+            published=self.published,
+            mode=self.params["mode"],
+            command_source=self.params["command_source"],
+        )
+        if self.external:
+            self.health.counters.update(
+                {
+                    f"commands_{name.rsplit('/', 1)[-1]}": count
+                    for name, count in self.commands_accepted.items()
+                }
+            )
+            self.health.counters.update(
+                command_state=self.latch.state, command_timeouts=self.latch.timeouts
+            )
+            if self.latch.state == NO_COMMAND:
+                self.health.set("command", STALE, "no external command yet")
+            elif self.latch.state == TIMED_OUT:
+                self.health.set(
+                    "command",
+                    ERROR,
+                    f"no command for command_timeout_s {self.latch.timeout_s:g} s: not "
+                    "publishing (the allocator holds, then ramps to safe)",
+                )
+            else:
+                self.health.clear("command")
         self.rejections.report(self.health)
 
     def _rebuild(self, _changed) -> None:
-        self.generator = SetpointGenerator(self.params["mode"], self.params.values)
+        if self.external:
+            self.latch.configure(self._fallback_values(), self.params["command_timeout_s"])
+        else:
+            self.generator = SetpointGenerator(self.params["mode"], self.params.values)
+
+    def _command_callback(self, topic, read):
+        def on_command(message) -> None:
+            now_ns = self.get_clock().now().nanoseconds
+            try:
+                points = read(message, now_ns)
+            except CommandRejected as error:  # counted and reported; the last good one stays
+                self.rejections.reject(topic.name, str(error))
+                return
+            was = self.latch.state
+            self.latch.command(now_ns, points)
+            self.commands_accepted[topic.name] += 1
+            if was != ACTIVE:
+                if was == TIMED_OUT:
+                    self.get_logger().info(f"commands back on {topic.name}: publishing again")
+                self._refresh_health()
+                self.diagnostics.publish_if_changed()
+
+        return on_command
 
     def _on_sample(self, data: bytes) -> None:
         try:
             stamp_ns = self.joint_state_codec.parse(data)[0]
+        except JointNotInMessage as error:  # another joint's, on a shared topic
+            self.rejections.reject(JOINT_STATES.name, str(error))
+            return
         except Exception as error:  # not a JointState after all: count it, keep the loop running
             self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
             return
@@ -80,12 +227,34 @@ class ReferenceGenerator(Node):
         self.publish_at(stamp_ns)
 
     def _on_timer(self) -> None:
-        self.publish_at(self.get_clock().now().nanoseconds)
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns <= self.last_stamp_ns:  # sim time standing still: nothing new to say
+            return
+        self.publish_at(now_ns)
+
+    def _setpoint_at(self, stamp_ns: int):
+        """Return the setpoint for ``stamp_ns``, or None when there is none to publish."""
+        if self.generator is not None:
+            if self.origin_ns is None:
+                self.origin_ns = stamp_ns
+            return self.generator.at((stamp_ns - self.origin_ns) * 1e-9)
+        setpoint = self.latch.at(stamp_ns)
+        if setpoint is None and self.latch.timeouts > self.reported_timeouts:
+            # Once per trip: the allocator's supervision takes over from here.
+            self.reported_timeouts = self.latch.timeouts
+            self.get_logger().error(
+                f"no command for command_timeout_s {self.latch.timeout_s:g} s: setpoints "
+                "stopped; the allocator holds the last one, then ramps to its safe setpoint"
+            )
+            self._refresh_health()
+            self.diagnostics.publish_if_changed()
+        return setpoint
 
     def publish_at(self, stamp_ns: int) -> None:
-        if self.origin_ns is None:
-            self.origin_ns = stamp_ns
-        setpoint = self.generator.at((stamp_ns - self.origin_ns) * 1e-9)
+        setpoint = self._setpoint_at(stamp_ns)
+        if setpoint is None:
+            return
+        self.last_stamp_ns = max(self.last_stamp_ns, stamp_ns)
         if isinstance(setpoint, Excitation):
             for publisher, control_input, frequency in zip(
                 self.setpoint_publishers, setpoint.control_inputs, setpoint.frequencies_hz
@@ -93,23 +262,9 @@ class ReferenceGenerator(Node):
                 publisher.publish(self.layout.serialize(stamp_ns, (control_input, frequency)))
             self.published += 1
             return
-        if isinstance(setpoint, ImpedanceSetpoint):
-            values = setpoint  # the fields in IMPEDANCE_SETPOINT_LAYOUT's order
-        elif isinstance(setpoint, JointSetpoint):
-            values = (
-                setpoint.torque_nm,
-                setpoint.torque_rate_nm_per_s,
-                setpoint.stiffness_nm_per_rad,
-                setpoint.stiffness_rate_nm_per_rad_s,
-            )
-        else:
-            values = (
-                setpoint.forces_n[0],
-                setpoint.force_rates_n_per_s[0],
-                setpoint.forces_n[1],
-                setpoint.force_rates_n_per_s[1],
-            )
-        self.setpoint_publishers[0].publish(self.layout.serialize(stamp_ns, values))
+        self.setpoint_publishers[0].publish(
+            self.layout.serialize(stamp_ns, setpoint_values(setpoint))
+        )
         self.published += 1
 
 

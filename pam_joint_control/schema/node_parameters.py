@@ -7,6 +7,7 @@ docs/parameters.md.
 from __future__ import annotations
 
 from pam_joint_control.core.duty_maps import DUTY_MAPS
+from pam_joint_control.core.external_commands import COMMAND_SOURCES
 from pam_joint_control.core.force_loop import MuscleForceLoop, ValveTimingModel
 from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.core.paper_sliding_mode import PaperSlidingModeGains
@@ -142,10 +143,58 @@ REFERENCE_GENERATOR = ParameterSchema(
             "rate_hz",
             1000.0,
             "Hz",
-            "publish rate on the wall clock "
-            "(with use_sim_time: one setpoint per joint_states sample)",
+            "input_sync latest: publish rate (wall-clock wake-ups, stamped with the node's clock, "
+            "sim time under use_sim_time; never two with one stamp); exact: one setpoint per "
+            "joint_states sample of joint_name, stamped with it",
             1.0,
             10000.0,
+            read_only=True,
+        ),
+        P(
+            "command_source",
+            "generator",
+            "",
+            "generator: the built-in references below; external: the latched command from "
+            "command/joint_trajectory, command/joint_state and command/array (the newest on any "
+            "of them wins; modes torque_stiffness and impedance; docs/topics.md)",
+            choices=COMMAND_SOURCES,
+            read_only=True,
+        ),
+        P(
+            "command_timeout_s",
+            0.0,
+            "s",
+            "external: dead-man; no new command for this long after the last one (and after its "
+            "last trajectory point) stops publishing, so the allocator holds its last setpoint "
+            "setpoint_hold_s then ramps to safe, and diagnostics say ERROR until a command "
+            "comes (0: latch the last command forever)",
+            0.0,
+            3600.0,
+        ),
+        P(
+            "command_stiffness_nm_per_rad",
+            5.0,
+            "N m/rad",
+            "external: S_d until a command gives one (a command without the stiffness "
+            "pseudo-joint keeps the last commanded S_d)",
+            0.0,
+            1e3,
+        ),
+        P(
+            "command_feedforward_torque_nm",
+            0.0,
+            "N m",
+            "external, impedance: T_ff until a command gives one (a command without the joint's "
+            "effort keeps the last commanded T_ff)",
+            -200.0,
+            200.0,
+        ),
+        P(
+            "stiffness_joint_name",
+            "",
+            "",
+            "external: the pseudo-joint whose position is S_d in JointTrajectory and JointState "
+            "commands ('': joint_name + '_stiffness')",
             read_only=True,
         ),
         P("end_frequency_hz", 5.0, "Hz", "chirp and stepped_sine end frequency", 0.0, 100.0),
