@@ -66,6 +66,7 @@ from pam_joint_sim.pneumatics import (
     MusclePneumatics,
     advance_pressure,
     buffer_sizes,
+    command_valve_now,
     latch_pwm_period,
     open_fractions,
     pneumatics_constant_fields,
@@ -1223,6 +1224,22 @@ class JointPlant:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""
         check = check_valve_duties(inlet, exhaust)
         self._duties[muscle_index] = (check.inlet, check.exhaust)
+        return check
+
+    def set_valves_now(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
+        """Hold duties of 0 or 1 (a safe state) and apply them now, not at the next PWM period.
+
+        Each valve is commanded open (1) or closed (0) at the plant's time, dropping the edges of
+        the PWM period under way that come after: it reaches the state within its own delay.
+        """
+        if inlet not in (0.0, 1.0) or exhaust not in (0.0, 1.0):
+            raise ValueError(f"set_valves_now takes duties of 0 or 1, not {inlet}, {exhaust}")
+        check = self.set_duties(muscle_index, inlet, exhaust)
+        now_s = self.time_ns * 1e-9
+        for valve, duty in ((INLET, check.inlet), (EXHAUST, check.exhaust)):
+            command_valve_now(
+                self.state, muscle_index, valve, now_s, bool(duty == 1.0), self.constants
+            )
         return check
 
     def _external_torque(self, angle: float, velocity: float) -> float:

@@ -194,6 +194,31 @@ def command_valve(
 
 
 @kernel
+def command_valve_now(
+    state, muscle: int, valve: int, time_s: float, want_open: bool, constants
+) -> None:
+    """Command a valve open or closed at ``time_s`` for good, over the PWM period under way.
+
+    The edges still pending that would take effect after this command's (the rest of the period
+    latched) are dropped, so the valve reaches the commanded state after its own delay, not at
+    the next period start. For a safe state at once (JointPlant.set_valves_now).
+    """
+    s, c = state[0], constants[0]
+    flags = s.valve_flags[muscle, valve]
+    delay = c.open_delay_s if want_open else c.close_delay_s
+    physical_time = time_s + (delay + c.delay_spread_s * VALVE_SPREAD_PATTERN[2 * muscle + valve])
+    queue = s.pending[muscle, valve]
+    count = flags[PENDING]
+    while count > 0 and queue[count - 1, 0] >= physical_time:
+        count -= 1
+    flags[PENDING] = count
+    # What the valve ends in after the edges kept: command_valve adds the edge only if it differs.
+    ends_open = queue[count - 1, 1] == 1.0 if count > 0 else flags[PHYSICALLY_OPEN] == 1
+    flags[COMMANDED_OPEN] = 1 if ends_open else 0
+    command_valve(state, muscle, valve, time_s, want_open, constants)
+
+
+@kernel
 def latch_pwm_period(
     state,
     muscle: int,

@@ -307,6 +307,16 @@ _BRAID_PARAMETERS = (
 PLANT_SIMULATOR = ParameterSchema(
     (
         P(
+            "autostart",
+            True,
+            "",
+            "configure and activate this managed node at start (plain ros2 run); false: it "
+            "starts unconfigured and steps nothing until a supervisor (the bringup) activates it "
+            "through its lifecycle services. Inactive (deactivated): every valve in "
+            "safe_valve_state at once, duty commands ignored and counted, sensors still published",
+            read_only=True,
+        ),
+        P(
             "clock_mode",
             "lockstep",
             "",

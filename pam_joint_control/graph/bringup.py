@@ -287,15 +287,19 @@ class Bringup:
             self.processes.append(node)
 
     def start(self) -> None:
-        """Start recorders and controllers at once, then the simulators.
+        """Start recorders, controllers and simulators at once; bring the managed ones up.
 
-        Each simulator starts once its recorder matched every publisher.
+        Nodes in their own processes start unconfigured (autostart false): they are configured,
+        the controllers activated, and each simulator activated once its recorder sees every
+        controller topic (_bring_up). Composed processes start their nodes themselves.
         """
         from pam_joint_control.tooling.kernel_warmup import ensure_compiled
 
         ensure_compiled()  # once, here, not in every node process at the same time
         spec = self.spec
         recorders = {}
+        managed = {"controllers": [], "simulators": []}
+        unconfigured = {"autostart": False}
         for namespace in spec.namespaces():
             if spec.record is not None:
                 bag = (
@@ -326,29 +330,55 @@ class Bringup:
                 self._launch(self._composed(namespace, with_simulator=False))
                 continue
             for name, module in self._controller_nodes():
-                self._launch(self._node(name, module, namespace))
+                managed["controllers"].append(self._node(name, module, namespace, unconfigured))
+                self._launch(managed["controllers"][-1])
         for namespace in spec.namespaces():
-            if namespace in recorders and not spec.composed:
-                # Volatile topics: a message sent before the recorder matched its publisher is
-                # lost.
-                self._wait_for_line(recorders[namespace], "publishers matched", 60.0)
             # Composed, the recorder cannot see the controllers before their process starts; the
             # simulator waits for its subscribers (min_subscribers) instead.
-            self._launch(
-                self._composed(namespace) if spec.composed else self._node(*SIMULATOR, namespace)
-            )
+            if spec.composed:
+                self._launch(self._composed(namespace))
+                continue
+            managed["simulators"].append(self._node(*SIMULATOR, namespace, unconfigured))
+            self._launch(managed["simulators"][-1])
+        self._bring_up(managed["controllers"], managed["simulators"], recorders)
 
-    def _wait_for_line(self, node: NodeProcess, text: str, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+    def _bring_up(self, controllers: list, simulators: list, recorders: dict) -> None:
+        """Configure the managed nodes, activate the controllers, then the simulators.
+
+        A simulator only once its recorder sees, in the graph, a publisher of every controller
+        topic and its own subscription to it: volatile topics, a message sent before the recorder
+        matched its publisher is lost, and the simulator's first sample starts every publication.
+        """
+        if not controllers and not simulators:
+            return
+        from pam_joint_control.graph.lifecycle_manager import LifecycleManager
+
+        manager = LifecycleManager("pam_joint_bringup", alive=self._raise_if_one_exited)
+        try:
+            manager.change_state([n.label for n in controllers + simulators], "configure", 60.0)
+            manager.change_state([n.label for n in controllers], "activate", 60.0)
+            topics = self._controller_topics()
+            for namespace, recorder in recorders.items():
+                resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
+                manager.spin_until(
+                    lambda: all(
+                        recorder.label in manager.subscribers_of(topic)
+                        and manager.publishers_of(topic)
+                        for topic in resolved
+                    ),
+                    60.0,
+                    f"{recorder.label} beside a publisher on each of {', '.join(resolved)}",
+                )
+            manager.change_state([n.label for n in simulators], "activate", 60.0)
+        finally:
+            manager.close()
+
+    def _raise_if_one_exited(self) -> None:
+        for node in self.processes:
             if node.process.poll() is not None:
                 raise RuntimeError(
                     f"{node.label} exited with {node.process.returncode}: {self.tail(node)}"
                 )
-            if text in node.log_path.read_text(errors="replace"):
-                return
-            time.sleep(0.05)
-        raise RuntimeError(f"{node.label} not ready after {timeout_s} s")
 
     @staticmethod
     def tail(node: NodeProcess, lines: int = 5) -> str:
@@ -388,6 +418,9 @@ class Bringup:
                     continue
                 if self._restartable(node):
                     self.restarts[node.label] = self.restarts.get(node.label, 0) + 1
+                    if node.name in dict(CONTROLLER_NODES):
+                        # its parameters again, without autostart false: it comes back by itself
+                        self._node(node.name, dict(CONTROLLER_NODES)[node.name], node.namespace)
                     print(
                         f"bringup: {node.label} exited with {code}; restarting it "
                         f"({self.restarts[node.label]} of {MAX_RESTARTS})",

@@ -34,6 +34,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import (
     StopFlag,
     ack_budget_for,
@@ -70,6 +71,9 @@ def main(argv=None) -> int:
             )
             nodes.append(node_class(cli_args=entry["ros_args"]))
             log_start(nodes[-1])
+            if isinstance(nodes[-1], ManagedNode):
+                # autostart (the bringup leaves it true here): one process, started as one
+                nodes[-1].start_managed(stop)
         simulators = [
             node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE
         ]

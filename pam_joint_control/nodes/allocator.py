@@ -15,8 +15,6 @@ from __future__ import annotations
 import math
 import time
 
-from rclpy.node import Node
-
 from pam_joint_control.core.allocator import joint_setpoint_at, targets_for_setpoint
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
 from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
@@ -36,6 +34,7 @@ from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
 from pam_joint_msgs_py.cdr import JointStateCodec
@@ -86,7 +85,7 @@ def setpoint_at(setpoint, age_s: float):
     )
 
 
-class Allocator(Node):
+class Allocator(ManagedNode):
     def __init__(self, cli_args=None):
         super().__init__("allocator", cli_args=cli_args)
         self.params = DeclaredParameters(self, ALLOCATOR, on_change=self._configure)
@@ -222,7 +221,7 @@ class Allocator(Node):
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:
             self._step(result.stamp_ns, result.values["measurement"], *result.values["setpoint"])
-        elif result.verdict == REPEAT and self.cached_targets is not None:
+        elif result.verdict == REPEAT and self.cached_targets is not None and self.active:
             for publisher, message in zip(self.target_publishers, self.cached_targets):
                 publisher.publish(message)
         elif result.verdict == OUT_OF_ORDER:
@@ -263,6 +262,8 @@ class Allocator(Node):
     def _step(
         self, stamp_ns: int, joint_angle_rad: float, setpoint_stamp_ns: int, setpoint
     ) -> None:
+        if not self.active:  # not active: no targets (the smc then send no duties)
+            return
         age_s = (stamp_ns - setpoint_stamp_ns) * 1e-9
         if age_s <= self.params["setpoint_timeout_s"]:
             setpoint = setpoint_at(setpoint, age_s)

@@ -16,8 +16,6 @@ from __future__ import annotations
 import math
 import time
 
-from rclpy.node import Node
-
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
 from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
 from pam_joint_control.core.setpoints import MuscleTarget
@@ -26,6 +24,7 @@ from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.schema.node_parameters import SMC, force_loop_from
 from pam_joint_msgs_py.endpoints import create_publisher
@@ -36,7 +35,7 @@ from pam_joint_msgs_py.topics import muscle_topics
 SAME_SAMPLE_TOLERANCE_NS = 500_000
 
 
-class MuscleForceController(Node):
+class MuscleForceController(ManagedNode):
     def __init__(self, cli_args=None):
         super().__init__("smc", cli_args=cli_args)
         self.params = DeclaredParameters(self, SMC, on_change=self._configure)
@@ -127,12 +126,14 @@ class MuscleForceController(Node):
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:
             self._step(result.stamp_ns, result.values)
-        elif result.verdict == REPEAT and self.cached_duty is not None:
+        elif result.verdict == REPEAT and self.cached_duty is not None and self.active:
             self.duty_publisher.publish(self.cached_duty)
         elif result.verdict == OUT_OF_ORDER:
             self.rejections.reject(name, "stamp older than the last one")
 
     def _step(self, stamp_ns: int, values: dict) -> None:
+        if not self.active:  # not active: no duties, the driver's watchdog makes the muscle safe
+            return
         if self.sensor_watchdog.tripped and not self.inputs.exact:
             # Pressure readings stopped (another input may still arrive): no step on stale data;
             # the integral stays frozen until fresh pressure readings return. In lockstep a step
@@ -175,6 +176,8 @@ class MuscleForceController(Node):
         self.saturated_steps += law.saturated
 
     def _publish_safe(self) -> None:
+        if not self.active:  # no commands at all, safe ones included
+            return
         stamp_ns = self.previous_stamp_ns or 0
         self.duty_publisher.publish(
             self.topics["valve_duty"].layout.serialize(

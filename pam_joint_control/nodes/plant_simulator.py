@@ -18,8 +18,6 @@ from __future__ import annotations
 import json
 import time
 
-from rclpy.node import Node
-
 from pam_joint_control.core.health import ERROR, WARN, Health
 from pam_joint_control.core.supervision import safe_duties
 from pam_joint_control.ros.command_source import CommandSourceGuard
@@ -27,6 +25,7 @@ from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
 from pam_joint_msgs_py.endpoints import create_publisher
@@ -47,7 +46,7 @@ _STATUS_PERIOD_NS = 100_000_000  # counters every 0.1 s of simulated time
 _STARTUP_RESEND_S = 0.2
 
 
-class PlantSimulator(Node):
+class PlantSimulator(ManagedNode):
     def __init__(self, cli_args=None):
         super().__init__("plant_simulator", cli_args=cli_args)
         self.params = DeclaredParameters(self, PLANT_SIMULATOR)
@@ -62,6 +61,7 @@ class PlantSimulator(Node):
         self.rejections = RejectionLog(self.get_logger())
         self.lockstep_timeouts = 0
         self.rejected_duty_commands = 0
+        self.ignored_duty_commands = 0  # valid ones that came while not active
         self.both_open_commands = 0
         self.steps = 0
         self.geometry = self.plant.geometry
@@ -126,6 +126,12 @@ class PlantSimulator(Node):
             # output for it: the command that stands is the newest by stamp; this driver has its
             # own watchdog.
             return
+        if not self.active:
+            # Inactive: the valves stay safe. The command still closes its lockstep step (the
+            # controllers' replies pace the plant), so the valves' safe state plays out in time.
+            self.ignored_duty_commands += 1
+            self.latest_duty_stamp_ns[index] = stamp_ns
+            return
         check = self.plant.set_duties(index, inlet, exhaust)
         if check.rejected_reason:
             # Both valves are closed now; a refused command is no command: it feeds no watchdog
@@ -163,6 +169,27 @@ class PlantSimulator(Node):
             ERROR,
             f"muscle {index + 1} without commands: valves {state}",
         )
+        self.diagnostics.publish_if_changed()
+
+    def lifecycle_changed(self, active: bool) -> None:
+        """Inactive: every valve to safe_valve_state now, within this control period.
+
+        Not at the next PWM period start, as a command would (plant.set_valves_now). Each muscle
+        is under control again from its first command after the activation.
+        """
+        if active:
+            self.get_logger().info(f"active at t={self.plant.time_ns} ns: commands applied")
+            self.health.clear("inactive")
+            self.diagnostics.publish_if_changed()
+            return
+        state = self.params["safe_valve_state"]
+        for index in (0, 1):
+            self.commanding[index] = False
+            self.plant.set_valves_now(index, *safe_duties(state))
+        self.get_logger().warning(
+            f"inactive at t={self.plant.time_ns} ns: every valve {state}, commands ignored"
+        )
+        self.health.set("inactive", WARN, f"inactive: every valve {state}, commands ignored")
         self.diagnostics.publish_if_changed()
 
     # -- sensors out -----------------------------------------------------------------------
@@ -293,6 +320,9 @@ class PlantSimulator(Node):
         return self.hot.run(executor, stop, until=arrived, timeout_s=timeout_s)
 
     def run(self, executor, stop) -> int:
+        # Managed: the plant's time starts at the first activation (autostart: at once).
+        if not self.hot.run(executor, stop, until=lambda: self.active):
+            return 0
         # Both modes: start only once the controllers (and a recorder, if asked) are connected.
         if not self._wait_for_graph(executor, stop):
             if not stop.requested:
@@ -446,6 +476,7 @@ class PlantSimulator(Node):
             lockstep_timeouts=self.lockstep_timeouts,
             command_watchdog_trips=self.command_watchdog_trips,
             rejected_duty_commands=self.rejected_duty_commands,
+            ignored_duty_commands=self.ignored_duty_commands,
             max_pressure_kpa=round(self.plant.max_pressure_pa / 1e3, 2),
         )
         self.rejections.report(h)
@@ -467,6 +498,7 @@ class PlantSimulator(Node):
                 "stepping_wall_s": wall_s,
                 "lockstep_timeouts": self.lockstep_timeouts,
                 "rejected_duty_commands": self.rejected_duty_commands,
+                "ignored_duty_commands": self.ignored_duty_commands,
                 "max_pressure_pa": self.plant.max_pressure_pa,
                 "clock_mode": self.params["clock_mode"],
                 "final_pressures_pa": [m.pressure_pa for m in self.plant.muscles],

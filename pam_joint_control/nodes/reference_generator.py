@@ -12,8 +12,6 @@ clock it publishes at ``rate_hz``, reference time counted from its start.
 
 from __future__ import annotations
 
-from rclpy.node import Node
-
 from pam_joint_control.core.health import Health
 from pam_joint_control.core.setpoint_generator import SetpointGenerator
 from pam_joint_control.core.setpoints import Excitation, ImpedanceSetpoint, JointSetpoint
@@ -21,6 +19,7 @@ from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR
 from pam_joint_msgs_py.cdr import JointStateCodec
@@ -28,7 +27,7 @@ from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import JOINT_STATES, SETPOINT_TOPIC_OF_MODE, muscle_topics
 
 
-class ReferenceGenerator(Node):
+class ReferenceGenerator(ManagedNode):
     def __init__(self, cli_args=None):
         super().__init__("reference_generator", cli_args=cli_args)
         self.params = DeclaredParameters(self, REFERENCE_GENERATOR, on_change=self._rebuild)
@@ -83,6 +82,8 @@ class ReferenceGenerator(Node):
         self.publish_at(self.get_clock().now().nanoseconds)
 
     def publish_at(self, stamp_ns: int) -> None:
+        if not self.active:  # not active: no setpoints (the allocator holds, then ramps to safe)
+            return
         if self.origin_ns is None:
             self.origin_ns = stamp_ns
         setpoint = self.generator.at((stamp_ns - self.origin_ns) * 1e-9)

@@ -30,6 +30,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_msgs_py.endpoints import contract_publishers
 
 
@@ -108,6 +109,8 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
         )
         node = node_class()
         log_start(node)
+        if isinstance(node, ManagedNode):
+            node.start_managed(stop)  # autostart: configured and active, as a plain node
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         if hasattr(node, "hot"):

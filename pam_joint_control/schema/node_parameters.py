@@ -122,9 +122,20 @@ JOINT_NAME = P(
     read_only=True,
 )
 
+# The managed (lifecycle) controllers: ros/managed_node.py.
+AUTOSTART = P(
+    "autostart",
+    True,
+    "",
+    "configure and activate this managed node at start (plain ros2 run); false: it starts "
+    "unconfigured and publishes nothing until a supervisor (the bringup) configures and "
+    "activates it through its lifecycle services",
+    read_only=True,
+)
 
 REFERENCE_GENERATOR = ParameterSchema(
     (
+        AUTOSTART,
         INPUT_SYNC,
         JOINT_NAME,
         P(
@@ -175,6 +186,7 @@ REFERENCE_GENERATOR = ParameterSchema(
 ALLOCATOR = ParameterSchema(
     MODEL,
     (
+        AUTOSTART,
         INPUT_SYNC,
         JOINT_NAME,
         P(
@@ -256,6 +268,7 @@ CONTROL_LAWS = ("sliding_mode", "pid", "paper_sliding_mode", "open_loop")
 SMC = ParameterSchema(
     MODEL,
     (
+        AUTOSTART,
         INPUT_SYNC,
         P(
             "muscle_index",
