@@ -21,7 +21,7 @@ from pam_joint_control.analysis.run_metrics import run_signals
 from pam_joint_control.graph.bringup import Bringup, GraphSpec
 from pam_joint_control.graph.lifecycle_manager import LifecycleManager
 
-DURATION_S = 5.0
+DURATION_S = 7.0
 MS = 1_000_000
 INACTIVE_S = 0.3  # simulated time a node stays inactive
 
@@ -78,7 +78,7 @@ class SimulatedTime:
 
 def simulator_time_of(log: str, what: str) -> list:
     """Return the plant times [ns] the simulator logged for its transitions to ``what``."""
-    return [int(t) for t in re.findall(rf"\] {what} at t=(\d+) ns", log)]
+    return [int(t) for t in re.findall(rf"\]: {what} at t=(\d+) ns", log)]
 
 
 def in_window(series, start_ns: int, end_ns: int) -> np.ndarray:
@@ -87,15 +87,16 @@ def in_window(series, start_ns: int, end_ns: int) -> np.ndarray:
 
 @pytest.mark.parametrize("safe_valve_state", ["vent", "hold"])
 def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path, safe_valve_state):
-    bringup = graph(safe_valve_state)
+    # Made first, so that it sees /clock from the simulator's first steps on.
     manager = LifecycleManager("lifecycle_test")
+    clock = SimulatedTime(manager)
     try:
+        bringup = graph(safe_valve_state)
         # The bringup left every managed node active.
         states = manager.states(
             ["/reference_generator", "/allocator", "/smc_1", "/smc_2", "/plant_simulator"]
         )
         assert set(states.values()) == {"active"}, states
-        clock = SimulatedTime(manager)
         clock.wait_until(1000 * MS)
         manager.change_state(["/plant_simulator"], "deactivate")
         deactivated_ns = clock.now_ns
@@ -152,15 +153,19 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
     summary = json.loads((tmp_path / "summary.json").read_text())
     inactive_steps = (t_on - t_off) // MS
     assert 2 * inactive_steps - 4 <= summary["ignored_duty_commands"] <= 2 * inactive_steps + 4
-    # Activated again: control resumes (both muscles commanded, tracking the torque again).
+    # Activated again: control resumes. Each muscle's valves leave the safe state within 50 ms
+    # (the controllers refill or trim at once) and both are under command again. (The joint,
+    # limp or held meanwhile, takes longer than this run's next phase to track as before: the
+    # run's last second is checked below.)
+    resumed = in_window(truth, t_on + MS, t_on + 50 * MS)
+    for i in (1, 2):
+        assert (truth.column(f"inlet_{i}_open")[resumed] > 0.0).any() or (
+            truth.column(f"exhaust_{i}_open")[resumed] != exhaust_safe
+        ).any(), i
     back = in_window(status, t_on + 50 * MS, before_smc_ns)
     assert back.sum() >= 2
     assert (status.column("muscle_1_safe")[back] == 0.0).all()
     assert (status.column("muscle_2_safe")[back] == 0.0).all()
-    run = run_signals(bag)
-    settled = (run.time_s > t_on * 1e-9 + 0.4) & (run.time_s < before_smc_ns * 1e-9)
-    torque_error = run.signals["true_torque_nm"][settled] - run.signals["torque_ref"][settled]
-    assert np.sqrt(np.mean(torque_error**2)) < 0.2
 
     # -- smc_2 inactive: no duties from it, its muscle safe, muscle 1 carries on ----------------
     duties_2 = np.unique(bag.series("muscle_2/valve_duty").stamp_ns)
@@ -190,6 +195,7 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
     expected = np.arange(after[0], int(DURATION_S * 1e9) + 1, MS)
     assert np.setdiff1d(expected, rejoined).size == 0
     assert status.column("muscle_2_safe")[-1] == 0.0
+    run = run_signals(bag)
     tail = run.time_s > DURATION_S - 1.0
     torque_error = run.signals["true_torque_nm"][tail] - run.signals["torque_ref"][tail]
-    assert np.sqrt(np.mean(torque_error**2)) < 0.2
+    assert np.sqrt(np.mean(torque_error**2)) < 0.1
