@@ -150,14 +150,15 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
     assert (status.column("muscle_1_safe")[flags] == 1.0).all()
     assert (status.column("muscle_2_safe")[flags] == 1.0).all()
     # Commands ignored, each counted: every duty the (active) controllers sent meanwhile, as the
-    # recorder saw them (one per stamp and muscle; the first and last stamp may fall either side).
+    # recorder saw them (one per stamp and muscle). Not all: a controller lagging the simulator by
+    # a few steps sends duties stamped before the activation after it, and those are applied.
     summary = json.loads((tmp_path / "summary.json").read_text())
     sent = 0
     for i in (1, 2):
         duties = bag.series(f"muscle_{i}/valve_duty")
         sent += np.unique(duties.stamp_ns[in_window(duties, t_off, t_on + MS)]).size
     assert sent >= INACTIVE_S * 1000
-    assert sent - 4 <= summary["ignored_duty_commands"] <= sent, (sent, summary)
+    assert sent - 20 <= summary["ignored_duty_commands"] <= sent, (sent, summary)
     # Activated again: control resumes. Each muscle's valves leave the safe state within 50 ms
     # (the controllers refill or trim at once) and both are under command again. (The joint,
     # limp or held meanwhile, takes longer than this run's next phase to track as before: the
