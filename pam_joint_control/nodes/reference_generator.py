@@ -18,8 +18,6 @@ time under use_sim_time), never twice with one stamp.
 
 from __future__ import annotations
 
-from rclpy.node import Node
-
 from pam_joint_control.core.external_commands import (
     ACTIVE,
     EXTERNAL_COMMAND_MODES,
@@ -41,6 +39,7 @@ from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, joint_name_of
 from pam_joint_msgs_py import qos
@@ -75,7 +74,7 @@ def setpoint_values(setpoint) -> tuple:
     )
 
 
-class ReferenceGenerator(Node):
+class ReferenceGenerator(ManagedNode):
     def __init__(self, cli_args=None):
         super().__init__("reference_generator", cli_args=cli_args)
         self.params = DeclaredParameters(self, REFERENCE_GENERATOR, on_change=self._rebuild)
@@ -251,6 +250,8 @@ class ReferenceGenerator(Node):
         return setpoint
 
     def publish_at(self, stamp_ns: int) -> None:
+        if not self.active:  # not active: no setpoints (the allocator holds, then ramps to safe)
+            return
         setpoint = self._setpoint_at(stamp_ns)
         if setpoint is None:
             return
