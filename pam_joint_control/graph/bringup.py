@@ -30,7 +30,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pam_joint_control.ros.node_runtime import default_loopback_environment
+from pam_joint_control.ros.node_runtime import (
+    EXIT_INVALID_PARAMETERS,
+    default_loopback_environment,
+)
 from pam_joint_control.schema.config_file import (
     add_parameter_file_arguments,
     check_parameter_files,
@@ -223,7 +226,7 @@ class Bringup:
     def _open_loop(self) -> bool:
         return self._parameters("reference_generator").get("mode") == "open_loop"
 
-    def _controller_nodes(self) -> list:
+    def controller_nodes(self) -> list:
         """Return the controller nodes of this scenario: open loop needs no allocator."""
         return [
             (name, module)
@@ -231,7 +234,7 @@ class Bringup:
             if not (name == "allocator" and self._open_loop())
         ]
 
-    def _controller_topics(self) -> list:
+    def controller_topics(self) -> list:
         """Topics the controller nodes publish in this scenario."""
         if self._open_loop():
             return [
@@ -247,7 +250,28 @@ class Bringup:
                 topics.append(f"muscle_{index}/controller_state")
         return topics
 
-    def _node(
+    def recorder_values(self, namespace: str) -> dict:
+        """Return the recorder's graph values for a joint: its bag, the run, whom to wait for."""
+        spec = self.spec
+        bag = (
+            spec.record
+            if spec.joints == 1
+            else spec.record / namespace.strip("/").replace("/", "_")
+        )
+        description = {
+            "scenario": spec.scenario,
+            "clock_mode": spec.clock_mode,
+            "duty_map": spec.duty_map or "averaging",
+            "namespace": namespace,
+            "duration_s": spec.duration_s,
+        }
+        return {
+            "bag_path": str(bag),
+            "run_description": json.dumps(description),
+            "wait_for_publishers": ",".join(self.controller_topics()),
+        }
+
+    def node_process(
         self, name: str, module: str, namespace: str, extra: dict | None = None
     ) -> NodeProcess:
         values = self._parameters(name, namespace)
@@ -290,10 +314,10 @@ class Bringup:
         label = namespace.strip("/").replace("/", "_") or "root"
         name = COMPOSED if with_simulator else CONTROLLERS
         nodes = (
-            (*self._controller_nodes(), SIMULATOR) if with_simulator else self._controller_nodes()
+            (*self.controller_nodes(), SIMULATOR) if with_simulator else self.controller_nodes()
         )
         entries = [
-            {"module": module, "ros_args": self._node(node, module, namespace).ros_args}
+            {"module": module, "ros_args": self.node_process(node, module, namespace).ros_args}
             for node, module in nodes
         ]
         nodes_file = self.spec.log_dir / f"{label}_{name}.json"
@@ -337,26 +361,8 @@ class Bringup:
         unconfigured = {"autostart": False}
         for namespace in spec.namespaces():
             if spec.record is not None:
-                bag = (
-                    spec.record
-                    if spec.joints == 1
-                    else spec.record / namespace.strip("/").replace("/", "_")
-                )
-                description = {
-                    "scenario": spec.scenario,
-                    "clock_mode": spec.clock_mode,
-                    "duty_map": spec.duty_map or "averaging",
-                    "namespace": namespace,
-                    "duration_s": spec.duration_s,
-                }
-                recorders[namespace] = self._node(
-                    *RECORDER,
-                    namespace,
-                    {
-                        "bag_path": str(bag),
-                        "run_description": json.dumps(description),
-                        "wait_for_publishers": ",".join(self._controller_topics()),
-                    },
+                recorders[namespace] = self.node_process(
+                    *RECORDER, namespace, self.recorder_values(namespace)
                 )
                 self._launch(recorders[namespace])
             if spec.composed:
@@ -364,8 +370,10 @@ class Bringup:
             if spec.controllers_composed:
                 self._launch(self._composed(namespace, with_simulator=False))
                 continue
-            for name, module in self._controller_nodes():
-                managed["controllers"].append(self._node(name, module, namespace, unconfigured))
+            for name, module in self.controller_nodes():
+                managed["controllers"].append(
+                    self.node_process(name, module, namespace, unconfigured)
+                )
                 self._launch(managed["controllers"][-1])
         for namespace in spec.namespaces():
             # Composed, the recorder cannot see the controllers before their process starts; the
@@ -373,7 +381,7 @@ class Bringup:
             if spec.composed:
                 self._launch(self._composed(namespace))
                 continue
-            managed["simulators"].append(self._node(*SIMULATOR, namespace, unconfigured))
+            managed["simulators"].append(self.node_process(*SIMULATOR, namespace, unconfigured))
             self._launch(managed["simulators"][-1])
         self._bring_up(managed["controllers"], managed["simulators"], recorders)
 
@@ -392,7 +400,7 @@ class Bringup:
         try:
             manager.change_state([n.label for n in controllers + simulators], "configure", 60.0)
             manager.change_state([n.label for n in controllers], "activate", 60.0)
-            topics = self._controller_topics()
+            topics = self.controller_topics()
             for namespace, recorder in recorders.items():
                 resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
                 manager.spin_until(
@@ -451,11 +459,14 @@ class Bringup:
                 code = node.process.poll()
                 if code is None or (node.name in (SIMULATOR[0], COMPOSED) and code == 0):
                     continue
-                if self._restartable(node):
+                # a node refusing its parameters would refuse them again: no restart
+                if code != EXIT_INVALID_PARAMETERS and self._restartable(node):
                     self.restarts[node.label] = self.restarts.get(node.label, 0) + 1
                     if node.name in dict(CONTROLLER_NODES):
                         # its parameters again, without autostart false: it comes back by itself
-                        self._node(node.name, dict(CONTROLLER_NODES)[node.name], node.namespace)
+                        self.node_process(
+                            node.name, dict(CONTROLLER_NODES)[node.name], node.namespace
+                        )
                     print(
                         f"bringup: {node.label} exited with {code}; restarting it "
                         f"({self.restarts[node.label]} of {MAX_RESTARTS})",

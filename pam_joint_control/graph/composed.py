@@ -34,6 +34,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from pam_joint_control.ros.declared_parameters import InvalidStartupParameters
 from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import (
     StopFlag,
@@ -42,8 +43,10 @@ from pam_joint_control.ros.node_runtime import (
     default_loopback_environment,
     dump_stacks_on_request,
     log_start,
+    refuse_to_start,
     settle_garbage_collector,
 )
+from pam_joint_control.schema.parameters import InvalidParameters
 
 NODE_CLASSES = {
     "pam_joint_control.nodes.reference_generator": "ReferenceGenerator",
@@ -63,7 +66,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     dump_stacks_on_request()
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    nodes, code = [], 1
+    nodes, unfinished, code = [], [], 1
     try:
         for entry in entries:
             node_class = getattr(
@@ -99,11 +102,15 @@ def main(argv=None) -> int:
         else:
             owner.hot.run(executor, stop)
             code = 0
+    except InvalidParameters as error:  # one line naming them, exit 2, as a node of its own
+        code = refuse_to_start(error, "composed")
+        if isinstance(error, InvalidStartupParameters):
+            unfinished.append(error.node)
     except Exception:
         traceback.print_exc()
         code = 1
     finally:
-        close_nodes(nodes, ack_budget_for(stop))
+        close_nodes(nodes, ack_budget_for(stop), unfinished)
     return code
 
 

@@ -12,7 +12,6 @@ bringup graph of the same choices run on the same parameters.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 
@@ -104,32 +103,13 @@ def node_parameter_files(arguments: dict, folder: Path | None = None) -> dict:
         raise ValueError(f"pam_joint launch arguments refused: {error}") from None
     bringup = Bringup(spec)
     (namespace,) = spec.namespaces()
-    nodes = [(*RECORDER, _recorder_values(bringup, spec, namespace))] if spec.record else []
-    nodes += [(name, module, None) for name, module in bringup._controller_nodes()]
+    nodes = [(*RECORDER, bringup.recorder_values(namespace))] if spec.record else []
+    nodes += [(name, module, None) for name, module in bringup.controller_nodes()]
     nodes.append((*SIMULATOR, None))
     files = {}
     for name, module, extra in nodes:
-        ros_args = bringup._node(name, module, namespace, extra).ros_args
+        ros_args = bringup.node_process(name, module, namespace, extra).ros_args
         files[name] = [
             value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"
         ]
     return files
-
-
-def _recorder_values(bringup: Bringup, spec, namespace: str) -> dict:
-    """Return the recorder's graph values: its bag, the run's description, whom to wait for.
-
-    As Bringup.start gives them to its recorder of one joint.
-    """
-    description = {
-        "scenario": spec.scenario,
-        "clock_mode": spec.clock_mode,
-        "duty_map": spec.duty_map or "averaging",
-        "namespace": namespace,
-        "duration_s": spec.duration_s,
-    }
-    return {
-        "bag_path": str(spec.record),
-        "run_description": json.dumps(description),
-        "wait_for_publishers": ",".join(bringup._controller_topics()),
-    }

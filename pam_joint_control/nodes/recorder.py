@@ -22,7 +22,10 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from pam_joint_control.core.health import WARN, Health
-from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.ros.declared_parameters import (
+    DeclaredParameters,
+    InvalidStartupParameters,
+)
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.node_runtime import run_node
@@ -44,10 +47,15 @@ class Recorder(Node):
         self.params = DeclaredParameters(self, RECORDER)
         path = Path(self.params["bag_path"])
         if not self.params["bag_path"]:
-            raise ValueError("parameter bag_path is empty: say where to write the bag")
+            raise InvalidStartupParameters(
+                self, ["bag_path='' is empty; allowed: the folder to write the bag to"]
+            )
         if path.exists():
             if not self.params["overwrite"]:
-                raise FileExistsError(f"bag {path} exists; remove it or set overwrite:=true")
+                raise InvalidStartupParameters(
+                    self,
+                    [f"bag_path={str(path)!r} exists; allowed: a new folder, or overwrite:=true"],
+                )
             shutil.rmtree(path)
         wanted = {name.strip() for name in self.params["topics"].split(",") if name.strip()}
         topics = [t for t in all_topics() if not wanted or t.name in wanted]

@@ -35,15 +35,18 @@ from pam_joint_control.core.setpoints import (
     JointSetpoint,
 )
 from pam_joint_control.ros.command_inputs import CommandReader
-from pam_joint_control.ros.declared_parameters import DeclaredParameters
+from pam_joint_control.ros.declared_parameters import (
+    DeclaredParameters,
+    InvalidStartupParameters,
+)
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.joint_state_input import JointStateInput
 from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
 from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, joint_name_of
 from pam_joint_msgs_py import qos
-from pam_joint_msgs_py.cdr import JointNotInMessage, JointStateCodec
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
     ARRAY_COMMAND,
@@ -86,9 +89,12 @@ class ReferenceGenerator(ManagedNode):
         self.generator = self.latch = None
         if self.external:
             if mode not in EXTERNAL_COMMAND_MODES:
-                raise ValueError(
-                    f"command_source 'external' needs mode in {EXTERNAL_COMMAND_MODES}, "
-                    f"not {mode!r}"
+                raise InvalidStartupParameters(
+                    self,
+                    [
+                        f"mode={mode!r} with command_source='external'; allowed: one of "
+                        + ", ".join(repr(m) for m in EXTERNAL_COMMAND_MODES)
+                    ],
                 )
             self.latch = CommandLatch(
                 mode, self._fallback_values(), self.params["command_timeout_s"]
@@ -124,7 +130,9 @@ class ReferenceGenerator(ManagedNode):
         self.exact = self.params["input_sync"] == "exact"
         if self.exact:
             self.last_sample_ns = -1
-            self.joint_state_codec = JointStateCodec("", self.joint_name)
+            self.joint_states = JointStateInput(
+                self.get_logger(), self.joint_name, self.rejections
+            )
             self.hot.subscribe(JOINT_STATES, self._on_sample, raw=True)
         else:
             self.hot.every(1.0 / self.params["rate_hz"], self._on_timer)
@@ -158,6 +166,8 @@ class ReferenceGenerator(ManagedNode):
             mode=self.params["mode"],
             command_source=self.params["command_source"],
         )
+        if self.exact:
+            self.joint_states.report(self.health)
         if self.external:
             self.health.counters.update(
                 {
@@ -207,14 +217,10 @@ class ReferenceGenerator(ManagedNode):
         return on_command
 
     def _on_sample(self, data: bytes) -> None:
-        try:
-            stamp_ns = self.joint_state_codec.parse(data)[0]
-        except JointNotInMessage as error:  # another joint's, on a shared topic
-            self.rejections.reject(JOINT_STATES.name, str(error))
+        sample = self.joint_states.parse(data)
+        if sample is None:  # another joint's (ignored, counted) or unreadable (rejected)
             return
-        except Exception as error:  # not a JointState after all: count it, keep the loop running
-            self.rejections.reject(JOINT_STATES.name, f"unreadable JointState: {error}")
-            return
+        stamp_ns = sample[0]
         # Only samples that move on (or repeat, a re-sent step): a foreign or stale one must not
         # make a setpoint stamped where the allocator would then refuse the genuine ones behind it.
         if stamp_ns < self.last_sample_ns:

@@ -77,7 +77,7 @@ class Graph:
 
     def restart(self, name: str) -> None:
         module = dict(CONTROLLER_NODES)[name]
-        self.bringup._launch(self.bringup._node(name, module, "/"))
+        self.bringup._launch(self.bringup.node_process(name, module, "/"))
 
     def finish(self, timeout_s: float = 120.0) -> dict:
         simulator = self.node("plant_simulator")

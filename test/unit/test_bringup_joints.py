@@ -36,16 +36,16 @@ def test_lockstep_asks_every_controller_for_exact_pairing_and_real_time_leaves_l
     """input_sync exact comes with lockstep, not from use_sim_time; real time keeps the default."""
     bringup = Bringup(GraphSpec(clock_mode=clock_mode, log_dir=tmp_path))
     for name, module in CONTROLLER_NODES:
-        values = _override_file(bringup._node(name, module, "/"))
+        values = _override_file(bringup.node_process(name, module, "/"))
         assert values.get("input_sync") == pairing, name
         assert values["use_sim_time"] is (clock_mode == "lockstep")
     for name, module in (SIMULATOR, RECORDER):
-        assert "input_sync" not in _override_file(bringup._node(name, module, "/"))
+        assert "input_sync" not in _override_file(bringup.node_process(name, module, "/"))
 
 
 def test_an_explicit_input_sync_override_wins_over_the_lockstep_default(tmp_path):
     spec = GraphSpec(log_dir=tmp_path, overrides={"allocator": {"input_sync": "latest"}})
-    node = Bringup(spec)._node("allocator", "pam_joint_control.nodes.allocator", "/")
+    node = Bringup(spec).node_process("allocator", "pam_joint_control.nodes.allocator", "/")
     assert _override_file(node)["input_sync"] == "latest"
 
 
@@ -61,19 +61,19 @@ def test_shared_joint_states_remaps_every_node_of_every_joint_onto_one_topic(tmp
     assert spec.namespaces() == ["/joint_1", "/joint_2"]
     for namespace in spec.namespaces():
         for name, module in (*CONTROLLER_NODES, SIMULATOR, RECORDER):
-            node = bringup._node(name, module, namespace)
+            node = bringup.node_process(name, module, namespace)
             assert "joint_states:=/joint_states" in _remaps(node), (namespace, name)
             # No joint_name given: each node derives it from its namespace (joint_1, joint_2).
             assert "joint_name" not in _override_file(node)
         # Real time: each reader keeps a sample per joint, so another joint's newest cannot hide
         # its own newest.
-        allocator = _override_file(bringup._node("allocator", "", namespace))
+        allocator = _override_file(bringup.node_process("allocator", "", namespace))
         assert allocator["qos_overrides./joint_states.subscription.depth"] == 2
-        simulator = _override_file(bringup._node(*SIMULATOR, namespace))
+        simulator = _override_file(bringup.node_process(*SIMULATOR, namespace))
         # Its publisher on the shared topic meets both joints' allocators and recorders.
         assert simulator["min_joint_states_subscribers"] == 2 * 2
     alone = Bringup(GraphSpec(clock_mode="realtime", joints=2, log_dir=tmp_path / "alone"))
-    node = alone._node(*SIMULATOR, "/joint_1")
+    node = alone.node_process(*SIMULATOR, "/joint_1")
     assert not any("joint_states" in remap for remap in _remaps(node))
     assert _override_file(node)["min_joint_states_subscribers"] == 1
 
@@ -91,17 +91,17 @@ def test_an_override_keyed_by_namespace_and_node_reaches_that_joint_only(tmp_pat
     bringup = Bringup(spec)
     module = dict(CONTROLLER_NODES)
     first = _override_file(
-        bringup._node("reference_generator", module["reference_generator"], "/joint_1")
+        bringup.node_process("reference_generator", module["reference_generator"], "/joint_1")
     )
     second = _override_file(
-        bringup._node("reference_generator", module["reference_generator"], "/joint_2")
+        bringup.node_process("reference_generator", module["reference_generator"], "/joint_2")
     )
     assert first["torque_offset"] == 7.0 and second["torque_offset"] == 8.0
     assert "safe_torque_nm" not in _override_file(
-        bringup._node("allocator", module["allocator"], "/joint_1")
+        bringup.node_process("allocator", module["allocator"], "/joint_1")
     )
     assert (
-        _override_file(bringup._node("allocator", module["allocator"], "/joint_2"))[
+        _override_file(bringup.node_process("allocator", module["allocator"], "/joint_2"))[
             "safe_torque_nm"
         ]
         == 1.5

@@ -115,7 +115,7 @@ def test_every_node_gets_config_then_the_extra_files_then_its_overrides(tmp_path
     second = _write(tmp_path / "second.yaml", {"/**": {"switching_gain": 0.2}})
     logs = tmp_path / "logs"
     bringup = Bringup(GraphSpec(config=CONFIG, params_files=(first, second), log_dir=logs))
-    node = bringup._node("smc_1", "pam_joint_control.nodes.muscle_force_controller", "/")
+    node = bringup.node_process("smc_1", "pam_joint_control.nodes.muscle_force_controller", "/")
     expected = [str(CONFIG), str(first), str(second), str(logs / "root_smc_1.params.yaml")]
     assert _params_files(node.ros_args) == expected
     assert node.command[-len(node.ros_args) :] == node.ros_args
