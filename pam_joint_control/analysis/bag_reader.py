@@ -16,7 +16,8 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from pam_joint_msgs_py.topics import all_topics
+from pam_joint_control.core.joint_names import default_joint_name
+from pam_joint_msgs_py.topics import JOINT_STATES, all_topics
 
 RUN_DESCRIPTION_KEY = "pam_joint.run"
 
@@ -51,11 +52,12 @@ class BagContents:
     )  # resolved name -> messages not of the contract's layout
 
     def resolve(self, relative_name: str) -> str:
-        return (
-            relative_name
-            if relative_name.startswith("/")
-            else self.namespace.rstrip("/") + "/" + relative_name
-        )
+        if relative_name.startswith("/"):
+            return relative_name
+        name = self.namespace.rstrip("/") + "/" + relative_name
+        if name not in self.topics and "/" + relative_name in self.topics:
+            return "/" + relative_name  # one the joints share, remapped to the root: /joint_states
+        return name
 
     def has(self, relative_name: str) -> bool:
         name = self.resolve(relative_name)
@@ -126,9 +128,15 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
     contract = {t.name: t for t in all_topics()}
     wanted_relative = set(relative_topics) if relative_topics is not None else set(contract)
 
+    # The joint this bag is of, in JointStates: on a /joint_states that joints share (bringup
+    # --shared-joint-states) the bag holds the others' messages too.
+    joint_name = contents.description.get("joint_name") or default_joint_name(contents.namespace)
+
     def relative(name: str) -> str:
         if name == "/clock":
             return name
+        if name == "/" + JOINT_STATES.name:  # shared by the joints (or the root namespace's)
+            return JOINT_STATES.name
         prefix = contents.namespace.rstrip("/") + "/"
         return name[len(prefix) :] if name.startswith(prefix) else name
 
@@ -179,21 +187,32 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
             )
         else:
             contents.topics[connection.topic] = _decode(
-                connection.msgtype, receive, payloads, typestore
+                connection.msgtype, receive, payloads, typestore, joint_name
             )
     return contents
 
 
-def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> TopicSeries:
+def _decode(
+    msgtype: str, receive: np.ndarray, payloads: list, typestore, joint_name: str
+) -> TopicSeries:
     messages = [typestore.deserialize_cdr(p, msgtype) for p in payloads]
     if msgtype == "sensor_msgs/msg/JointState":
-        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in messages]
-        values = [
-            tuple(
-                float(a[0]) if len(a) else float("nan") for a in (m.position, m.velocity, m.effort)
+        # Only this joint's entries; another joint's messages are left out, never misread.
+        kept, stamps, values = [], [], []
+        for position_in_bag, message in enumerate(messages):
+            names = list(message.name)
+            if joint_name not in names:
+                continue
+            index = names.index(joint_name)
+            kept.append(position_in_bag)
+            stamps.append(message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec)
+            values.append(
+                tuple(
+                    float(a[index]) if index < len(a) else float("nan")
+                    for a in (message.position, message.velocity, message.effort)
+                )
             )
-            for m in messages
-        ]
+        receive = receive[np.asarray(kept, dtype=np.int64)]
         fields = ("position", "velocity", "effort")
     elif msgtype == "rosgraph_msgs/msg/Clock":
         stamps = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for m in messages]
@@ -204,7 +223,7 @@ def _decode(msgtype: str, receive: np.ndarray, payloads: list, typestore) -> Top
     return TopicSeries(
         receive,
         np.asarray(stamps, dtype=np.int64),
-        np.asarray(values, dtype=float).reshape(len(messages), len(fields)),
+        np.asarray(values, dtype=float).reshape(len(stamps), len(fields)),
         fields,
     )
 

@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pam_joint_control.core.joint_names import default_joint_name
 from pam_joint_control.ros.node_runtime import (
     EXIT_INVALID_PARAMETERS,
     default_loopback_environment,
@@ -171,9 +172,11 @@ class Bringup:
             )
         check_parameter_files(spec.parameter_files())
         self.spec = spec
-        default_loopback_environment()
+        # The processes it starts default to loopback discovery (only the bringup's own; building a
+        # Bringup changes no environment: the launch file builds one for the parameters alone).
         self.env = dict(os.environ if env is None else env)
-        self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        if "ROS_LOCALHOST_ONLY" not in self.env:
+            self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.env["PYTHONUNBUFFERED"] = "1"
         self.processes: list[NodeProcess] = []
         self.restarts: dict = {}  # label -> how often that process was started again
@@ -264,6 +267,9 @@ class Bringup:
             "duty_map": spec.duty_map or "averaging",
             "namespace": namespace,
             "duration_s": spec.duration_s,
+            # whose entries in a JointState are this bag's (others' share a shared /joint_states)
+            "joint_name": self._parameters(SIMULATOR[0], namespace).get("joint_name")
+            or default_joint_name(namespace),
         }
         return {
             "bag_path": str(bag),
@@ -353,6 +359,8 @@ class Bringup:
         controller topic (_bring_up). Composed processes start their nodes themselves.
         """
         from pam_joint_control.tooling.kernel_warmup import ensure_compiled
+
+        default_loopback_environment()  # this process's own DDS (the lifecycle client) too
 
         ensure_compiled()  # once, here, not in every node process at the same time
         spec = self.spec

@@ -28,7 +28,7 @@ from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
-from pam_joint_control.schema.node_parameters import SMC, force_loop_from
+from pam_joint_control.schema.node_parameters import SMC, force_loop_from, joint_name_of
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import muscle_topics
 
@@ -85,7 +85,13 @@ class MuscleForceController(ManagedNode):
         self.steps_at_last_report = 0
         # hardware_id: the joint of this namespace (the smc reads no JointState, so it has no
         # joint_name of its own).
-        self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
+        self.diagnostics = DiagnosticsReporter(
+            self,
+            self.hot,
+            self.health,
+            self._refresh_health,
+            hardware_id=joint_name_of(self.params.values, self.get_namespace()),
+        )
         self.hot.every(0.01, self._watch_sensors)
 
     def _configure(self, changed) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pam_joint_control.core.duty_maps import DUTY_MAPS
 from pam_joint_control.core.external_commands import COMMAND_SOURCES
 from pam_joint_control.core.force_loop import MuscleForceLoop, ValveTimingModel
+from pam_joint_control.core.joint_names import default_joint_name
 from pam_joint_control.core.muscle import MuscleGeometry
 from pam_joint_control.core.paper_sliding_mode import PaperSlidingModeGains
 from pam_joint_control.core.pid import PidGains
@@ -292,9 +293,9 @@ ALLOCATOR = ParameterSchema(
             "setpoint_wait_s",
             0.1,
             "s",
-            "lockstep: wall time to wait for a step's setpoint before going on with the "
-            "held one; keep it below the controllers' sensor_timeout_s "
-            "and the simulator's lockstep_timeout_s, "
+            "input_sync exact (lockstep; unused with latest): wall time to wait for a step's "
+            "setpoint before going on with the held one; keep it below the controllers' "
+            "sensor_timeout_s and the simulator's lockstep_timeout_s, "
             "or a lost setpoint trips their watchdogs",
             1e-3,
             10.0,
@@ -319,6 +320,7 @@ SMC = ParameterSchema(
     (
         AUTOSTART,
         INPUT_SYNC,
+        JOINT_NAME,
         P(
             "muscle_index",
             1,
@@ -550,7 +552,7 @@ RECORDER = ParameterSchema(
 
 def joint_name_of(values: dict, namespace: str) -> str:
     """Return the joint_name parameter, or the namespace's last part if it is '' ('joint' at /)."""
-    return values["joint_name"] or namespace.strip("/").rsplit("/", 1)[-1] or "joint"
+    return values["joint_name"] or default_joint_name(namespace)
 
 
 def geometry_from(values: dict) -> MuscleGeometry:

@@ -49,6 +49,11 @@ def qos_table() -> str:
             _modes_of(qos.REALTIME_READER),
             qos.REALTIME_READER,
         ),
+        (
+            "subscription, external commands",
+            "reference_generator (command/*, either mode: sparse, each one counts)",
+            qos.CONTROL,
+        ),
         ("subscription, no mode", "a node declaring neither (tools, benchmarks)", qos.CONTROL),
         ("subscription, recording", "recorder (every topic)", qos.RECORDING),
     ]

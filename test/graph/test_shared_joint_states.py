@@ -85,6 +85,13 @@ def test_two_joints_on_one_joint_states_each_track_their_own_reference(tmp_path)
         steps, ignored = int(last.values["steps"]), int(last.values["ignored_joint_states"])
         assert steps >= 1000 and ignored >= 0.5 * steps, (namespace, steps, ignored)
         assert last.values["rejected_messages"] == "0"
+        # The bag holds both joints' JointStates (one shared topic): read as this joint's, the
+        # encoder angle is this joint's own, at rest where its true angle is.
+        measured = read_bag(bag, ["joint_states"]).series("joint_states")
+        assert measured.stamp_ns.size >= 1000, namespace
+        assert np.median(measured.column("position")[-500:]) == pytest.approx(
+            np.median(angle), abs=0.005
+        )
     # Each rests where its own spring puts it, theta_d / 3 (0 and 0.1 rad): T_d at the other
     # joint's angle would be off by S_d |theta_1 - theta_2|, five times the bound.
     assert rest_angles == pytest.approx([0.0, 0.1], abs=0.01)

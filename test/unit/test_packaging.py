@@ -7,6 +7,7 @@ bringup's nodes with the recorder first, and its nodes get the bringup's paramet
 """
 
 import ast
+import os
 import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
@@ -348,9 +349,8 @@ def test_the_choices_reach_their_nodes(tmp_path):
     for smc in ("smc_1", "smc_2"):
         values = _node_values(files[smc], smc)
         assert values["control_law"] == "pid" and values["duty_map"] == "paper"
-        assert "joint_name" not in values
     assert _node_values(files["smc_1"], "smc_1")["switching_gain"] == 0.2
-    for name in ("reference_generator", "allocator", "plant_simulator"):
+    for name in ("reference_generator", "allocator", "smc_1", "smc_2", "plant_simulator"):
         assert _node_values(files[name], name)["joint_name"] == "true", name
     simulator = _node_values(files["plant_simulator"], "plant_simulator")
     assert simulator["plant_model"] == "ideal" and simulator["safe_valve_state"] == "hold"
@@ -368,3 +368,12 @@ def test_the_plant_model_left_out_is_the_bringup_s_physical(tmp_path):
 def test_arguments_the_bringup_refuses_are_refused_with_its_reason(tmp_path, values, named):
     with pytest.raises(ValueError, match=named):
         launch_parameters.node_parameter_files(_arguments(**values), tmp_path)
+
+
+def test_the_launch_leaves_the_users_discovery_environment_alone(tmp_path, monkeypatch):
+    """Launched nodes inherit the launch process's environment: it must stay the user's."""
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    launch_parameters.node_parameter_files(_arguments(), tmp_path)
+    assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ
+    assert "ROS_LOCALHOST_ONLY" not in os.environ
