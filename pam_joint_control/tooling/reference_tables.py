@@ -83,7 +83,9 @@ def topics_page() -> str:
         f"e.g. `--ros-args -p qos_overrides./joint_states.subscription.depth:=50` (in a "
         f"namespace: `qos_overrides./left_elbow/joint_states...`). A publisher overridden to best "
         f"effort is never routed in process (a composed graph) and cannot serve reliable "
-        f"readers.\n"
+        f"readers. On a /joint_states that N joints share, a real-time reader that keeps one "
+        f"message may find only another joint's: give its subscription a depth of N (the "
+        f"bringup's --shared-joint-states does).\n"
     )
 
 
