@@ -8,7 +8,9 @@ Where the setpoint comes from (``command_source``): ``generator``, the built-in 
 (reference time counted from zero under use_sim_time, else from the first setpoint); or
 ``external``, the latched command a robot stack sends on command/joint_trajectory,
 command/joint_state or command/array (core/external_commands.py: field mapping, trajectory
-sampling, latch, dead-man; modes torque_stiffness and impedance).
+sampling, latch, dead-man; modes torque_stiffness and impedance). Commands that come while the
+node is not active are ignored (counted: commands_ignored_inactive); each activation starts with
+no command (nothing published until one comes), never with one latched before it.
 
 When it publishes (``input_sync``): exact, once per joint_states sample of its joint, stamped with
 that sample, so the allocator always has the setpoint of the step it runs (lockstep: /clock ticks
@@ -96,14 +98,19 @@ class ReferenceGenerator(ManagedNode):
                         + ", ".join(repr(m) for m in EXTERNAL_COMMAND_MODES)
                     ],
                 )
-            self.latch = CommandLatch(
-                mode, self._fallback_values(), self.params["command_timeout_s"]
-            )
             self.stiffness_joint_name = (
                 self.params["stiffness_joint_name"] or f"{self.joint_name}_stiffness"
             )
             self.reader = CommandReader(mode, self.joint_name, self.stiffness_joint_name)
+            self.latch = CommandLatch(
+                mode,
+                self._fallback_values(),
+                self.params["command_timeout_s"],
+                self.reader.limits,
+            )
             self.commands_accepted = {}
+            # Commands that came while the node was not active: ignored (not read, not latched).
+            self.commands_ignored_inactive = 0
             for topic, read in (
                 (JOINT_TRAJECTORY_COMMAND, self.reader.from_trajectory),
                 (JOINT_STATE_COMMAND, self.reader.from_joint_state),
@@ -176,7 +183,9 @@ class ReferenceGenerator(ManagedNode):
                 }
             )
             self.health.counters.update(
-                command_state=self.latch.state, command_timeouts=self.latch.timeouts
+                command_state=self.latch.state,
+                command_timeouts=self.latch.timeouts,
+                commands_ignored_inactive=self.commands_ignored_inactive,
             )
             if self.latch.state == NO_COMMAND:
                 self.health.set("command", STALE, "no external command yet")
@@ -197,16 +206,33 @@ class ReferenceGenerator(ManagedNode):
         else:
             self.generator = SetpointGenerator(self.params["mode"], self.params.values)
 
+    def lifecycle_changed(self, active: bool) -> None:
+        """Every activation starts without a command: none from before it is republished."""
+        if not self.external:
+            return
+        self.latch.clear()
+        self.reported_timeouts = self.latch.timeouts
+        self._refresh_health()
+        self.diagnostics.publish_if_changed()
+
     def _command_callback(self, topic, read):
         def on_command(message) -> None:
+            if not self.active:  # inactive: not ours to latch (the activation starts empty)
+                if self.commands_ignored_inactive == 0:
+                    self.get_logger().info(
+                        f"ignoring commands on {topic.name} while not active (counted: "
+                        "commands_ignored_inactive)"
+                    )
+                self.commands_ignored_inactive += 1
+                return
             now_ns = self.get_clock().now().nanoseconds
+            was = self.latch.state
             try:
                 points = read(message, now_ns)
+                self.latch.command(now_ns, points)
             except CommandRejected as error:  # counted and reported; the last good one stays
                 self.rejections.reject(topic.name, str(error))
                 return
-            was = self.latch.state
-            self.latch.command(now_ns, points)
             self.commands_accepted[topic.name] += 1
             if was != ACTIVE:
                 if was == TIMED_OUT:
@@ -243,7 +269,11 @@ class ReferenceGenerator(ManagedNode):
             if self.origin_ns is None:
                 self.origin_ns = stamp_ns
             return self.generator.at((stamp_ns - self.origin_ns) * 1e-9)
-        setpoint = self.latch.at(stamp_ns)
+        # The dead-man against the node's clock, which commands are stamped with on arrival, in
+        # either input_sync (exact: joint_states stamps may be another epoch's); the path sampled
+        # at the stamp the setpoint is for.
+        now_ns = self.get_clock().now().nanoseconds if self.exact else stamp_ns
+        setpoint = self.latch.at(now_ns, stamp_ns)
         if setpoint is None and self.latch.timeouts > self.reported_timeouts:
             # Once per trip: the allocator's supervision takes over from here.
             self.reported_timeouts = self.latch.timeouts

@@ -63,7 +63,11 @@ class CommandReader:
         )
 
     def from_joint_state(self, message, now_ns: int) -> list:
-        """sensor_msgs/JointState: applied on arrival (a state has no time to come)."""
+        """sensor_msgs/JointState: applied on arrival (a state has no time to come).
+
+        Its velocities are checked (CommandLimits' rates) but the latch does not apply them: the
+        value it latches stands still, rate zero.
+        """
         values, rates = signals_from_joints(
             self.mode,
             self.joint_name,

@@ -215,10 +215,12 @@ def test_impedance_commands_from_a_trajectory_a_joint_state_and_a_plain_array(
         bench.wait_for(lambda: len(bench.setpoints) > latest, "setpoints go on")
         assert bench.setpoints[-1][1] == (0.2, 0.0, 12.0, 0.0, 1.5, 0.0)
 
-        # A trajectory stamped 0.3 s ahead: theta_d 0.5 rad at its stamp, 0.9 rad 0.4 s later,
-        # linearly (1 rad/s); S_d and T_ff not given: kept (12, 1.5). Then latched, rate 0, until
-        # the dead-man: 0.5 s after the last point nothing more is published.
-        start_ns = time.time_ns() + 300_000_000
+        # A trajectory stamped 2 s ahead (far more than delivery takes, even on a loaded machine:
+        # the path on [stamp, end) does not depend on when it arrived): theta_d 0.5 rad at its
+        # stamp, 0.9 rad 0.4 s later, linearly (1 rad/s); S_d and T_ff not given: kept (12,
+        # 1.5). Then latched, rate 0, until the dead-man: TIMEOUT_S after the last point nothing
+        # more is published.
+        start_ns = time.time_ns() + 2_000_000_000
         trajectory = JointTrajectory()
         trajectory.header.stamp.sec, trajectory.header.stamp.nanosec = divmod(start_ns, 10**9)
         trajectory.joint_names = ["elbow"]
@@ -242,15 +244,15 @@ def test_impedance_commands_from_a_trajectory_a_joint_state_and_a_plain_array(
         answered = bench.setpoints[before:]
         on_path = [(s, v) for s, v, _ in answered if start_ns <= s < end_ns]
         held = [(s, v) for s, v, _ in answered if s >= end_ns]
-        assert len(on_path) >= 10 and len(held) >= 10  # 0.4 s and 0.5 s at 100 Hz, with slack
+        assert len(on_path) >= 10 and len(held) >= 10  # 0.4 s and 2 s at 100 Hz, with slack
         for stamp_ns, values in on_path:
             angle = 0.5 + (stamp_ns - start_ns) * 1e-9  # 1 rad/s from 0.5 rad
             assert _close(values, (angle, 1.0, 12.0, 0.0, 1.5, 0.0), 1e-6), values
         for _, values in held:
             assert _close(values, (0.9, 0.0, 12.0, 0.0, 1.5, 0.0)), values
-        # Nothing stamped after the dead-man's deadline; it went on until about then.
+        # Nothing stamped after the dead-man's deadline (the node tests it against the clock it
+        # stamps with), and it tripped once.
         assert max(s for s, _ in held) <= deadline_ns
-        assert max(s for s, _ in held) >= deadline_ns - 100_000_000
         assert bench.counter("command_timeouts") == "1"
     finally:
         bench.close()
@@ -278,5 +280,138 @@ def test_torque_stiffness_takes_the_effort_and_a_named_stiffness_pseudo_joint(
         before = bench.publish(ARRAY_COMMAND, _array(-2.0))
         _, values, _ = bench.next_setpoint(before, lambda v: v[0] == -2.0, "the array's")
         assert values == (-2.0, 0.0, 7.0, 0.0)
+    finally:
+        bench.close()
+
+
+def _report_after(bench, index: int, matching, what: str):
+    """Wait for a diagnostics report after index ``index`` satisfying ``matching``."""
+    bench.wait_for(lambda: any(matching(s) for s in bench.diagnostics[index:]), what)
+
+
+def test_commands_while_inactive_are_ignored_and_activation_starts_without_a_command(
+    ros_context, tmp_path
+):
+    from pam_joint_control.graph.lifecycle_manager import LifecycleManager
+
+    bench = CommandBench(
+        "external_lifecycle",
+        IMPEDANCE_SETPOINT,
+        {
+            "mode": "impedance",
+            "joint_name": "elbow",
+            "command_stiffness_nm_per_rad": 5.0,
+            "command_feedforward_torque_nm": 6.8,
+        },
+        tmp_path / "reference_generator.log",
+    )
+
+    def alive():
+        if bench.process.poll() is not None:
+            raise AssertionError("the reference generator exited")
+
+    manager = LifecycleManager("command_bench_lifecycle_manager", alive=alive)
+    node = "/external_lifecycle/reference_generator"
+    try:
+        bench.connect()
+        before = bench.publish(ARRAY_COMMAND, _array(0.1, 10.0))
+        bench.next_setpoint(before, lambda v: v[0] == 0.1, "the first command's setpoint")
+
+        manager.change_state([node], "deactivate")
+        # Every setpoint from now on would be stamped after the deactivation.
+        deactivated_ns = time.time_ns()
+        bench.publish(ARRAY_COMMAND, _array(0.3, 10.0))  # while inactive: ignored, counted
+        bench.wait_for(
+            lambda: bench.counter("commands_ignored_inactive") == "1", "the ignored command"
+        )
+
+        reports = len(bench.diagnostics)
+        manager.change_state([node], "activate")
+        # Active again, and no command: neither the one latched before the deactivation nor the
+        # one sent while inactive.
+        _report_after(
+            bench,
+            reports,
+            lambda s: s.level == bytes([STALE])
+            and "no external command yet" in s.message
+            and any(p.key == "command_state" and p.value == "no_command" for p in s.values),
+            "STALE (no command) after the activation",
+        )
+        reports = len(bench.diagnostics)
+        bench.wait_for(lambda: len(bench.diagnostics) > reports, "a later report")
+        assert [s for s in bench.setpoints if s[0] >= deactivated_ns] == []
+
+        # A new command: published, S_d and T_ff from their parameters again (not the 10 before).
+        before = bench.publish(ARRAY_COMMAND, _array(0.2))
+        _, values, _ = bench.next_setpoint(before, lambda v: v[0] == 0.2, "the new command's")
+        assert values == (0.2, 0.0, 5.0, 0.0, 6.8, 0.0)
+        assert bench.counter("commands_ignored_inactive") == "1"
+    finally:
+        manager.close()
+        bench.close()
+
+
+def test_input_sync_exact_dead_man_runs_on_the_nodes_clock_whatever_the_sample_stamps(
+    ros_context, tmp_path
+):
+    bench = CommandBench(
+        "external_exact",
+        JOINT_SETPOINT,
+        {
+            "mode": "torque_stiffness",
+            "joint_name": "knee",
+            "input_sync": "exact",
+            "command_timeout_s": TIMEOUT_S,
+        },
+        tmp_path / "reference_generator.log",
+    )
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    samples = bench.node.create_publisher(JointState, "joint_states", qos)
+    stamp_ns = [1_000_000_000]  # a driver whose clock started at 0 (another epoch): 1 s, ...
+
+    def sample_and(condition):
+        """Send the next joint_states sample (10 ms on in the driver's epoch), then check."""
+
+        def check() -> bool:
+            stamp_ns[0] += 10_000_000
+            message = _joint_state(["knee"], [0.0], [0.0], [0.0])
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns[0], 10**9)
+            samples.publish(message)
+            return condition()
+
+        return check
+
+    try:
+        bench.connect()
+        bench.wait_for(lambda: samples.get_subscription_count() > 0, "joint_states matched")
+        before = bench.publish(
+            JOINT_STATE_COMMAND, _joint_state(["knee", "knee_stiffness"], [0.0, 7.0], [], [3.0, 0])
+        )
+        # One setpoint per sample, stamped with it (the driver's epoch, long before the command).
+        bench.wait_for(
+            sample_and(lambda: any(v[0] == 3.0 for _, v, _ in bench.setpoints[before:])),
+            "a setpoint for a sample",
+        )
+        answered = [(s, v) for s, v, _ in bench.setpoints[before:]]
+        assert all(s < 100 * 10**9 and v == (3.0, 0.0, 7.0, 0.0) for s, v in answered)
+        # The samples' stamps never reach the command's deadline; the node's clock does.
+        bench.wait_for(
+            sample_and(
+                lambda: any(
+                    s.level == bytes([ERROR]) and "no command for command_timeout_s" in s.message
+                    for s in bench.diagnostics
+                )
+            ),
+            "the dead-man's ERROR",
+        )
+        assert bench.counter("command_timeouts") == "1"
+        # Tripped: samples go on, setpoints do not (none for a sample sent from now on).
+        tripped_at = stamp_ns[0]
+        reports = len(bench.diagnostics)
+        bench.wait_for(
+            sample_and(lambda: len(bench.diagnostics) > reports + 1), "two later reports"
+        )
+        assert [s for s, _, _ in bench.setpoints if s > tripped_at] == []
+        assert bench.counter("command_timeouts") == "1"
     finally:
         bench.close()

@@ -131,9 +131,9 @@ def test_trajectory_points_apply_at_stamp_plus_time_from_start_and_stamp_zero_me
     assert [p.time_ns for p in at_arrival] == [now + S // 2, now + 3 * S // 2]
     assert at_arrival[1].values == (0.3, 10.0, None)
     stamped = trajectory_points(
-        "impedance", "elbow", "elbow_stiffness", names, points, 90 * S, now
+        "impedance", "elbow", "elbow_stiffness", names, points, 99 * S, now
     )
-    assert [p.time_ns for p in stamped] == [90 * S + S // 2, 90 * S + 3 * S // 2]
+    assert [p.time_ns for p in stamped] == [99 * S + S // 2, 99 * S + 3 * S // 2]
 
 
 @pytest.mark.parametrize(
@@ -149,6 +149,25 @@ def test_trajectory_points_apply_at_stamp_plus_time_from_start_and_stamp_zero_me
 def test_bad_trajectories_are_rejected_naming_the_point(points, reason):
     with pytest.raises(CommandRejected, match=reason):
         trajectory_points("impedance", "elbow", "elbow_stiffness", ["elbow"], points, 0, S)
+
+
+def test_a_trajectory_ending_in_the_past_is_rejected_beyond_max_late_s_else_its_end_applies():
+    def stamped(stamp_ns, points, now_ns=100 * S):
+        return trajectory_points(
+            "impedance", "elbow", "elbow_stiffness", ["elbow"], points, stamp_ns, now_ns
+        )
+
+    # A clock 10 s behind: 0 -> 1 rad over 1 s, stamped 10 s before now: ended 9 s ago.
+    with pytest.raises(CommandRejected, match=r"last point \(point 1\) was due 9 s ago"):
+        stamped(90 * S, [_point(0.0, 0.0), _point(1.0, 1.0)])
+    # Ended 0.5 s + 1 ns ago: just beyond max_late_s (0.5 s).
+    with pytest.raises(CommandRejected, match="ends in the past"):
+        stamped(100 * S - S // 2 - 1, [_point(0.0, 0.4)])
+    # A "go there now" stamped by its sender, delivered 0.3 s late: kept, due (applied at once).
+    late = stamped(100 * S - 3 * S // 10, [_point(0.0, 0.4)])
+    latch = impedance_latch()
+    latch.command(100 * S, late)
+    assert latch.at(100 * S) == ImpedanceSetpoint(0.4, 0.0, 5.0, 0.0, 0.0, 0.0)
 
 
 def impedance_latch(timeout_s=0.0):
@@ -194,7 +213,7 @@ def test_a_new_command_starts_from_where_the_old_one_was_and_keeps_what_it_does_
     assert latch.at(3 * S) == pytest.approx(ImpedanceSetpoint(0.0, 0.0, 7.0, 0.0, 1.0, 0.0))
 
 
-def test_points_already_due_are_applied_at_once_the_latest_of_them():
+def test_a_trajectory_under_way_on_arrival_starts_where_it_is_now_at_its_own_rate():
     latch = impedance_latch()
     latch.command(
         5 * S,
@@ -204,15 +223,91 @@ def test_points_already_due_are_applied_at_once_the_latest_of_them():
             CommandPoint(6 * S, (0.6, None, None), (None,) * 3),
         ],
     )
-    assert latch.at(5 * S).angle_rad == 0.4  # the 4 s point, at once
-    # Then from 0.4 at 5 s to 0.6 at 6 s: 0.5 rad at 0.2 rad/s at 5.5 s.
-    assert latch.at(int(5.5 * S))[:2] == pytest.approx((0.5, 0.2))
+    # At 5 s, halfway from 0.4 rad (4 s) to 0.6 rad (6 s): 0.5 rad at 0.2 / 2 = 0.1 rad/s.
+    assert latch.at(5 * S)[:2] == pytest.approx((0.5, 0.1))
+    # At 5.5 s: 0.4 + 0.75 x 0.2 = 0.55 rad, still 0.1 rad/s; at 6 s and after, 0.6 rad, still.
+    assert latch.at(int(5.5 * S))[:2] == pytest.approx((0.55, 0.1))
+    assert latch.at(7 * S)[:2] == pytest.approx((0.6, 0.0))
 
 
-def test_a_joint_state_commands_velocities_are_its_latched_rates():
+def test_a_late_stamped_trajectory_runs_on_its_own_time_base_not_faster():
+    # 0 -> 1 rad over 1 s, stamped 0.5 s before it arrives (at 100 s).
+    points = trajectory_points(
+        "impedance", "elbow", "elbow_stiffness", ["elbow"],
+        [_point(0.0, 0.0), _point(1.0, 1.0)], 100 * S - S // 2, 100 * S,
+    )
+    latch = impedance_latch()
+    latch.command(100 * S, points)
+    # Now: 0.5 s into it, 0.5 rad at 1 rad/s (not 0.0 rad at 2 rad/s); 0.25 s on: 0.75 rad.
+    assert latch.at(100 * S)[:2] == pytest.approx((0.5, 1.0))
+    assert latch.at(100 * S + S // 4)[:2] == pytest.approx((0.75, 1.0))
+    assert latch.at(100 * S + S // 2) == ImpedanceSetpoint(1.0, 0.0, 5.0, 0.0, 0.0, 0.0)
+
+
+def _angles(*pairs):
+    return [CommandPoint(int(t * S), (angle, None, None), (None,) * 3) for t, angle in pairs]
+
+
+@pytest.mark.parametrize(
+    "points, reason",
+    [
+        # 1 ms apart at +-2.9 rad: -5.8 rad / 1 ms = -5800 rad/s (limit 20 rad/s).
+        (
+            _angles((11.0, 2.9), (11.001, -2.9)),
+            r"point 0 to 1: implausible angle rate -5800 rad/s \(\|rate\| > 20\)",
+        ),
+        # From the setpoint at arrival (0.2 rad at 10 s) to 2.9 rad 0.1 s later: 27 rad/s.
+        (_angles((10.1, 2.9)), "the setpoint at arrival to point 0: implausible angle rate 27"),
+        # Two points at one time with different values: a step inside the path.
+        (_angles((11.0, 0.1), (11.0, 0.3)), "point 0 to 1: angle steps from 0.1 to 0.3 rad"),
+        # S_d from 5 to 1000 N m/rad in 50 ms: 19900 N m/(rad s) (limit 1e4).
+        (
+            [CommandPoint(int(10.05 * S), (0.2, 1000.0, None), (None,) * 3)],
+            "implausible stiffness rate 19900",
+        ),
+        # T_ff from 0 to 200 N m in 10 ms: 20000 N m/s (limit 1e4).
+        (
+            [CommandPoint(int(10.01 * S), (0.2, None, 200.0), (None,) * 3)],
+            "implausible torque rate 20000 N m/s",
+        ),
+    ],
+)
+def test_slopes_beyond_the_rate_limits_reject_the_command_and_the_latch_stays(points, reason):
+    latch = impedance_latch()
+    latch.command(9 * S, _angles((9.0, 0.2)))  # theta_d 0.2 rad, S_d 5, T_ff 0 from 9 s on
+    with pytest.raises(CommandRejected, match=reason):
+        latch.command(10 * S, points)
+    assert latch.commands == 1
+    assert latch.at(12 * S) == ImpedanceSetpoint(0.2, 0.0, 5.0, 0.0, 0.0, 0.0)
+
+
+def test_slopes_within_the_limits_and_steps_on_arrival_are_taken():
+    latch = impedance_latch()
+    latch.command(9 * S, _angles((9.0, 0.2)))
+    # 0.2 -> 2.2 rad in 0.1 s: 20 rad/s, the limit itself.
+    latch.command(10 * S, _angles((10.1, 2.2)))
+    assert latch.at(10 * S + S // 20)[:2] == pytest.approx((1.2, 20.0))
+    # A step at once (a due point, as a JointState or an array) is no rate: taken.
+    latch.command(11 * S, _angles((11.0, -2.9)))
+    assert latch.at(11 * S)[:2] == (-2.9, 0.0)
+
+
+def test_a_joint_state_commands_velocities_are_checked_not_latched_its_value_stands_still():
     latch = impedance_latch()
     latch.command(S, [CommandPoint(S, (0.2, 12.0, 1.5), (0.5, 1.0, None))])
-    assert latch.at(2 * S) == ImpedanceSetpoint(0.2, 0.5, 12.0, 1.0, 1.5, 0.0)
+    # theta_d 0.2 and S_d 12 stay put, so their rates are zero: on arrival and 100 s later (a
+    # latched 0.5 rad/s would be a standing feed-forward bias downstream).
+    assert latch.at(S) == ImpedanceSetpoint(0.2, 0.0, 12.0, 0.0, 1.5, 0.0)
+    assert latch.at(101 * S) == ImpedanceSetpoint(0.2, 0.0, 12.0, 0.0, 1.5, 0.0)
+
+
+def test_a_velocity_without_its_position_is_dropped():
+    # torque_stiffness, no positions at all: the pseudo-joint's velocity 1e9 is no S_d's rate
+    # (not given: not read, not even checked), the knee's NaN velocity is not used either.
+    values, rates = joints(
+        "torque_stiffness", names=NAMES[:2], velocities=[math.nan, 1e9], efforts=[3.0, 0.0]
+    )
+    assert values == (3.0, None) and rates == (None, None)
 
 
 def test_torque_stiffness_stiffness_falls_back_then_keeps_the_last_commanded():
@@ -238,9 +333,42 @@ def test_dead_man_counts_from_the_end_of_a_trajectory_and_zero_latches_forever()
     latch = CommandLatch("torque_stiffness", (None, 5.0), timeout_s=0.5)
     latch.command(S, [CommandPoint(3 * S, (2.0, 6.0), (None, None))])  # ends at 3 s
     assert latch.at(int(3.4 * S)) is not None
-    assert latch.at(int(3.6 * S)) is None
-    latch.configure((None, 5.0), 0.0)  # live change to "latch forever": publishing again
+    latch.configure((None, 5.0), 0.0)  # live change to "latch forever", before a trip
     assert latch.at(10_000 * S) == JointSetpoint(2.0, 0.0, 6.0, 0.0) and latch.state == ACTIVE
+
+
+@pytest.mark.parametrize("new_timeout_s", [0.0, 100.0])
+def test_a_tripped_dead_man_stays_tripped_until_a_new_command_whatever_the_timeout(
+    new_timeout_s,
+):
+    latch = CommandLatch("torque_stiffness", (None, 5.0), timeout_s=0.5)
+    latch.command(S, [CommandPoint(S, (2.0, 6.0), (None, None))])
+    assert latch.at(2 * S) is None and latch.state == TIMED_OUT  # deadline 1.5 s
+    # The timeout turned off or raised past now at run time: still nothing, still one trip.
+    latch.configure((None, 5.0), new_timeout_s)
+    assert latch.at(int(2.1 * S)) is None and latch.state == TIMED_OUT
+    assert latch.timeouts == 1
+    latch.command(3 * S, [CommandPoint(3 * S, (1.0, None), (None, None))])  # a new command
+    assert latch.state == ACTIVE and latch.at(int(3.4 * S)) == JointSetpoint(1.0, 0.0, 6.0, 0.0)
+
+
+def test_the_deadline_is_tested_against_now_whatever_the_samples_stamp():
+    latch = CommandLatch("torque_stiffness", (None, 5.0), timeout_s=0.5)
+    latch.command(100 * S, [CommandPoint(100 * S, (2.0, 6.0), (None, None))])
+    # Samples stamped in another epoch (1 s): sampled there (the path's first values, still).
+    assert latch.at(int(100.4 * S), 1 * S) == JointSetpoint(2.0, 0.0, 6.0, 0.0)
+    # The node's clock past the deadline (100.5 s) trips it, though the sample says 2 s.
+    assert latch.at(int(100.6 * S), 2 * S) is None and latch.state == TIMED_OUT
+
+
+def test_clear_forgets_the_command_until_the_next_one_and_keeps_the_counts():
+    latch = CommandLatch("torque_stiffness", (None, 5.0), timeout_s=0.5)
+    latch.command(S, [CommandPoint(S, (2.0, 6.0), (None, None))])
+    latch.clear()  # a (re)activation
+    assert latch.state == NO_COMMAND and latch.at(S) is None and latch.commands == 1
+    # The next command starts afresh: S_d from its fallback, not the 6 of before.
+    latch.command(2 * S, [CommandPoint(2 * S, (1.0, None), (None, None))])
+    assert latch.at(2 * S) == JointSetpoint(1.0, 0.0, 5.0, 0.0)
 
 
 def test_setpoint_of_puts_value_rate_pairs_in_the_setpoints_field_order():
