@@ -186,15 +186,37 @@ class MuscleForceController(ManagedNode):
         self.steps += 1
         self.saturated_steps += law.saturated
 
-    def _publish_safe(self) -> None:
-        if not self.active:  # no commands at all, safe ones included
+    def _publish_safe(self, leaving: bool = False) -> None:
+        """Command this muscle's valves to safe_valve_state, at the last step's stamp.
+
+        Only while active, or ``leaving`` it (the one safe duty on the way out). Stamped with the
+        last step's stamp, not a new one: it answers no new sample, so in lockstep it closes no
+        step; the driver applies a no-inlet command at the stamp it holds (plant_simulator
+        _on_duty). Never stepped: nothing of this controller stands on the valves, nothing to
+        withdraw (and a stamp of its own would close a lockstep step it never computed).
+        """
+        if not (self.active or leaving) or self.previous_stamp_ns is None:
             return
-        stamp_ns = self.previous_stamp_ns or 0
         self.duty_publisher.publish(
             self.topics["valve_duty"].layout.serialize(
-                stamp_ns, safe_duties(self.params["safe_valve_state"])
+                self.previous_stamp_ns, safe_duties(self.params["safe_valve_state"])
             )
         )
+
+    def lifecycle_changed(self, active: bool) -> None:
+        """Leaving active: one safe duty; activated: start afresh.
+
+        A deactivated (or shut down) controller must not leave its last duty on the valves until
+        the driver's watchdog fires (an inlet at 1.0 keeps filling meanwhile). Activated again, it
+        must not resume from the state it left: no previous stamp (the first step's dt is 0), a new
+        force loop (no integral wound up before, no held duty).
+        """
+        if not active:
+            self._publish_safe(leaving=True)
+            return
+        self.previous_stamp_ns = None
+        self.cached_duty = None
+        self.loop = force_loop_from(self.params.values)
 
     def _watch_sensors(self) -> None:
         if self.sensor_watchdog.check(time.monotonic()):
@@ -230,7 +252,8 @@ class MuscleForceController(ManagedNode):
             h.clear("no_data")
 
     def shutdown(self) -> None:
-        self._publish_safe()  # leave the valves safe for a driver that applies every command
+        # Leave the valves safe (a lifecycle shutdown has done so already, and left it inactive).
+        self._publish_safe()
         self.get_logger().info(
             f"smc muscle {self.params['muscle_index']}: {self.steps} steps, "
             f"{self.saturated_steps} saturated, {self.rejections.total} messages rejected"

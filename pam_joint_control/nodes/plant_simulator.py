@@ -40,7 +40,7 @@ from pam_joint_msgs_py.topics import (
     muscle_topics,
 )
 from pam_joint_sim.command_timing import CommandTiming, periods_elapsed
-from pam_joint_sim.plant import BOTH_VALVES_OPEN, DUTY_REASONS, JointPlant
+from pam_joint_sim.plant import BOTH_VALVES_OPEN, DUTY_REASONS, JointPlant, check_valve_duties
 from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR, plant_parameters_from
 
 _STATUS_PERIOD_NS = 100_000_000  # counters every 0.1 s of simulated time
@@ -100,6 +100,12 @@ class PlantSimulator(ManagedNode):
         # real time: sensor-to-duty latency
         self.timing = CommandTiming(self.params["control_period_s"])
         self.commanding = [True, True]  # False: that muscle's valves are in the safe state
+        # Lockstep: True while a step waits for that muscle's duties. Apart from commanding: while
+        # this node is inactive no muscle is commanding, yet both controllers still pace the steps
+        # (a step closed by whichever muscle came first let the plant run ahead of the slower
+        # controller, past its input backlog: steps it never commanded). False only once its
+        # duties stopped coming (a lockstep timeout), True again from its next duty.
+        self.awaited = [True, True]
         self.last_duty_wall = [None, None]
         self.command_watchdog_trips = 0
         self.last_timeout_wall = -1e9
@@ -127,25 +133,45 @@ class PlantSimulator(ManagedNode):
         if self.rejections.from_the_future(topic.name, stamp_ns, now_ns):
             self.rejected_duty_commands += 1
             return
-        if stamp_ns <= self.latest_duty_stamp_ns[index]:
-            # A re-send of a step already applied (identical), or a controller's own watchdog
-            # output for it: the command that stands is the newest by stamp; this driver has its
-            # own watchdog.
+        # Validated first, in every state: garbage is rejected (and counted so) whether or not
+        # this node is active, and never closes a lockstep step.
+        check = check_valve_duties(inlet, exhaust)
+        if check.rejected_reason:
+            if self.active:
+                # Both valves are closed now; a refused command is no command: it feeds no
+                # watchdog and closes no lockstep step, so a controller that sends only garbage
+                # goes safe. (Inactive, the valves are safe already and stay so.)
+                self.plant.set_duties(index, inlet, exhaust)
+            self.rejections.reject(topic.name, check.rejected_reason)
+            self.rejected_duty_commands += 1
+            self.both_open_commands += check.rejected_reason == DUTY_REASONS[BOTH_VALVES_OPEN]
             return
+        latest_ns = self.latest_duty_stamp_ns[index]
+        if stamp_ns <= latest_ns:
+            # The command that stands is the newest by stamp; this driver has its own watchdog.
+            # An older stamp, or an equal one that opens an inlet, is a re-send of a step already
+            # applied (identical) and dropped. At an equal stamp a command with the inlet closed
+            # is applied: a re-send of it changes nothing, and any other one is the controller
+            # withdrawing what it commanded for that step (its sensor watchdog, its deactivation
+            # or shutdown: its safe duty, stamped with its last step's stamp since it answers no
+            # new sample). A closed inlet cannot fill the muscle, so taking it errs on the safe
+            # side; it feeds no watchdog and closes no step (it is no new command).
+            if (
+                stamp_ns == latest_ns
+                and check.inlet == 0.0
+                and self.active
+                and self.commanding[index]
+            ):
+                self.plant.set_duties(index, inlet, exhaust)
+            return
+        self.awaited[index] = True  # its controller is there: lockstep waits for it again
         if not self.active:
             # Inactive: the valves stay safe. The command still closes its lockstep step (the
             # controllers' replies pace the plant), so the valves' safe state plays out in time.
             self.ignored_duty_commands += 1
             self.latest_duty_stamp_ns[index] = stamp_ns
             return
-        check = self.plant.set_duties(index, inlet, exhaust)
-        if check.rejected_reason:
-            # Both valves are closed now; a refused command is no command: it feeds no watchdog
-            # and closes no lockstep step, so a controller that sends only garbage goes safe.
-            self.rejections.reject(topic.name, check.rejected_reason)
-            self.rejected_duty_commands += 1
-            self.both_open_commands += check.rejected_reason == DUTY_REASONS[BOTH_VALVES_OPEN]
-            return
+        self.plant.set_duties(index, inlet, exhaust)
         if not self.lockstep:
             self.timing.duty_arrived(stamp_ns, index, time.monotonic())
         self.latest_duty_stamp_ns[index] = stamp_ns
@@ -167,6 +193,7 @@ class PlantSimulator(ManagedNode):
             return
         state = self.params["safe_valve_state"]
         self.commanding[index] = False
+        self.awaited[index] = False
         self.command_watchdog_trips += 1
         self.plant.set_duties(index, *safe_duties(state))
         self.get_logger().error(f"muscle {index + 1}: {why}: valves {state}")
@@ -176,6 +203,19 @@ class PlantSimulator(ManagedNode):
             f"muscle {index + 1} without commands: valves {state}",
         )
         self.diagnostics.publish_if_changed()
+
+    def on_configure(self, state):
+        """Command every valve to safe_valve_state: configured, it stays so until it is active.
+
+        The plant does not step before the first activation (its time starts there), so the
+        command is held and acts from the first step on, unless a controller's first command
+        replaces it first (lockstep: step 0 waits for them). Configured again after a cleanup,
+        the node was inactive: its valves are safe already.
+        """
+        if not self.steps:
+            for index in (0, 1):
+                self.plant.set_duties(index, *safe_duties(self.params["safe_valve_state"]))
+        return super().on_configure(state)
 
     def lifecycle_changed(self, active: bool) -> None:
         """Inactive: every valve to safe_valve_state now, within this control period.
@@ -310,18 +350,19 @@ class PlantSimulator(ManagedNode):
         return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
-        """Wait until every commanding muscle sent its duties for ``stamp_ns``.
+        """Wait until every awaited muscle sent its duties for ``stamp_ns``.
 
-        If no muscle is commanding, until any muscle did.
+        If no muscle is awaited (both timed out), until any muscle did. Awaited, not commanding:
+        while this node is inactive both controllers still pace the plant.
         """
-        latest, commanding = self.latest_duty_stamp_ns, self.commanding
+        latest, awaited = self.latest_duty_stamp_ns, self.awaited
 
         def arrived() -> bool:
-            if commanding[0] and commanding[1]:  # the usual case, asked once or twice a step
+            if awaited[0] and awaited[1]:  # the usual case, asked once or twice a step
                 return latest[0] >= stamp_ns and latest[1] >= stamp_ns
-            waited = [i for i in (0, 1) if commanding[i]] or [0, 1]
+            waited = [i for i in (0, 1) if awaited[i]] or [0, 1]
             done = [latest[i] >= stamp_ns for i in waited]
-            return all(done) if any(commanding) else any(done)
+            return all(done) if any(awaited) else any(done)
 
         return self.hot.run(executor, stop, until=arrived, timeout_s=timeout_s)
 
@@ -403,12 +444,16 @@ class PlantSimulator(ManagedNode):
                     self.lockstep_timeouts += 1
                     self.last_timeout_wall = time.monotonic()
                     for i in (0, 1):
-                        if self.commanding[i] and self.latest_duty_stamp_ns[i] < stamp_ns:
-                            self._go_safe(
-                                i,
+                        if self.awaited[i] and self.latest_duty_stamp_ns[i] < stamp_ns:
+                            why = (
                                 f"no duties for t={stamp_ns * 1e-9:.3f} s within "
-                                f"{2 * timeout_s:g} s (lockstep goes on without it)",
+                                f"{2 * timeout_s:g} s (lockstep goes on without it)"
                             )
+                            if self.commanding[i]:
+                                self._go_safe(i, why)
+                            else:  # inactive (valves safe already): only no longer waited for
+                                self.awaited[i] = False
+                                self.get_logger().warning(f"muscle {i + 1}: {why}")
             self._advance(stamp_ns)
         return None
 

@@ -6,8 +6,10 @@ the control law. The subscriptions of the control path join a
 callback group that the executor never runs (:class:`HotPath`); HotLoop
 waits on just those, takes every waiting message and calls its callback
 directly. It also serves the node's use_sim_time /clock subscription
-(:meth:`HotLoop.serve_clock_of`), so the node's clock follows every tick;
-the executor serves parameter services and the rest every
+(:meth:`HotLoop.serve_clock_of`), so the node's clock follows every tick,
+and a managed node's lifecycle change_state and get_state services
+(ManagedNode.prompt_services), so a transition takes effect as soon as its
+request arrives; the executor serves parameter services and the rest every
 ``service_period_s``. Remapping, namespaces and introspection see ordinary
 subscriptions on the node. In a composed graph (all nodes in one process)
 :meth:`HotLoop.connect_in_process` also routes messages between those nodes
@@ -48,7 +50,8 @@ class HotPath(CallbackGroup):
 # for a composed graph's five and dearer still in a running one, mostly rcl_wait on every entity
 # even with a zero timeout: every 10 ms it took a noticeable share of a lockstep graph's CPU, more
 # of a composed one's, and it made a composed 1 kHz real-time tick miss periods. What it serves
-# (parameter services) can wait this long; the clock does not depend on it (serve_clock_of).
+# (parameter services) can wait this long; the clock does not depend on it (serve_clock_of), nor a
+# lifecycle transition (the loop's own wait set holds the node's prompt_services).
 SERVICE_PERIOD_S = 0.1
 
 
@@ -66,6 +69,10 @@ class HotLoop:
         self.group = HotPath()
         self.subscriptions = []
         self.with_info = []
+        # Services answered in this loop as soon as a request arrives (a managed node's lifecycle
+        # change_state and get_state); the executor may answer them too, whoever takes it first.
+        self.services = list(getattr(node, "prompt_services", ()))
+        self._services_ready = False
         self.periodic = []  # [period_ns, next_due_ns, callback], added by every() or adopt()
         self._periodic_due_ns = 0  # the earliest next_due_ns of them (0: not known)
         self.service_period_ns = int(service_period_s * 1e9)
@@ -132,7 +139,9 @@ class HotLoop:
         self.subscriptions += other.subscriptions
         self.with_info += other.with_info
         self.periodic += other.periodic
+        self.services += other.services
         other.subscriptions, other.with_info, other.periodic = [], [], []
+        other.services = []
         self._periodic_due_ns = 0
         self._wait_set = None
         self._ready = None
@@ -248,27 +257,53 @@ class HotLoop:
                 taken += 1
         return taken
 
-    def _wait(self, timeout_ns: int) -> None:
-        """Block until a subscription has a message or the timeout.
+    def serve_services(self) -> int:
+        """Answer every request waiting at this loop's services; return how many.
 
-        Note which ones have (``_ready``).
+        As the executor does (take, call, send the response), in this loop's thread.
         """
-        if not self.subscriptions or self.poll_period_ns:
+        self._services_ready = False
+        served = 0
+        for service in self.services:
+            while True:
+                request, header = service.handle.service_take_request(service.srv_type.Request)
+                if header is None:
+                    break
+                service.send_response(
+                    service.callback(request, service.srv_type.Response()), header
+                )
+                served += 1
+        return served
+
+    def _wait(self, timeout_ns: int) -> None:
+        """Block until a subscription has a message, a service a request, or the timeout.
+
+        Note which subscriptions have (``_ready``), and whether a service has
+        (``_services_ready``).
+        """
+        if self.poll_period_ns or not (self.subscriptions or self.services):
             time.sleep(max(min(timeout_ns, self.poll_period_ns or timeout_ns), 0) * 1e-9)
             self._ready = None
+            self._services_ready = bool(self.services)  # not waited on: look at each wake-up
             return
         if self._wait_set is None:
             self._wait_set = _rclpy.WaitSet(
-                len(self.subscriptions), 0, 0, 0, 0, 0, self.node.context.handle
+                len(self.subscriptions), 0, 0, 0, len(self.services), 0, self.node.context.handle
             )
         wait_set = self._wait_set
         wait_set.clear_entities()
         for subscription in self.subscriptions:
             wait_set.add_subscription(subscription.handle)
+        for service in self.services:
+            wait_set.add_service(service.handle)
         wait_set.wait(max(timeout_ns, 0))
         self._ready = [
             i for i in range(len(self.subscriptions)) if wait_set.is_ready("subscription", i)
         ]
+        if self.services:
+            self._services_ready = any(
+                wait_set.is_ready("service", i) for i in range(len(self.services))
+            )
 
     @contextlib.contextmanager
     def holding_handles(self):
@@ -283,8 +318,8 @@ class HotLoop:
             return
         with contextlib.ExitStack() as handles:
             handles.enter_context(self.node.context.handle)
-            for subscription in self.subscriptions:
-                handles.enter_context(subscription.handle)
+            for entity in (*self.subscriptions, *self.services):
+                handles.enter_context(entity.handle)
             self._holding_handles = True
             try:
                 yield
@@ -319,6 +354,8 @@ class HotLoop:
             now_ns = time.monotonic_ns()
             if deadline_ns is not None and now_ns >= deadline_ns:
                 return False
+            if self._services_ready and self.serve_services():
+                continue  # a transition may have changed what until() looks at
             if now_ns >= self.next_service_ns:
                 executor.spin_once(timeout_sec=0.0)
                 self.next_service_ns = now_ns + self.service_period_ns

@@ -6,9 +6,16 @@ anything, and may define ``lifecycle_changed(active)`` for what it does on the w
 - unconfigured, inactive, finalized: no commands. A controller publishes nothing on its command
   topics (reference generator: no setpoint; allocator: no targets; smc: no valve_duty, not even
   a safe one), so the valve driver's command watchdog puts that muscle in its safe state, as for
-  a dead controller. The valve driver (plant_simulator) puts every valve in safe_valve_state at
-  once, ignores (counts) the duty commands, and keeps publishing its sensors.
-- active: as before the lifecycle existed.
+  a dead controller. One exception, on the way out: an smc that leaves the active state
+  (deactivate, shutdown, error) publishes one safe duty (its safe_valve_state's), stamped with its
+  last step's stamp, so that its last duty does not stand on the valves until the driver's
+  watchdog fires (the driver applies a no-inlet command at an equal stamp: plant_simulator).
+- the valve driver (plant_simulator): from configure on its valves are commanded to
+  safe_valve_state; inactive, it puts every valve in safe_valve_state at once, validates, then
+  ignores (counts) the duty commands, and keeps publishing its sensors. Before its first
+  activation it publishes nothing: its time (in lockstep the graph's /clock) starts there.
+- active: as before the lifecycle existed; an smc starts afresh at each activation (no previous
+  stamp, a new force loop: no integral from before).
 
 The node builds everything (parameters, endpoints, compiled kernels) in its constructor, so
 configure has nothing left to allocate: it only marks the node ready to be activated; cleanup
@@ -18,8 +25,11 @@ the process (the StopFlag that run_node and composed give ``start_managed``).
 ``autostart`` (a read-only parameter in each node's schema, default true) makes a node configure
 and activate itself at start, so ``ros2 run`` and ``python -m`` run as before; the bringup sets it
 false and drives the transitions itself (graph/lifecycle_manager.py). The lifecycle services are
-ordinary services in the node's default callback group: the executor serves them, beside the hot
-loop, every HotLoop.SERVICE_PERIOD_S (a transition waits up to that long; its effect is at once).
+ordinary services in the node's default callback group; change_state and get_state
+(``prompt_services``) are also in the HotLoop's wait set, so a transition is served as soon as it
+arrives, between two messages of the 1 kHz path, not at the executor's next spin (every
+HotLoop.SERVICE_PERIOD_S): a deactivated valve driver has its valves safe within one control
+period of the request. The other lifecycle services wait for the executor.
 """
 
 from __future__ import annotations
@@ -54,6 +64,11 @@ class ManagedNode(LifecycleNodeMixin, Node):
                 f"{self.get_fully_qualified_name().rstrip('/')}/change_state"
             )
         return self.lifecycle_state
+
+    @property
+    def prompt_services(self) -> tuple:
+        """The lifecycle services a HotLoop serves at once (see the module's docstring)."""
+        return (self._service_change_state, self._service_get_state)
 
     @property
     def lifecycle_state(self) -> str:

@@ -59,7 +59,7 @@ class SimulatedTime:
     def __init__(self, manager: LifecycleManager):
         self.manager = manager
         self.now_ns = -1
-        manager.node.create_subscription(
+        self.subscription = manager.node.create_subscription(
             Clock,
             "/clock",
             self._on_clock,
@@ -68,6 +68,16 @@ class SimulatedTime:
 
     def _on_clock(self, message) -> None:
         self.now_ns = max(self.now_ns, message.clock.sec * 10**9 + message.clock.nanosec)
+
+    def fresh(self) -> int:
+        """Take every /clock tick already delivered, then return the newest.
+
+        The executor runs one callback per spin: after a service's reply, ticks can still sit in
+        the queue, and the view would be stale by as many.
+        """
+        while (taken := self.subscription.handle.take_message(Clock, False)) is not None:
+            self._on_clock(taken[0])
+        return self.now_ns
 
     def wait_until(self, time_ns: int) -> int:
         self.manager.spin_until(
@@ -98,16 +108,17 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
         )
         assert set(states.values()) == {"active"}, states
         clock.wait_until(1000 * MS)
+        deactivate_request_ns = clock.fresh()
         manager.change_state(["/plant_simulator"], "deactivate")
-        deactivated_ns = clock.now_ns
+        deactivated_ns = clock.fresh()
         clock.wait_until(deactivated_ns + int(INACTIVE_S * 1e9))
         manager.change_state(["/plant_simulator"], "activate")
         active_again_ns = clock.now_ns
         # The smc phase, once control has settled again.
         clock.wait_until(active_again_ns + 700 * MS)
-        before_smc_ns = clock.now_ns
+        before_smc_ns = clock.fresh()
         manager.change_state(["/smc_2"], "deactivate")
-        smc_deactivated_ns = clock.now_ns  # a lower bound of the time at the reply: 10 ms ticks
+        smc_deactivated_ns = clock.fresh()  # a lower bound of the time at the reply: 10 ms ticks
         assert manager.states(["/smc_2", "/smc_1"]) == {"/smc_2": "inactive", "/smc_1": "active"}
         clock.wait_until(smc_deactivated_ns + int(INACTIVE_S * 1e9))
         smc_activate_request_ns = clock.now_ns
@@ -128,7 +139,18 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
     # -- the simulator inactive: every valve safe within one control period ----------------------
     (t_off,) = simulator_time_of(log, "inactive")
     t_on = simulator_time_of(log, "active")[-1]  # the first one is the bringup's activation at 0
-    assert abs(deactivated_ns - t_off) <= 100 * MS and t_on - t_off >= INACTIVE_S * 1e9 - 10 * MS
+    # Served at once (the HotLoop waits on the change_state service beside its subscriptions), not
+    # at the executor's next spin (up to 100 ms later): t_off lies between the plant's time at the
+    # request, which the /clock the test saw before it does not exceed, and its time at the reply,
+    # which the /clock the test saw after it (every tick delivered taken) trails by less than one
+    # tick (10 ms) plus the few steps the plant makes while a tick is on its way (ticks and reply
+    # go the same loopback way).
+    assert deactivate_request_ns <= t_off <= deactivated_ns + 15 * MS, (
+        deactivate_request_ns,
+        t_off,
+        deactivated_ns,
+    )
+    assert t_on - t_off >= INACTIVE_S * 1e9 - 10 * MS
     # Commanded at t_off: the period ending at t_off + 1 ms holds the valves' own delays (an inlet
     # closes 0.2 ms later); from the next on each is exactly in its safe state.
     first = truth.stamp_ns == t_off + MS
@@ -176,20 +198,31 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
     # -- smc_2 inactive: no duties from it, its muscle safe, muscle 1 carries on ----------------
     duties_2 = np.unique(bag.series("muscle_2/valve_duty").stamp_ns)
     # Its last duty before the activation came about the deactivation (the /clock the test sees
-    # ticks every 10 ms), none in the INACTIVE_S after it; then every step from the activation on.
-    last_2 = duties_2[duties_2 < smc_activate_request_ns][-1]
+    # ticks every 10 ms), none in the INACTIVE_S after it; then every step from its first duty
+    # after the activation on. That one can be stamped a little before the request: not waited
+    # for, the smc may trail the simulator by a few steps, and it is activated at once (prompt
+    # service), so it commands the samples it is given from then on.
+    (gap,) = np.flatnonzero(np.diff(duties_2) > MS)
+    last_2, back_2 = duties_2[gap], duties_2[gap + 1]
     assert before_smc_ns - 20 * MS <= last_2 <= smc_deactivated_ns + 10 * MS, last_2
-    assert smc_activate_request_ns - last_2 >= INACTIVE_S * 1e9 - 20 * MS
-    after = duties_2[duties_2 >= smc_activate_request_ns]
+    assert back_2 - last_2 >= INACTIVE_S * 1e9 - 20 * MS
+    assert back_2 >= smc_activate_request_ns - 50 * MS, (back_2, smc_activate_request_ns)
+    # Deactivated, smc_2 withdrew its last duty: one safe duty (its safe_valve_state, hold by
+    # default) at its last step's stamp, after that step's own duty.
+    all_duties_2 = bag.series("muscle_2/valve_duty")
+    at_last = all_duties_2.stamp_ns == last_2
+    assert at_last.sum() == 2, at_last.sum()
+    assert all_duties_2.column("inlet_duty")[at_last][-1] == 0.0
+    assert all_duties_2.column("exhaust_duty")[at_last][-1] == 0.0
     # Lockstep: the step after its last duty waits 2 x lockstep_timeout_s (wall) for it, then the
     # simulator puts muscle 2 safe and goes on; the command reaches the valves at the next PWM
     # period start (2.5 ms), the valves' delays within the period after.
     assert "muscle 2: no duties for t=" in log
-    safe_2 = in_window(truth, last_2 + 6 * MS, smc_activate_request_ns)
+    safe_2 = in_window(truth, last_2 + 6 * MS, back_2)
     assert safe_2.sum() >= INACTIVE_S * 1000 - 20
     assert (truth.column("inlet_2_open")[safe_2] == 0.0).all()
     assert (truth.column("exhaust_2_open")[safe_2] == exhaust_safe).all()
-    flags_2 = in_window(status, last_2 + 2 * MS, smc_activate_request_ns)
+    flags_2 = in_window(status, last_2 + 2 * MS, back_2)
     assert (status.column("muscle_2_safe")[flags_2] == 1.0).all() and flags_2.sum() >= 2
     # Muscle 1 commanded every step of the whole run, through both phases.
     duties_1 = np.unique(bag.series("muscle_1/valve_duty").stamp_ns)
@@ -197,8 +230,8 @@ def test_transitions_put_the_valves_safe_and_back_under_control(graph, tmp_path,
     assert missing.size == 0, missing[:5]
     assert (status.column("muscle_1_safe")[in_window(status, t_on + 50 * MS, 10**12)] == 0).all()
     # Activated: smc_2 rejoins, commanding every step to the end, its muscle no longer safe.
-    rejoined = duties_2[duties_2 >= after[0]]
-    expected = np.arange(after[0], int(DURATION_S * 1e9) + 1, MS)
+    rejoined = duties_2[duties_2 >= back_2]
+    expected = np.arange(back_2, int(DURATION_S * 1e9) + 1, MS)
     assert np.setdiff1d(expected, rejoined).size == 0
     assert status.column("muscle_2_safe")[-1] == 0.0
     run = run_signals(bag)

@@ -5,6 +5,7 @@ In-process rclpy, no graph: the nodes' callbacks are fed serialized messages dir
 
 import pytest
 import rclpy
+from node_helpers import bring_up
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -50,7 +51,7 @@ def test_the_allocator_steps_on_its_own_joint_and_ignores_the_others(ros_args):
     """
     from pam_joint_control.nodes.allocator import Allocator
 
-    node = Allocator()
+    node = bring_up(Allocator())
     try:
         assert node.joint_name == "joint_1" and node.diagnostics.hardware_id == "joint_1"
         assert not node.exact  # input_sync latest, the default
@@ -88,7 +89,7 @@ def test_an_explicit_joint_name_and_exact_pairing_without_sim_time(ros_args):
     """An explicit joint_name wins over the namespace; input_sync exact pairs by stamp alone."""
     from pam_joint_control.nodes.allocator import Allocator
 
-    node = Allocator()
+    node = bring_up(Allocator())
     try:
         assert node.joint_name == "elbow" and node.exact and node.inputs.exact
         assert not node.get_parameter("use_sim_time").value
@@ -164,7 +165,7 @@ def test_a_lost_impedance_setpoint_is_held_as_a_spring_then_ramped_to_the_safe_o
     from pam_joint_control.nodes.allocator import Allocator
     from pam_joint_msgs_py.topics import IMPEDANCE_SETPOINT
 
-    node = Allocator()
+    node = bring_up(Allocator())
     try:
         node._on_impedance_setpoint(
             IMPEDANCE_SETPOINT.layout.serialize(1_000_000, (0.05, 0.0, 10.0, 0.0, 6.8, 0.0))
