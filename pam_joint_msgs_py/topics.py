@@ -292,9 +292,12 @@ _COMMAND_READER = "reference_generator (command_source external)"
 _COMMAND_LATCH = (
     "; a signal left out keeps its last commanded value (at first: command_stiffness_nm_per_rad, "
     "command_feedforward_torque_nm); latched (republished) until the next command on any command "
-    "topic, or until command_timeout_s passed after it and its last point (then not published: "
-    "the allocator holds, then ramps to safe); read in order, every one (reliable, keep-last "
-    "1000, whatever input_sync)"
+    "topic, or until command_timeout_s passed after it and its last point on the node's clock "
+    "(then not published, the allocator holds, then ramps to safe, until a new command is "
+    "accepted); rejected (counted, the last good one stays) when any rate it implies exceeds "
+    "20 rad/s, 1e4 N m/(rad s) or 1e4 N m/s; ignored (counted: commands_ignored_inactive) while "
+    "the node is not active, and each activation starts with no command; read in order, every "
+    "one (reliable, keep-last 1000, whatever input_sync)"
 )
 JOINT_TRAJECTORY_COMMAND = Topic(
     "command/joint_trajectory",
@@ -305,7 +308,11 @@ JOINT_TRAJECTORY_COMMAND = Topic(
     "points for the joint and its stiffness pseudo-joint: impedance: position theta_d [rad], "
     "effort T_ff [N m]; torque_stiffness: effort T_d [N m]; both: pseudo-joint position S_d "
     "[N m/rad]. Point i applies at header.stamp (0: on arrival) + time_from_start; between "
-    "points linear, the slope its rate; points already due at once" + _COMMAND_LATCH,
+    "points linear, the slope its rate (each slope checked, from the setpoint at arrival to the "
+    "first point too); sampled at arrival on its own time base: one under way starts where it "
+    "is now, between the last due point and the next, at that slope; one that ended up to 0.5 s "
+    "ago applies its last point at once; one that ended longer ago (late, or a clock behind the "
+    "node's), or with a point more than 600 s ahead, is rejected" + _COMMAND_LATCH,
 )
 JOINT_STATE_COMMAND = Topic(
     "command/joint_state",
@@ -313,8 +320,9 @@ JOINT_STATE_COMMAND = Topic(
     "sensor_msgs/msg/JointState",
     "external (robot stack)",
     _COMMAND_READER,
-    "the joint and its stiffness pseudo-joint, applied on arrival: as command/joint_trajectory, "
-    "and the velocities are the rates of theta_d [rad/s] and S_d [N m/(rad s)]" + _COMMAND_LATCH,
+    "the joint and its stiffness pseudo-joint, applied on arrival: as command/joint_trajectory; "
+    "velocities (theta_d [rad/s], S_d [N m/(rad s)]) are checked, not applied: the latched "
+    "value stands still, rate 0 (a velocity without its position is dropped)" + _COMMAND_LATCH,
 )
 ARRAY_COMMAND = Topic(
     "command/array",

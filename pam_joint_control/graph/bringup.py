@@ -411,12 +411,17 @@ class Bringup:
             topics = self.controller_topics()
             for namespace, recorder in recorders.items():
                 resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
+                # The graph view (the manager's own discovery) is not the recorder's matching: its
+                # participant can match the controllers' publishers hundreds of ms later (seen: a
+                # bag missing its first 0.3 s once the simulator's activation was served at once,
+                # not up to 100 ms late). The recorder says on /diagnostics when it matched them.
                 manager.spin_until(
                     lambda: all(
                         recorder.label in manager.subscribers_of(topic)
                         and manager.publishers_of(topic)
                         for topic in resolved
-                    ),
+                    )
+                    and manager.reported(recorder.label, "awaited_publishers_matched") == "True",
                     60.0,
                     f"{recorder.label} beside a publisher on each of {', '.join(resolved)}",
                 )

@@ -42,6 +42,9 @@ class LifecycleManager:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
+        from pam_joint_msgs_py import qos
+        from pam_joint_msgs_py.topics import DIAGNOSTICS
+
         self.context = Context()
         rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(
@@ -51,6 +54,19 @@ class LifecycleManager:
         self.executor.add_node(self.node)
         self.alive = alive or (lambda: None)
         self._clients = {}
+        # The newest key-values each node reported on /diagnostics, by its fully qualified name.
+        self.diagnostics = {}
+        self.node.create_subscription(
+            DIAGNOSTICS.msg_type, DIAGNOSTICS.name, self._on_diagnostics, qos.CONTROL
+        )
+
+    def _on_diagnostics(self, array) -> None:
+        for status in array.status:
+            self.diagnostics[status.name] = {item.key: item.value for item in status.values}
+
+    def reported(self, node: str, key: str) -> str | None:
+        """Return the value ``node`` last reported for ``key`` on /diagnostics (None: not yet)."""
+        return self.diagnostics.get(node, {}).get(key)
 
     def _client(self, node: str, service: str):
         from lifecycle_msgs.srv import ChangeState, GetState

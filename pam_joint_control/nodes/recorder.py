@@ -93,6 +93,9 @@ class Recorder(Node):
         if unknown:
             raise ValueError(f"wait_for_publishers names topics not recorded: {unknown}")
         self.awaited = awaited
+        # Said on /diagnostics (awaited_publishers_matched), where a supervisor such as the
+        # bringup waits for it before it starts the run; and in the log.
+        self.awaited_matched = not awaited
         self.hot.every(0.05, self._report_when_matched)
         self.health = Health()
         self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
@@ -103,7 +106,10 @@ class Recorder(Node):
     def _refresh_health(self) -> None:
         lost = sum(self.gaps.values())
         self.health.counters.update(
-            messages=sum(self.counts.values()), sequence_gaps=lost, bag=self.params["bag_path"]
+            messages=sum(self.counts.values()),
+            sequence_gaps=lost,
+            bag=self.params["bag_path"],
+            awaited_publishers_matched=self.awaited_matched,
         )
         if lost:
             self.health.set("gaps", WARN, f"{lost} messages missing between sequence numbers")
@@ -114,6 +120,8 @@ class Recorder(Node):
         ):
             self.get_logger().info(f"publishers matched on {len(self.awaited)} awaited topics")
             self.awaited = []
+            self.awaited_matched = True
+            self.diagnostics.publish()  # now, not at the next 1 Hz report: a run waits for it
 
     def _writer_for(self, topic_name: str, relative_name: str, connection):
         write, counts, gaps, last_sequence = (

@@ -168,7 +168,16 @@ REFERENCE_GENERATOR = ParameterSchema(
             "",
             "generator: the built-in references below; external: the latched command from "
             "command/joint_trajectory, command/joint_state and command/array (the newest on any "
-            "of them wins; modes torque_stiffness and impedance; docs/topics.md)",
+            "of them wins; modes torque_stiffness and impedance; docs/topics.md). A trajectory "
+            "is sampled at its arrival on its own time base (one under way starts where it is "
+            "now; one that ended up to 0.5 s ago applies its last point at once, one that ended "
+            "longer ago, or with a point over 600 s ahead, is rejected: a stamp of another "
+            "clock?); every rate a command implies, its segments' slopes from the setpoint at "
+            "arrival on too, is within 20 rad/s, 1e4 N m/(rad s), 1e4 N m/s, else it is rejected "
+            "(counted, the last good one stays); a JointState's velocities are checked, not "
+            "applied (a latched value stands still, rate 0). Commands that come while the node "
+            "is not active are ignored (counted: commands_ignored_inactive); each activation "
+            "starts with no command",
             choices=COMMAND_SOURCES,
             read_only=True,
         ),
@@ -178,8 +187,10 @@ REFERENCE_GENERATOR = ParameterSchema(
             "s",
             "external: dead-man; no new command for this long after the last one (and after its "
             "last trajectory point) stops publishing, so the allocator holds its last setpoint "
-            "setpoint_hold_s then ramps to safe, and diagnostics say ERROR until a command "
-            "comes (0: latch the last command forever)",
+            "setpoint_hold_s then ramps to safe, and diagnostics say ERROR until a new command is "
+            "accepted (raising this or setting it to 0 does not bring a tripped command back); "
+            "tested against the node's clock when publishing, in either input_sync (not against "
+            "the joint_states stamps); 0: latch the last command forever",
             0.0,
             3600.0,
         ),
