@@ -12,27 +12,15 @@ import time
 import numpy as np
 import pytest
 from conftest import DEMO_DURATION_S as DURATION_S
+from graph_runs import run_to_end
 
 from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.analysis.metrics import joint_metrics
 from pam_joint_control.analysis.run_metrics import run_metrics
-from pam_joint_control.graph.bringup import Bringup, GraphSpec
+from pam_joint_control.graph.bringup import GraphSpec
 from pam_joint_control.schema.config_file import default_config
 from pam_joint_control.schema.scenarios import SCENARIOS
 from pam_joint_sim.batch import run_from_config
-
-
-def _run(spec: GraphSpec, timeout_s: float = 120.0) -> dict:
-    bringup = Bringup(spec)
-    try:
-        bringup.start()
-        deadline = time.monotonic() + timeout_s
-        reason = bringup.wait(lambda: time.monotonic() > deadline)
-    finally:
-        codes = bringup.stop()
-    assert reason == "finished", reason
-    assert all(code == 0 for code in codes.values()), codes
-    return codes
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +126,7 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     import json
 
     summary_path = tmp_path / "summary.json"
-    _run(
+    run_to_end(
         GraphSpec(
             clock_mode="realtime",
             duration_s=2.0,
@@ -186,7 +174,7 @@ def test_composed_graph_with_a_recorder_still_records_every_step(tmp_path):
     The recorder matches every topic, so they go through the middleware instead and the bag still
     has every step.
     """
-    _run(
+    run_to_end(
         GraphSpec(
             duration_s=1.0, composed=True, record=tmp_path / "bag", log_dir=tmp_path / "logs"
         )
@@ -218,7 +206,7 @@ def test_composed_graph_equals_the_batch_loop_bit_for_bit(tmp_path, layout, plan
 
     summary = tmp_path / "summary.json"
     plant = {"plant_model": plant_model}
-    _run(
+    run_to_end(
         GraphSpec(
             duration_s=2.0,
             log_dir=tmp_path / "logs",
@@ -264,7 +252,7 @@ def test_lockstep_graph_equals_the_batch_loop_in_mode_impedance(tmp_path):
     and every target and duty, bit for bit.
     """
     plant = {"plant_model": "ideal"}
-    _run(
+    run_to_end(
         GraphSpec(
             duration_s=1.0,
             scenario="impedance_tracking",

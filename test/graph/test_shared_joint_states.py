@@ -9,13 +9,13 @@ at theta = S_d theta_d / (S_d + 20): 0 and 0.1 rad. An allocator that took the o
 would make T_d off its own reference by S_d |theta_1 - theta_2| = 1 N m.
 """
 
-import time
 
 import numpy as np
 import pytest
+from graph_runs import run_to_end
 
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
-from pam_joint_control.graph.bringup import Bringup, GraphSpec
+from pam_joint_control.graph.bringup import GraphSpec
 
 STIFFNESS_NM_PER_RAD, FEEDFORWARD_NM = 10.0, 6.8  # the impedance_stiffness scenario's S_d, T_ff
 EQUILIBRIA_RAD = {"/joint_1": 0.0, "/joint_2": 0.3}
@@ -45,18 +45,6 @@ def torque_error_nm(bag_path, equilibrium_rad: float, settle_s: float = SETTLE_S
     return np.abs(error), angle
 
 
-def _run(spec: GraphSpec, timeout_s: float = 120.0) -> None:
-    bringup = Bringup(spec)
-    try:
-        bringup.start()
-        deadline = time.monotonic() + timeout_s
-        reason = bringup.wait(lambda: time.monotonic() > deadline)
-    finally:
-        codes = bringup.stop()
-    assert reason == "finished", reason
-    assert all(code == 0 for code in codes.values()), codes
-
-
 def test_two_joints_on_one_joint_states_each_track_their_own_reference(tmp_path):
     spec = GraphSpec(
         clock_mode="realtime",
@@ -71,7 +59,7 @@ def test_two_joints_on_one_joint_states_each_track_their_own_reference(tmp_path)
         log_dir=tmp_path / "logs",
         overrides={"/joint_2/reference_generator": {"angle_offset": EQUILIBRIA_RAD["/joint_2"]}},
     )
-    _run(spec)
+    run_to_end(spec)
     rest_angles = []
     for namespace, equilibrium in EQUILIBRIA_RAD.items():
         bag = tmp_path / "bag" / namespace.strip("/")

@@ -134,8 +134,10 @@ def test_package_xml_declares_every_runtime_import_and_nothing_else():
 
 
 def test_package_xml_declares_what_the_tests_import():
-    tests = _imports_under((ROOT / "test").rglob("*.py"))
-    tests.pop("conftest", None)  # the tests' own conftest.py
+    sources = list((ROOT / "test").rglob("*.py"))
+    tests = _imports_under(sources)
+    for own in {path.stem for path in sources}:  # conftest.py and the tests' helper modules
+        tests.pop(own, None)
     runtime = _rosdep_keys(_imports_under(_runtime_sources()))
     bench = _rosdep_keys(
         _imports_under(path for folder in NOT_RUNTIME for path in (ROOT / folder).rglob("*.py"))
