@@ -6,6 +6,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter
 
 from pam_joint_control.ros.hot_loop import HotLoop
@@ -16,6 +17,22 @@ from pam_joint_msgs_py.topics import CLOCK, VALVE_DUTY_LAYOUT, muscle_topics
 
 class _Stop:
     requested = False
+
+
+def _wait_until_queued(node, subscription, timeout_s: float = 30.0) -> None:
+    """Block until the middleware put a message in ``subscription``'s queue; it stays untaken.
+
+    A wait set of that subscription alone says when it is ready, without taking anything.
+    """
+    wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        wait_set.clear_entities()
+        wait_set.add_subscription(subscription.handle)
+        wait_set.wait(100_000_000)  # ns
+        if wait_set.is_ready("subscription", 0):
+            return
+    raise AssertionError(f"nothing delivered to {subscription.topic_name} in {timeout_s} s")
 
 
 @pytest.fixture
@@ -48,7 +65,7 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executo
     while subscription.get_publisher_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.01)
     publisher.publish(VALVE_DUTY_LAYOUT.serialize(1, (0.5, 0.0)))
-    time.sleep(0.3)  # delivered into the subscription's queue, not taken
+    _wait_until_queued(node, subscription)
     loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
     assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
     assert seen_by_watchdog[0] == 1
@@ -58,7 +75,7 @@ def test_periodic_callbacks_run_after_what_was_waiting_is_taken(node_and_executo
     loop.periodic.clear()
     loop.run(executor, _Stop(), timeout_s=0.05)
     publisher.publish(VALVE_DUTY_LAYOUT.serialize(2, (0.5, 0.0)))
-    time.sleep(0.3)
+    _wait_until_queued(node, subscription)
     loop.every(1e-6, lambda: seen_by_watchdog.append(len(received)))
     assert loop.run(executor, _Stop(), until=lambda: bool(seen_by_watchdog), timeout_s=5.0)
     assert seen_by_watchdog[0] == 2
