@@ -1223,8 +1223,12 @@ class JointPlant:
     def set_duties(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold a muscle's duty command (muscle_index 0 or 1) until the next one."""
         check = check_valve_duties(inlet, exhaust)
-        self._duties[muscle_index] = (check.inlet, check.exhaust)
+        self.hold_checked_duties(muscle_index, check)
         return check
+
+    def hold_checked_duties(self, muscle_index: int, check: DutyCheck) -> None:
+        """Hold what check_valve_duties made of a command (both closed if it refused it)."""
+        self._duties[muscle_index] = (check.inlet, check.exhaust)
 
     def set_valves_now(self, muscle_index: int, inlet: float, exhaust: float) -> DutyCheck:
         """Hold duties of 0 or 1 (a safe state) and apply them now, not at the next PWM period.

@@ -144,10 +144,11 @@ class Allocator(ManagedNode):
         # The largest |value| of each (value, rate) pair of the setpoint that is not garbage.
         self.plausible_values = (_PLAUSIBLE_SETPOINT, _PLAUSIBLE_SETPOINT)
         self.implausible = "implausible setpoint (|value| > 1e4 or |rate| > 1e6)"
+        self.impedance = self.params["mode"] == "impedance"  # read-only: fixed for the run
         if self.params["mode"] == "torque_stiffness":
             self.setpoint_topic = JOINT_SETPOINT
             self.hot.subscribe(JOINT_SETPOINT, self._on_joint_setpoint, raw=True)
-        elif self.params["mode"] == "impedance":
+        elif self.impedance:
             self.setpoint_topic = IMPEDANCE_SETPOINT
             self.plausible_values = (
                 _PLAUSIBLE_ANGLE_RAD,
@@ -294,10 +295,13 @@ class Allocator(ManagedNode):
         # An impedance setpoint is held as it came and becomes the joint setpoint at this step's
         # angle only here: the supervisor's blends (ramp to the safe joint setpoint, recovery)
         # resolve it at this angle too.
-        resolve = _at_angle(joint_angle_rad)
-        setpoint = resolve(
-            self.supervisor.effective(stamp_ns * 1e-9, setpoint, setpoint_stamp_ns * 1e-9, resolve)
+        # (Other modes have nothing to resolve: no function is made for them on this 1 kHz path.)
+        resolve = _at_angle(joint_angle_rad) if self.impedance else None
+        setpoint = self.supervisor.effective(
+            stamp_ns * 1e-9, setpoint, setpoint_stamp_ns * 1e-9, resolve
         )
+        if resolve is not None:
+            setpoint = resolve(setpoint)
         targets = targets_for_setpoint(setpoint, joint_angle_rad, self.supply_pa, self.geometry)
         projected = targets[2]
         self.projected_steps += projected

@@ -133,15 +133,16 @@ class PlantSimulator(ManagedNode):
         if self.rejections.from_the_future(topic.name, stamp_ns, now_ns):
             self.rejected_duty_commands += 1
             return
-        # Validated first, in every state: garbage is rejected (and counted so) whether or not
-        # this node is active, and never closes a lockstep step.
+        # Validated first, in every state (once: the plant holds this verdict): garbage is
+        # rejected (and counted so) whether or not this node is active, and never closes a
+        # lockstep step.
         check = check_valve_duties(inlet, exhaust)
         if check.rejected_reason:
             if self.active:
                 # Both valves are closed now; a refused command is no command: it feeds no
                 # watchdog and closes no lockstep step, so a controller that sends only garbage
                 # goes safe. (Inactive, the valves are safe already and stay so.)
-                self.plant.set_duties(index, inlet, exhaust)
+                self.plant.hold_checked_duties(index, check)
             self.rejections.reject(topic.name, check.rejected_reason)
             self.rejected_duty_commands += 1
             self.both_open_commands += check.rejected_reason == DUTY_REASONS[BOTH_VALVES_OPEN]
@@ -162,7 +163,7 @@ class PlantSimulator(ManagedNode):
                 and self.active
                 and self.commanding[index]
             ):
-                self.plant.set_duties(index, inlet, exhaust)
+                self.plant.hold_checked_duties(index, check)
             return
         self.awaited[index] = True  # its controller is there: lockstep waits for it again
         if not self.active:
@@ -171,7 +172,7 @@ class PlantSimulator(ManagedNode):
             self.ignored_duty_commands += 1
             self.latest_duty_stamp_ns[index] = stamp_ns
             return
-        self.plant.set_duties(index, inlet, exhaust)
+        self.plant.hold_checked_duties(index, check)
         if not self.lockstep:
             self.timing.duty_arrived(stamp_ns, index, time.monotonic())
         self.latest_duty_stamp_ns[index] = stamp_ns
