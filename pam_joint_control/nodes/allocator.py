@@ -2,9 +2,15 @@
 
 One step per joint_states sample of its own joint (the encoder sets the pace, as on hardware),
 using the setpoint synchronised as the parameter input_sync says: exact (lockstep; the bringup
-sets it) the one of the same stamp, waiting up to setpoint_wait_s of wall time for it; latest (the
+sets it) the one of the same stamp, waited for as long as the simulator waits for the step (no
+wall-clock timeout here: how loaded the machine is must not change a lockstep run); latest (the
 default: real time, or a sim-time stack whose /clock and setpoints other nodes own) the newest,
 moved to the measurement's time with its own rates. use_sim_time only picks the clock.
+
+Exact: a sample newer than the step that waits for its setpoint means the simulator went on
+without that step (it declared the muscles silent after its lockstep_timeout_s). That step, and
+every one after it until setpoints come again, runs on the held setpoint (counted:
+steps_on_held_setpoint).
 
 Its joint is joint_name ('' : the namespace's last part, 'joint' at the root). On a /joint_states
 that several joints share, a message without it is ignored and counted (ignored_joint_states),
@@ -130,9 +136,8 @@ class Allocator(ManagedNode):
         self.inputs = StampedInputs(
             ("measurement", "setpoint"), trigger="measurement", exact=self.exact
         )
-        self.setpoint_live = True  # lockstep: wait for each step's setpoint while it keeps coming
-        self.pending_since = None
-        self.setpoint_waits_expired = 0
+        self.setpoint_live = True  # exact: wait for each step's setpoint while they keep coming
+        self.steps_on_held_setpoint = 0
         self.target_publishers = [
             create_publisher(self, muscle_topics(i)["target"]) for i in (1, 2)
         ]
@@ -168,7 +173,6 @@ class Allocator(ManagedNode):
         self.diagnostics = DiagnosticsReporter(
             self, self.hot, self.health, self._refresh_health, hardware_id=self.joint_name
         )
-        self.hot.every(0.005, self._watch_setpoint)
 
     def _safe_setpoint(self):
         values = self.params.values
@@ -204,6 +208,8 @@ class Allocator(ManagedNode):
             )
             return
         self.measurement_watchdog.feed(time.monotonic())
+        if self.exact:
+            self._go_on_past_a_missed_setpoint(stamp_ns)
         self._offer("measurement", stamp_ns, position)
         if self.exact and not self.setpoint_live and self.inputs.pending() is not None:
             self._step_without_fresh_setpoint()
@@ -252,27 +258,23 @@ class Allocator(ManagedNode):
         elif result.verdict == OUT_OF_ORDER:
             self.rejections.reject(name, "stamp older than the last one")
 
-    def _watch_setpoint(self) -> None:
-        """Exact pairing (lockstep): run a step on the held setpoint when its own is late.
+    def _go_on_past_a_missed_setpoint(self, stamp_ns: int) -> None:
+        """Exact pairing: run the waiting steps on the held setpoint if the simulator went on.
 
-        A step whose setpoint does not come within setpoint_wait_s runs on the held one.
+        A sample stamped after the step that still waits for its setpoint comes only once the
+        simulator gave up on that step's duties (its lockstep timeout, a declared fault): the
+        setpoint is lost, not late. Before the first setpoint the simulator re-sends step 0 (same
+        stamp) until the graph is connected, so nothing is given up on then.
         """
-        if not self.exact or self.inputs.latest["setpoint"] is None:
-            # before the first setpoint the simulator re-sends step 0 until the graph is connected
-            return
         pending = self.inputs.pending()
-        now = time.monotonic()
-        if pending is None:
-            self.pending_since = None
+        if pending is None or pending[0] >= stamp_ns or self.inputs.latest["setpoint"] is None:
             return
-        if self.pending_since is None or self.pending_since[0] != pending[0]:
-            self.pending_since = (pending[0], now)
-        elif now - self.pending_since[1] > self.params["setpoint_wait_s"]:
-            if self.setpoint_live:
-                self.get_logger().warning("no setpoint for this step: going on with the held one")
-                self.setpoint_live = False
-                self.setpoint_waits_expired += 1
-            self._step_without_fresh_setpoint()
+        if self.setpoint_live:
+            self.get_logger().warning(
+                "the simulator went on without this step's setpoint: going on with the held one"
+            )
+            self.setpoint_live = False
+        self._step_without_fresh_setpoint()
 
     def _step_without_fresh_setpoint(self) -> None:
         """Every waiting step, oldest first, on the held setpoint (the supervisor ages it)."""
@@ -282,6 +284,7 @@ class Allocator(ManagedNode):
         )
         for stamp_ns, angle in self.inputs.all_pending():
             self.inputs.mark_done(stamp_ns)
+            self.steps_on_held_setpoint += 1
             self._step(stamp_ns, angle, setpoint_stamp_ns, setpoint)
 
     def _step(
@@ -329,7 +332,7 @@ class Allocator(ManagedNode):
             steps=self.steps,
             projected_steps=self.projected_steps,
             setpoint_state=self.supervisor.state,
-            setpoint_waits_expired=self.setpoint_waits_expired,
+            steps_on_held_setpoint=self.steps_on_held_setpoint,
         )
         self.rejections.report(h)
         self.joint_states.report(h)
@@ -362,7 +365,7 @@ class Allocator(ManagedNode):
             f"allocator ({self.joint_name}): {self.steps} steps, {self.projected_steps} "
             f"projected, {self.rejections.total} messages rejected, "
             f"{self.joint_states.ignored} joint_states of other joints ignored, "
-            f"{self.setpoint_waits_expired} setpoint waits expired"
+            f"{self.steps_on_held_setpoint} steps on a held setpoint"
         )
 
 

@@ -219,13 +219,30 @@ class MuscleForceController(ManagedNode):
         self.loop = force_loop_from(self.params.values)
 
     def _watch_sensors(self) -> None:
+        """Wall clock: no pressure reading for sensor_timeout_s puts the valves in the safe state.
+
+        Exact pairing (lockstep): the trip is reported, and nothing is commanded. There, no sample
+        comes while any node of the graph is slow (the simulator waits for every step's duties),
+        so a safe duty at the held step would change the run by how loaded the machine is. The
+        simulator is the one that declares a muscle silent (lockstep_timeout_s) and makes its
+        valves safe, as a valve driver would.
+        """
         if self.sensor_watchdog.check(time.monotonic()):
-            state = self.params["safe_valve_state"]
-            self._publish_safe()
-            self.get_logger().error(
-                f"no sensor data for {self.sensor_watchdog.timeout_s} s: valves to {state}"
-            )
-            self.health.set("sensor_watchdog", ERROR, f"sensor watchdog tripped: valves {state}")
+            if self.inputs.exact:
+                self.get_logger().warning(
+                    f"no sensor data for {self.sensor_watchdog.timeout_s} s: waiting for the "
+                    "simulator (lockstep)"
+                )
+                self.health.set("sensor_watchdog", ERROR, "sensor watchdog tripped: waiting")
+            else:
+                state = self.params["safe_valve_state"]
+                self._publish_safe()
+                self.get_logger().error(
+                    f"no sensor data for {self.sensor_watchdog.timeout_s} s: valves to {state}"
+                )
+                self.health.set(
+                    "sensor_watchdog", ERROR, f"sensor watchdog tripped: valves {state}"
+                )
             self.diagnostics.publish_if_changed()
 
     def _refresh_health(self) -> None:

@@ -301,17 +301,6 @@ ALLOCATOR = ParameterSchema(
             1e3,
         ),
         P(
-            "setpoint_wait_s",
-            0.1,
-            "s",
-            "input_sync exact (lockstep; unused with latest): wall time to wait for a step's "
-            "setpoint before going on with the held one; keep it below the controllers' "
-            "sensor_timeout_s and the simulator's lockstep_timeout_s, "
-            "or a lost setpoint trips their watchdogs",
-            1e-3,
-            10.0,
-        ),
-        P(
             "measurement_timeout_s",
             0.5,
             "s",
@@ -479,7 +468,8 @@ SMC = ParameterSchema(
             "sensor_timeout_s",
             0.25,
             "s",
-            "no pressure reading for this long (wall): valves to the safe state",
+            "no pressure reading for this long (wall): valves to the safe state (input_sync "
+            "exact: only reported; the simulator declares a silent muscle in lockstep)",
             1e-3,
             60.0,
         ),

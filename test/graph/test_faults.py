@@ -16,76 +16,21 @@ import time
 
 import numpy as np
 import pytest
+from graph_runs import Graph, stop_graphs_left_running
 
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.analysis.run_metrics import run_signals
 from pam_joint_control.core.health import ERROR
-from pam_joint_control.graph.bringup import CONTROLLER_NODES, Bringup, GraphSpec, NodeProcess
+from pam_joint_control.graph.bringup import Bringup, GraphSpec, NodeProcess
 from pam_joint_control.ros.node_runtime import TEARDOWN_LOCK_WAIT_S, teardown_lock_path
 
 SUPPLY_PA = 400e3
 
 
-_GRAPHS_STARTED: list = []
-
-
 @pytest.fixture(autouse=True)
 def _stop_graphs_left_running():
-    """Stop every graph a test left running.
-
-    A test that fails before Graph.finish would leave its graph running, in this session's domain,
-    beside the next test's graph (its stamps would reach every graph after it).
-    """
     yield
-    while _GRAPHS_STARTED:
-        _GRAPHS_STARTED.pop().bringup.stop()
-
-
-class Graph:
-    def __init__(self, tmp_path, duration_s: float, record: bool = True):
-        self.bag = tmp_path / "bag"
-        self.bringup = Bringup(
-            GraphSpec(
-                duration_s=duration_s,
-                record=self.bag if record else None,
-                log_dir=tmp_path / "logs",
-            )
-        )
-        _GRAPHS_STARTED.append(self)
-        self.bringup.start()
-        # "stepping started" only says the graph matched: step 0 may be re-sent for seconds while
-        # discovery completes, and a fault injected then would never meet a running loop
-        self.wait_for_log("plant_simulator", "first lockstep step closed", 60.0)
-
-    def node(self, name: str):
-        return [p for p in self.bringup.processes if p.name == name][-1]
-
-    def wait_for_log(self, name: str, text: str, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if text in self.node(name).log_path.read_text(errors="replace"):
-                return
-            time.sleep(0.05)
-        raise AssertionError(f"{name} never logged {text!r}: {self.bringup.tail(self.node(name))}")
-
-    def pause(self, name: str, seconds: float) -> None:
-        """Stop a node's process (SIGSTOP) for ``seconds``, then let it go on (SIGCONT)."""
-        process = self.node(name).process
-        process.send_signal(signal.SIGSTOP)
-        time.sleep(seconds)
-        process.send_signal(signal.SIGCONT)
-
-    def restart(self, name: str) -> None:
-        module = dict(CONTROLLER_NODES)[name]
-        self.bringup._launch(self.bringup.node_process(name, module, "/"))
-
-    def finish(self, timeout_s: float = 120.0) -> dict:
-        simulator = self.node("plant_simulator")
-        try:
-            assert simulator.process.wait(timeout=timeout_s) == 0, self.bringup.tail(simulator)
-        finally:
-            codes = self.bringup.stop()
-        return codes
+    stop_graphs_left_running()
 
 
 def _assert_invariants(bag, injected: bool = False) -> None:
@@ -120,10 +65,13 @@ def _assert_invariants(bag, injected: bool = False) -> None:
 def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     tmp_path, own_domain
 ):
-    graph = Graph(tmp_path, duration_s=14.0)
-    time.sleep(3.0)
+    # A lockstep timeout of 2 s (4 s with the re-send): a loaded machine may keep smc_1 off the
+    # CPU for a second while smc_2 starts again, and that alone would declare muscle 1 silent.
+    timeout = {"lockstep_timeout_s": 2.0}
+    graph = Graph(tmp_path, duration_s=14.0, overrides={"plant_simulator": timeout})
+    time.sleep(3.0)  # let the loop run (Graph waited for its first step)
     graph.node("smc_2").process.kill()
-    time.sleep(2.0)
+    graph.wait_for_log("plant_simulator", "muscle 2: no duties", 60.0)
     graph.restart("smc_2")
     codes = graph.finish()
     assert codes["/smc_2"] == 0 and codes["/smc_1"] == 0, codes
@@ -189,11 +137,16 @@ def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path, own_d
     assert settled.any()
     assert np.abs(run.signals["true_torque_nm"][settled]).max() < 0.3
     assert np.abs(run.signals["true_stiffness_nm_per_rad"][settled] - 2.0).max() < 0.3
-    assert bag.series("plant/status").column("lockstep_timeouts")[-1] == 0
+    # In lockstep no node gives up on the wall clock but the simulator: it declared the step after
+    # the last setpoint silent, once (its lockstep timeout); that next sample told the allocator to
+    # go on with the held setpoint, and every step after it had targets and duties again.
+    assert bag.series("plant/status").column("lockstep_timeouts")[-1] == 1
+    records = read_diagnostics(graph.bag)
     assert any(
-        r.node == "/allocator" and r.level == ERROR and "ramping" in r.message
-        for r in read_diagnostics(graph.bag)
+        r.node == "/allocator" and r.level == ERROR and "ramping" in r.message for r in records
     )
+    held = [int(r.values["steps_on_held_setpoint"]) for r in records if r.node == "/allocator"]
+    assert max(held) >= 1000  # steps after the kill (1 Hz reports)
 
 
 def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_path):

@@ -3,8 +3,9 @@
 The allocator and smc_1 run as their own processes with use_sim_time true; this test process is
 the simulator and the outside setpoint node: /clock at 1 kHz, joint_states and muscle_1/sensors at
 500 Hz, joint_setpoint at 100 Hz stamped 0.37 ms off the samples' grid, so no setpoint ever has a
-sample's stamp. With input_sync latest every sample makes targets at once and no setpoint wait
-expires; with exact (what use_sim_time used to imply) the same stack does not keep up.
+sample's stamp. With input_sync latest every sample makes targets at once, each on a fresh
+setpoint; with exact (what use_sim_time used to imply) the same stack does not keep up: a step
+waits for a setpoint of its stamp, and runs on the held one only once the next sample came.
 """
 
 import signal
@@ -210,11 +211,11 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
             10.0,
         )
         counters = [c for c in counters_of("allocator") if int(c["steps"]) == len(targets)][-1]
-        expired = int(counters["setpoint_waits_expired"])
+        held = int(counters["steps_on_held_setpoint"])
         run_targets = [stamp for stamp in targets if stamp >= samples[0]]
         missing = sorted(set(samples) - set(run_targets))
         if pairing == "latest":
-            assert expired == 0
+            assert held == 0
             assert missing == [] and sorted(run_targets) == samples  # each once, in order
             assert counters["rejected_messages"] == "0"
             # smc_1 (latest too) steps on each target, on its stamp, at once: a target it took
@@ -234,7 +235,7 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
             assert len(run_duties) >= 0.9 * len(samples)
         else:
             # Pairing by stamp waits for setpoints stamped like the samples, which never come.
-            assert expired > 0 or missing
+            assert held > 0 or missing
     finally:
         for process in processes:
             if process.poll() is None:
