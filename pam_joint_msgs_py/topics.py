@@ -209,6 +209,9 @@ PLANT_STATUS_LAYOUT = _layout(
     ("muscle_1_safe", "0/1"),
     ("muscle_2_safe", "0/1"),
     ("command_watchdog_trips", "count"),
+    # real time: periods whose duties came more than a period after their sample, or never, or
+    # that had no sample (scored 0.1 s after the sample); 0 in lockstep
+    ("late_periods", "count"),
 )
 
 

@@ -316,6 +316,7 @@ class PlantSimulator(ManagedNode):
                     float(not self.commanding[0]),
                     float(not self.commanding[1]),
                     float(self.command_watchdog_trips),
+                    float(self.timing.late_periods),
                 ),
             )
         )

@@ -1,86 +1,101 @@
-"""Two joints on one shared /joint_states: each tracks its own reference, ignoring the other's.
+"""Two joints on one shared /joint_states: each allocator uses its own joint's angle only.
 
 The robot-stack layout of the issue: both joints' joint_states remapped onto /joint_states
 (bringup --joints 2 --shared-joint-states, real time), each node reading its own joint by name
 (joint_1, joint_2 from the namespaces). Both run mode impedance, T_d = S_d (theta_d - theta) + T_ff
 with S_d = 10 N m/rad and T_ff = 6.8 N m (scenario impedance_stiffness), about theta_d = 0 for
-joint_1 and 0.3 rad for joint_2. With the load spring, 20 N m/rad about -0.34 rad, the joints rest
-at theta = S_d theta_d / (S_d + 20): 0 and 0.1 rad. An allocator that took the other joint's angle
-would make T_d off its own reference by S_d |theta_1 - theta_2| = 1 N m.
+joint_1 and 0.3 rad for joint_2, so the joints stand apart (at 0 and 0.1 rad while they keep time).
+
+What is judged does not depend on how well a loaded machine keeps real time: each target the
+allocator sent, r (F1d - F2d), is the spring's torque at the angle of its own joint's sample of the
+same stamp (to rounding), and not at the other joint's angle. How well real time tracks is judged
+on one joint, where the same run measures what the machine gave (test_realtime_tracking.py).
 """
 
 
 import numpy as np
-import pytest
 from graph_runs import run_to_end
 
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.graph.bringup import GraphSpec
+from pam_joint_control.schema.config_file import default_config, parameters_for
+from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
 
 STIFFNESS_NM_PER_RAD, FEEDFORWARD_NM = 10.0, 6.8  # the impedance_stiffness scenario's S_d, T_ff
 EQUILIBRIA_RAD = {"/joint_1": 0.0, "/joint_2": 0.3}
 DURATION_S = 3.0
-SETTLE_S = 1.0  # the step from the vented start to the spring's rest, left out
-# One joint alone on this machine (2 cores, shared), real time, ideal plant, same reference,
-# recorded: RMS 0.01-0.02 N m, largest 0.04-0.08 N m of |T - T_d(theta)| after 1 s. Two joints on
-# the same cores, beside the other graphs a shared machine runs, are sometimes starved for over
-# 50 ms: the driver's watchdog vents the muscles (as it should) and the joint drops for a while.
-# So the bound is on the median, which such stalls move only if they take half the run: 0.2 N m,
-# 2.5 times one joint's largest error, and a fifth of the 1 N m a joint reading the other's angle
-# would be off all the time.
-MEDIAN_BOUND_NM = 0.2
+# r (F1d - F2d) against S_d (theta_d - theta) + T_ff: the same sums in another order, so rounding
+# only (measured: below 1e-14 N m).
+ROUNDING_NM = 1e-9
+# A stamp tells the joints apart where their springs' torques differ by this much.
+APART_NM = 0.1
 
 
-def torque_error_nm(bag_path, equilibrium_rad: float, settle_s: float = SETTLE_S):
-    """Return |T - T_d| [N m] and the angle theta [rad] of a bag's true state after ``settle_s``.
+def spring_torque_nm(equilibrium_rad: float, angle_rad):
+    """T_d = S_d (theta_d - theta) + T_ff [N m] at the angle theta [rad]."""
+    return STIFFNESS_NM_PER_RAD * (equilibrium_rad - angle_rad) + FEEDFORWARD_NM
 
-    T_d = S_d (theta_d - theta) + T_ff at the true angle theta; T the muscles' true torque.
+
+def commanded_torque_nm(bag_path):
+    """Return (stamps [ns], r (F1d - F2d) [N m]) of every step's targets in a bag.
+
+    The allocator stamps both muscles' targets with the sample they were computed from.
     """
-    truth = read_bag(bag_path, ["plant/true_state"]).series("plant/true_state")
-    stamps, first = np.unique(truth.stamp_ns, return_index=True)
-    keep = first[(stamps - stamps[0]) * 1e-9 >= settle_s]
-    angle = truth.column("angle_rad")[keep]
-    torque = truth.column("torque_nm")[keep]
-    error = torque - (STIFFNESS_NM_PER_RAD * (equilibrium_rad - angle) + FEEDFORWARD_NM)
-    return np.abs(error), angle
+    bag = read_bag(bag_path, ["muscle_1/target", "muscle_2/target"])
+    first, second = bag.series("muscle_1/target"), bag.series("muscle_2/target")
+    assert np.array_equal(first.stamp_ns, second.stamp_ns)
+    assert first.column("projected").sum() == 0  # T_d is inside the feasible set throughout
+    geometry = geometry_from(parameters_for("allocator", ALLOCATOR, default_config()))
+    radius_m = geometry.pulley_radius_m
+    return first.stamp_ns, radius_m * (first.column("force_n") - second.column("force_n"))
 
 
-def test_two_joints_on_one_joint_states_each_track_their_own_reference(tmp_path):
+def test_each_joint_on_one_shared_joint_states_uses_its_own_angle(tmp_path):
     spec = GraphSpec(
         clock_mode="realtime",
         scenario="impedance_stiffness",
         joints=2,
         shared_joint_states=True,
-        # A robot's layout (a controller process beside each joint's driver): half the processes
-        # of one per node, which two joints' worth on two shared cores could not keep at 1 kHz.
-        controllers_composed=True,
+        controllers_composed=True,  # a robot's layout: a controller process beside each driver
         duration_s=DURATION_S,
         record=tmp_path / "bag",
         log_dir=tmp_path / "logs",
         overrides={"/joint_2/reference_generator": {"angle_offset": EQUILIBRIA_RAD["/joint_2"]}},
     )
     run_to_end(spec)
-    rest_angles = []
+    encoders = {
+        namespace: read_bag(tmp_path / "bag" / namespace.strip("/"), ["joint_states"]).series(
+            "joint_states"
+        )
+        for namespace in EQUILIBRIA_RAD
+    }
     for namespace, equilibrium in EQUILIBRIA_RAD.items():
         bag = tmp_path / "bag" / namespace.strip("/")
-        error, angle = torque_error_nm(bag, equilibrium)
-        rest_angles.append(float(np.median(angle)))
-        assert error.size >= 1000, namespace  # samples after the settling second
-        assert np.median(error) <= MEDIAN_BOUND_NM, (namespace, np.percentile(error, [50, 90]))
+        (other,) = [n for n in EQUILIBRIA_RAD if n != namespace]
+        stamps, torque = commanded_torque_nm(bag)
+        # The bag holds both joints' JointStates (one shared topic); read as this joint's, it has
+        # this joint's samples only: each target's stamp is one of them.
+        own = encoders[namespace]
+        assert np.unique(own.stamp_ns).size == own.stamp_ns.size >= 1000, namespace
+        common, at_target, at_sample = np.intersect1d(stamps, own.stamp_ns, return_indices=True)
+        assert common.size == stamps.size >= 500, (namespace, common.size, stamps.size)
+        own_angle = own.column("position")[at_sample]
+        other_angle = np.interp(
+            common, encoders[other].stamp_ns, encoders[other].column("position")
+        )
+        torque = torque[at_target]
+        own_error = np.abs(torque - spring_torque_nm(equilibrium, own_angle))
+        other_error = np.abs(torque - spring_torque_nm(equilibrium, other_angle))
+        # Every target but those of a blend (a setpoint held past setpoint_hold_s, then blended
+        # back, which a long stall of the controllers' process causes) is the spring at its own
+        # joint's angle.
+        assert (own_error <= ROUNDING_NM).mean() >= 0.95, (namespace, np.percentile(own_error, 95))
+        apart = STIFFNESS_NM_PER_RAD * np.abs(own_angle - other_angle) >= APART_NM
+        assert apart.sum() >= 100, (namespace, apart.sum())  # the check below can tell them apart
+        assert (other_error[apart] > ROUNDING_NM).all(), namespace
         # Its allocator stepped on its own samples and ignored the other joint's, about one each
-        # per millisecond (1 Hz diagnostics: the last report is up to a second before the end).
+        # per sample (1 Hz diagnostics: the last report is up to a second before the end).
         (last,) = [r for r in read_diagnostics(bag) if r.node == f"{namespace}/allocator"][-1:]
         steps, ignored = int(last.values["steps"]), int(last.values["ignored_joint_states"])
-        assert steps >= 1000 and ignored >= 0.5 * steps, (namespace, steps, ignored)
+        assert steps >= 500 and ignored >= 0.5 * steps, (namespace, steps, ignored)
         assert last.values["rejected_messages"] == "0"
-        # The bag holds both joints' JointStates (one shared topic): read as this joint's, the
-        # encoder angle is this joint's own, at rest where its true angle is.
-        measured = read_bag(bag, ["joint_states"]).series("joint_states")
-        assert measured.stamp_ns.size >= 1000, namespace
-        assert np.median(measured.column("position")[-500:]) == pytest.approx(
-            np.median(angle), abs=0.005
-        )
-    # Each rests where its own spring puts it, theta_d / 3 (0 and 0.1 rad): T_d at the other
-    # joint's angle would be off by S_d |theta_1 - theta_2|, five times the bound.
-    assert rest_angles == pytest.approx([0.0, 0.1], abs=0.01)
-    assert STIFFNESS_NM_PER_RAD * abs(rest_angles[1] - rest_angles[0]) >= 4 * MEDIAN_BOUND_NM
