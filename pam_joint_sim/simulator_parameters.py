@@ -368,7 +368,8 @@ PLANT_SIMULATOR = ParameterSchema(
             "command_timeout_s",
             0.05,
             "s",
-            "real time: a muscle without a duty command for this long goes safe",
+            "real time: a muscle without a duty command for this long goes safe; a duty "
+            "stamped longer ago than this (a backlog after a stall) is refused as stale",
             0.001,
             60.0,
             read_only=True,

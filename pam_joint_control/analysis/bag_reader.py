@@ -186,16 +186,24 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
                 receive[good], stamps, values[:, 2:], topic.layout.fields[2:]
             )
         else:
+            # A message rosbags cannot decode (a hostile publisher's; rosbags is stricter about
+            # trailing padding than rmw) is left out and counted in ``malformed`` as well.
+            decoded = []
+            for index, payload in enumerate(payloads):
+                try:
+                    decoded.append((index, typestore.deserialize_cdr(payload, connection.msgtype)))
+                except Exception:  # rosbags raises several types for a damaged message
+                    contents.malformed[connection.topic] = (
+                        contents.malformed.get(connection.topic, 0) + 1
+                    )
+            receive = receive[np.asarray([i for i, _ in decoded], dtype=np.int64)]
             contents.topics[connection.topic] = _decode(
-                connection.msgtype, receive, payloads, typestore, joint_name
+                connection.msgtype, receive, [m for _, m in decoded], joint_name
             )
     return contents
 
 
-def _decode(
-    msgtype: str, receive: np.ndarray, payloads: list, typestore, joint_name: str
-) -> TopicSeries:
-    messages = [typestore.deserialize_cdr(p, msgtype) for p in payloads]
+def _decode(msgtype: str, receive: np.ndarray, messages: list, joint_name: str) -> TopicSeries:
     if msgtype == "sensor_msgs/msg/JointState":
         # Only this joint's entries; another joint's messages are left out, never misread.
         kept, stamps, values = [], [], []

@@ -209,6 +209,9 @@ class Allocator(ManagedNode):
             return
         self.measurement_watchdog.feed(time.monotonic())
         if self.exact:
+            # A sample from the future is garbage, not the simulator moving on.
+            if self.rejections.from_the_future_of("measurement", stamp_ns, self.get_clock()):
+                return
             self._go_on_past_a_missed_setpoint(stamp_ns)
         self._offer("measurement", stamp_ns, position)
         if self.exact and not self.setpoint_live and self.inputs.pending() is not None:

@@ -51,6 +51,7 @@ class PlantSimulator(ManagedNode):
     def __init__(self, cli_args=None):
         super().__init__("plant_simulator", cli_args=cli_args)
         self.params = DeclaredParameters(self, PLANT_SIMULATOR)
+        self.command_timeout_ns = int(round(self.params["command_timeout_s"] * 1e9))
         self.plant = JointPlant(plant_parameters_from(self.params.values))
         # Load the compiled kernels (up to a second) now, on a spare plant, not at the first step.
         spare = JointPlant(self.plant.params)
@@ -146,6 +147,13 @@ class PlantSimulator(ManagedNode):
             self.rejections.reject(topic.name, check.rejected_reason)
             self.rejected_duty_commands += 1
             self.both_open_commands += check.rejected_reason == DUTY_REASONS[BOTH_VALVES_OPEN]
+            return
+        if not self.lockstep and now_ns - stamp_ns > self.command_timeout_ns:
+            # Answering a sample older than the watchdog's timeout: a backlog this driver finds
+            # after a stall of its own (or the controller's). Taken as fresh it would feed the
+            # watchdog and hold a second-old command on the valves.
+            self.rejections.reject(topic.name, "stale: stamped more than command_timeout_s ago")
+            self.rejected_duty_commands += 1
             return
         latest_ns = self.latest_duty_stamp_ns[index]
         if stamp_ns <= latest_ns:

@@ -72,6 +72,7 @@ class Recorder(Node):
         self.counts = {}
         self.gaps = {}  # resolved name -> messages missing between sequence numbers
         self.last_sequence = {}
+        self.mixed_sources = set()  # topics on which two publishers' sequences interleave
         self.recorded = {}  # relative name -> subscription
         for topic in topics:
             resolved = self.resolve_topic_name(topic.name)
@@ -131,19 +132,24 @@ class Recorder(Node):
             self.last_sequence,
         )
         recorded = self.recorded
+        mixed = self.mixed_sources
 
         def record(data: bytes, info: dict) -> None:
             write(connection, info.get("received_timestamp") or time.time_ns(), data)
             counts[topic_name] += 1
             # A publisher's sequence numbers count up by one: with a single publisher (asked only
             # when the count jumps, which is rare), a jump is a message lost.
+            # Sequence numbers are per publisher and a message does not say whose it is: one lower
+            # than the last is another publisher's (or a restarted one's), and until the topic
+            # has one publisher again, and one message of it came, jumps are not losses.
             sequence, last = info.get("publication_sequence_number"), last_sequence.get(topic_name)
             if sequence is not None:
-                if (
-                    last is not None
-                    and sequence > last + 1
-                    and recorded[relative_name].get_publisher_count() == 1
-                ):
+                if last is None or topic_name in mixed:
+                    if topic_name in mixed and recorded[relative_name].get_publisher_count() == 1:
+                        mixed.discard(topic_name)
+                elif sequence <= last:
+                    mixed.add(topic_name)
+                elif sequence > last + 1 and recorded[relative_name].get_publisher_count() == 1:
                     gaps[topic_name] += sequence - last - 1
                 last_sequence[topic_name] = sequence
 
@@ -168,7 +174,10 @@ class Recorder(Node):
             self.hot.take_all()
             self.writer.close()
             self.closed = True
-            summary = ", ".join(f"{name}: {count}" for name, count in self.counts.items())
+            summary = ", ".join(
+                f"{name}: {count}" + (f" ({self.gaps[name]} lost)" if self.gaps[name] else "")
+                for name, count in self.counts.items()
+            )
             print(
                 f"recorder: closed {self.params['bag_path']} "
                 f"({sum(self.counts.values())} messages, "
