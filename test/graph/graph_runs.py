@@ -1,8 +1,15 @@
-"""Graphs for the tests: run one to its end, or hold a lockstep one running to inject faults."""
+"""Graphs for the tests: run one to its end, or hold one running to inject faults, and judge it."""
 
+import os
 import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
+import numpy as np
+
+from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.graph.bringup import CONTROLLER_NODES, Bringup, GraphSpec
 
 
@@ -37,37 +44,58 @@ def stop_graphs_left_running() -> None:
 
 
 class Graph:
-    """A recorded lockstep graph, each node its own process, running once its first step closed."""
+    """A recorded graph (lockstep unless told), running: its first step closed, or stepping."""
 
-    def __init__(self, tmp_path, duration_s: float, record: bool = True, **spec):
+    def __init__(
+        self, tmp_path, duration_s: float, record: bool = True, killing: bool = False, **spec
+    ):
+        """``killing``: the test SIGKILLs a node; its graph runs Fast DDS on UDP alone.
+
+        A participant killed while it uses Fast DDS 2.14's shared-memory transport can leave the
+        others' shared-memory reception blocked (seen here: the recorder received nothing more
+        from any node; eProsima/Fast-DDS#5469), which tests the middleware, not this graph.
+        """
         self.bag = tmp_path / "bag"
-        self.bringup = Bringup(
-            GraphSpec(
-                duration_s=duration_s,
-                record=self.bag if record else None,
-                log_dir=tmp_path / "logs",
-                **spec,
-            )
+        self.spec = GraphSpec(
+            duration_s=duration_s,
+            record=self.bag if record else None,
+            log_dir=tmp_path / "logs",
+            **spec,
         )
+        env = dict(os.environ)
+        if killing:
+            env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+        self.bringup = Bringup(self.spec, env)
         _GRAPHS_STARTED.append(self)
         self.bringup.start()
-        # "stepping started" only says the graph matched: step 0 may be re-sent for seconds while
-        # discovery completes, and a fault injected then would never meet a running loop
-        self.wait_for_log("plant_simulator", "first lockstep step closed", 60.0)
+        if self.spec.clock_mode == "realtime":
+            for simulator in self.bringup.simulators():
+                self.wait_for_log("real-time stepping started", 60.0, simulator)
+        else:
+            # "stepping started" only says the graph matched: step 0 may be re-sent for seconds
+            # while discovery completes, and a fault injected then would never meet a running loop
+            self.wait_for_log("first lockstep step closed", 60.0, self.node("plant_simulator"))
 
-    def node(self, name: str):
-        return [p for p in self.bringup.processes if p.name == name][-1]
+    def node(self, name: str, namespace: str = "/"):
+        return [p for p in self.bringup.processes if p.name == name and p.namespace == namespace][
+            -1
+        ]
 
     def log(self, name: str) -> str:
         return self.node(name).log_path.read_text(errors="replace")
 
-    def wait_for_log(self, name: str, text: str, timeout_s: float) -> None:
+    def wait_for_log(self, text: str, timeout_s: float, process, count: int = 1) -> None:
+        """Wait until ``process`` (node name or NodeProcess) logged ``text`` ``count`` times."""
+        if isinstance(process, str):
+            process = self.node(process)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if text in self.log(name):
+            if process.log_path.read_text(errors="replace").count(text) >= count:
                 return
             time.sleep(0.05)
-        raise AssertionError(f"{name} never logged {text!r}: {self.bringup.tail(self.node(name))}")
+        raise AssertionError(
+            f"{process.label} never logged {text!r}: {self.bringup.tail(process)}"
+        )
 
     def pause(self, name: str, seconds: float) -> None:
         """Stop a node's process (SIGSTOP) for ``seconds``, then let it go on (SIGCONT)."""
@@ -77,8 +105,23 @@ class Graph:
         process.send_signal(signal.SIGCONT)
 
     def restart(self, name: str) -> None:
+        """Start a controller node again, in its own process (it activates itself)."""
         module = dict(CONTROLLER_NODES)[name]
         self.bringup._launch(self.bringup.node_process(name, module, "/"))
+
+    def stop(self) -> dict:
+        codes = self.bringup.stop()
+        _GRAPHS_STARTED.remove(self)
+        return codes
+
+    def assert_recorded_without_gaps(self) -> None:
+        """Every recorder closed its bag and counted no message lost between sequence numbers."""
+        recorders = [p for p in self.bringup.processes if p.name == "recorder"]
+        assert recorders
+        for recorder in recorders:
+            log = recorder.log_path.read_text(errors="replace")
+            (closed,) = [line for line in log.splitlines() if line.startswith("recorder: closed")]
+            assert " 0 sequence gaps" in closed, closed[:200]
 
     def finish(self, timeout_s: float = 120.0) -> dict:
         simulator = self.node("plant_simulator")
@@ -87,3 +130,71 @@ class Graph:
         finally:
             codes = self.bringup.stop()
         return codes
+
+
+def send_hostile_messages(*arguments: str, rate_hz: float = 1000.0) -> dict:
+    """Run hostile_messages.py at ``rate_hz``; return {topic: (sent, s, start ns, end ns)}.
+
+    Asserts it kept at least half that rate on every topic (the issue's floor is 500 Hz) and 0.8
+    of it over all: a stall of the machine may stretch one topic, the schedule then catches up.
+    """
+    script = Path(__file__).with_name("hostile_messages.py")
+    run = subprocess.run(
+        [sys.executable, str(script), "--rate-hz", str(rate_hz), *arguments],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    lines = [line for line in run.stdout.splitlines() if line]
+    assert lines[0] == "matched", run.stdout
+    sent = {}
+    for line in lines[1:]:
+        topic, count, seconds, start_ns, end_ns = line.split()
+        sent[topic] = (int(count), float(seconds), int(start_ns), int(end_ns))
+    rates = {topic: count / seconds for topic, (count, seconds, *_) in sent.items()}
+    total = sum(v[0] for v in sent.values()) / sum(v[1] for v in sent.values())
+    assert min(rates.values()) >= 0.5 * rate_hz and total >= 0.8 * rate_hz, rates
+    return sent
+
+
+# Plant time per plant/status message: the windows of spring_error_where_commanded.
+STATUS_PERIOD_S = 0.1
+
+
+def spring_error_where_commanded(
+    bag_path, stiffness_nm_per_rad, equilibrium_rad, feedforward_nm, settle_s=1.0, recovery_s=1.0
+):
+    """|T - T_d| [N m] of a spring-commanded joint, and where it may be judged.
+
+    T_d = S_d (theta_d - theta) + T_ff at the true angle, T the true torque. Judged: after
+    ``settle_s`` of the bag, in the 0.1 s windows of plant/status in which no muscle was in the
+    safe state, nor in the ``recovery_s`` before (a vented joint takes about a second to be back
+    on its spring: the start-up's settling), nor in the window after. Returns (t_s [s from the
+    bag's first sample], error, judged mask, windows judged).
+    """
+    bag = read_bag(bag_path, ["plant/true_state", "plant/status"])
+    status = bag.series("plant/status")
+    window_ends, first = np.unique(status.stamp_ns, return_index=True)
+    # Safe at the window's end, or at any time in it: a trip and the commands' return can both
+    # fall between two status messages; the watchdog's trip count says so.
+    trips = np.diff(status.column("command_watchdog_trips")[first], prepend=0.0)
+    safe = ((status.column("muscle_1_safe") + status.column("muscle_2_safe"))[first] > 0) | (
+        trips > 0
+    )
+    before = int(round(recovery_s / STATUS_PERIOD_S))
+    # safe in this window or any of the `before` windows before it; none before the first
+    recent = np.convolve(safe, np.ones(before + 1), mode="full")[: safe.size] > 0
+    # nor in the next one: a muscle goes safe command_timeout_s after its commands stopped, and
+    # meanwhile its last command holds
+    commanded = ~recent & ~np.append(safe[1:], True)
+    commanded[:before] = False
+    truth = bag.series("plant/true_state")
+    stamps, rows = np.unique(truth.stamp_ns, return_index=True)
+    t_s = (stamps - stamps[0]) * 1e-9
+    angle, torque = truth.column("angle_rad")[rows], truth.column("torque_nm")[rows]
+    error = np.abs(torque - (stiffness_nm_per_rad * (equilibrium_rad - angle) + feedforward_nm))
+    window = np.searchsorted(window_ends, stamps)  # window k: (end k-1, end k]
+    judged = (t_s >= settle_s) & (window < window_ends.size)
+    judged[judged] &= commanded[window[judged]]
+    return t_s, error, judged, np.unique(window[judged]).size

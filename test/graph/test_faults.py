@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 import pytest
-from graph_runs import Graph, stop_graphs_left_running
+from graph_runs import Graph, send_hostile_messages, stop_graphs_left_running
 
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.analysis.run_metrics import run_signals
@@ -68,12 +68,15 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     # A lockstep timeout of 2 s (4 s with the re-send): a loaded machine may keep smc_1 off the
     # CPU for a second while smc_2 starts again, and that alone would declare muscle 1 silent.
     timeout = {"lockstep_timeout_s": 2.0}
-    graph = Graph(tmp_path, duration_s=14.0, overrides={"plant_simulator": timeout})
+    graph = Graph(
+        tmp_path, duration_s=14.0, killing=True, overrides={"plant_simulator": timeout}
+    )
     time.sleep(3.0)  # let the loop run (Graph waited for its first step)
     graph.node("smc_2").process.kill()
-    graph.wait_for_log("plant_simulator", "muscle 2: no duties", 60.0)
+    graph.wait_for_log("muscle 2: no duties", 60.0, "plant_simulator")
     graph.restart("smc_2")
     codes = graph.finish()
+    graph.assert_recorded_without_gaps()
     assert codes["/smc_2"] == 0 and codes["/smc_1"] == 0, codes
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
@@ -110,6 +113,7 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
     time.sleep(2.0)
     graph.pause("allocator", 1.5)
     graph.finish()
+    graph.assert_recorded_without_gaps()
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
     # the stall did hold up steps
@@ -122,10 +126,11 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
 
 
 def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path, own_domain):
-    graph = Graph(tmp_path, duration_s=10.0)
+    graph = Graph(tmp_path, duration_s=10.0, killing=True)
     time.sleep(2.0)
     graph.node("reference_generator").process.kill()
     codes = graph.finish()
+    graph.assert_recorded_without_gaps()
     assert codes["/allocator"] == 0, codes
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
@@ -153,8 +158,9 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
     graph = Graph(tmp_path, duration_s=6.0)
     time.sleep(2.0)
     graph.pause("plant_simulator", 1.0)
-    graph.wait_for_log("smc_1", "sensor data back", 30.0)
+    graph.wait_for_log("sensor data back", 30.0, "smc_1")
     graph.finish()
+    graph.assert_recorded_without_gaps()
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
     records = read_diagnostics(graph.bag)
@@ -174,73 +180,11 @@ def test_stalled_clock_trips_the_controller_watchdogs_and_the_loop_resumes(tmp_p
     assert error < 0.05, error
 
 
-INJECTOR = (
-    r"""
-import math, sys, time
-import rclpy
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from pam_joint_msgs_py.endpoints import create_publisher
-from pam_joint_msgs_py.topics import JOINT_SETPOINT, JOINT_STATES, muscle_topics
-rclpy.init()
-node = Node("injector")
-topics = muscle_topics(1)
-setpoint = create_publisher(node, JOINT_SETPOINT)
-states = create_publisher(node, JOINT_STATES)
-sensors = create_publisher(node, topics["sensors"])
-target = create_publisher(node, topics["target"])
-duty = create_publisher(node, topics["valve_duty"])
-time.sleep(2.0)
-future = 10 ** 15
-bad_layout = Float64MultiArray(data=[1.0, 2.0])
-kinds = {   # topic -> the bad variants sent on it, in turn
-    "joint_setpoint": [(setpoint, JOINT_SETPOINT.layout.serialize(0, (math.nan, 0.0, 5.0, 0.0))),
-                       (setpoint, JOINT_SETPOINT.layout.serialize(future, (1e6, 0.0, 1e6, 0.0))),
-                       (setpoint, bad_layout)],
-    "joint_states": [(states, JointState(name=["joint"], position=[math.nan], velocity=[0.0], """
-    r"""effort=[0.0])),
-                     (states, JointState(name=["joint"], position=[100.0], velocity=[0.0], """
-    r"""effort=[0.0])),
-                     (states, JointState())],
-    "muscle_1/sensors": [(sensors, topics["sensors"].layout.serialize(0, (math.inf, 100.0))),
-                         (sensors, topics["sensors"].layout.serialize(0, (1e9, 100.0))),
-                         (sensors, bad_layout), """
-    r"""(sensors, topics["sensors"].layout.serialize(future, (1e5, 1.0)))],
-    "muscle_1/target": [(target, topics["target"].layout.serialize(0, """
-    r"""(math.nan, 1.0, 0.0, 0.2, 0.0))),
-                        (target, bad_layout)],
-    "muscle_1/valve_duty": [(duty, topics["valve_duty"].layout.serialize(future, (1.0, 0.0))),
-                            (duty, topics["valve_duty"].layout.serialize(0, (math.nan, 0.0))),
-                            (duty, bad_layout)],
-}
-for name, variants in kinds.items():   # each topic: 1000 messages on a 1 kHz schedule, """
-    r"""the variants in turn
-    start = time.monotonic()
-    next_due = start
-    for sent in range(1000):   # a late slot (this process kept off the CPU) is caught up at once
-        publisher, message = variants[sent % len(variants)]
-        publisher.publish(message)
-        next_due += 0.001
-        time.sleep(max(0.0, next_due - time.monotonic()))
-    print(name, sent + 1, time.monotonic() - start)
-"""
-)
-
-
 def test_bad_messages_at_1khz_are_rejected_counted_and_reported(tmp_path):
-    graph = Graph(tmp_path, duration_s=14.0)
-    injector = subprocess.run(
-        [sys.executable, "-c", INJECTOR], capture_output=True, text=True, timeout=60
-    )
-    assert injector.returncode == 0, injector.stderr
-    seconds = {line.split()[0]: float(line.split()[2]) for line in injector.stdout.splitlines()}
-    assert len(seconds) == 5, seconds
-    # About 1 kHz: 5000 messages in little more than 5 s, and every topic's 1000 within 2 s. One
-    # stall of the machine can stretch a single topic's second; the schedule then sends the missed
-    # slots at once.
-    assert 5000 / sum(seconds.values()) > 800 and max(seconds.values()) < 2.0, seconds
-    codes = graph.finish()
+    graph = Graph(tmp_path, duration_s=20.0)
+    sent = send_hostile_messages("--sim-time")  # every input topic in turn, 1000 each at 1 kHz
+    assert len(sent) == 8, sent
+    codes = graph.finish()  # (no sequence-gap check: two publishers share the flooded topics)
     assert all(code == 0 for code in codes.values()), codes
     bag = read_bag(graph.bag)
     _assert_invariants(bag, injected=True)

@@ -57,6 +57,7 @@ def test_a_stalled_node_leaves_the_lockstep_run_bit_identical_to_the_batch_loop(
     # The stall fell inside the run (the simulator had not finished by its end): the loop met it.
     assert graph.node("plant_simulator").process.poll() is None, "the run ended before the stall"
     graph.finish()
+    graph.assert_recorded_without_gaps()
     if stalled != "recorder":
         # The loop stood still for the whole stall: no sample reached the muscles' controllers
         # for longer than their sensor_timeout_s, and they only reported it.

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from pam_joint_control.analysis.bag_reader import read_bag
@@ -27,7 +28,11 @@ from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import JOINT_SETPOINT
 rclpy.init(args=["--ros-args", "-r", "__ns:=%s"])
 node = Node("test_publisher")
-publisher = create_publisher(node, JOINT_SETPOINT)
+profile = qos.CONTROL
+if len(sys.argv) > 3:   # a writer history this deep: a reader that falls further behind loses
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    profile = QoSProfile(depth=int(sys.argv[3]), reliability=ReliabilityPolicy.RELIABLE)
+publisher = create_publisher(node, JOINT_SETPOINT, profile)
 while publisher.get_subscription_count() == 0:
     time.sleep(0.01)
 print("publishing", flush=True)
@@ -94,6 +99,37 @@ def test_stopped_mid_run_the_bag_holds_everything_sent_before(tmp_path, signum):
     assert missing == [], (
         f"{len(missing)} of {len(before)} messages sent before the signal are missing"
     )
+
+
+def test_messages_lost_on_purpose_are_counted_as_sequence_gaps(tmp_path):
+    """A writer that keeps 5 messages, at 1 kHz, and the recorder stopped (SIGSTOP) for 3 s.
+
+    The writer overwrites what the stopped reader has not taken, so messages are lost on purpose;
+    every message up to the last one recorded is then either in the bag or counted as a sequence
+    gap, and the bag's own are in order.
+    """
+    bag = tmp_path / "bag"
+    recorder = _recorder(bag)
+    publisher = subprocess.Popen(
+        [sys.executable, "-c", PUBLISHER, "5.0", str(tmp_path / "sent.json"), "5"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert publisher.stdout.readline().strip() == "publishing"  # matched with the recorder
+    time.sleep(0.5)  # some recorded first (not a synchronisation)
+    recorder.send_signal(signal.SIGSTOP)
+    time.sleep(3.0)  # 3000 messages for a writer that keeps five
+    recorder.send_signal(signal.SIGCONT)
+    assert publisher.wait(timeout=30) == 0
+    recorder.send_signal(signal.SIGINT)
+    output, _ = recorder.communicate(timeout=30)
+    assert recorder.returncode == 0, output
+    (closed,) = [line for line in output.splitlines() if line.startswith("recorder: closed")]
+    gaps = int(closed.split(" messages, ")[1].split(" sequence gaps")[0])
+    indices = read_bag(bag).series(f"{NAMESPACE}/joint_setpoint").column("torque_nm").astype(int)
+    assert (np.diff(indices) > 0).all() and indices[0] == 0
+    assert gaps >= 500, closed  # more than the transport buffers hold
+    assert indices.size + gaps == indices[-1] + 1, (indices.size, gaps, indices[-1])
 
 
 def test_refuses_to_overwrite_unless_told(tmp_path):

@@ -29,6 +29,10 @@ DURATION_S = 3.0
 ROUNDING_NM = 1e-9
 # A stamp tells the joints apart where their springs' torques differ by this much.
 APART_NM = 0.1
+# The setpoint is constant: a timeout longer than the run keeps the allocator from holding it and
+# ramping to safe (then blending back) when a loaded machine delays it, so every target is the
+# spring at the angle the allocator used.
+SETPOINT_TIMEOUT_S = 10.0
 
 
 def spring_torque_nm(equilibrium_rad: float, angle_rad):
@@ -60,7 +64,10 @@ def test_each_joint_on_one_shared_joint_states_uses_its_own_angle(tmp_path):
         duration_s=DURATION_S,
         record=tmp_path / "bag",
         log_dir=tmp_path / "logs",
-        overrides={"/joint_2/reference_generator": {"angle_offset": EQUILIBRIA_RAD["/joint_2"]}},
+        overrides={
+            "/joint_2/reference_generator": {"angle_offset": EQUILIBRIA_RAD["/joint_2"]},
+            "allocator": {"setpoint_timeout_s": SETPOINT_TIMEOUT_S},
+        },
     )
     run_to_end(spec)
     encoders = {
@@ -86,10 +93,7 @@ def test_each_joint_on_one_shared_joint_states_uses_its_own_angle(tmp_path):
         torque = torque[at_target]
         own_error = np.abs(torque - spring_torque_nm(equilibrium, own_angle))
         other_error = np.abs(torque - spring_torque_nm(equilibrium, other_angle))
-        # Every target but those of a blend (a setpoint held past setpoint_hold_s, then blended
-        # back, which a long stall of the controllers' process causes) is the spring at its own
-        # joint's angle.
-        assert (own_error <= ROUNDING_NM).mean() >= 0.95, (namespace, np.percentile(own_error, 95))
+        assert own_error.max() <= ROUNDING_NM, (namespace, np.sort(own_error)[-5:])
         apart = STIFFNESS_NM_PER_RAD * np.abs(own_angle - other_angle) >= APART_NM
         assert apart.sum() >= 100, (namespace, apart.sum())  # the check below can tell them apart
         assert (other_error[apart] > ROUNDING_NM).all(), namespace
