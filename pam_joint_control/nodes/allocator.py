@@ -46,7 +46,7 @@ from pam_joint_control.core.supervision import (
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_control.ros.input_checks import RejectionLog
+from pam_joint_control.ros.input_checks import FUTURE_ALLOWANCE_NS, RejectionLog
 from pam_joint_control.ros.joint_state_input import JointStateInput
 from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import run_node
@@ -145,7 +145,6 @@ class Allocator(ManagedNode):
         self.cached_targets = None
         self.hot = HotLoop(self)
         self.joint_states = JointStateInput(self.get_logger(), self.joint_name, self.rejections)
-        self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
         # The largest |value| of each (value, rate) pair of the setpoint that is not garbage.
         self.plausible_values = (_PLAUSIBLE_SETPOINT, _PLAUSIBLE_SETPOINT)
         self.implausible = "implausible setpoint (|value| > 1e4 or |rate| > 1e6)"
@@ -168,6 +167,10 @@ class Allocator(ManagedNode):
         else:
             self.setpoint_topic = MUSCLE_FORCE_SETPOINT
             self.hot.subscribe(MUSCLE_FORCE_SETPOINT, self._on_force_setpoint, raw=True)
+        # After the setpoint's: a take (HotLoop) reads the subscriptions in order, so after a stall
+        # each queued setpoint is in before the samples behind it, and a newer sample never makes
+        # a setpoint that is already here look lost (input_sync exact).
+        self.hot.subscribe(JOINT_STATES, self._on_joint_states, raw=True)
         self.measurement_watchdog = Watchdog(self.params["measurement_timeout_s"])
         self.health = Health()
         self.diagnostics = DiagnosticsReporter(
@@ -244,10 +247,19 @@ class Allocator(ManagedNode):
             self._on_setpoint(stamp_ns, MuscleForceSetpoint((f1, f2), (r1, r2)))
 
     def _on_setpoint(self, stamp_ns: int, setpoint) -> None:
-        if not self.setpoint_live:
+        # Live again only on a setpoint that counts: a stray old or future one must not make the
+        # steps wait again (each wait costs a lockstep timeout).
+        if not self.setpoint_live and self._acceptable("setpoint", stamp_ns):
             self.get_logger().info("setpoints back: blending to them")
             self.setpoint_live = True
         self._offer("setpoint", stamp_ns, (stamp_ns, setpoint))
+
+    def _acceptable(self, name: str, stamp_ns: int) -> bool:
+        """Whether an offer of ``name`` at ``stamp_ns`` would be taken (not old, not future)."""
+        held = self.inputs.latest[name]
+        if held is not None and stamp_ns < held[0]:
+            return False
+        return stamp_ns <= self.get_clock().now().nanoseconds + FUTURE_ALLOWANCE_NS
 
     def _offer(self, name: str, stamp_ns: int, value) -> None:
         if self.rejections.from_the_future_of(name, stamp_ns, self.get_clock()):
@@ -287,7 +299,7 @@ class Allocator(ManagedNode):
         )
         for stamp_ns, angle in self.inputs.all_pending():
             self.inputs.mark_done(stamp_ns)
-            self.steps_on_held_setpoint += 1
+            self.steps_on_held_setpoint += self.active  # as steps: only those that ran
             self._step(stamp_ns, angle, setpoint_stamp_ns, setpoint)
 
     def _step(

@@ -225,7 +225,9 @@ class MuscleForceController(ManagedNode):
         comes while any node of the graph is slow (the simulator waits for every step's duties),
         so a safe duty at the held step would change the run by how loaded the machine is. The
         simulator is the one that declares a muscle silent (lockstep_timeout_s) and makes its
-        valves safe, as a valve driver would.
+        valves safe, as a valve driver would. So exact is for a simulator that waits for the
+        duties: beside a driver that steps on regardless (a foreign sim-time simulator), use
+        latest, where this watchdog commands the safe state.
         """
         if self.sensor_watchdog.check(time.monotonic()):
             if self.inputs.exact:

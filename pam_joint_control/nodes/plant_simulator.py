@@ -148,13 +148,6 @@ class PlantSimulator(ManagedNode):
             self.rejected_duty_commands += 1
             self.both_open_commands += check.rejected_reason == DUTY_REASONS[BOTH_VALVES_OPEN]
             return
-        if not self.lockstep and now_ns - stamp_ns > self.command_timeout_ns:
-            # Answering a sample older than the watchdog's timeout: a backlog this driver finds
-            # after a stall of its own (or the controller's). Taken as fresh it would feed the
-            # watchdog and hold a second-old command on the valves.
-            self.rejections.reject(topic.name, "stale: stamped more than command_timeout_s ago")
-            self.rejected_duty_commands += 1
-            return
         latest_ns = self.latest_duty_stamp_ns[index]
         if stamp_ns <= latest_ns:
             # The command that stands is the newest by stamp; this driver has its own watchdog.
@@ -172,6 +165,15 @@ class PlantSimulator(ManagedNode):
                 and self.commanding[index]
             ):
                 self.plant.hold_checked_duties(index, check)
+            return
+        if not self.lockstep and now_ns - stamp_ns > self.command_timeout_ns:
+            # A new command, but for a sample older than the watchdog's timeout: a backlog this
+            # driver finds after a stall of its own (or the controller's). Taken as fresh it would
+            # feed the watchdog and hold a second-old command on the valves. (Re-sends and the
+            # equal-stamp withdrawals above are not commands: a withdrawal closes the inlet
+            # whatever its age.)
+            self.rejections.reject(topic.name, "stale: stamped more than command_timeout_s ago")
+            self.rejected_duty_commands += 1
             return
         self.awaited[index] = True  # its controller is there: lockstep waits for it again
         if not self.active:

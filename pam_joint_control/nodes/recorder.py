@@ -73,6 +73,7 @@ class Recorder(Node):
         self.gaps = {}  # resolved name -> messages missing between sequence numbers
         self.last_sequence = {}
         self.mixed_sources = set()  # topics on which two publishers' sequences interleave
+        self.relative_of = {}  # resolved name -> relative name
         self.recorded = {}  # relative name -> subscription
         for topic in topics:
             resolved = self.resolve_topic_name(topic.name)
@@ -87,6 +88,7 @@ class Recorder(Node):
             self.counts[resolved] = 0
             self.gaps[resolved] = 0
             self.recorded[topic.name] = subscription
+            self.relative_of[resolved] = topic.name
         awaited = [
             name.strip() for name in self.params["wait_for_publishers"].split(",") if name.strip()
         ]
@@ -98,6 +100,7 @@ class Recorder(Node):
         # bringup waits for it before it starts the run; and in the log.
         self.awaited_matched = not awaited
         self.hot.every(0.05, self._report_when_matched)
+        self.hot.every(0.1, self._settle_mixed_topics)
         self.health = Health()
         self.diagnostics = DiagnosticsReporter(self, self.hot, self.health, self._refresh_health)
         self.get_logger().info(
@@ -124,6 +127,18 @@ class Recorder(Node):
             self.awaited_matched = True
             self.diagnostics.publish()  # now, not at the next 1 Hz report: a run waits for it
 
+    def _settle_mixed_topics(self) -> None:
+        """Let a topic that two publishers shared, and has one again, count gaps afresh.
+
+        Here, between takes (every queued message is in): a message of the departed publisher
+        still queued would otherwise set the baseline, and the remaining one's next number would
+        look like a jump over thousands.
+        """
+        for resolved in list(self.mixed_sources):
+            if self.recorded[self.relative_of[resolved]].get_publisher_count() <= 1:
+                self.mixed_sources.discard(resolved)
+                self.last_sequence.pop(resolved, None)
+
     def _writer_for(self, topic_name: str, relative_name: str, connection):
         write, counts, gaps, last_sequence = (
             self.writer.write,
@@ -138,19 +153,20 @@ class Recorder(Node):
             write(connection, info.get("received_timestamp") or time.time_ns(), data)
             counts[topic_name] += 1
             # A publisher's sequence numbers count up by one: with a single publisher (asked only
-            # when the count jumps, which is rare), a jump is a message lost.
-            # Sequence numbers are per publisher and a message does not say whose it is: one lower
-            # than the last is another publisher's (or a restarted one's), and until the topic
-            # has one publisher again, and one message of it came, jumps are not losses.
+            # when the count jumps, which is rare), a jump is a message lost. A message does not
+            # say whose it is: a number at or below the last is another publisher's (or a
+            # restarted one's), and jumps are no losses until the topic has one publisher again
+            # (_settle_mixed_topics).
             sequence, last = info.get("publication_sequence_number"), last_sequence.get(topic_name)
             if sequence is not None:
-                if last is None or topic_name in mixed:
-                    if topic_name in mixed and recorded[relative_name].get_publisher_count() == 1:
-                        mixed.discard(topic_name)
-                elif sequence <= last:
-                    mixed.add(topic_name)
-                elif sequence > last + 1 and recorded[relative_name].get_publisher_count() == 1:
-                    gaps[topic_name] += sequence - last - 1
+                if last is not None and topic_name not in mixed:
+                    if sequence <= last:
+                        mixed.add(topic_name)
+                    elif (
+                        sequence > last + 1
+                        and recorded[relative_name].get_publisher_count() == 1
+                    ):
+                        gaps[topic_name] += sequence - last - 1
                 last_sequence[topic_name] = sequence
 
         return record

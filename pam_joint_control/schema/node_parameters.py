@@ -109,9 +109,10 @@ INPUT_SYNC = P(
     "input_sync",
     "latest",
     "",
-    "exact: a step waits for the inputs of its own stamp (lockstep; the bringup sets it); "
+    "exact: a step waits for the inputs of its own stamp (lockstep; the bringup sets it), and "
+    "only the simulator, which waits for the duties, gives up on a silent muscle; "
     "latest: a step uses the newest of each input (real time, or a sim-time stack whose /clock "
-    "and setpoints come from other nodes)",
+    "and setpoints come from other nodes, whose driver does not wait)",
     choices=INPUT_SYNC_CHOICES,
     read_only=True,
 )

@@ -56,8 +56,7 @@ def test_a_stalled_node_leaves_the_lockstep_run_bit_identical_to_the_batch_loop(
     graph.pause(stalled, STALL_S)
     # The stall fell inside the run (the simulator had not finished by its end): the loop met it.
     assert graph.node("plant_simulator").process.poll() is None, "the run ended before the stall"
-    graph.finish()
-    graph.assert_recorded_without_gaps()
+    graph.finish()  # (the bag's completeness: every step of every topic compared, below)
     if stalled != "recorder":
         # The loop stood still for the whole stall: no sample reached the muscles' controllers
         # for longer than their sensor_timeout_s, and they only reported it.

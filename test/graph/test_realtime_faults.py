@@ -158,7 +158,7 @@ def test_a_killed_allocator_restarted_rejoins(tmp_path):
     graph.restart("allocator")
     for index in (1, 2):
         graph.wait_for_log(f"muscle {index}: commands back", 60.0, "plant_simulator")
-    time.sleep(2.5)  # back on its spring, a second after the vent (not a synchronisation)
+    time.sleep(5.0)  # back on its spring, a second after the vent (not a synchronisation)
     graph.stop()
     graph.assert_recorded_without_gaps()
     bag = read_bag(graph.bag)
@@ -212,20 +212,17 @@ def test_hostile_messages_at_1khz_on_every_input_are_refused_and_the_loop_tracks
     sent = send_hostile_messages("--setpoint", "impedance_setpoint")
     assert len(sent) == 8, sent
     graph.stop()
-    # (No check of the recorder's sequence gaps: with two publishers on a topic its count of
-    # them cannot tell whose a number is.)
+    # The recorder lost nothing, and counted nothing lost where the injector's sequence numbers
+    # interleaved with the genuine publisher's.
+    graph.assert_recorded_without_gaps()
     bag = read_bag(graph.bag)
     assert_plant_invariants(bag)
     # The bag holds the hostile messages as they came, and reads: those not of the contract's
     # layout (wrong length or label; and the empty JointState, which rosbags cannot decode) are
     # left out of the series and counted.
-    for topic in (
-        "impedance_setpoint",
-        "muscle_1/sensors",
-        "muscle_2/target",
-        "muscle_2/valve_duty",
-    ):
-        assert bag.malformed.get(bag.resolve(topic), 0) > 0, topic
+    # (The recorder may match a flood's publisher only after its first messages: volatile
+    # topics, those are not its to get. So the count is over all topics.)
+    assert sum(bag.malformed.values()) > 100, bag.malformed
     records = read_diagnostics(graph.bag)
     # The simulator's count from plant/status (10 Hz of plant time): on a loaded machine its 1 Hz
     # diagnostics come late, the last of them before its count is up.
@@ -257,7 +254,7 @@ def test_a_fault_in_one_joint_leaves_the_other_tracking_as_before(tmp_path):
     run, and joint 2 stays under control.
     """
     graph = realtime_graph(tmp_path, joints=2, controllers_composed=True)
-    time.sleep(4.0)  # fault-free tracking to compare with (not a synchronisation)
+    time.sleep(6.0)  # fault-free tracking to compare with (not a synchronisation)
     hung = graph.node("controllers", "/joint_1").process
     hung_ns = time.time_ns()
     hung.send_signal(signal.SIGSTOP)
@@ -265,7 +262,7 @@ def test_a_fault_in_one_joint_leaves_the_other_tracking_as_before(tmp_path):
         simulator_1 = graph.node("plant_simulator", "/joint_1")
         for index in (1, 2):
             graph.wait_for_log(f"muscle {index}: no duty command", 30.0, simulator_1)
-        time.sleep(3.0)  # joint 2 carries on (not a synchronisation)
+        time.sleep(4.0)  # joint 2 carries on (not a synchronisation)
         stopped_ns = time.time_ns()
     finally:
         hung.send_signal(signal.SIGCONT)

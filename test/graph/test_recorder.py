@@ -105,8 +105,8 @@ def test_messages_lost_on_purpose_are_counted_as_sequence_gaps(tmp_path):
     """A writer that keeps 5 messages, at 1 kHz, and the recorder stopped (SIGSTOP) for 3 s.
 
     The writer overwrites what the stopped reader has not taken, so messages are lost on purpose;
-    every message up to the last one recorded is then either in the bag or counted as a sequence
-    gap, and the bag's own are in order.
+    every message between the first and the last one recorded is then either in the bag or
+    counted as a sequence gap, and the bag's own are in order.
     """
     bag = tmp_path / "bag"
     recorder = _recorder(bag)
@@ -127,9 +127,11 @@ def test_messages_lost_on_purpose_are_counted_as_sequence_gaps(tmp_path):
     (closed,) = [line for line in output.splitlines() if line.startswith("recorder: closed")]
     gaps = int(closed.split(" messages, ")[1].split(" sequence gaps")[0])
     indices = read_bag(bag).series(f"{NAMESPACE}/joint_setpoint").column("torque_nm").astype(int)
-    assert (np.diff(indices) > 0).all() and indices[0] == 0
+    assert (np.diff(indices) > 0).all()
     assert gaps >= 500, closed  # more than the transport buffers hold
-    assert indices.size + gaps == indices[-1] + 1, (indices.size, gaps, indices[-1])
+    # Between the first and the last recorded (a loaded machine may lose some before the first
+    # too, where no number before it says so), each is in the bag or counted.
+    assert indices.size + gaps == indices[-1] - indices[0] + 1, (indices.size, gaps, indices[-1])
 
 
 def test_refuses_to_overwrite_unless_told(tmp_path):
