@@ -12,7 +12,7 @@ BENCH_STAMP   := $(VENV)/.bench-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 DEMO_DOMAIN_ID ?= 37
 
-.PHONY: setup demo test test-fast lint reproduce bench docs clean
+.PHONY: setup demo test test-fast test-realtime-faults lint reproduce bench docs clean
 
 $(RUNTIME_STAMP): requirements.txt setup.py
 	@$(PYTHON) -c 'import sys; v = sys.version_info[:2]; sys.exit(0 if (3, 11) <= v <= (3, 13) else \
@@ -48,6 +48,11 @@ bench: $(BENCH_STAMP)
 # The linter, then every test (unit, in-process ROS, real graphs).
 test: lint
 	$(PY) -m pytest -q test $(ARGS)
+
+# Faults against the real-time graph (SIGKILL, SIGSTOP, floods, two joints), judged from the bags;
+# not in `make test`: on two shared cores a busy neighbour makes them fail (about 3 in 10 beside one).
+test-realtime-faults: $(DEV_STAMP)
+	$(PY) -m pytest -q -s test/graph/realtime_faults_soak.py $(ARGS)
 
 # The unit tests alone: no rclpy, no processes.
 test-fast: $(DEV_STAMP)

@@ -1,5 +1,9 @@
 """Faults against the real-time graph, as a valve driver next to people meets them.
 
+Run by `make test-realtime-faults`, not by `make test` (this file's name keeps it out of the
+suite): on two shared cores a busy neighbour breaks their real-time premise, beside one busy loop
+three of its ten cases failed once in a full run.
+
 Wall clock, 1 kHz, each node its own process or the controllers composed in one process beside
 the simulator (a robot's layout), recorded. Each case is judged from the bag: every valve's state
 and every pressure through the fault, and the tracking where the loop was whole again. The bag's
