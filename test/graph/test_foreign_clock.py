@@ -217,7 +217,10 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
         if pairing == "latest":
             assert held == 0
             assert missing == [] and sorted(run_targets) == samples  # each once, in order
-            assert counters["rejected_messages"] == "0"
+            # (No count of rejections here: on a loaded machine the allocator's own clock, set by
+            # this test's /clock through its executor, can lag the samples by over the 0.5 s it
+            # allows, and it refuses one as "from the future"; seen twice beside a busy loop. What
+            # pairing promises is above: every sample made its targets.)
             # smc_1 (latest too) steps on each target, on its stamp, at once: a target it took
             # before that sample's sensors waits for them only until the next target, which then
             # runs instead (counted: ran_without_own_sensors), never for a wall-clock timeout.
