@@ -198,3 +198,38 @@ def spring_error_where_commanded(
     judged = (t_s >= settle_s) & (window < window_ends.size)
     judged[judged] &= commanded[window[judged]]
     return t_s, error, judged, np.unique(window[judged]).size
+
+
+# The per-step series of a lockstep bag and the batch loop's columns they must equal.
+BATCH_COMPARED = (
+    ("plant/true_state", "angle_rad", "angle"),
+    ("plant/true_state", "pressure_1_pa", "p1"),
+    ("plant/true_state", "pressure_2_pa", "p2"),
+    ("muscle_1/target", "force_n", "f1_ref"),
+    ("muscle_2/target", "force_n", "f2_ref"),
+    ("muscle_1/target", "pressure_pa", "p1_ref"),
+    ("muscle_2/target", "pressure_pa", "p2_ref"),
+    ("muscle_1/valve_duty", "inlet_duty", "inlet_1"),
+    ("muscle_1/valve_duty", "exhaust_duty", "exhaust_1"),
+    ("muscle_2/valve_duty", "inlet_duty", "inlet_2"),
+    ("muscle_2/valve_duty", "exhaust_duty", "exhaust_2"),
+)
+
+
+def on_batch_steps(bag, name: str, column: str, batch) -> np.ndarray:
+    """Return ``column`` of topic ``name`` once per step, asserting the bag has every batch step.
+
+    Re-sends are identical, so the first message of each stamp stands for it.
+    """
+    series = bag.series(name)
+    stamps, first = np.unique(series.stamp_ns, return_index=True)
+    assert np.array_equal(stamps, np.round(batch.time_s * 1e9).astype(np.int64)), name
+    return series.column(column)[first]
+
+
+def assert_every_step_is_the_batch_loops(bag, batch) -> None:
+    """Every step of BATCH_COMPARED in the bag equals the batch loop's, bit for bit."""
+    for name, column, batch_column in BATCH_COMPARED:
+        assert np.array_equal(
+            on_batch_steps(bag, name, column, batch), batch.columns[batch_column]
+        ), (name, column)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 from conftest import DEMO_DURATION_S as DURATION_S
-from graph_runs import run_to_end
+from graph_runs import assert_every_step_is_the_batch_loops, on_batch_steps, run_to_end
 
 from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.analysis.metrics import joint_metrics
@@ -265,27 +265,12 @@ def test_lockstep_graph_equals_the_batch_loop_in_mode_impedance(tmp_path):
     batch = run_from_config(default_config(), 1.0, {**overrides, "plant_simulator": plant})
     bag = read_bag(tmp_path / "bag")
     assert not bag.has("joint_setpoint")
-    steps = np.round(batch.time_s * 1e9).astype(np.int64)
 
     def on_steps(name, column):
-        series = bag.series(name)
-        stamps, first = np.unique(series.stamp_ns, return_index=True)  # re-sends are identical
-        assert np.array_equal(stamps, steps), name
-        return series.column(column)[first]
+        return on_batch_steps(bag, name, column, batch)
 
     theta_d = on_steps("impedance_setpoint", "angle_rad")
     assert theta_d == pytest.approx(0.05 * np.sin(np.pi * batch.time_s), abs=1e-12)
     assert (on_steps("impedance_setpoint", "stiffness_nm_per_rad") == 10.0).all()
-    for name, column, batch_column in (
-        ("plant/true_state", "angle_rad", "angle"),
-        ("plant/true_state", "pressure_1_pa", "p1"),
-        ("plant/true_state", "pressure_2_pa", "p2"),
-        ("muscle_1/target", "force_n", "f1_ref"),
-        ("muscle_2/target", "force_n", "f2_ref"),
-        ("muscle_1/target", "pressure_pa", "p1_ref"),
-        ("muscle_2/target", "pressure_pa", "p2_ref"),
-        ("muscle_1/valve_duty", "inlet_duty", "inlet_1"),
-        ("muscle_2/valve_duty", "exhaust_duty", "exhaust_2"),
-    ):
-        assert np.array_equal(on_steps(name, column), batch.columns[batch_column]), column
+    assert_every_step_is_the_batch_loops(bag, batch)
     assert on_steps("muscle_1/target", "projected").sum() == batch.projected_steps == 0

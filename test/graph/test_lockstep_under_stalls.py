@@ -10,9 +10,8 @@ Judged from the bag: every step of the true state, the targets and the duties is
 bit for bit, and no lockstep timeout was declared.
 """
 
-import numpy as np
 import pytest
-from graph_runs import Graph, stop_graphs_left_running
+from graph_runs import Graph, assert_every_step_is_the_batch_loops, stop_graphs_left_running
 
 from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.schema.config_file import default_config
@@ -21,18 +20,6 @@ from pam_joint_sim.batch import run_from_config
 DURATION_S = 3.0
 STALL_S = 0.3
 PLANT = {"plant_model": "ideal"}
-# Per-step series of the bag against the batch loop's columns.
-COMPARED = (
-    ("plant/true_state", "angle_rad", "angle"),
-    ("plant/true_state", "pressure_1_pa", "p1"),
-    ("plant/true_state", "pressure_2_pa", "p2"),
-    ("muscle_1/target", "force_n", "f1_ref"),
-    ("muscle_2/target", "pressure_pa", "p2_ref"),
-    ("muscle_1/valve_duty", "inlet_duty", "inlet_1"),
-    ("muscle_1/valve_duty", "exhaust_duty", "exhaust_1"),
-    ("muscle_2/valve_duty", "inlet_duty", "inlet_2"),
-    ("muscle_2/valve_duty", "exhaust_duty", "exhaust_2"),
-)
 
 
 @pytest.fixture(autouse=True)
@@ -66,12 +53,4 @@ def test_a_stalled_node_leaves_the_lockstep_run_bit_identical_to_the_batch_loop(
     status = bag.series("plant/status")
     assert status.column("lockstep_timeouts")[-1] == 0
     assert status.column("muscle_1_safe").max() == status.column("muscle_2_safe").max() == 0
-    steps = np.round(batch_run.time_s * 1e9).astype(np.int64)
-    for name, column, batch_column in COMPARED:
-        series = bag.series(name)
-        stamps, first = np.unique(series.stamp_ns, return_index=True)  # re-sends are identical
-        assert np.array_equal(stamps, steps), name
-        assert np.array_equal(series.column(column)[first], batch_run.columns[batch_column]), (
-            name,
-            column,
-        )
+    assert_every_step_is_the_batch_loops(bag, batch_run)
