@@ -170,8 +170,8 @@ def spring_error_where_commanded(
     T_d = S_d (theta_d - theta) + T_ff at the true angle, T the true torque. Judged: after
     ``settle_s`` of the bag, in the 0.1 s windows of plant/status in which no muscle was in the
     safe state, nor in the ``recovery_s`` before (a vented joint takes about a second to be back
-    on its spring: the start-up's settling), nor in the window after. Returns (t_s [s from the
-    bag's first sample], error, judged mask, windows judged).
+    on its spring: the start-up's settling), nor in the window after. Returns (the samples'
+    stamps [ns], error, judged mask, windows judged).
     """
     bag = read_bag(bag_path, ["plant/true_state", "plant/status"])
     status = bag.series("plant/status")
@@ -197,7 +197,7 @@ def spring_error_where_commanded(
     window = np.searchsorted(window_ends, stamps)  # window k: (end k-1, end k]
     judged = (t_s >= settle_s) & (window < window_ends.size)
     judged[judged] &= commanded[window[judged]]
-    return t_s, error, judged, np.unique(window[judged]).size
+    return stamps, error, judged, np.unique(window[judged]).size
 
 
 # The per-step series of a lockstep bag and the batch loop's columns they must equal.

@@ -86,13 +86,11 @@ def tracking_after(bag_path, start_ns: int, min_windows: int = 5, excluded=()) -
 
     Left out too: the ``excluded`` (start ns, end ns) intervals.
     """
-    t_s, error, judged, _ = spring_error_where_commanded(bag_path, *SPRING)
-    stamps = np.unique(
-        read_bag(bag_path, ["plant/true_state"]).series("plant/true_state").stamp_ns
-    )
+    stamps, error, judged, _ = spring_error_where_commanded(bag_path, *SPRING)
     judged &= stamps > start_ns
     for start, end in excluded:
         judged &= (stamps < start) | (stamps > end)
+    t_s = (stamps - stamps[0]) * 1e-9
     windows = np.unique(np.floor(t_s[judged] / STATUS_PERIOD_S)).size
     assert windows >= min_windows, f"every muscle commanded in only {windows} windows of 0.1 s"
     return error[judged]
@@ -273,8 +271,7 @@ def test_a_fault_in_one_joint_leaves_the_other_tracking_as_before(tmp_path):
     graph.stop()
     graph.assert_recorded_without_gaps()
     joint_2 = graph.bag / "joint_2"
-    t_s, error, judged, _ = spring_error_where_commanded(joint_2, *SPRING)
-    stamps = np.unique(read_bag(joint_2, ["plant/true_state"]).series("plant/true_state").stamp_ns)
+    stamps, error, judged, _ = spring_error_where_commanded(joint_2, *SPRING)
     before = error[judged & (stamps < hung_ns)]
     after = error[judged & (stamps > hung_ns) & (stamps < stopped_ns)]
     assert before.size >= 300 and after.size >= 500, (before.size, after.size)
