@@ -36,6 +36,7 @@ setup(
             "plant_simulator = pam_joint_control.nodes.plant_simulator:main",
             "recorder = pam_joint_control.nodes.recorder:main",
             "bringup = pam_joint_control.graph.bringup:main",
+            "composed = pam_joint_control.graph.composed:main",
             "demo = pam_joint_control.graph.demo:main",
             "pam_joint_inspect = pam_joint_control.analysis.inspector:main",
         ],

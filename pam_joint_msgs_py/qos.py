@@ -11,9 +11,11 @@ of QoS compatibility, so each end chooses its own:
   missed, in order (docs/decisions/0019);
 - a real-time node's subscriptions (``input_sync: latest``, ``clock_mode: realtime``) keep only
   the newest sample (``REALTIME_READER``): a node that fell behind acts on the newest data
-  instead of working through stale ones in order, one control step each. They stay reliable: a
-  reliable reader still gets a sample lost on the wire resent, and best-effort readers cost the
-  lockstep catch-up (docs/decisions/0001);
+  instead of working through stale ones in order, one control step each. They are best effort:
+  a sample lost on the wire is stale by the time a resend would come, and a reliable reader's
+  acknowledgements cost both processes of the deployment layout about half their late periods
+  (docs/decisions/0022); a lockstep reader stays reliable, as its catch-up needs
+  (docs/decisions/0001). A best-effort reader also takes a hardware driver's sensor-data QoS;
 - the recorder's subscriptions keep the deepest queue (``RECORDING``).
 
 Every endpoint's history, depth and reliability can be overridden at start-up through rclpy's
@@ -40,13 +42,13 @@ CONTROL = QoSProfile(
 # A lockstep node's subscriptions: as deep as the writers, so a stalled node misses no step.
 LOCKSTEP_READER = CONTROL
 
-# A real-time node's subscriptions: the newest sample only. A node woken late takes one message
-# per topic and steps once on it; every older one is stale by then (the simulator steps on a fixed
-# 1 ms grid with whatever duties it holds).
+# A real-time node's subscriptions: the newest sample only, best effort. A node woken late takes
+# one message per topic and steps once on it; every older one is stale by then (the simulator
+# steps on a fixed 1 ms grid with whatever duties it holds), and so would be a resent one.
 REALTIME_READER = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
 )
 

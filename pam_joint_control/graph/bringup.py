@@ -58,6 +58,9 @@ JOINT_STATE_READERS = ("allocator", "reference_generator")
 RECORDER = ("recorder", "pam_joint_control.nodes.recorder")
 COMPOSED = "composed"
 CONTROLLERS = "controllers"
+SIMULATORS = "plant_simulators"
+# The processes whose run is the graph's: the graph has finished when every one exited 0.
+SIMULATING = (SIMULATOR[0], COMPOSED, SIMULATORS)
 
 
 def _die_with_parent() -> None:
@@ -131,6 +134,10 @@ class GraphSpec:
     # The controller stack (reference generator, allocator, both smc) in one process, the simulator
     # in its own: the layout of a real robot, a hardware driver beside one controller process.
     controllers_composed: bool = False
+    # The layout a robot runs, for any number of joints: every joint's controller stack in one
+    # process, and every joint's plant in one more, stepped on one 1 kHz grid as one valve driver
+    # serves every joint.
+    deployment: bool = False
     # What a controller process that dies does to the graph (ON_NODE_EXIT_POLICIES).
     on_node_exit: str = "stop"
     # Every joint's joint_states remapped onto one /joint_states, as in a robot stack: each node
@@ -157,9 +164,10 @@ class Bringup:
             raise ValueError(
                 f"unknown scenario {spec.scenario!r}; choose from {sorted(SCENARIOS)}"
             )
-        if spec.composed and spec.controllers_composed:
+        if spec.composed + spec.controllers_composed + spec.deployment > 1:
             raise ValueError(
-                "composed (every node in one process) or controllers_composed, not both"
+                "one layout: composed (every node of a joint in one process), "
+                "controllers_composed or deployment"
             )
         if spec.on_node_exit not in ON_NODE_EXIT_POLICIES:
             raise ValueError(
@@ -317,15 +325,40 @@ class Bringup:
 
         The simulator is left out when not ``with_simulator``.
         """
-        label = namespace.strip("/").replace("/", "_") or "root"
-        name = COMPOSED if with_simulator else CONTROLLERS
         nodes = (
             (*self.controller_nodes(), SIMULATOR) if with_simulator else self.controller_nodes()
         )
-        entries = [
-            {"module": module, "ros_args": self.node_process(node, module, namespace).ros_args}
-            for node, module in nodes
+        return self._composed_process(
+            COMPOSED if with_simulator else CONTROLLERS,
+            namespace,
+            [(node, module, namespace) for node, module in nodes],
+        )
+
+    def deployment_processes(self) -> list:
+        """Return the deployment layout's two processes: every joint's controllers, every plant."""
+        base = "/" + self.spec.namespace.strip("/")
+        namespaces = self.spec.namespaces()
+        controllers = [
+            (node, module, namespace)
+            for namespace in namespaces
+            for node, module in self.controller_nodes()
         ]
+        plants = [(*SIMULATOR, namespace) for namespace in namespaces]
+        return [
+            self._composed_process(CONTROLLERS, base, controllers),
+            self._composed_process(SIMULATORS, base, plants),
+        ]
+
+    def _composed_process(self, name: str, namespace: str, members: list) -> NodeProcess:
+        """Return the process (composed.py) of the nodes ``members``: (node, module, namespace).
+
+        Each node gets the parameters and remaps it would get in a process of its own.
+        """
+        entries = [
+            {"module": module, "ros_args": self.node_process(node, module, where).ros_args}
+            for node, module, where in members
+        ]
+        label = namespace.strip("/").replace("/", "_") or "root"
         nodes_file = self.spec.log_dir / f"{label}_{name}.json"
         nodes_file.write_text(json.dumps(entries, indent=2))
         return NodeProcess(
@@ -373,7 +406,7 @@ class Bringup:
                     *RECORDER, namespace, self.recorder_values(namespace)
                 )
                 self._launch(recorders[namespace])
-            if spec.composed:
+            if spec.composed or spec.deployment:
                 continue
             if spec.controllers_composed:
                 self._launch(self._composed(namespace, with_simulator=False))
@@ -383,6 +416,12 @@ class Bringup:
                     self.node_process(name, module, namespace, unconfigured)
                 )
                 self._launch(managed["controllers"][-1])
+        if spec.deployment:
+            # Both processes start their nodes themselves; the simulators wait for their
+            # subscribers (min_subscribers) as a composed graph's do.
+            for process in self.deployment_processes():
+                self._launch(process)
+            return
         for namespace in spec.namespaces():
             # Composed, the recorder cannot see the controllers before their process starts; the
             # simulator waits for its subscribers (min_subscribers) instead.
@@ -449,13 +488,13 @@ class Bringup:
         return " | ".join(content[-lines:])
 
     def simulators(self):
-        return [p for p in self.processes if p.name in (SIMULATOR[0], COMPOSED)]
+        return [p for p in self.processes if p.name in SIMULATING]
 
     def _restartable(self, node: NodeProcess) -> bool:
         """Whether the on_node_exit policy starts ``node`` again: controllers only, a few times."""
         return (
             self.spec.on_node_exit == "restart"
-            and node.name not in (SIMULATOR[0], COMPOSED, RECORDER[0])
+            and node.name not in (*SIMULATING, RECORDER[0])
             and self.restarts.get(node.label, 0) < MAX_RESTARTS
         )
 
@@ -470,7 +509,7 @@ class Bringup:
                 return "stop requested"
             for node in self.processes:
                 code = node.process.poll()
-                if code is None or (node.name in (SIMULATOR[0], COMPOSED) and code == 0):
+                if code is None or (node.name in SIMULATING and code == 0):
                     continue
                 # a node refusing its parameters would refuse them again: no restart
                 if code != EXIT_INVALID_PARAMETERS and self._restartable(node):
@@ -664,6 +703,12 @@ def argument_parser(description: str = __doc__.splitlines()[0]) -> argparse.Argu
         help="each joint's controller nodes in "
         "one process, the simulator in its own (as a hardware driver would be)",
     )
+    layout.add_argument(
+        "--deployment",
+        action="store_true",
+        help="the layout a robot runs: every joint's controller nodes in one process, every "
+        "joint's plant in one more, stepped together as one valve driver would",
+    )
     return parser
 
 
@@ -693,6 +738,7 @@ def spec_from_arguments(arguments) -> GraphSpec:
         overrides=overrides,
         composed=arguments.composed,
         controllers_composed=arguments.composed_controllers,
+        deployment=arguments.deployment,
         on_node_exit=arguments.on_node_exit,
         shared_joint_states=arguments.shared_joint_states,
     )

@@ -13,7 +13,9 @@ in separate processes, and faster than the first try, a thread per node.
 
 Without a simulator among them (``bringup --composed-controllers``: the controller stack in one
 process, the simulator or a hardware driver in another) the first node's loop serves the others
-until stopped.
+until stopped. Several real-time simulators (``bringup --deployment``: one process for every
+joint's plant, as one valve driver serves every joint) step on one grid in the first one's loop
+(plant_simulator.run_in_real_time).
 
 NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps
 and parameter files it gives separate processes). The process ends when the simulator's run ends (a
@@ -80,12 +82,11 @@ def main(argv=None) -> int:
         simulators = [
             node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE
         ]
-        if len(simulators) > 1:
-            raise ValueError("a composed graph holds at most one simulator")
-        # The simulator's loop drives the graph; without one (the controllers apart from their
+        if len(simulators) > 1 and any(simulator.lockstep for simulator in simulators):
+            raise ValueError("lockstep owns /clock: a composed graph holds one lockstep simulator")
+        # The simulators' loop drives the graph; without one (the controllers apart from their
         # hardware driver) the first node's loop serves them all until stopped.
-        simulator = simulators[0] if simulators else None
-        owner = simulator or nodes[0]
+        owner = simulators[0] if simulators else nodes[0]
         executor = SingleThreadedExecutor()
         # The owner's loop serves every node: their hot-path subscriptions and periodic callbacks,
         # and their clocks (serve_clock_of), so the executor is left with the five nodes' parameter
@@ -97,8 +98,12 @@ def main(argv=None) -> int:
             owner.hot.serve_clock_of(node)
         owner.hot.connect_in_process(nodes)
         settle_garbage_collector()
-        if simulator:
-            code = simulator.run(executor, stop) or 0
+        if len(simulators) > 1:  # one valve driver for several joints (bringup --deployment)
+            from pam_joint_control.nodes.plant_simulator import run_in_real_time
+
+            code = run_in_real_time(simulators, executor, stop)
+        elif simulators:
+            code = simulators[0].run(executor, stop) or 0
         else:
             owner.hot.run(executor, stop)
             code = 0

@@ -17,8 +17,10 @@ from pathlib import Path
 
 from pam_joint_control.graph.bringup import (
     CONTROLLER_NODES,
+    CONTROLLERS,
     RECORDER,
     SIMULATOR,
+    SIMULATORS,
     Bringup,
     argument_parser,
     node_schema,
@@ -84,6 +86,22 @@ def bringup_argv(arguments: dict) -> list:
     return argv
 
 
+def _spec(argv: list, record: str, folder: Path):
+    """Return the bringup's GraphSpec for ``argv``, or ValueError with the bringup's reason."""
+    parser = argument_parser()
+    parser.exit_on_error = False
+    try:
+        parsed = parser.parse_args([*argv, "--log-dir", str(folder)])
+        parsed.record = Path(record) if record else None
+        return spec_from_arguments(parsed)
+    except (SystemExit, argparse.ArgumentError) as error:  # the bringup's refusal
+        raise ValueError(f"pam_joint launch arguments refused: {error}") from None
+
+
+def _parameter_files(ros_args: list) -> list:
+    return [value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"]
+
+
 def node_parameter_files(arguments: dict, folder: Path | None = None) -> dict:
     """Return {node name: [parameter files]} for the nodes this graph starts, in start order.
 
@@ -92,24 +110,53 @@ def node_parameter_files(arguments: dict, folder: Path | None = None) -> dict:
     ``folder`` (default: a new temporary folder, as launch_ros does with its own). Raises
     ValueError with the bringup's reason for arguments it refuses.
     """
-    parser = argument_parser()
-    parser.exit_on_error = False
     folder = Path(folder or tempfile.mkdtemp(prefix="pam_joint_launch_"))
-    try:
-        parsed = parser.parse_args([*bringup_argv(arguments), "--log-dir", str(folder)])
-        parsed.record = Path(arguments["record"]) if arguments["record"] else None
-        spec = spec_from_arguments(parsed)
-    except (SystemExit, argparse.ArgumentError) as error:  # the bringup's refusal
-        raise ValueError(f"pam_joint launch arguments refused: {error}") from None
+    spec = _spec(bringup_argv(arguments), arguments["record"], folder)
     bringup = Bringup(spec)
     (namespace,) = spec.namespaces()
     nodes = [(*RECORDER, bringup.recorder_values(namespace))] if spec.record else []
     nodes += [(name, module, None) for name, module in bringup.controller_nodes()]
     nodes.append((*SIMULATOR, None))
-    files = {}
-    for name, module, extra in nodes:
-        ros_args = bringup.node_process(name, module, namespace, extra).ros_args
-        files[name] = [
-            value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"
-        ]
-    return files
+    return {
+        name: _parameter_files(bringup.node_process(name, module, namespace, extra).ros_args)
+        for name, module, extra in nodes
+    }
+
+
+# The deployment launch file's arguments: the single-joint file's but clock_mode (real time: the
+# layout steps several plants on the wall clock) and joint_name (each joint is named after its
+# namespace, joint_<k>), plus how many joints.
+DEPLOYMENT_LAUNCH_ARGUMENTS = (
+    *(name for name in LAUNCH_ARGUMENTS if name not in ("clock_mode", "joint_name")),
+    "joints",
+)
+
+
+def deployment_launch_files(arguments: dict, folder: Path | None = None) -> dict:
+    """Return what the deployment launch file starts: the bringup's own ``--deployment`` layout.
+
+    ``{"recorders": {namespace: [parameter files]}, "controllers": NODES.json,
+    "plant_simulators": NODES.json}``: one recorder per joint when ``record`` is set (a bag per
+    joint, in record/<its namespace>), then the two composed.py processes. Raises ValueError with
+    the bringup's reason for arguments it refuses.
+    """
+    missing = [name for name in DEPLOYMENT_LAUNCH_ARGUMENTS if name not in arguments]
+    if missing:
+        raise ValueError(f"launch arguments missing: {missing}")
+    single = {**arguments, "clock_mode": "realtime", "joint_name": ""}
+    argv = [*bringup_argv(single), "--joints", arguments["joints"], "--deployment"]
+    folder = Path(folder or tempfile.mkdtemp(prefix="pam_joint_launch_"))
+    bringup = Bringup(_spec(argv, arguments["record"], folder))
+    recorders = {}
+    if bringup.spec.record:
+        for namespace in bringup.spec.namespaces():
+            process = bringup.node_process(
+                *RECORDER, namespace, bringup.recorder_values(namespace)
+            )
+            recorders[namespace] = _parameter_files(process.ros_args)
+    controllers, plants = bringup.deployment_processes()
+    return {
+        "recorders": recorders,
+        CONTROLLERS: controllers.command[-1],
+        SIMULATORS: plants.command[-1],
+    }

@@ -76,9 +76,14 @@ class PlantSimulator(ManagedNode):
         self.truth_publisher = create_publisher(self, TRUE_STATE)
         self.status_publisher = create_publisher(self, PLANT_STATUS)
         self.hot = HotLoop(self)
+        # With the middleware's receipt time: in real time this loop takes duties at its ticks
+        # only (run_in_real_time), and a duty's latency is from its sample to its receipt.
         self.duty_subscriptions = [
             self.hot.subscribe(
-                t["valve_duty"], lambda data, index=i: self._on_duty(index, data), raw=True
+                t["valve_duty"],
+                lambda data, info, index=i: self._on_duty(index, data, info),
+                raw=True,
+                with_info=True,
             )
             for i, t in enumerate(self.muscle_topics)
         ]
@@ -116,7 +121,7 @@ class PlantSimulator(ManagedNode):
         )
 
     # -- duties in -------------------------------------------------------------------------
-    def _on_duty(self, index: int, data: bytes) -> None:
+    def _on_duty(self, index: int, data: bytes, info: dict | None = None) -> None:
         topic = self.muscle_topics[index]["valve_duty"]
         refusal = self.command_sources[index].refusal()
         if refusal:
@@ -184,7 +189,10 @@ class PlantSimulator(ManagedNode):
             return
         self.plant.hold_checked_duties(index, check)
         if not self.lockstep:
-            self.timing.duty_arrived(stamp_ns, index, time.monotonic())
+            now = time.monotonic()
+            received_ns = (info or {}).get("received_timestamp") or 0  # system clock: time_ns
+            since_receipt_s = max(time.time_ns() - received_ns, 0) * 1e-9 if received_ns else 0.0
+            self.timing.duty_arrived(stamp_ns, index, now - since_receipt_s)
         self.latest_duty_stamp_ns[index] = stamp_ns
         self.last_duty_wall[index] = time.monotonic()
         if not self.commanding[index]:
@@ -340,26 +348,22 @@ class PlantSimulator(ManagedNode):
             self._publish_status(stamp_ns)
 
     # -- lockstep --------------------------------------------------------------------------
-    def _wait_for_graph(self, executor, stop) -> bool:
-        """Before step 0: every duty topic has a publisher, every sensor topic its subscribers.
+    def _graph_connected(self) -> bool:
+        """Whether the graph is there to start.
 
-        The analysis topics (true state, status) too, as many as min_analysis_subscribers: a
-        message sent before the recorder matched its publisher would be lost.
+        Every duty topic has a publisher, every sensor topic its subscribers. The analysis topics
+        (true state, status) too, as many as min_analysis_subscribers: a message sent before the
+        recorder matched its publisher would be lost.
         """
-        deadline = time.monotonic() + self.params["startup_timeout_s"]
         needed = self.params["min_subscribers"]
         joint_needed = self.params["min_joint_states_subscribers"]
         required = [(self.joint_publisher, needed if joint_needed < 0 else joint_needed)]
         required += [(p, needed) for p in self.sensor_publishers]
         analysis = self.params["min_analysis_subscribers"]
         required += [(p, analysis) for p in (self.truth_publisher, self.status_publisher)]
-
-        def ready() -> bool:
-            return all(s.get_publisher_count() > 0 for s in self.duty_subscriptions) and all(
-                p.get_subscription_count() >= count for p, count in required
-            )
-
-        return self.hot.run(executor, stop, until=ready, timeout_s=deadline - time.monotonic())
+        return all(s.get_publisher_count() > 0 for s in self.duty_subscriptions) and all(
+            p.get_subscription_count() >= count for p, count in required
+        )
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
         """Wait until every awaited muscle sent its duties for ``stamp_ns``.
@@ -379,25 +383,16 @@ class PlantSimulator(ManagedNode):
         return self.hot.run(executor, stop, until=arrived, timeout_s=timeout_s)
 
     def run(self, executor, stop) -> int:
+        if not self.lockstep:
+            return run_in_real_time([self], executor, stop)
         # Managed: the plant's time starts at the first activation (autostart: at once).
         if not self.hot.run(executor, stop, until=lambda: self.active):
             return 0
-        # Both modes: start only once the controllers (and a recorder, if asked) are connected.
-        if not self._wait_for_graph(executor, stop):
-            if not stop.requested:
-                self.get_logger().error("controllers did not appear within startup_timeout_s")
-                return 2
-            return 0
-        if not self.lockstep:
-            self.stepping_started = time.monotonic()
-            self.get_logger().info("graph connected: real-time stepping started")
-            self.realtime_origin_ns = self.hot.every(
-                self.params["control_period_s"], self._on_realtime_tick
-            )
-            self.hot.run(executor, stop, until=lambda: self.finished)
-            if stop.requested and not self.finished:
-                self._stop_in_safe_state()
-            return 0
+        # Start only once the controllers (and a recorder, if asked) are connected.
+        if not self.hot.run(
+            executor, stop, until=self._graph_connected, timeout_s=self.params["startup_timeout_s"]
+        ):
+            return self._never_connected(stop)
         self.stepping_started = time.monotonic()
         self.get_logger().info("graph connected: lockstep stepping started")
         # the loop runs in one piece per step: hold its handles throughout
@@ -411,6 +406,13 @@ class PlantSimulator(ManagedNode):
         self.stepping_ended = time.monotonic()
         self._publish_status(self.plant.time_ns)
         return 0
+
+    def _never_connected(self, stop) -> int:
+        """Exit code when the graph did not connect: 2 after startup_timeout_s, 0 when stopped."""
+        if stop.requested:
+            return 0
+        self.get_logger().error("controllers did not appear within startup_timeout_s")
+        return 2
 
     def _run_lockstep(self, executor, stop) -> int | None:
         """Step until the duration or a stop (None), or return an exit code on an early end.
@@ -531,6 +533,11 @@ class PlantSimulator(ManagedNode):
             self.stepping_ended = time.monotonic()
             self._publish_status(stamp_ns)
 
+    def start_real_time(self, origin_ns: int) -> None:
+        """Step on the grid whose first sample is due at ``origin_ns`` (time.monotonic_ns())."""
+        self.stepping_started = time.monotonic()
+        self.realtime_origin_ns = origin_ns
+
     def _refresh_health(self) -> None:
         h = self.health
         h.counters.update(
@@ -578,6 +585,56 @@ class PlantSimulator(ManagedNode):
             f"{self.rejected_duty_commands} duty commands rejected, "
             f"max pressure {self.plant.max_pressure_pa / 1e3:.1f} kPa"
         )
+
+
+def run_in_real_time(simulators: list, executor, stop) -> int:
+    """Step every simulator's plant on one wall-clock grid, in the first one's loop.
+
+    One valve driver for every joint: one wake-up per control period samples every plant, in
+    order, instead of one timer per joint waking the process N times a period. The others' loops
+    must have been adopted by the first's (composed.py). Each plant's time starts once every
+    simulator is active and every one's graph is connected; returns 2 if that takes longer than
+    the first's startup_timeout_s, 0 otherwise.
+    """
+    loop = simulators[0].hot
+    if not loop.run(executor, stop, until=lambda: all(s.active for s in simulators)):
+        return 0
+    if not loop.run(
+        executor,
+        stop,
+        until=lambda: all(s._graph_connected() for s in simulators),
+        timeout_s=simulators[0].params["startup_timeout_s"],
+    ):
+        return simulators[0]._never_connected(stop)
+    periods = {s.params["control_period_s"] for s in simulators}
+    if len(periods) != 1:
+        raise ValueError(f"one grid, one control_period_s: not {sorted(periods)}")
+
+    def tick_every_plant() -> None:
+        for simulator in simulators:
+            if not simulator.finished:
+                simulator._on_realtime_tick()
+
+    period_s = periods.pop()
+    duties = {id(s) for simulator in simulators for s in simulator.duty_subscriptions}
+    if all(id(subscription) in duties for subscription in loop.subscriptions):
+        # A valve driver acts on its own grid: a duty that came meanwhile is applied at the next
+        # tick whenever it is taken, so the loop need not wake for it. Waking for every duty cost
+        # the simulator more CPU in the middleware's wait than the plant's step (py-spy: most of
+        # its samples in rcl_wait); it sleeps from tick to tick instead and takes them there.
+        loop.poll_every(period_s)
+    origin_ns = loop.every(period_s, tick_every_plant)
+    for simulator in simulators:
+        simulator.start_real_time(origin_ns)
+    simulators[0].get_logger().info(
+        f"graph connected: real-time stepping started ({len(simulators)} plant(s))"
+    )
+    loop.run(executor, stop, until=lambda: all(s.finished for s in simulators))
+    if stop.requested:
+        for simulator in simulators:
+            if not simulator.finished:
+                simulator._stop_in_safe_state()
+    return 0
 
 
 def main(args=None) -> int:

@@ -53,6 +53,12 @@ class HotPath(CallbackGroup):
 # (parameter services) can wait this long; the clock does not depend on it (serve_clock_of), nor a
 # lifecycle transition (the loop's own wait set holds the node's prompt_services).
 SERVICE_PERIOD_S = 0.1
+# The services (every node's parameter services, say) are looked at every SERVICE_PERIOD_S by this
+# loop itself, a take per service (a few microseconds each); the executor is spun only this often,
+# for what else it may hold (a /clock subscription made at run time). A spin costs 0.3-0.6 ms
+# whatever it finds (measured in a composed controller process, one SingleThreadedExecutor per
+# node or one for all), a late control period ten times a second at 0.1 s.
+EXECUTOR_PERIOD_S = 1.0
 
 
 class HotLoop:
@@ -66,6 +72,8 @@ class HotLoop:
         queues meanwhile.
         """
         self.node = node
+        self.nodes = [node]  # this one's and the adopted loops' (their services are served here)
+        self._node_services = None  # theirs but the prompt ones, found at the first look
         self.group = HotPath()
         self.subscriptions = []
         self.with_info = []
@@ -76,6 +84,8 @@ class HotLoop:
         self.periodic = []  # [period_ns, next_due_ns, callback], added by every() or adopt()
         self._periodic_due_ns = 0  # the earliest next_due_ns of them (0: not known)
         self.service_period_ns = int(service_period_s * 1e9)
+        self.executor_period_ns = int(EXECUTOR_PERIOD_S * 1e9)
+        self.next_spin_ns = 0
         self.poll_period_ns = int(poll_period_s * 1e9) if poll_period_s else 0
         # Kept across run() calls: the lockstep simulator calls run() every step.
         self.next_service_ns = 0
@@ -140,8 +150,10 @@ class HotLoop:
         self.with_info += other.with_info
         self.periodic += other.periodic
         self.services += other.services
+        self.nodes += other.nodes
+        self._node_services = None
         other.subscriptions, other.with_info, other.periodic = [], [], []
-        other.services = []
+        other.services, other.nodes = [], []
         self._periodic_due_ns = 0
         self._wait_set = None
         self._ready = None
@@ -230,6 +242,14 @@ class HotLoop:
         self._periodic_due_ns = 0
         return first_due_ns
 
+    def poll_every(self, period_s: float) -> None:
+        """Wake for no message any more: sleep to the next periodic callback, at most ``period_s``.
+
+        Every waiting message is taken at each wake-up, before the periodic callbacks due then;
+        services are looked at each wake-up too.
+        """
+        self.poll_period_ns = int(round(period_s * 1e9))
+
     def take_all(self) -> int:
         """Call the callback of every waiting message; return how many."""
         return self._take(range(len(self.subscriptions)))
@@ -257,14 +277,16 @@ class HotLoop:
                 taken += 1
         return taken
 
-    def serve_services(self) -> int:
-        """Answer every request waiting at this loop's services; return how many.
+    def serve_services(self, services=None) -> int:
+        """Answer every request waiting at ``services`` (this loop's prompt ones); return how many.
 
         As the executor does (take, call, send the response), in this loop's thread.
         """
-        self._services_ready = False
+        if services is None:
+            self._services_ready = False
+            services = self.services
         served = 0
-        for service in self.services:
+        for service in services:
             while True:
                 request, header = service.handle.service_take_request(service.srv_type.Request)
                 if header is None:
@@ -318,7 +340,7 @@ class HotLoop:
             return
         with contextlib.ExitStack() as handles:
             handles.enter_context(self.node.context.handle)
-            for entity in (*self.subscriptions, *self.services):
+            for entity in (*self.subscriptions, *self.services, *self.node_services()):
                 handles.enter_context(entity.handle)
             self._holding_handles = True
             try:
@@ -340,6 +362,26 @@ class HotLoop:
         with self.holding_handles():
             return self._serve(executor, stop, until, deadline_ns)
 
+    def node_services(self) -> list:
+        """Return the services of every node served here but the prompt ones (found once)."""
+        if self._node_services is None:
+            prompt = set(map(id, self.services))
+            self._node_services = [
+                service
+                for node in self.nodes
+                for service in node.services
+                if id(service) not in prompt
+            ]
+        return self._node_services
+
+    def _serve_nodes(self, executor, now_ns: int) -> None:
+        """Answer every node's waiting service requests; spin the executor if that is due."""
+        self.serve_services(self.node_services())
+        self.next_service_ns = now_ns + self.service_period_ns
+        if now_ns >= self.next_spin_ns:
+            executor.spin_once(timeout_sec=0.0)
+            self.next_spin_ns = now_ns + self.executor_period_ns
+
     def _serve(self, executor, stop, until, deadline_ns) -> bool:
         """run() with the handles held."""
         # The rcl context's own check: its handle is held, so rclpy's lock and guard around it are
@@ -356,9 +398,10 @@ class HotLoop:
                 return False
             if self._services_ready and self.serve_services():
                 continue  # a transition may have changed what until() looks at
-            if now_ns >= self.next_service_ns:
-                executor.spin_once(timeout_sec=0.0)
-                self.next_service_ns = now_ns + self.service_period_ns
+            if now_ns >= self.next_service_ns + self.service_period_ns:
+                # Overdue by a whole period: this loop never idled meanwhile (a composed lockstep
+                # graph returns to its simulator as soon as a step closed).
+                self._serve_nodes(executor, now_ns)
             # Only what the last wait found ready (a Python take per idle subscription is not
             # free); anything that arrived since makes the next wait return at once. Before
             # periodic callbacks everything waiting is taken, so a watchdog never calls missing
@@ -386,6 +429,11 @@ class HotLoop:
             # later.
             if taken or self._in_process:
                 continue
+            if now_ns >= self.next_service_ns:
+                # When idle, after this wake-up's messages and ticks: an executor spin costs a
+                # good share of a control period, and before them it held up a response.
+                self._serve_nodes(executor, now_ns)
+                continue  # what came meanwhile is served before the wait
             if (
                 not context_ok()
             ):  # before each wait, not each message: a wait lasts at most service_period_s

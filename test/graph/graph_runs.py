@@ -11,6 +11,8 @@ import numpy as np
 
 from pam_joint_control.analysis.bag_reader import read_bag
 from pam_joint_control.graph.bringup import CONTROLLER_NODES, Bringup, GraphSpec
+from pam_joint_control.schema.config_file import default_config, parameters_for
+from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
 
 
 def run_to_end(spec: GraphSpec, timeout_s: float = 120.0) -> dict:
@@ -198,6 +200,20 @@ def spring_error_where_commanded(
     judged = (t_s >= settle_s) & (window < window_ends.size)
     judged[judged] &= commanded[window[judged]]
     return stamps, error, judged, np.unique(window[judged]).size
+
+
+def commanded_torque_nm(bag_path):
+    """Return (stamps [ns], r (F1d - F2d) [N m]) of every step's targets in a bag.
+
+    The allocator stamps both muscles' targets with the sample they were computed from.
+    """
+    bag = read_bag(bag_path, ["muscle_1/target", "muscle_2/target"])
+    first, second = bag.series("muscle_1/target"), bag.series("muscle_2/target")
+    assert np.array_equal(first.stamp_ns, second.stamp_ns)
+    assert first.column("projected").sum() == 0  # T_d is inside the feasible set throughout
+    geometry = geometry_from(parameters_for("allocator", ALLOCATOR, default_config()))
+    radius_m = geometry.pulley_radius_m
+    return first.stamp_ns, radius_m * (first.column("force_n") - second.column("force_n"))
 
 
 # The per-step series of a lockstep bag and the batch loop's columns they must equal.

@@ -14,12 +14,10 @@ on one joint, where the same run measures what the machine gave (test_realtime_t
 
 
 import numpy as np
-from graph_runs import run_to_end
+from graph_runs import commanded_torque_nm, run_to_end
 
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.graph.bringup import GraphSpec
-from pam_joint_control.schema.config_file import default_config, parameters_for
-from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from
 
 STIFFNESS_NM_PER_RAD, FEEDFORWARD_NM = 10.0, 6.8  # the impedance_stiffness scenario's S_d, T_ff
 EQUILIBRIA_RAD = {"/joint_1": 0.0, "/joint_2": 0.3}
@@ -38,20 +36,6 @@ SETPOINT_TIMEOUT_S = 10.0
 def spring_torque_nm(equilibrium_rad: float, angle_rad):
     """T_d = S_d (theta_d - theta) + T_ff [N m] at the angle theta [rad]."""
     return STIFFNESS_NM_PER_RAD * (equilibrium_rad - angle_rad) + FEEDFORWARD_NM
-
-
-def commanded_torque_nm(bag_path):
-    """Return (stamps [ns], r (F1d - F2d) [N m]) of every step's targets in a bag.
-
-    The allocator stamps both muscles' targets with the sample they were computed from.
-    """
-    bag = read_bag(bag_path, ["muscle_1/target", "muscle_2/target"])
-    first, second = bag.series("muscle_1/target"), bag.series("muscle_2/target")
-    assert np.array_equal(first.stamp_ns, second.stamp_ns)
-    assert first.column("projected").sum() == 0  # T_d is inside the feasible set throughout
-    geometry = geometry_from(parameters_for("allocator", ALLOCATOR, default_config()))
-    radius_m = geometry.pulley_radius_m
-    return first.stamp_ns, radius_m * (first.column("force_n") - second.column("force_n"))
 
 
 def test_each_joint_on_one_shared_joint_states_uses_its_own_angle(tmp_path):

@@ -165,3 +165,61 @@ def test_a_sim_time_clock_follows_each_tick_in_the_loop_not_at_the_executor_spin
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+class _CountingExecutor:
+    """Stands in for the executor: counts its spins and serves nothing."""
+
+    def __init__(self):
+        self.spins = 0
+
+    def spin_once(self, timeout_sec=None):
+        self.spins += 1
+
+
+def test_the_loop_answers_a_parameter_request_itself_and_spins_the_executor_once_a_second():
+    """A node's parameter services are served by the loop every service period.
+
+    An executor spin cost 0.3-0.6 ms in a composed controller process whatever it found; the loop
+    takes each service's requests (a few microseconds) and spins the executor only every
+    EXECUTOR_PERIOD_S, for what else it may hold.
+    """
+    from rcl_interfaces.srv import SetParameters
+
+    from pam_joint_control.ros.hot_loop import EXECUTOR_PERIOD_S
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("hot_loop_service_test", context=context)
+    node.declare_parameter("gain", 1.0)
+    caller = rclpy.create_node("hot_loop_service_caller", context=context)
+    caller_executor = SingleThreadedExecutor(context=context)
+    caller_executor.add_node(caller)
+    try:
+        loop = HotLoop(node, service_period_s=0.01)
+        executor = _CountingExecutor()
+        client = caller.create_client(SetParameters, "/hot_loop_service_test/set_parameters")
+        assert client.wait_for_service(timeout_sec=30.0)
+        answers = []
+        started = time.monotonic()
+        for value in (2.5, 3.5):
+            request = SetParameters.Request(
+                parameters=[Parameter("gain", value=value).to_parameter_msg()]
+            )
+            future = client.call_async(request)
+            while not future.done():
+                loop.run(executor, _Stop(), timeout_s=0.02)  # the service node's loop
+                caller_executor.spin_once(timeout_sec=0.0)  # the caller takes its response
+                assert time.monotonic() - started < 30.0, "no response"
+            answers.append(future.result().results[0].successful)
+        assert answers == [True, True]
+        assert node.get_parameter("gain").value == 3.5
+        elapsed_s = time.monotonic() - started
+        # the first look spins it once; after that once every EXECUTOR_PERIOD_S at most
+        spins_allowed = 1 + elapsed_s / EXECUTOR_PERIOD_S
+        assert 1 <= executor.spins <= spins_allowed, (executor.spins, elapsed_s)
+    finally:
+        caller_executor.shutdown()
+        caller.destroy_node()
+        node.destroy_node()
+        rclpy.shutdown(context=context)

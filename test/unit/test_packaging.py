@@ -7,6 +7,7 @@ bringup's nodes with the recorder first, and its nodes get the bringup's paramet
 """
 
 import ast
+import json
 import os
 import sys
 import xml.etree.ElementTree as ElementTree
@@ -18,8 +19,10 @@ from ruamel.yaml import YAML
 from pam_joint_control.graph import launch_parameters
 from pam_joint_control.graph.bringup import (
     CONTROLLER_NODES,
+    CONTROLLERS,
     RECORDER,
     SIMULATOR,
+    SIMULATORS,
     argument_parser,
 )
 from pam_joint_control.schema.node_parameters import SMC
@@ -27,6 +30,7 @@ from pam_joint_control.schema.node_parameters import SMC
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("pam_joint_control", "pam_joint_sim", "pam_joint_msgs_py")
 LAUNCH_FILE = ROOT / "launch" / "pam_joint.launch.py"
+DEPLOYMENT_LAUNCH_FILE = ROOT / "launch" / "pam_joint_deployment.launch.py"
 
 # Top-level import name -> rosdep key, for what is not a ROS package of the same name.
 ROSDEP_KEY_OF_LIBRARY = {
@@ -156,24 +160,24 @@ def test_the_known_gap_of_the_issue_is_closed():
 # --- the launch file, read as data ------------------------------------------------------------
 
 
-def _launch_module() -> ast.Module:
-    return ast.parse(LAUNCH_FILE.read_text())
+def _launch_module(path: Path = LAUNCH_FILE) -> ast.Module:
+    return ast.parse(path.read_text())
 
 
-def _launch_constant(name: str):
-    for node in _launch_module().body:
+def _launch_constant(name: str, path: Path = LAUNCH_FILE):
+    for node in _launch_module(path).body:
         if isinstance(node, ast.Assign) and any(
             isinstance(target, ast.Name) and target.id == name for target in node.targets
         ):
             return ast.literal_eval(node.value)
-    raise AssertionError(f"{LAUNCH_FILE.name} defines no {name}")
+    raise AssertionError(f"{path.name} defines no {name}")
 
 
-def _launch_arguments() -> dict:
-    """Return {name: (default, choices or None)} of the launch file's ARGUMENTS."""
+def _launch_arguments(path: Path = LAUNCH_FILE) -> dict:
+    """Return {name: (default, choices or None)} of a launch file's ARGUMENTS."""
     return {
         name: (default, tuple(choices) if choices else None)
-        for name, default, choices, _description in _launch_constant("ARGUMENTS")
+        for name, default, choices, _description in _launch_constant("ARGUMENTS", path)
     }
 
 
@@ -192,12 +196,13 @@ BRINGUP_OPTION_OF_ARGUMENT = {
 NOT_IN_LAUNCH = {
     "help": "argparse's",
     "config": "params_file layers over the package YAML, as --params-file does",
-    "joints": "one joint per launch: include the launch file once per namespace",
+    "joints": "one joint per launch; several in pam_joint_deployment.launch.py",
     "log_dir": "ros2 launch keeps its own logs",
     "set": "per-node values go in params_file; control_law and joint_name are arguments",
     "on_node_exit": "the launch ends with the simulator; respawning is the launch user's choice",
     "composed": "one process per node, as ros2 launch starts them",
     "composed_controllers": "one process per node, as ros2 launch starts them",
+    "deployment": "pam_joint_deployment.launch.py starts that layout",
     "shared_joint_states": "several joints on one /joint_states: several launches with remaps",
 }
 
@@ -276,8 +281,9 @@ def test_the_simulator_waits_for_the_recorder_s_own_log_line():
     assert {"node_parameter_files", "_start_on_recorder_ready", "OpaqueFunction"} <= calls
 
 
-def test_the_launch_file_imports_only_launch_and_the_package():
+def test_the_launch_files_import_only_launch_and_the_package():
     assert _top_level_imports(LAUNCH_FILE) == {"launch", "launch_ros"}
+    assert _top_level_imports(DEPLOYMENT_LAUNCH_FILE) == {"launch", "launch_ros"}
 
 
 # --- what the launch file gives each node: the bringup's parameters ---------------------------
@@ -379,3 +385,78 @@ def test_the_launch_leaves_the_users_discovery_environment_alone(tmp_path, monke
     launch_parameters.node_parameter_files(_arguments(), tmp_path)
     assert "ROS_AUTOMATIC_DISCOVERY_RANGE" not in os.environ
     assert "ROS_LOCALHOST_ONLY" not in os.environ
+
+
+# --- the deployment launch file: the bringup's --deployment layout ----------------------------
+
+
+def test_the_deployment_launch_offers_the_single_joint_choices_but_the_clock_and_the_name():
+    deployment = _launch_arguments(DEPLOYMENT_LAUNCH_FILE)
+    single = _launch_arguments()
+    assert set(deployment) == set(launch_parameters.DEPLOYMENT_LAUNCH_ARGUMENTS)
+    assert set(deployment) == set(single) - {"clock_mode", "joint_name"} | {"joints"}
+    for name in set(deployment) & set(single):
+        assert deployment[name] == single[name], name  # the choices checked above for the bringup
+
+
+def test_the_deployment_launch_starts_the_bringup_s_two_processes():
+    constant = {
+        name: _launch_constant(name, DEPLOYMENT_LAUNCH_FILE)
+        for name in ("COMPOSED_EXECUTABLE", "CONTROLLERS", "SIMULATORS", "RECORDER")
+    }
+    scripts = _console_scripts()
+    assert scripts[constant["COMPOSED_EXECUTABLE"]] == "pam_joint_control.graph.composed"
+    assert scripts[constant["RECORDER"]] == RECORDER[1]
+    assert (constant["CONTROLLERS"], constant["SIMULATORS"]) == (CONTROLLERS, SIMULATORS)
+    recorder_source = (ROOT / "pam_joint_control" / "nodes" / "recorder.py").read_text()
+    assert _launch_constant("RECORDER_READY", DEPLOYMENT_LAUNCH_FILE) in recorder_source
+    calls = {
+        node.func.id
+        for node in ast.walk(_launch_module(DEPLOYMENT_LAUNCH_FILE))
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+    }
+    assert {"deployment_launch_files", "_start_when_every_recorder_is_ready"} <= calls
+
+
+def _deployment_arguments(**values) -> dict:
+    arguments = {
+        name: default for name, (default, _) in _launch_arguments(DEPLOYMENT_LAUNCH_FILE).items()
+    }
+    arguments.update(values)
+    return arguments
+
+
+def test_the_deployment_launch_gives_every_joint_its_nodes_in_two_processes(tmp_path):
+    files = launch_parameters.deployment_launch_files(
+        _deployment_arguments(joints="3", namespace="arm", record=str(tmp_path / "bags")),
+        tmp_path / "files",
+    )
+    namespaces = ["/arm/joint_1", "/arm/joint_2", "/arm/joint_3"]
+    assert list(files["recorders"]) == namespaces
+    for namespace, recorder in files["recorders"].items():
+        values = _node_values(recorder, "recorder")
+        assert values["bag_path"] == str(tmp_path / "bags" / namespace[1:].replace("/", "_"))
+    controllers = json.loads(Path(files[CONTROLLERS]).read_text())
+    plants = json.loads(Path(files[SIMULATORS]).read_text())
+    named = [f"__node:={name}" for name, _module in CONTROLLER_NODES]
+    assert [(e["ros_args"][2], e["ros_args"][4]) for e in controllers] == [
+        (node, f"__ns:={namespace}") for namespace in namespaces for node in named
+    ]
+    assert [e["module"] for e in plants] == [SIMULATOR[1]] * 3
+    for entry in controllers + plants:
+        node = entry["ros_args"][2].split(":=")[1]
+        values = _node_values(_parameter_files(entry["ros_args"]), node)
+        if node == SIMULATOR[0]:
+            assert values["clock_mode"] == "realtime"
+            assert values["min_subscribers"] == 2  # its controllers and its joint's recorder
+        else:
+            assert values["use_sim_time"] is False and values.get("input_sync") is None, node
+
+
+def _parameter_files(ros_args: list) -> list:
+    return [value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"]
+
+
+def test_the_deployment_launch_refuses_what_the_bringup_refuses(tmp_path):
+    with pytest.raises(ValueError, match="invalid int value"):
+        launch_parameters.deployment_launch_files(_deployment_arguments(joints="two"), tmp_path)
