@@ -27,6 +27,10 @@ all: every figure below in one invocation, a table, and <out>/bench.json:
   realtime_composed_*    the same with each joint composed in one process
   realtime_controllers_composed_*   the controllers in one process, the simulator in another
   joints_realtime_1khz   most namespaced joints side by side in real time with < 1 % late periods
+  deployment_*           the layout a robot runs (bringup --deployment): every joint's controllers
+                         in one process, every plant in another; 1, 2, 4 joints: late periods,
+                         latency, CPU per joint and period in each process (bench/deployment.py)
+  cores_*                cores N joints would need at 1 kHz, from the measured CPU per period
   batch_rtf              the same core closed loop without ROS, simulated over wall seconds
   batch_rtf_physical     the same on the physical plant
   plant_speedup_vs_solve_ivp, plant_max_rel_error
@@ -50,6 +54,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from pam_joint_control.bench.deployment import deployment_figures
 from pam_joint_control.bench.floor_ring import FLOOR_LAYOUTS
 from pam_joint_control.graph.bringup import GraphSpec, run_to_end
 from pam_joint_control.ros.node_runtime import default_loopback_environment
@@ -358,6 +363,23 @@ def plant_figures(duration_s: float, repeats: int, scratch: Path) -> dict:
     return figures
 
 
+def realtime_layout_figures(duration_s: float, scratch: Path) -> dict:
+    """Real time in the deployment layout beside its baselines from the same invocation.
+
+    The bare 1 kHz sleep loop (timer_floor) and one joint all in one process.
+    """
+    floor_timer = timer_floor(duration_s)
+    (all_in_one,) = realtime_run(duration_s, scratch / "realtime_all_in_one", composed=True)
+    return {
+        **floor_timer,
+        "realtime_all_in_one_late_fraction": all_in_one["late_fraction"],
+        "realtime_all_in_one_latency_p99_ms": all_in_one["latency_p99_ms"],
+        **deployment_figures(
+            duration_s, scratch / "deployment", floor_timer["timer_floor_missed_fraction"]
+        ),
+    }
+
+
 def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
     """Every figure, each machine-dependent one beside its baseline from this same invocation."""
     out.mkdir(parents=True, exist_ok=True)
@@ -378,6 +400,9 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         realtime_controllers = realtime_run(
             duration_s, scratch / "realtime_controllers", controllers_composed=True
         )[0]
+        deployment = deployment_figures(
+            duration_s, scratch / "deployment", floor_timer["timer_floor_missed_fraction"]
+        )
         separate = worst_late_fraction_by_joints(duration_s, scratch, stop_at=REALTIME_LATE_LIMIT)
         # Below the machine's own floor no count can pass 1 %: also how many composed joints stay
         # within two points of what a bare sleep loop achieves. One sweep to the wider limit
@@ -442,6 +467,7 @@ def bench_all(duration_s: float, repeats: int, out: Path) -> dict:
         "realtime_controllers_composed_latency_p50_ms": realtime_controllers["latency_p50_ms"],
         "realtime_controllers_composed_latency_p99_ms": realtime_controllers["latency_p99_ms"],
         **joints,
+        **deployment,
         **plants,
     }
     figures["lockstep_vs_floor"] = figures["lockstep_steps_per_s"] / figures["floor_laps_per_s"]
@@ -554,6 +580,84 @@ BENCH_ROWS = (
         "",
         "",
     ),
+    (
+        "deployment_late_limit",
+        "deployment layout (controllers | simulators): late limit, min(1 %, 2 x timer floor)",
+        "baseline",
+        "",
+    ),
+    *(
+        row
+        for joints in (1, 2, 4)
+        for row in (
+            (
+                f"deployment_{joints}_late_fraction",
+                f"deployment, {joints} joint(s): worst joint's late periods",
+                "<= limit",
+                "",
+            ),
+            (
+                f"deployment_{joints}_latency_p50_ms",
+                f"deployment, {joints} joint(s): latency p50 [ms]",
+                "",
+                "",
+            ),
+            (
+                f"deployment_{joints}_latency_p99_ms",
+                f"deployment, {joints} joint(s): latency p99 [ms]",
+                "< 1",
+                "",
+            ),
+            (
+                f"deployment_{joints}_cpu_us_per_joint_period_controllers",
+                f"deployment, {joints} joint(s): controller process CPU per joint per period [us]",
+                "",
+                "",
+            ),
+            (
+                f"deployment_{joints}_cpu_us_per_joint_period_plant_simulators",
+                f"deployment, {joints} joint(s): simulator process CPU per joint per period [us]",
+                "",
+                "",
+            ),
+        )
+    ),
+    (
+        "joints_realtime_1khz_deployment",
+        "most joints in the deployment layout within the late limit and p99 < 1 ms",
+        "",
+        "",
+    ),
+    (
+        "five_process_cpu_us_per_joint_period",
+        "one joint, a process per node: CPU per period of the five [us]",
+        "",
+        "",
+    ),
+    (
+        "deployment_cpu_us_per_joint_period",
+        "deployment: CPU per joint per period, both processes, at the most joints run [us]",
+        "",
+        "",
+    ),
+    *(
+        row
+        for joints in (1, 2, 4, 8)
+        for row in (
+            (
+                f"cores_five_process_{joints}_joints",
+                f"cores {joints} joint(s) need at 1 kHz, a process per node (estimate)",
+                "",
+                "CPU per period, times the joints",
+            ),
+            (
+                f"cores_deployment_{joints}_joints",
+                f"cores {joints} joint(s) need at 1 kHz, deployment layout (estimate)",
+                "",
+                "CPU per period, times the joints",
+            ),
+        )
+    ),
     ("batch_rtf", "batch loop, simulated s per wall s", ">= 100", ""),
     (
         "batch_rtf_physical",
@@ -661,7 +765,19 @@ def main(argv=None) -> int:
     )
     plants.add_argument("--duration", type=float, default=5.0, help="seconds per run")
     plants.add_argument("--repeats", type=int, default=2)
+    deployment = commands.add_parser(
+        "deployment",
+        help="real time in the deployment layout for 1, 2, 4, ... joints, beside the bare timer "
+        "floor and the all-in-one process",
+    )
+    deployment.add_argument("--duration", type=float, default=5.0, help="seconds per run")
     arguments = parser.parse_args(argv)
+    if arguments.command == "deployment":
+        with tempfile.TemporaryDirectory(prefix="pam_joint_bench_") as scratch:
+            figures = realtime_layout_figures(arguments.duration, Path(scratch))
+        print(format_bench(figures, only_present=True))
+        print(json.dumps(figures, indent=2))
+        return 0
     if arguments.command == "plants":
         started = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="pam_joint_bench_") as scratch:
