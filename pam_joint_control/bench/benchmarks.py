@@ -635,8 +635,14 @@ BENCH_ROWS = (
         "",
     ),
     (
-        "deployment_cpu_us_per_joint_period",
-        "deployment: CPU per joint per period, both processes, at the most joints run [us]",
+        "deployment_cpu_us_per_period_one_joint",
+        "deployment, one joint: CPU per period, both processes [us]",
+        "",
+        "",
+    ),
+    (
+        "deployment_cpu_us_per_added_joint",
+        "deployment: CPU per period a second joint adds [us]",
         "",
         "",
     ),
@@ -726,7 +732,37 @@ def performance_page(figures: dict) -> str:
         "are in `runs/` (one JSON each); `history.md` keeps the runs from before this page was "
         "generated. Ratios compare runs of the same invocation: this machine is shared and noisy, "
         "so absolute rates move from run to run.\n\n"
-        "```\n" + format_bench(figures) + "\n```\n"
+        "```\n" + format_bench(figures) + "\n```\n" + cores_estimate(figures)
+    )
+
+
+def cores_estimate(figures: dict) -> str:
+    """Return the page's estimate, in words, of the cores N joints need at 1 kHz in each layout.
+
+    From the CPU per joint and period this run measured (deployment.cores_needed); "" without it.
+    """
+    if "cores_deployment_1_joints" not in figures:
+        return ""
+    joints = [key.split("_")[2] for key in figures if key.startswith("cores_deployment_")]
+
+    def cores(layout: str) -> str:
+        return ", ".join(f"{n}: {figures[f'cores_{layout}_{n}_joints']:.2f}" for n in joints)
+
+    five = figures["five_process_cpu_us_per_period"]
+    nodes = ", ".join(f"{name} {cpu_us:.0f}" for name, cpu_us in five.items())
+    total = figures["five_process_cpu_us_per_joint_period"]
+    return (
+        "\n## Cores for N joints at 1 kHz (an estimate from this run's CPU figures)\n\n"
+        f"One joint with a process per node used {total:.0f} us of CPU per 1 ms control period "
+        f"({nodes}; every thread of each process, from /proc): N joints, each in five processes "
+        "of its own, need N times that. The deployment layout used "
+        f"{figures['deployment_cpu_us_per_period_one_joint']:.0f} us a period with one joint, and "
+        f"a second joint added {figures['deployment_cpu_us_per_added_joint']:.0f} us (the two "
+        "processes' own costs are shared): N joints need the first plus N - 1 times the second. "
+        f"In cores: a process per node {cores('five_process')}; deployment {cores('deployment')} "
+        f"(this machine has {figures['machine']['cpus']}). That is a floor, not a plan: it leaves "
+        "no slack for the deadlines, and the late periods above show what loops near half a core "
+        "per process already lose on two cores.\n"
     )
 
 

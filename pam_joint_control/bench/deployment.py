@@ -126,8 +126,7 @@ def five_process_cpu(duration_s: float, folder: Path) -> dict:
 def cores_needed(cpu_us_per_joint_period: float, joints: int) -> float:
     """Return the cores ``joints`` joints need at 1 kHz, at a measured CPU per joint and period.
 
-    Linear in the joints: what each joint costs per period, summed, over the period; the
-    middleware's per-process overhead is counted once per measured process already.
+    Linear in the joints: what each joint costs per period, summed, over the period.
     """
     return joints * cpu_us_per_joint_period * 1e-6 / CONTROL_PERIOD_S
 
@@ -180,15 +179,16 @@ def deployment_figures(duration_s: float, folder: Path, floor_missed_fraction: f
     five = five_process_cpu(duration_s, folder / "five_processes")
     figures["five_process_cpu_us_per_period"] = five
     figures["five_process_cpu_us_per_joint_period"] = sum(five.values())
-    # The deployment's cost per joint at the most joints run: what a joint more adds, once the
-    # per-process costs are shared.
-    most = runs[max(runs)]["cpu_us_per_joint_period"]
-    figures["deployment_cpu_us_per_joint_period"] = sum(most.values())
+    # The deployment's cost: what its two processes used a period with one joint, and what a
+    # second joint added (with more, two cores saturate and the CPU measured stops growing).
+    one, two = (sum(runs[n]["cpu_us_per_joint_period"].values()) * n for n in (1, 2))
+    figures["deployment_cpu_us_per_period_one_joint"] = one
+    figures["deployment_cpu_us_per_added_joint"] = two - one
     for joints in ESTIMATED_JOINTS:
         figures[f"cores_five_process_{joints}_joints"] = cores_needed(
             figures["five_process_cpu_us_per_joint_period"], joints
         )
-        figures[f"cores_deployment_{joints}_joints"] = cores_needed(
-            figures["deployment_cpu_us_per_joint_period"], joints
+        figures[f"cores_deployment_{joints}_joints"] = (
+            cores_needed(one, 1) + cores_needed(two - one, joints - 1)
         )
     return figures
