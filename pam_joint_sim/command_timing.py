@@ -20,9 +20,10 @@ def periods_elapsed(now_ns: int, origin_ns: int, period_ns: int) -> int:
 class CommandTiming:
     """For each published sensor stamp, when each commanding muscle's duty for it arrived.
 
-    A period is late when a duty came more than one control period after its measurement, or
-    never, or when it had no measurement at all (the simulator itself fell behind and stepped it
-    with the held duties, :meth:`skipped`). Periods are scored once they are older than
+    A period is late when a duty came more than one control period after its measurement's
+    instant on the grid (after the next tick, which applies it), or never, or when it had no
+    measurement at all (the simulator itself fell behind and stepped it with the held duties,
+    :meth:`skipped`). Periods are scored once they are older than
     ``horizon_s`` (a duty after that counts as never).
     """
 
@@ -37,7 +38,7 @@ class CommandTiming:
         self.skipped_periods = 0
 
     def sensors_sent(self, stamp_ns: int, now_s: float, awaited) -> None:
-        """Note that the sensors for ``stamp_ns`` went out at ``now_s`` [s].
+        """Note the sensors for ``stamp_ns``, of the grid instant ``now_s`` [s, monotonic].
 
         ``awaited``: the muscles (0, 1) that must answer.
         """

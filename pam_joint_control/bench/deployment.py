@@ -11,6 +11,7 @@ of the CPU per joint and control period, read from /proc over a window of the st
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -104,12 +105,20 @@ def deployment_run(duration_s: float, folder: Path, joints: int) -> dict:
     """
     run = measured_realtime_run(realtime_spec(duration_s, folder, joints, deployment=True), folder)
     timings = run["timings"]
+
+    def worst(key: str) -> float:
+        """Return the worst joint's figure; one that measured none (never commanded) is worst."""
+        return max(math.inf if t[key] is None else t[key] for t in timings)
+
     return {
         "joints": joints,
-        "worst_late_fraction": max(t["late_fraction"] for t in timings),
-        "worst_skipped_fraction": max(t["skipped_periods"] / t["periods"] for t in timings),
-        "latency_p50_ms": max(t["latency_p50_ms"] for t in timings),
-        "latency_p99_ms": max(t["latency_p99_ms"] for t in timings),
+        "worst_late_fraction": worst("late_fraction"),
+        "worst_skipped_fraction": max(
+            t["skipped_periods"] / t["periods"] if t["periods"] else math.inf for t in timings
+        ),
+        # the worst joint's of each
+        "latency_p50_ms": worst("latency_p50_ms"),
+        "latency_p99_ms": worst("latency_p99_ms"),
         "cpu_us_per_joint_period": {
             label.strip("/"): cpu_us / joints for label, cpu_us in run["cpu_us_per_period"].items()
         },

@@ -417,10 +417,19 @@ class Bringup:
                 )
                 self._launch(managed["controllers"][-1])
         if spec.deployment:
-            # Both processes start their nodes themselves; the simulators wait for their
-            # subscribers (min_subscribers) as a composed graph's do.
-            for process in self.deployment_processes():
-                self._launch(process)
+            # Both processes start their nodes themselves. The simulators' one starts once every
+            # recorder sees every controller publisher, as a managed simulator is activated.
+            controllers, plants = self.deployment_processes()
+            self._launch(controllers)
+            if recorders:
+                from pam_joint_control.graph.lifecycle_manager import LifecycleManager
+
+                manager = LifecycleManager("pam_joint_bringup", alive=self._raise_if_one_exited)
+                try:
+                    self._await_recorders(manager, recorders)
+                finally:
+                    manager.close()
+            self._launch(plants)
             return
         for namespace in spec.namespaces():
             # Composed, the recorder cannot see the controllers before their process starts; the
@@ -447,26 +456,30 @@ class Bringup:
         try:
             manager.change_state([n.label for n in controllers + simulators], "configure", 60.0)
             manager.change_state([n.label for n in controllers], "activate", 60.0)
-            topics = self.controller_topics()
-            for namespace, recorder in recorders.items():
-                resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
-                # The graph view (the manager's own discovery) is not the recorder's matching: its
-                # participant can match the controllers' publishers hundreds of ms later (seen: a
-                # bag missing its first 0.3 s once the simulator's activation was served at once,
-                # not up to 100 ms late). The recorder says on /diagnostics when it matched them.
-                manager.spin_until(
-                    lambda: all(
-                        recorder.label in manager.subscribers_of(topic)
-                        and manager.publishers_of(topic)
-                        for topic in resolved
-                    )
-                    and manager.reported(recorder.label, "awaited_publishers_matched") == "True",
-                    60.0,
-                    f"{recorder.label} beside a publisher on each of {', '.join(resolved)}",
-                )
+            self._await_recorders(manager, recorders)
             manager.change_state([n.label for n in simulators], "activate", 60.0)
         finally:
             manager.close()
+
+    def _await_recorders(self, manager, recorders: dict) -> None:
+        """Block until each recorder matched a publisher on every controller topic of its joint."""
+        topics = self.controller_topics()
+        for namespace, recorder in recorders.items():
+            resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
+            # The graph view (the manager's own discovery) is not the recorder's matching: its
+            # participant can match the controllers' publishers hundreds of ms later (seen: a bag
+            # missing its first 0.3 s once the simulator's activation was served at once, not up to
+            # 100 ms late). The recorder says on /diagnostics when it matched them.
+            manager.spin_until(
+                lambda: all(
+                    recorder.label in manager.subscribers_of(topic)
+                    and manager.publishers_of(topic)
+                    for topic in resolved
+                )
+                and manager.reported(recorder.label, "awaited_publishers_matched") == "True",
+                60.0,
+                f"{recorder.label} beside a publisher on each of {', '.join(resolved)}",
+            )
 
     def _raise_if_one_exited(self) -> None:
         for node in self.processes:

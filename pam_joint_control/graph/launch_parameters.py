@@ -98,7 +98,8 @@ def _spec(argv: list, record: str, folder: Path):
         raise ValueError(f"pam_joint launch arguments refused: {error}") from None
 
 
-def _parameter_files(ros_args: list) -> list:
+def parameter_files_of(ros_args: list) -> list:
+    """Return the ``--params-file`` values of a node's ROS arguments, in order."""
     return [value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"]
 
 
@@ -118,7 +119,7 @@ def node_parameter_files(arguments: dict, folder: Path | None = None) -> dict:
     nodes += [(name, module, None) for name, module in bringup.controller_nodes()]
     nodes.append((*SIMULATOR, None))
     return {
-        name: _parameter_files(bringup.node_process(name, module, namespace, extra).ros_args)
+        name: parameter_files_of(bringup.node_process(name, module, namespace, extra).ros_args)
         for name, module, extra in nodes
     }
 
@@ -153,7 +154,7 @@ def deployment_launch_files(arguments: dict, folder: Path | None = None) -> dict
             process = bringup.node_process(
                 *RECORDER, namespace, bringup.recorder_values(namespace)
             )
-            recorders[namespace] = _parameter_files(process.ros_args)
+            recorders[namespace] = parameter_files_of(process.ros_args)
     controllers, plants = bringup.deployment_processes()
     return {
         "recorders": recorders,

@@ -477,11 +477,18 @@ class PlantSimulator(ManagedNode):
         A valve driver that is told to stop must not leave a muscle filling, nor pressurised
         without a controller (safe_valve_state vent, the default) unless told to hold.
         """
+        self._command_safe_state()
+        self._run_on_safe()
+
+    def _command_safe_state(self) -> None:
         state = self.params["safe_valve_state"]
         for index in (0, 1):
             self.commanding[index] = False
             self.plant.set_duties(index, *safe_duties(state))
         self.get_logger().warning(f"stop requested: every valve {state}")
+
+    def _run_on_safe(self) -> None:
+        """Step safe_stop_s with the valves safe, publishing every sample, then the status."""
         origin_ns = 0 if self.lockstep else self.wall_origin_ns or 0
         for _ in range(int(round(self.params["safe_stop_s"] * 1e9 / self.plant.step_ns))):
             self._advance(origin_ns + self.plant.time_ns)
@@ -527,7 +534,11 @@ class PlantSimulator(ManagedNode):
         last = bool(duration_ns) and self.plant.time_ns >= duration_ns
         # The last sample closes the run: no period follows it for a duty to act in, so it is not
         # scored (it was, as one period too many, whenever the summary came a period after it).
-        self.timing.sensors_sent(stamp_ns, time.monotonic(), () if last else awaited)
+        # Its latency runs from its instant on the grid, not from when it went out: a duty is in
+        # time when it came before the next tick, which applies it (the plants of a driver with
+        # several go out one after another, each later in the period).
+        grid_s = (self.realtime_origin_ns + self.plant.time_ns) * 1e-9
+        self.timing.sensors_sent(stamp_ns, grid_s, () if last else awaited)
         if last:
             self.finished = True
             self.stepping_ended = time.monotonic()
@@ -631,9 +642,11 @@ def run_in_real_time(simulators: list, executor, stop) -> int:
     )
     loop.run(executor, stop, until=lambda: all(s.finished for s in simulators))
     if stop.requested:
-        for simulator in simulators:
-            if not simulator.finished:
-                simulator._stop_in_safe_state()
+        stopping = [simulator for simulator in simulators if not simulator.finished]
+        for simulator in stopping:  # every plant's valves safe first, then each runs on
+            simulator._command_safe_state()
+        for simulator in stopping:
+            simulator._run_on_safe()
     return 0
 
 

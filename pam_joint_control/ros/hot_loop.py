@@ -9,11 +9,13 @@ directly. It also serves the node's use_sim_time /clock subscription
 (:meth:`HotLoop.serve_clock_of`), so the node's clock follows every tick,
 and a managed node's lifecycle change_state and get_state services
 (ManagedNode.prompt_services), so a transition takes effect as soon as its
-request arrives; the executor serves parameter services and the rest every
-``service_period_s``. Remapping, namespaces and introspection see ordinary
-subscriptions on the node. In a composed graph (all nodes in one process)
-:meth:`HotLoop.connect_in_process` also routes messages between those nodes
-without the middleware, and one loop serves every node's /clock (composed.py).
+request arrives. It answers every other service of its nodes (parameters)
+itself, each node once every ``service_period_s``, and spins the executor, for
+what else it may hold, every EXECUTOR_PERIOD_S, when idle. Remapping,
+namespaces and introspection see ordinary subscriptions on the node. In a
+composed graph (all nodes in one process) :meth:`HotLoop.connect_in_process`
+also routes messages between those nodes without the middleware, and one loop
+serves every node's /clock (composed.py).
 
 In a two-process ping-pong a hop costs much less CPU this way than through
 SingleThreadedExecutor (see README, Performance).
@@ -46,18 +48,16 @@ class HotPath(CallbackGroup):
         pass
 
 
-# How often the executor is spun beside the loop. A spin is not cheap even on an idle node, dearer
-# for a composed graph's five and dearer still in a running one, mostly rcl_wait on every entity
-# even with a zero timeout: every 10 ms it took a noticeable share of a lockstep graph's CPU, more
-# of a composed one's, and it made a composed 1 kHz real-time tick miss periods. What it serves
-# (parameter services) can wait this long; the clock does not depend on it (serve_clock_of), nor a
-# lifecycle transition (the loop's own wait set holds the node's prompt_services).
+# How often each node's services (parameters) are answered by the loop, a take per service (a few
+# microseconds each), one node at a time. A parameter request can wait this long; the clock does
+# not depend on it (serve_clock_of), nor a lifecycle transition (the loop's own wait set holds the
+# node's prompt_services).
 SERVICE_PERIOD_S = 0.1
-# The services (every node's parameter services, say) are looked at every SERVICE_PERIOD_S by this
-# loop itself, a take per service (a few microseconds each); the executor is spun only this often,
-# for what else it may hold (a /clock subscription made at run time). A spin costs 0.3-0.6 ms
-# whatever it finds (measured in a composed controller process, one SingleThreadedExecutor per
-# node or one for all), a late control period ten times a second at 0.1 s.
+# How often the executor is spun, when the loop is idle, for what else it may hold (the
+# middleware's QoS event callbacks, a /clock subscription made at run time). A spin costs 0.3-0.6
+# ms whatever it finds, mostly rcl_wait on every entity even with a zero timeout (measured in a
+# composed controller process, one SingleThreadedExecutor per node or one for all); every 0.1 s,
+# as it was spun for the services, it was ten chances a second to make a 1 kHz period late.
 EXECUTOR_PERIOD_S = 1.0
 
 
@@ -73,7 +73,8 @@ class HotLoop:
         """
         self.node = node
         self.nodes = [node]  # this one's and the adopted loops' (their services are served here)
-        self._node_services = None  # theirs but the prompt ones, found at the first look
+        self._node_services = None  # theirs but the prompt ones, node by node (node_services)
+        self._next_node = 0  # whose services are answered next
         self.group = HotPath()
         self.subscriptions = []
         self.with_info = []
@@ -84,6 +85,7 @@ class HotLoop:
         self.periodic = []  # [period_ns, next_due_ns, callback], added by every() or adopt()
         self._periodic_due_ns = 0  # the earliest next_due_ns of them (0: not known)
         self.service_period_ns = int(service_period_s * 1e9)
+        self._service_interval_ns = self.service_period_ns  # between two nodes' turns
         self.executor_period_ns = int(EXECUTOR_PERIOD_S * 1e9)
         self.next_spin_ns = 0
         self.poll_period_ns = int(poll_period_s * 1e9) if poll_period_s else 0
@@ -340,7 +342,8 @@ class HotLoop:
             return
         with contextlib.ExitStack() as handles:
             handles.enter_context(self.node.context.handle)
-            for entity in (*self.subscriptions, *self.services, *self.node_services()):
+            node_services = [service for group in self.node_services() for service in group]
+            for entity in (*self.subscriptions, *self.services, *node_services):
                 handles.enter_context(entity.handle)
             self._holding_handles = True
             try:
@@ -363,21 +366,30 @@ class HotLoop:
             return self._serve(executor, stop, until, deadline_ns)
 
     def node_services(self) -> list:
-        """Return the services of every node served here but the prompt ones (found once)."""
+        """Return, node by node, the services of every node served here but the prompt ones.
+
+        Found once, at the first look.
+        """
         if self._node_services is None:
             prompt = set(map(id, self.services))
             self._node_services = [
-                service
+                [service for service in node.services if id(service) not in prompt]
                 for node in self.nodes
-                for service in node.services
-                if id(service) not in prompt
             ]
         return self._node_services
 
     def _serve_nodes(self, executor, now_ns: int) -> None:
-        """Answer every node's waiting service requests; spin the executor if that is due."""
-        self.serve_services(self.node_services())
-        self.next_service_ns = now_ns + self.service_period_ns
+        """Answer the next node's waiting service requests; spin the executor if that is due.
+
+        One node a time, the nodes in turn, each once every service period: a composed process of
+        N joints holds 4 N nodes of about ten services each, a take apiece.
+        """
+        groups = self.node_services()
+        if groups:
+            self.serve_services(groups[self._next_node % len(groups)])
+            self._next_node += 1
+        self._service_interval_ns = self.service_period_ns // max(len(groups), 1)
+        self.next_service_ns = now_ns + self._service_interval_ns
         if now_ns >= self.next_spin_ns:
             executor.spin_once(timeout_sec=0.0)
             self.next_spin_ns = now_ns + self.executor_period_ns
@@ -398,8 +410,8 @@ class HotLoop:
                 return False
             if self._services_ready and self.serve_services():
                 continue  # a transition may have changed what until() looks at
-            if now_ns >= self.next_service_ns + self.service_period_ns:
-                # Overdue by a whole period: this loop never idled meanwhile (a composed lockstep
+            if now_ns >= self.next_service_ns + self._service_interval_ns:
+                # Overdue by a whole interval: this loop never idled meanwhile (a composed lockstep
                 # graph returns to its simulator as soon as a step closed).
                 self._serve_nodes(executor, now_ns)
             # Only what the last wait found ready (a Python take per idle subscription is not

@@ -27,9 +27,9 @@ and activate itself at start, so ``ros2 run`` and ``python -m`` run as before; t
 false and drives the transitions itself (graph/lifecycle_manager.py). The lifecycle services are
 ordinary services in the node's default callback group; change_state and get_state
 (``prompt_services``) are also in the HotLoop's wait set, so a transition is served as soon as it
-arrives, between two messages of the 1 kHz path, not at the executor's next spin (every
-HotLoop.SERVICE_PERIOD_S): a deactivated valve driver has its valves safe within one control
-period of the request. The other lifecycle services wait for the executor.
+arrives, between two messages of the 1 kHz path, not when the loop next answers the node's other
+services (every HotLoop.SERVICE_PERIOD_S): a deactivated valve driver has its valves safe within
+one control period of the request. The other lifecycle services wait for that.
 """
 
 from __future__ import annotations

@@ -177,49 +177,91 @@ class _CountingExecutor:
         self.spins += 1
 
 
-def test_the_loop_answers_a_parameter_request_itself_and_spins_the_executor_once_a_second():
-    """A node's parameter services are served by the loop every service period.
+def _set_gain(client, loop, executor, caller_executor, value: float) -> bool:
+    """Ask ``client`` (a set_parameters client) to set gain; run ``loop`` until it answers."""
+    from rcl_interfaces.srv import SetParameters
+
+    request = SetParameters.Request(parameters=[Parameter("gain", value=value).to_parameter_msg()])
+    future = client.call_async(request)
+    deadline = time.monotonic() + 30.0
+    while not future.done():
+        loop.run(executor, _Stop(), timeout_s=0.02)  # the service nodes' loop
+        caller_executor.spin_once(timeout_sec=0.0)  # the caller takes its response
+        assert time.monotonic() < deadline, "no response"
+    return future.result().results[0].successful
+
+
+@pytest.fixture
+def two_nodes_and_a_caller():
+    """Yield two nodes with a gain parameter, a caller node and its executor; all gone after."""
+    context = Context()
+    rclpy.init(context=context)
+    nodes = [rclpy.create_node(f"hot_loop_service_{k}", context=context) for k in (1, 2)]
+    for node in nodes:
+        node.declare_parameter("gain", 1.0)
+    caller = rclpy.create_node("hot_loop_service_caller", context=context)
+    caller_executor = SingleThreadedExecutor(context=context)
+    caller_executor.add_node(caller)
+    yield nodes, caller, caller_executor
+    caller_executor.shutdown()
+    for node in (*nodes, caller):
+        node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def test_the_loop_answers_its_nodes_parameter_requests_and_spins_the_executor_once_a_second(
+    two_nodes_and_a_caller,
+):
+    """Every node's parameter services, an adopted loop's too, are served by the loop.
 
     An executor spin cost 0.3-0.6 ms in a composed controller process whatever it found; the loop
-    takes each service's requests (a few microseconds) and spins the executor only every
-    EXECUTOR_PERIOD_S, for what else it may hold.
+    takes each service's requests (a few microseconds), one node per turn, and spins the executor
+    only every EXECUTOR_PERIOD_S, for what else it may hold. The executor here serves nothing.
     """
     from rcl_interfaces.srv import SetParameters
 
     from pam_joint_control.ros.hot_loop import EXECUTOR_PERIOD_S
 
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("hot_loop_service_test", context=context)
-    node.declare_parameter("gain", 1.0)
-    caller = rclpy.create_node("hot_loop_service_caller", context=context)
-    caller_executor = SingleThreadedExecutor(context=context)
-    caller_executor.add_node(caller)
-    try:
-        loop = HotLoop(node, service_period_s=0.01)
-        executor = _CountingExecutor()
-        client = caller.create_client(SetParameters, "/hot_loop_service_test/set_parameters")
-        assert client.wait_for_service(timeout_sec=30.0)
-        answers = []
-        started = time.monotonic()
-        for value in (2.5, 3.5):
-            request = SetParameters.Request(
-                parameters=[Parameter("gain", value=value).to_parameter_msg()]
-            )
-            future = client.call_async(request)
-            while not future.done():
-                loop.run(executor, _Stop(), timeout_s=0.02)  # the service node's loop
-                caller_executor.spin_once(timeout_sec=0.0)  # the caller takes its response
-                assert time.monotonic() - started < 30.0, "no response"
-            answers.append(future.result().results[0].successful)
-        assert answers == [True, True]
-        assert node.get_parameter("gain").value == 3.5
-        elapsed_s = time.monotonic() - started
-        # the first look spins it once; after that once every EXECUTOR_PERIOD_S at most
-        spins_allowed = 1 + elapsed_s / EXECUTOR_PERIOD_S
-        assert 1 <= executor.spins <= spins_allowed, (executor.spins, elapsed_s)
-    finally:
-        caller_executor.shutdown()
-        caller.destroy_node()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+    nodes, caller, caller_executor = two_nodes_and_a_caller
+    loop, adopted = HotLoop(nodes[0], service_period_s=0.01), HotLoop(nodes[1])
+    loop.adopt(adopted)
+    executor = _CountingExecutor()
+    clients = [
+        caller.create_client(SetParameters, f"/{node.get_name()}/set_parameters") for node in nodes
+    ]
+    assert all(client.wait_for_service(timeout_sec=30.0) for client in clients)
+    started = time.monotonic()
+    for value in (2.5, 3.5):
+        for client in clients:
+            assert _set_gain(client, loop, executor, caller_executor, value)
+    assert [node.get_parameter("gain").value for node in nodes] == [3.5, 3.5]
+    elapsed_s = time.monotonic() - started
+    # the first look spins it once; after that once every EXECUTOR_PERIOD_S at most
+    spins_allowed = 1 + elapsed_s / EXECUTOR_PERIOD_S
+    assert 1 <= executor.spins <= spins_allowed, (executor.spins, elapsed_s)
+
+
+def test_a_polling_loop_still_answers_its_prompt_services_at_every_wake_up(
+    two_nodes_and_a_caller,
+):
+    """poll_every (a real-time valve driver): no wait on messages, yet a lifecycle transition.
+
+    A prompt service (a managed node's change_state) is looked at each wake-up: answered within
+    the poll period, not at the loop's turn for the node's other services (10 s here).
+    """
+    from rcl_interfaces.srv import SetParameters
+
+    nodes, caller, caller_executor = two_nodes_and_a_caller
+    loop = HotLoop(nodes[0], service_period_s=10.0)
+    (prompt,) = [s for s in nodes[0].services if s.srv_name.endswith("/set_parameters")]
+    loop.services.append(prompt)
+    loop.poll_every(0.005)
+    loop.every(0.005, lambda: None)  # a tick, as the driver's
+    executor = _CountingExecutor()
+    client = caller.create_client(SetParameters, f"/{nodes[0].get_name()}/set_parameters")
+    assert client.wait_for_service(timeout_sec=30.0)
+    loop.run(executor, _Stop(), timeout_s=0.02)  # past the first look at every node's services
+    started = time.monotonic()
+    assert _set_gain(client, loop, executor, caller_executor, 4.5)
+    assert time.monotonic() - started < 5.0  # the node's own turn would be 10 s away
+    assert nodes[0].get_parameter("gain").value == 4.5

@@ -445,16 +445,13 @@ def test_the_deployment_launch_gives_every_joint_its_nodes_in_two_processes(tmp_
     assert [e["module"] for e in plants] == [SIMULATOR[1]] * 3
     for entry in controllers + plants:
         node = entry["ros_args"][2].split(":=")[1]
-        values = _node_values(_parameter_files(entry["ros_args"]), node)
+        values = _node_values(launch_parameters.parameter_files_of(entry["ros_args"]), node)
         if node == SIMULATOR[0]:
             assert values["clock_mode"] == "realtime"
             assert values["min_subscribers"] == 2  # its controllers and its joint's recorder
         else:
             assert values["use_sim_time"] is False and values.get("input_sync") is None, node
 
-
-def _parameter_files(ros_args: list) -> list:
-    return [value for flag, value in zip(ros_args, ros_args[1:]) if flag == "--params-file"]
 
 
 def test_the_deployment_launch_refuses_what_the_bringup_refuses(tmp_path):
