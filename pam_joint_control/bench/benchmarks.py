@@ -54,7 +54,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from pam_joint_control.bench.deployment import deployment_figures
+from pam_joint_control.bench.deployment import (
+    deployment_figures,
+    realtime_spec,
+    simulator_timings,
+)
 from pam_joint_control.bench.floor_ring import FLOOR_LAYOUTS
 from pam_joint_control.graph.bringup import GraphSpec, run_to_end
 from pam_joint_control.ros.node_runtime import default_loopback_environment
@@ -170,20 +174,16 @@ def realtime_run(
     No recorder, separate processes (or composed, or the controllers composed beside the
     simulator).
     """
-    folder.mkdir(parents=True, exist_ok=True)
-    spec = GraphSpec(
-        clock_mode="realtime",
-        duration_s=duration_s,
-        joints=joints,
-        log_dir=folder / "logs",
-        overrides={"plant_simulator": {"summary_path": str(folder / "summary_{namespace}.json")}},
-        composed=composed,
-        controllers_composed=controllers_composed,
+    run_to_end(
+        realtime_spec(
+            duration_s,
+            folder,
+            joints,
+            composed=composed,
+            controllers_composed=controllers_composed,
+        )
     )
-    run_to_end(spec)
-    return [
-        json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))
-    ]
+    return simulator_timings(folder)
 
 
 REALTIME_LATE_LIMIT = 0.01  # the issue's bound on late periods at 1 kHz

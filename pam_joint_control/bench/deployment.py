@@ -72,9 +72,7 @@ def measured_realtime_run(spec: GraphSpec, folder: Path) -> dict:
         codes = bringup.stop()
     if reason != "finished" or any(code not in (0, None) for code in codes.values()):
         raise RuntimeError(f"the real-time run did not finish cleanly: {reason}; {codes}")
-    timings = [
-        json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))
-    ]
+    timings = simulator_timings(folder)
     if len(timings) != spec.joints:
         raise RuntimeError(f"{len(timings)} simulator summaries for {spec.joints} joints")
     periods = window_s / CONTROL_PERIOD_S
@@ -82,6 +80,13 @@ def measured_realtime_run(spec: GraphSpec, folder: Path) -> dict:
         "timings": timings,
         "cpu_us_per_period": {label: used / periods * 1e6 for label, used in cpu_s.items()},
     }
+
+
+def simulator_timings(folder: Path) -> list:
+    """Return each simulator's real-time CommandTiming summary a realtime_spec run wrote."""
+    return [
+        json.loads(path.read_text())["realtime"] for path in sorted(folder.glob("summary_*.json"))
+    ]
 
 
 def realtime_spec(duration_s: float, folder: Path, joints: int = 1, **layout) -> GraphSpec:
