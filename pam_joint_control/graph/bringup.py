@@ -544,10 +544,13 @@ class Bringup:
                 return "finished"
             time.sleep(poll_s)
 
-    def stop(self, grace_s: float = 5.0) -> dict:
+    def stop(self, grace_s: float = 5.0, poll_s: float = 0.02) -> dict:
         """SIGINT controllers and simulators, then recorders; kill what outlives the grace period.
 
-        Return each process's exit code by its label.
+        The grace period runs from the group's last progress: the SIGINT, then each exit. The nodes
+        tear their middleware down one at a time (node_runtime.one_middleware_teardown_at_a_time),
+        so on a loaded machine the last of six may end seconds after the first without hanging;
+        one that ends nothing for ``grace_s`` is hung. Return each exit code by its label.
         """
         first = [p for p in self.processes if p.name != RECORDER[0]]
         last = [p for p in self.processes if p.name == RECORDER[0]]
@@ -555,21 +558,26 @@ class Bringup:
             for node in group:
                 if node.process.poll() is None:
                     node.process.send_signal(signal.SIGINT)
+            running = [node for node in group if node.process.poll() is None]
             deadline = time.monotonic() + grace_s
-            for node in group:
-                try:
-                    node.process.wait(timeout=max(deadline - time.monotonic(), 0.01))
-                except subprocess.TimeoutExpired:
-                    print(
-                        f"bringup: {node.label} outlived the {grace_s} s grace period; "
-                        "its stacks are in its log",
-                        file=sys.stderr,
-                    )
-                    node.process.send_signal(signal.SIGUSR1)  # node_runtime.dump_stacks_on_request
-                    with contextlib.suppress(subprocess.TimeoutExpired):
-                        node.process.wait(timeout=STACK_DUMP_WAIT_S)
-                    node.process.kill()
-                    node.process.wait()
+            while running and time.monotonic() < deadline:
+                time.sleep(poll_s)
+                still = [node for node in running if node.process.poll() is None]
+                if len(still) < len(running):
+                    deadline = time.monotonic() + grace_s
+                running = still
+            for node in running:
+                print(
+                    f"bringup: {node.label} outlived the {grace_s} s grace period; "
+                    "its stacks are in its log",
+                    file=sys.stderr,
+                )
+                node.process.send_signal(signal.SIGUSR1)  # node_runtime.dump_stacks_on_request
+            for node in running:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    node.process.wait(timeout=STACK_DUMP_WAIT_S)
+                node.process.kill()
+                node.process.wait()
         return {node.label: node.process.returncode for node in self.processes}
 
 

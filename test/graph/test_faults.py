@@ -275,6 +275,43 @@ def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_
     assert "in shutdown" in stacks and "in close_nodes" in stacks and "in run_node" in stacks
 
 
+SLOW_TO_END = """
+import signal, sys, time
+delay_s = float(sys.argv[1])
+signal.signal(signal.SIGINT, lambda *_: (time.sleep(delay_s), sys.exit(0)))
+print("spinning", flush=True)
+while True:
+    time.sleep(1.0)
+"""
+
+
+def test_the_grace_period_restarts_at_each_exit_so_a_queue_of_teardowns_ends_cleanly(tmp_path):
+    """Teardowns one at a time: each node ends within the grace period of the one before it.
+
+    Grace 1.5 s; the nodes end 1, 2 and 3 s after the SIGINT. A grace period from the SIGINT
+    killed the last two; a node that ends nothing for the grace period is still killed (the test
+    above).
+    """
+    script = tmp_path / "slow_to_end.py"
+    script.write_text(SLOW_TO_END)
+    bringup = Bringup(GraphSpec(log_dir=tmp_path / "logs"))
+    nodes = []
+    for index, delay_s in enumerate((1.0, 2.0, 3.0)):
+        log_path = tmp_path / f"slow_{index}.log"
+        command = [sys.executable, str(script), str(delay_s)]
+        with open(log_path, "w") as log:
+            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+        node = NodeProcess(f"slow_{index}", "/", command, log_path)
+        node.process = process
+        nodes.append(node)
+    for node in nodes:  # each has its SIGINT handler in place
+        deadline = time.monotonic() + 30.0
+        while "spinning" not in node.log_path.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+    bringup.processes = nodes
+    assert bringup.stop(grace_s=1.5) == {node.label: 0 for node in nodes}
+
+
 QUIET_NODE = """
 from rclpy.node import Node
 from pam_joint_control.ros.node_runtime import run_node
