@@ -202,18 +202,28 @@ def spring_error_where_commanded(
     return stamps, error, judged, np.unique(window[judged]).size
 
 
-def commanded_torque_nm(bag_path):
+def commanded_torque_nm(bag_path, complete: bool = True):
     """Return (stamps [ns], r (F1d - F2d) [N m]) of every step's targets in a bag.
 
     The allocator stamps both muscles' targets with the sample they were computed from.
+    ``complete``: the bag holds both targets of every step (a lockstep recorder loses none), which
+    is asserted; otherwise (a real-time recorder on a loaded machine may lose some) only the steps
+    whose two targets it holds.
     """
     bag = read_bag(bag_path, ["muscle_1/target", "muscle_2/target"])
     first, second = bag.series("muscle_1/target"), bag.series("muscle_2/target")
-    assert np.array_equal(first.stamp_ns, second.stamp_ns)
+    if complete:
+        assert np.array_equal(first.stamp_ns, second.stamp_ns)
+        rows_1 = rows_2 = slice(None)
+    else:
+        _, rows_1, rows_2 = np.intersect1d(
+            first.stamp_ns, second.stamp_ns, assume_unique=True, return_indices=True
+        )
     assert first.column("projected").sum() == 0  # T_d is inside the feasible set throughout
     geometry = geometry_from(parameters_for("allocator", ALLOCATOR, default_config()))
     radius_m = geometry.pulley_radius_m
-    return first.stamp_ns, radius_m * (first.column("force_n") - second.column("force_n"))
+    force_1, force_2 = first.column("force_n")[rows_1], second.column("force_n")[rows_2]
+    return first.stamp_ns[rows_1], radius_m * (force_1 - force_2)
 
 
 # The per-step series of a lockstep bag and the batch loop's columns they must equal.

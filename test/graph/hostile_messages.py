@@ -6,7 +6,8 @@ turn it sends N messages at R Hz, cycling through that topic's bad variants: NaN
 implausible values, the wrong length, the wrong layout label, both valves on, a stamp 10 s in the
 future and one 10 s in the past of this node's clock (sim time with --sim-time, as the graph's).
 A late slot (this process kept off the CPU) is sent at once, so the count per second holds. Each
-topic's publisher exists during its own flood only.
+topic's publisher exists during its own flood only, and floods once every reader the graph has on
+it matched (``readers_of``; the graph is recorded, and --sim-time means input_sync exact).
 Prints one line per topic: its name, messages sent, seconds taken, and its slot's start and end
 (time.time_ns()).
 """
@@ -114,6 +115,24 @@ def topics_and_variants(setpoint_topic, joint: str):
     return plan
 
 
+def readers_of(topic_name: str, exact: bool) -> set:
+    """Return the names of the nodes of a recorded joint graph that subscribe to ``topic_name``.
+
+    Known, not discovered: what a new participant has discovered of a running graph can lag by
+    seconds, and a flood that began while it knew only some readers missed the others (seen: the
+    reference generator given none of 1000 joint_states, the recorder none of a setpoint flood).
+    """
+    readers = {"recorder"}
+    if topic_name in (JOINT_SETPOINT.name, IMPEDANCE_SETPOINT.name):
+        readers.add("allocator")
+    elif topic_name == JOINT_STATES.name:
+        readers |= {"allocator", "reference_generator"} if exact else {"allocator"}
+    else:
+        kind, index = topic_name.split("/")[1], topic_name.split("/")[0].removeprefix("muscle_")
+        readers.add("plant_simulator" if kind == "valve_duty" else f"smc_{index}")
+    return readers
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate-hz", type=float, default=1000.0)
@@ -146,13 +165,26 @@ def main() -> None:
         # Each topic's publisher exists only for its own slot: on a valve topic it is a second
         # commanding node, whose presence alone makes the driver refuse every command there.
         publisher = create_publisher(node, topic)
-        # Matched with every reader the graph lists on the topic, not only the first: a flood that
+        # Matched with every reader the graph has on the topic, not only the first: a flood that
         # begins before a node's reader matched would miss that node.
         resolved = node.resolve_topic_name(topic.name)
+        expected = readers_of(topic.name, exact=arguments.sim_time)
         deadline = time.monotonic() + 30.0
-        while not (0 < node.count_subscribers(resolved) <= publisher.get_subscription_count()):
+        while True:
+            known = {
+                info.node_name
+                for info in node.get_subscriptions_info_by_topic(resolved)
+                if info.node_namespace == node.get_namespace()
+            }
+            if expected <= known and node.count_subscribers(resolved) <= (
+                publisher.get_subscription_count()
+            ):
+                break
             if time.monotonic() > deadline:
-                raise SystemExit(f"not matched with every reader of {topic.name} within 30 s")
+                raise SystemExit(
+                    f"not matched with every reader of {topic.name} within 30 s: "
+                    f"{sorted(expected - known)} not discovered"
+                )
             rclpy.spin_once(node, timeout_sec=0.01)
         start, start_ns = time.monotonic(), time.time_ns()
         next_due = start

@@ -96,13 +96,14 @@ def test_every_joint_of_the_deployment_layout_tracks_its_own_spring(tmp_path):
         bag = tmp_path / "bag" / label
         summary = json.loads((tmp_path / f"summary_{label}.json").read_text())
         assert summary["steps"] == DURATION_S * 1000, (namespace, summary["steps"])
-        stamps, torque = commanded_torque_nm(bag)
+        # Judged where the bag holds both targets and the sample: a real-time recorder beside four
+        # busy processes on two cores loses some (seen: about 100 of 2300 targets, on an otherwise
+        # idle machine), and that is not this test's subject.
+        stamps, torque = commanded_torque_nm(bag, complete=False)
         encoder = read_bag(bag, ["joint_states"]).series("joint_states")
         common, at_target, at_sample = np.intersect1d(
             stamps, encoder.stamp_ns, return_indices=True
         )
-        # Judged where the bag holds the sample too: a recorder starved for over a second (its
-        # writers keep 1000 samples) loses some, and that is not this test's subject.
         assert common.size >= MIN_TARGETS, (namespace, common.size, stamps.size)
         spring = STIFFNESS_NM_PER_RAD * (equilibrium - encoder.column("position")[at_sample])
         target_error = np.abs(torque[at_target] - spring - FEEDFORWARD_NM)

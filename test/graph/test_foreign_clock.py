@@ -194,23 +194,38 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
                 spin(left)
         ended = time.monotonic()
 
-        def counters_of(name: str):
+        def reports_of(name: str):
+            """[(when received, counters)] of ``name``'s diagnostics since the run ended."""
             return [
-                {kv.key: kv.value for kv in s.values}
+                (received, {kv.key: kv.value for kv in s.values})
                 for received, s in statuses
                 if received > ended and s.name == f"{NAMESPACE}/{name}"
             ]
 
-        # Every sample's targets in, then the allocator's own count of them (1 Hz diagnostics).
+        # Every sample's targets in, then the allocator's own count of them (1 Hz diagnostics):
+        # two reports after the run that count the same steps, at least every target this test
+        # got (with exact pairing the steps left waiting for a setpoint never run; more steps than
+        # targets here is a target this test's reader lost, which the latest run then fails on).
         if pairing == "latest":
             _wait_for(lambda: samples[-1] in targets, "the last sample's targets", spin, 10.0)
+
+        def settled_counters():
+            # Two periodic reports (a report on a change may follow another at once) that count
+            # the same steps: the allocator is through with its queue.
+            reports = reports_of("allocator")
+            for (earlier, before), (later, after) in zip(reports, reports[1:]):
+                if later - earlier >= 0.5 and before["steps"] == after["steps"]:
+                    if int(after["steps"]) >= len(targets):
+                        return after
+            return None
+
         _wait_for(
-            lambda: any(int(c["steps"]) == len(targets) for c in counters_of("allocator")),
+            lambda: settled_counters() is not None,
             "allocator diagnostics after the run",
             spin,
             10.0,
         )
-        counters = [c for c in counters_of("allocator") if int(c["steps"]) == len(targets)][-1]
+        counters = settled_counters()
         held = int(counters["steps_on_held_setpoint"])
         run_targets = [stamp for stamp in targets if stamp >= samples[0]]
         missing = sorted(set(samples) - set(run_targets))
@@ -226,12 +241,12 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
             # runs instead (counted: ran_without_own_sensors), never for a wall-clock timeout.
             _wait_for(lambda: samples[-1] in duties, "the last sample's duties", spin, 10.0)
             _wait_for(
-                lambda: any(int(c["steps"]) == len(set(duties)) for c in counters_of("smc_1")),
+                lambda: any(int(c["steps"]) == len(set(duties)) for _, c in reports_of("smc_1")),
                 "smc_1 diagnostics after the run",
                 spin,
                 10.0,
             )
-            smc = [c for c in counters_of("smc_1") if int(c["steps"]) == len(set(duties))][-1]
+            smc = [c for _, c in reports_of("smc_1") if int(c["steps"]) == len(set(duties))][-1]
             run_duties = {stamp for stamp in duties if stamp >= samples[0]}
             assert run_duties <= set(samples)
             assert len(run_duties) + int(smc["ran_without_own_sensors"]) >= len(samples)

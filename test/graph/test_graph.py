@@ -143,17 +143,13 @@ def test_realtime_mode_runs_on_the_wall_clock_with_overrides_applied(tmp_path):
     assert truth.stamp_ns.min() > 1_600_000_000 * 10**9  # wall-clock stamps, not simulated time
     assert (np.diff(np.unique(truth.stamp_ns)) % 1_000_000 == 0).all()  # samples on the 1 ms grid
     summary = json.loads(summary_path.read_text())
-    # The plant keeps wall time even when a tick comes late (it steps the missed periods). Its
-    # samples are stamped grid origin + plant time, so a plant falling behind (2 s simulated in 2 s
-    # / (achieved rate / 1 kHz)) would show as a growing gap between when the recorder got a sample
-    # and its stamp. One late tick at the very end, which a whole-run wall time counts, does not;
-    # nor does the recorder itself stalling while the run starts (it may take the first samples
-    # late, then catch up), so the first window starts at 0.5 s. A plant at 0.85 of wall time still
-    # shows: its gap grows by 0.2 s between the windows.
+    # The plant keeps wall time even when a tick comes late (it steps the missed periods): 2 s
+    # simulated took 2 s of the simulator's monotonic clock from its first step to its last, give
+    # or take the last tick's lateness. A plant at 0.85 of wall time takes 2.35 s. (Not judged
+    # from when the recorder got each sample: beside busy loops the recorder, at nice 10, trails
+    # the run by a quarter of a second and more.)
     assert summary["steps"] == 2000 and summary["simulated_s"] == pytest.approx(2.0, abs=1e-9)
-    stamps, first = np.unique(truth.stamp_ns, return_index=True)
-    gap_s = (truth.receive_ns[first] - stamps) * 1e-9
-    assert np.median(gap_s[-400:]) - np.median(gap_s[500:900]) == pytest.approx(0.0, abs=0.05)
+    assert summary["stepping_wall_s"] == pytest.approx(2.0, abs=0.1)
     # Periods: those with a commanding muscle (a watchdog trip leaves some out).
     timing = summary["realtime"]
     assert 0 < timing["periods"] <= 2000
