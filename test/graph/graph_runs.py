@@ -48,14 +48,12 @@ def stop_graphs_left_running() -> None:
 class Graph:
     """A recorded graph (lockstep unless told), running: its first step closed, or stepping."""
 
-    def __init__(
-        self, tmp_path, duration_s: float, record: bool = True, killing: bool = False, **spec
-    ):
-        """``killing``: the test SIGKILLs a node; its graph runs Fast DDS on UDP alone.
+    def __init__(self, tmp_path, duration_s: float, record: bool = True, **spec):
+        """Start the graph; return once it steps (see the class).
 
-        A participant killed while it uses Fast DDS 2.14's shared-memory transport can leave the
-        others' shared-memory reception blocked (seen here: the recorder received nothing more
-        from any node; eProsima/Fast-DDS#5469), which tests the middleware, not this graph.
+        A test that SIGKILLs a node runs on Fast DDS's shared memory like every other: with these
+        wheels no setting takes it away (docs/decisions/0023), and a node killed while it holds
+        its port's lock stalls the writers to that port for a second or more.
         """
         self.bag = tmp_path / "bag"
         self.spec = GraphSpec(
@@ -64,10 +62,7 @@ class Graph:
             log_dir=tmp_path / "logs",
             **spec,
         )
-        env = dict(os.environ)
-        if killing:
-            env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
-        self.bringup = Bringup(self.spec, env)
+        self.bringup = Bringup(self.spec, dict(os.environ))
         _GRAPHS_STARTED.append(self)
         self.bringup.start()
         if self.spec.clock_mode == "realtime":
@@ -112,6 +107,8 @@ class Graph:
         self.bringup._launch(self.bringup.node_process(name, module, "/"))
 
     def stop(self) -> dict:
+        # On the bag's time axis in real time (wall-clock stamps): what follows is the stop.
+        self.stop_requested_ns = time.time_ns()
         codes = self.bringup.stop()
         _GRAPHS_STARTED.remove(self)
         return codes

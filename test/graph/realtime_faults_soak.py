@@ -1,8 +1,11 @@
 """Faults against the real-time graph, as a valve driver next to people meets them.
 
 Run by `make test-realtime-faults`, not by `make test` (this file's name keeps it out of the
-suite): on two shared cores a busy neighbour breaks their real-time premise, beside one busy loop
-three of its ten cases failed once in a full run.
+suite): on two shared cores a busy neighbour breaks their real-time premise. Beside one busy loop
+three of its nine cases failed in one run: two joints' graphs were late in every period and tripped
+their watchdogs before any fault (no fault-free tracking to compare with); a killed controllers'
+process stalled the driver for 4 s (Fast DDS shared memory, docs/decisions/0023); the restarted
+allocator's case, judged up to the stop then, now only until it.
 
 Wall clock, 1 kHz, each node its own process or the controllers composed in one process beside
 the simulator (a robot's layout), recorded. Each case is judged from the bag: every valve's state
@@ -54,11 +57,10 @@ def _stop_graphs_left_running():
     stop_graphs_left_running()
 
 
-def realtime_graph(tmp_path, plant=None, killing=False, **spec) -> Graph:
+def realtime_graph(tmp_path, plant=None, **spec) -> Graph:
     return Graph(
         tmp_path,
         duration_s=0.0,  # until stopped
-        killing=killing,
         clock_mode="realtime",
         scenario="impedance_stiffness",
         overrides={"plant_simulator": plant or IDEAL, **spec.pop("overrides", {})},
@@ -81,18 +83,26 @@ def assert_plant_invariants(bag) -> None:
     assert bag.series("plant/status").column("both_open_physical_steps").max() == 0
 
 
-def tracking_after(bag_path, start_ns: int, min_windows: int = 5, excluded=()) -> np.ndarray:
+def tracking_after(graph, start_ns: int, min_windows: int = 5, excluded=()) -> np.ndarray:
     """|T - T_d| [N m] where every muscle was commanded after ``start_ns`` (min_windows+).
 
-    Left out too: the ``excluded`` (start ns, end ns) intervals.
+    Until the stop was requested: the controllers end first, and the samples before the driver's
+    watchdog puts their muscles safe are no tracking (seen: 0.12 N m in the last window before
+    the stop). Left out too: the ``excluded`` (start ns, end ns) intervals.
     """
-    stamps, error, judged, _ = spring_error_where_commanded(bag_path, *SPRING)
-    judged &= stamps > start_ns
+    stamps, error, judged, _ = spring_error_where_commanded(graph.bag, *SPRING)
+    judged &= (stamps > start_ns) & (stamps < graph.stop_requested_ns)
     for start, end in excluded:
         judged &= (stamps < start) | (stamps > end)
     t_s = (stamps - stamps[0]) * 1e-9
     windows = np.unique(np.floor(t_s[judged] / STATUS_PERIOD_S)).size
     assert windows >= min_windows, f"every muscle commanded in only {windows} windows of 0.1 s"
+    worst_s = t_s[judged][np.argmax(error[judged])]
+    stop_s = (graph.stop_requested_ns - stamps[0]) * 1e-9
+    print(
+        f"|T - T_d| p50/p99/max {np.percentile(error[judged], [50, 99, 100])} N m in {windows} "
+        f"windows; the max at {worst_s:.2f} s, the stop at {stop_s:.2f} s"
+    )
     return error[judged]
 
 
@@ -111,7 +121,6 @@ def test_a_killed_controller_leaves_its_muscles_safe_within_the_command_timeout(
     graph = realtime_graph(
         tmp_path,
         {"plant_model": "physical", "safe_valve_state": safe_state},
-        killing=True,
         controllers_composed=composed,
     )
     time.sleep(1.5)  # let the loop pressurise the muscles (not a synchronisation)
@@ -128,6 +137,12 @@ def test_a_killed_controller_leaves_its_muscles_safe_within_the_command_timeout(
     assert_plant_invariants(bag)
     truth = bag.series("plant/true_state")
     stamps, rows = np.unique(truth.stamp_ns, return_index=True)
+    # The driver sampled on through the fault: a driver whose loop stalls (a crash can block its
+    # writes for seconds, docs/decisions/0023) publishes nothing meanwhile and keeps its valves as
+    # they were, so a gap longer than the watchdog's promise is that promise broken.
+    around = stamps[(stamps > killed_ns - 0.1e9) & (stamps < stopped_ns)]
+    longest_gap_s = np.diff(around).max() * 1e-9
+    assert longest_gap_s <= COMMAND_TIMEOUT_S + VALVE_MARGIN_S, f"no sample for {longest_gap_s} s"
     for index in killed:
         safe = rows[stamps > killed_ns + (COMMAND_TIMEOUT_S + VALVE_MARGIN_S) * 1e9]
         assert safe.size >= 500, safe.size  # the half second judged below, at least
@@ -151,7 +166,7 @@ def test_a_killed_controller_leaves_its_muscles_safe_within_the_command_timeout(
 
 
 def test_a_killed_allocator_restarted_rejoins(tmp_path):
-    graph = realtime_graph(tmp_path, killing=True)
+    graph = realtime_graph(tmp_path)
     time.sleep(1.5)  # let the loop run (not a synchronisation)
     graph.node("allocator").process.kill()
     for index in (1, 2):  # no targets, no duties: the driver's watchdog
@@ -165,7 +180,7 @@ def test_a_killed_allocator_restarted_rejoins(tmp_path):
     graph.assert_recorded_without_gaps()
     bag = read_bag(graph.bag)
     assert_plant_invariants(bag)
-    assert tracking_after(graph.bag, restarted_ns).max() <= TRACKING_BOUND_NM
+    assert tracking_after(graph, restarted_ns).max() <= TRACKING_BOUND_NM
 
 
 def test_a_simulator_stopped_for_a_second_resumes_safely(tmp_path):
@@ -196,7 +211,7 @@ def test_a_simulator_stopped_for_a_second_resumes_safely(tmp_path):
     stalled = rows[(stamps > paused_ns + 0.1e9) & (stamps < paused_ns + 0.9e9)]
     for index in (1, 2):
         assert (truth.column(f"inlet_{index}_open")[stalled] == 0.0).all()
-    assert tracking_after(graph.bag, paused_ns + 1.5e9).max() <= TRACKING_BOUND_NM
+    assert tracking_after(graph, paused_ns + 1.5e9).max() <= TRACKING_BOUND_NM
 
 
 @pytest.mark.parametrize("layout", ["separate", "controllers_composed"])
@@ -244,7 +259,7 @@ def test_hostile_messages_at_1khz_on_every_input_are_refused_and_the_loop_tracks
         for topic, (_, _, start, end) in sent.items()
         if topic.endswith("valve_duty")
     ]
-    error = tracking_after(graph.bag, started_ns, min_windows=20, excluded=valve_slots)
+    error = tracking_after(graph, started_ns, min_windows=20, excluded=valve_slots)
     assert error.max() <= FLOODED_TRACKING_BOUND_NM, np.percentile(error, [50, 99, 100])
 
 

@@ -68,9 +68,7 @@ def test_killed_controller_goes_safe_the_other_carries_on_and_a_restart_rejoins(
     # A lockstep timeout of 2 s (4 s with the re-send): a loaded machine may keep smc_1 off the
     # CPU for a second while smc_2 starts again, and that alone would declare muscle 1 silent.
     timeout = {"lockstep_timeout_s": 2.0}
-    graph = Graph(
-        tmp_path, duration_s=14.0, killing=True, overrides={"plant_simulator": timeout}
-    )
+    graph = Graph(tmp_path, duration_s=14.0, overrides={"plant_simulator": timeout})
     time.sleep(3.0)  # let the loop run (Graph waited for its first step)
     graph.node("smc_2").process.kill()
     graph.wait_for_log("muscle 2: no duties", 60.0, "plant_simulator")
@@ -126,7 +124,7 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
 
 
 def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path, own_domain):
-    graph = Graph(tmp_path, duration_s=10.0, killing=True)
+    graph = Graph(tmp_path, duration_s=10.0)
     time.sleep(2.0)
     graph.node("reference_generator").process.kill()
     codes = graph.finish()
