@@ -550,7 +550,8 @@ class Bringup:
         The grace period runs from the group's last progress: the SIGINT, then each exit. The nodes
         tear their middleware down one at a time (node_runtime.one_middleware_teardown_at_a_time),
         so on a loaded machine the last of six may end seconds after the first without hanging;
-        one that ends nothing for ``grace_s`` is hung. Return each exit code by its label.
+        one that ends nothing for ``grace_s`` is hung. A stop therefore takes at most (its
+        processes + 2) x ``grace_s``. Return each exit code by its label.
         """
         first = [p for p in self.processes if p.name != RECORDER[0]]
         last = [p for p in self.processes if p.name == RECORDER[0]]

@@ -51,9 +51,9 @@ class Graph:
     def __init__(self, tmp_path, duration_s: float, record: bool = True, **spec):
         """Start the graph; return once it steps (see the class).
 
-        A test that SIGKILLs a node runs on Fast DDS's shared memory like every other: with these
-        wheels no setting takes it away (docs/decisions/0023), and a node killed while it holds
-        its port's lock stalls the writers to that port for a second or more.
+        A test that SIGKILLs a node runs on Fast DDS's shared memory like every other: under the
+        LOCALHOST discovery range no setting tried takes it away (docs/decisions/0023), and a node
+        killed while it holds its port's lock stalls the writers to that port for a second or more.
         """
         self.bag = tmp_path / "bag"
         self.spec = GraphSpec(
@@ -63,6 +63,7 @@ class Graph:
             **spec,
         )
         self.bringup = Bringup(self.spec, dict(os.environ))
+        self.stop_requested_ns = None  # time.time_ns() of stop() or finish(), the bag's time axis
         _GRAPHS_STARTED.append(self)
         self.bringup.start()
         if self.spec.clock_mode == "realtime":
@@ -127,6 +128,7 @@ class Graph:
         try:
             assert simulator.process.wait(timeout=timeout_s) == 0, self.bringup.tail(simulator)
         finally:
+            self.stop_requested_ns = time.time_ns()
             codes = self.bringup.stop()
         return codes
 
@@ -214,7 +216,7 @@ def commanded_torque_nm(bag_path, complete: bool = True):
         rows_1 = rows_2 = slice(None)
     else:
         _, rows_1, rows_2 = np.intersect1d(
-            first.stamp_ns, second.stamp_ns, assume_unique=True, return_indices=True
+            first.stamp_ns, second.stamp_ns, return_indices=True
         )
     assert first.column("projected").sum() == 0  # T_d is inside the feasible set throughout
     geometry = geometry_from(parameters_for("allocator", ALLOCATOR, default_config()))

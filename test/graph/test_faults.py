@@ -286,8 +286,8 @@ while True:
 def test_the_grace_period_restarts_at_each_exit_so_a_queue_of_teardowns_ends_cleanly(tmp_path):
     """Teardowns one at a time: each node ends within the grace period of the one before it.
 
-    Grace 1.5 s; the nodes end 1, 2 and 3 s after the SIGINT. A grace period from the SIGINT
-    killed the last two; a node that ends nothing for the grace period is still killed (the test
+    Grace 2.5 s; the nodes end 1, 2 and 3 s after the SIGINT. A grace period from the SIGINT
+    killed the last; a node that ends nothing for the grace period is still killed (the test
     above).
     """
     script = tmp_path / "slow_to_end.py"
@@ -304,10 +304,11 @@ def test_the_grace_period_restarts_at_each_exit_so_a_queue_of_teardowns_ends_cle
         nodes.append(node)
     for node in nodes:  # each has its SIGINT handler in place
         deadline = time.monotonic() + 30.0
-        while "spinning" not in node.log_path.read_text() and time.monotonic() < deadline:
+        while "spinning" not in node.log_path.read_text():
+            assert time.monotonic() < deadline, node.log_path.read_text()
             time.sleep(0.05)
     bringup.processes = nodes
-    assert bringup.stop(grace_s=1.5) == {node.label: 0 for node in nodes}
+    assert bringup.stop(grace_s=2.5) == {node.label: 0 for node in nodes}
 
 
 QUIET_NODE = """

@@ -63,7 +63,7 @@ def test_each_joint_on_one_shared_joint_states_uses_its_own_angle(tmp_path):
     for namespace, equilibrium in EQUILIBRIA_RAD.items():
         bag = tmp_path / "bag" / namespace.strip("/")
         (other,) = [n for n in EQUILIBRIA_RAD if n != namespace]
-        stamps, torque = commanded_torque_nm(bag)
+        stamps, torque = commanded_torque_nm(bag, complete=False)  # a real-time recorder
         # The bag holds both joints' JointStates (one shared topic); read as this joint's, it has
         # this joint's samples only: each target's stamp is one of them.
         own = encoders[namespace]
