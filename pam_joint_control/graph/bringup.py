@@ -573,7 +573,8 @@ class Bringup:
                     "its stacks are in its log",
                     file=sys.stderr,
                 )
-                node.process.send_signal(signal.SIGUSR1)  # node_runtime.dump_stacks_on_request
+                # node_runtime.dump_stacks_on_request_and_crash writes its stacks to its log
+                node.process.send_signal(signal.SIGUSR1)
             for node in running:
                 with contextlib.suppress(subprocess.TimeoutExpired):
                     node.process.wait(timeout=STACK_DUMP_WAIT_S)

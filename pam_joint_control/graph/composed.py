@@ -43,7 +43,7 @@ from pam_joint_control.ros.node_runtime import (
     ack_budget_for,
     close_nodes,
     default_loopback_environment,
-    dump_stacks_on_request,
+    dump_stacks_on_request_and_crash,
     log_start,
     refuse_to_start,
     settle_garbage_collector,
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     stop = StopFlag()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    dump_stacks_on_request()
+    dump_stacks_on_request_and_crash()
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     nodes, unfinished, code = [], [], 1
     try:

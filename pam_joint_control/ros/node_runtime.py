@@ -71,13 +71,15 @@ def default_loopback_environment() -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
-def dump_stacks_on_request() -> None:
-    """On SIGUSR1, write every thread's Python stack to stderr (the node's log under the bringup).
+def dump_stacks_on_request_and_crash() -> None:
+    """On SIGUSR1, and on a fatal signal, write every thread's Python stack to stderr (the log).
 
     Even while the main thread is stuck in C: the bringup asks for it before it kills a node that
-    outlived its grace period, so a hang says where it was.
+    outlived its grace period, so a hang says where it was; and a crash in the middleware (seen:
+    SIGABRT and SIGSEGV in Fast DDS while a node tore down) says what the node was doing.
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
+    faulthandler.enable(all_threads=True)
 
 
 def settle_garbage_collector() -> None:
@@ -155,7 +157,7 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     stop = StopFlag()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    dump_stacks_on_request()
+    dump_stacks_on_request_and_crash()
     node = None
     unfinished = []  # a node whose construction failed: destroyed, never shut down
     code = 0

@@ -273,6 +273,18 @@ def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_
     assert "in shutdown" in stacks and "in close_nodes" in stacks and "in run_node" in stacks
 
 
+def test_a_node_that_crashes_leaves_its_stacks_in_its_log(tmp_path):
+    """A fatal signal dumps every thread's Python stack into the node's log, then kills it.
+
+    As a middleware crash would: SIGABRT and SIGSEGV were seen in Fast DDS while nodes tore down.
+    """
+    _, process, log_path = _start_spinning_node(tmp_path, "crashing", STUCK_NODE)
+    process.send_signal(signal.SIGABRT)
+    assert process.wait(timeout=30) == -signal.SIGABRT
+    stacks = log_path.read_text()
+    assert "Fatal Python error: Aborted" in stacks and "in run_node" in stacks, stacks[-2000:]
+
+
 SLOW_TO_END = """
 import signal, sys, time
 delay_s = float(sys.argv[1])
