@@ -75,8 +75,9 @@ def dump_stacks_on_request_and_crash() -> None:
     """On SIGUSR1, and on a fatal signal, write every thread's Python stack to stderr (the log).
 
     Even while the main thread is stuck in C: the bringup asks for it before it kills a node that
-    outlived its grace period, so a hang says where it was; and a crash in the middleware (seen:
-    SIGABRT and SIGSEGV in Fast DDS while a node tore down) says what the node was doing.
+    outlived its grace period, so a hang says where it was; and a crash says what the node was
+    doing (seen: SIGABRT after a node's summary line, that is in its teardown, and a segfault
+    inside libfastrtps).
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     faulthandler.enable(all_threads=True)

@@ -276,7 +276,7 @@ def test_a_node_that_outlives_the_grace_period_leaves_its_stacks_in_its_log_and_
 def test_a_node_that_crashes_leaves_its_stacks_in_its_log(tmp_path):
     """A fatal signal dumps every thread's Python stack into the node's log, then kills it.
 
-    As a middleware crash would: SIGABRT and SIGSEGV were seen in Fast DDS while nodes tore down.
+    As a crash would: SIGABRT was seen in a node's teardown, and a segfault inside libfastrtps.
     """
     _, process, log_path = _start_spinning_node(tmp_path, "crashing", STUCK_NODE)
     process.send_signal(signal.SIGABRT)
