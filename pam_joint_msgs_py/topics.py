@@ -212,6 +212,10 @@ PLANT_STATUS_LAYOUT = _layout(
     # real time: periods whose duties came more than a period after their sample, or never, or
     # that had no sample (scored 0.1 s after the sample); 0 in lockstep
     ("late_periods", "count"),
+    # the oldest duty a commanded muscle's valves ran on in a step since the previous status: the
+    # step's start minus the stamp of the sample the duty answered; 0 while every duty comes
+    # before its step, a period per late one, the length of a stall of the loop or the machine
+    ("oldest_duty_age_s", "s"),
 )
 
 

@@ -113,6 +113,8 @@ class PlantSimulator(ManagedNode):
         # duties stopped coming (a lockstep timeout), True again from its next duty.
         self.awaited = [True, True]
         self.last_duty_wall = [None, None]
+        # the oldest duty a step ran on since the last status [ns]: what a stall did to the loop
+        self.oldest_duty_age_ns = 0
         self.command_watchdog_trips = 0
         self.last_timeout_wall = -1e9
         self.health = Health()
@@ -335,13 +337,21 @@ class PlantSimulator(ManagedNode):
                     float(not self.commanding[1]),
                     float(self.command_watchdog_trips),
                     float(self.timing.late_periods),
+                    self.oldest_duty_age_ns * 1e-9,
                 ),
             )
         )
+        self.oldest_duty_age_ns = 0
 
     def _advance(self, stamp_ns: int) -> None:
+        """Step the plant from ``stamp_ns`` on the duties it holds."""
         for guard in self.command_sources:
             guard.watch()
+        for i in (0, 1):
+            if self.commanding[i] and self.latest_duty_stamp_ns[i] >= 0:
+                age_ns = stamp_ns - self.latest_duty_stamp_ns[i]
+                if age_ns > self.oldest_duty_age_ns:
+                    self.oldest_duty_age_ns = age_ns
         self.plant.step()
         self.steps += 1
         if self.plant.time_ns % _STATUS_PERIOD_NS < self.plant.step_ns:

@@ -163,6 +163,13 @@ def send_hostile_messages(*arguments: str, rate_hz: float = 1000.0) -> dict:
 STATUS_PERIOD_S = 0.1
 
 
+# A step on a duty older than this is a stall of the loop (of a process, or of the machine: the
+# plant catches up on the wall clock with the duties it holds). On an idle machine the oldest duty
+# of a 0.1 s window is 2-8 ms old, now and then 12 ms with two joints; a host that takes both
+# cores from the graph for 40 ms makes it 40-50 ms, and |T - T_d| 0.23 N m.
+STALL_S = 0.02
+
+
 def spring_error_where_commanded(
     bag_path, stiffness_nm_per_rad, equilibrium_rad, feedforward_nm, settle_s=1.0, recovery_s=1.0
 ):
@@ -171,8 +178,11 @@ def spring_error_where_commanded(
     T_d = S_d (theta_d - theta) + T_ff at the true angle, T the true torque. Judged: after
     ``settle_s`` of the bag, in the 0.1 s windows of plant/status in which no muscle was in the
     safe state, nor in the ``recovery_s`` before (a vented joint takes about a second to be back
-    on its spring: the start-up's settling), nor in the window after. Returns (the samples'
-    stamps [ns], error, judged mask, windows judged).
+    on its spring: the start-up's settling), nor in the window after; and in which no step ran on
+    a duty older than STALL_S, nor in the window before (the joint, kicked by the stall, settles
+    in about 0.07 s). What the machine did to the loop is measured by the same run, from its
+    plant/status, and left out. Returns (the samples' stamps [ns], error, judged mask, windows
+    judged).
     """
     bag = read_bag(bag_path, ["plant/true_state", "plant/status"])
     status = bag.series("plant/status")
@@ -190,6 +200,8 @@ def spring_error_where_commanded(
     # meanwhile its last command holds
     commanded = ~recent & ~np.append(safe[1:], True)
     commanded[:before] = False
+    stalled = status.column("oldest_duty_age_s")[first] > STALL_S
+    commanded &= ~stalled & ~np.insert(stalled[:-1], 0, False)
     truth = bag.series("plant/true_state")
     stamps, rows = np.unique(truth.stamp_ns, return_index=True)
     t_s = (stamps - stamps[0]) * 1e-9

@@ -8,9 +8,9 @@ own bag, twice:
 
 - every target its allocator sent is its own spring at its own joint's sample of the same stamp,
   to rounding (as test_shared_joint_states.py judges it; whatever the machine's load);
-- |T - T_d| of its plant, in the 0.1 s windows in which its muscles were commanded (what a loaded
-  machine does to the deadlines is measured by the same run and left out, not judged, as in
-  test_realtime_tracking.py).
+- |T - T_d| of its plant, in the 0.1 s windows in which its muscles were commanded and the loop
+  not stalled (what a loaded machine does to the deadlines is measured by the same run and left
+  out, not judged, as in test_realtime_tracking.py).
 
 A joint that read another's angle, or whose plant got another joint's duties, would be 3 N m off
 its spring (10 N m/rad x 0.3 rad); a vented one more than 1 N m.
@@ -31,12 +31,15 @@ DURATION_S = 6.0
 SETTLE_S = 1.0  # the step from the vented start to the spring's rest, left out
 # Measured in commanded windows: at most 0.04-0.07 N m idle and 0.09 N m beside two busy loops
 # with two joints; 0.14 N m idle with three, where the controller process falls behind in more
-# periods and each late one holds a duty for a period more. A joint on another's spring is off by
-# S_d x 0.3 rad = 3 N m.
+# periods and each late one holds a duty for a period more. Windows with a stall of the loop are
+# left out: a shared machine's CI run measured 0.32 N m with them; a host that takes both cores
+# from the graph for 40 ms every 0.2-0.6 s, 0.23 N m with them and 0.025 N m without. A joint on
+# another's spring is off by S_d x 0.3 rad = 3 N m.
 WINDOW_BOUND_NM = 0.3
 # A disturbed host can starve the loop for most of a run (seen: 7 windows of 50 commanded, and
 # 734 samples stepped in 6 s, beside a test run on a host whose bare sleep loop missed 2-4 % of its
-# periods): a few windows judge the tracking, every target the wiring.
+# periods; 15-24 judged with the cores taken as above): a few windows judge the tracking, every
+# target the wiring.
 MIN_WINDOWS_COMMANDED = 3
 MIN_TARGETS = 200
 # r (F1d - F2d) against S_d (theta_d - theta) + T_ff: the same sums in another order (rounding).

@@ -42,6 +42,11 @@ def test_lockstep_graph_tracks_the_fig7_profile_safely(lockstep_bag):
     assert metrics["max_pressure_kpa"] <= metrics["supply_pressure_kpa"]
     assert metrics["valves_both_open_steps"] == 0
     assert metrics["lockstep_timeouts"] == 0
+    # Lockstep steps the plant on the duties for the sample it stepped from, never an older one:
+    # the status's stall measure is 0 (real time: a period per late duty, see test_valve_driver).
+    status = read_bag(lockstep_bag, ["plant/status"]).series("plant/status")
+    assert status.stamp_ns.size >= DURATION_S * 10
+    assert status.column("oldest_duty_age_s").max() == 0.0
 
 
 def test_lockstep_graph_equals_the_batch_loop_bit_for_bit(lockstep_bag, demo_run):

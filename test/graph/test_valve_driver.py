@@ -72,9 +72,12 @@ def test_a_dead_controller_stops_the_graph_with_every_valve_vented(start_graph, 
     truth = bag.series("plant/true_state")
     vented = truth.values[-50:]  # the last of the 100 safe-stop steps, past the valve delays
     columns = bag.series("plant/true_state")
+    # If the recorder lost the end of the safe stop, the stamps say so (the last 100 are 1 ms
+    # apart when it did not).
+    lost = f"last stamps, ms apart: {np.diff(truth.stamp_ns[-101:]) / 1e6}"
     for index in (1, 2):
-        assert (columns.column(f"inlet_{index}_open")[-50:] == 0.0).all()
-        assert (columns.column(f"exhaust_{index}_open")[-50:] == 1.0).all()
+        assert (columns.column(f"inlet_{index}_open")[-50:] == 0.0).all(), lost
+        assert (columns.column(f"exhaust_{index}_open")[-50:] == 1.0).all(), lost
         pressure = columns.column(f"pressure_{index}_pa")[-50:]
         assert (np.diff(pressure) < 0).all() or pressure.max() == 0.0  # venting
     assert len(vented) == 50
@@ -125,6 +128,35 @@ def test_the_restart_policy_starts_a_dead_controller_again_and_it_rejoins(start_
     bringup.stop()
     status = read_bag(tmp_path / "bag").series("plant/status")
     assert status.column("muscle_1_safe").max() == 1.0  # its valves went safe meanwhile
+
+
+def test_a_stalled_valve_driver_shows_the_stall_in_its_status(start_graph, tmp_path):
+    """SIGSTOP of the simulator for 25 ms, shorter than its 50 ms command watchdog.
+
+    Resumed, it catches up on the wall clock with the duties it held: its plant/status says how
+    old the oldest of them was (what the real-time tracking tests leave out), or, had the machine
+    made the stall longer than the watchdog's timeout, counts a trip.
+    """
+    bringup = start_graph(duration_s=0.0)
+    time.sleep(1.0)  # let the loop run (not a synchronisation)
+    simulator = node_of(bringup, "plant_simulator").process
+    stopped_ns = time.time_ns()
+    simulator.send_signal(signal.SIGSTOP)
+    time.sleep(0.025)  # the stall's length (not a synchronisation)
+    simulator.send_signal(signal.SIGCONT)
+    time.sleep(0.5)  # run on, for the status of the windows after it
+    bringup.stop()
+    status = read_bag(tmp_path / "bag").series("plant/status")
+    before, after = status.stamp_ns < stopped_ns, (
+        (status.stamp_ns >= stopped_ns) & (status.stamp_ns < stopped_ns + 300_000_000)
+    )
+    trips = status.column("command_watchdog_trips")
+    age_s = status.column("oldest_duty_age_s")
+    assert after.sum() >= 2 and before.any(), status.stamp_ns
+    tripped = trips[after].max() > trips[before].max()
+    # The last duty before the stop answered a sample at most a period before it; the catch-up
+    # steps run to at least 25 ms after it, less the period a step starts before its end.
+    assert tripped or age_s[after].max() >= 0.023, (age_s[after], trips[after])
 
 
 INTRUDER = r"""
