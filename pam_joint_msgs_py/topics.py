@@ -213,8 +213,9 @@ PLANT_STATUS_LAYOUT = _layout(
     # that had no sample (scored 0.1 s after the sample); 0 in lockstep
     ("late_periods", "count"),
     # the oldest duty a commanded muscle's valves ran on in a step since the previous status: the
-    # step's start minus the stamp of the sample the duty answered; 0 while every duty comes
-    # before its step, a period per late one, the length of a stall of the loop or the machine
+    # step's start minus the duty's stamp (the sample's it answered; open loop, the excitation's);
+    # 0 while every duty comes before its step, a period per late one, the length of a stall of
+    # the loop or the machine, or of a controller's silence until the watchdog trips
     ("oldest_duty_age_s", "s"),
 )
 

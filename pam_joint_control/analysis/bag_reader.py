@@ -8,6 +8,7 @@ through the rosbags typestore.
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +18,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from pam_joint_control.core.joint_names import default_joint_name
-from pam_joint_msgs_py.topics import JOINT_STATES, all_topics
+from pam_joint_msgs_py.topics import JOINT_STATES, ArrayLayout, all_topics
 
 RUN_DESCRIPTION_KEY = "pam_joint.run"
 
@@ -167,20 +168,18 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
         times, payloads = raw[connection.topic]
         receive = np.asarray(times, dtype=np.int64)
         if topic is not None and topic.layout is not None:
-            # Only messages of the contract's layout count; anything else (a foreign or broken
-            # publisher) is left out and counted in ``malformed``.
-            width = len(topic.layout.fields)
-            prefix = topic.layout._cdr_prefix
-            good = [
-                i
-                for i, p in enumerate(payloads)
-                if len(p) == len(prefix) + 8 * width and p.startswith(prefix)
-            ]
+            # Only messages of the contract's layout count, or of an earlier version of it;
+            # anything else (a foreign or broken publisher) is left out and counted in
+            # ``malformed``.
+            good, rows = [], []
+            for i, payload in enumerate(payloads):
+                row = _row_of_layout(topic.layout, payload)
+                if row is not None:
+                    good.append(i)
+                    rows.append(row)
             if len(good) < len(payloads):
                 contents.malformed[connection.topic] = len(payloads) - len(good)
-            values = np.array(
-                [np.frombuffer(payloads[i], dtype="<f8", offset=len(prefix)) for i in good]
-            ).reshape(-1, width)
+            values = np.array(rows).reshape(-1, len(topic.layout.fields))
             stamps = values[:, 0].astype(np.int64) * 1_000_000_000 + values[:, 1].astype(np.int64)
             contents.topics[connection.topic] = TopicSeries(
                 receive[good], stamps, values[:, 2:], topic.layout.fields[2:]
@@ -201,6 +200,33 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
                 connection.msgtype, receive, [m for _, m in decoded], joint_name
             )
     return contents
+
+
+def _row_of_layout(layout: ArrayLayout, payload: bytes) -> np.ndarray | None:
+    """Return the layout's values in one serialized message, or None if it is not of it.
+
+    A message of an earlier version of the layout, one with only its leading fields (a bag
+    recorded before fields were appended), gives NaN for the fields it lacks: its label names its
+    fields, so none is misread.
+    """
+    for width, prefix in _layout_versions(layout):
+        if len(payload) == len(prefix) + 8 * width and payload.startswith(prefix):
+            values = np.frombuffer(payload, dtype="<f8", offset=len(prefix))
+            if width == len(layout.fields):
+                return values
+            row = np.full(len(layout.fields), np.nan)
+            row[:width] = values
+            return row
+    return None
+
+
+@functools.cache
+def _layout_versions(layout: ArrayLayout) -> tuple:
+    """(width, CDR prefix) of the layout, then of each of its leading parts (past the stamp)."""
+    return tuple(
+        (width, ArrayLayout(layout.fields[:width], layout.units[:width])._cdr_prefix)
+        for width in range(len(layout.fields), 2, -1)
+    )
 
 
 def _decode(msgtype: str, receive: np.ndarray, messages: list, joint_name: str) -> TopicSeries:

@@ -171,7 +171,13 @@ STALL_S = 0.02
 
 
 def spring_error_where_commanded(
-    bag_path, stiffness_nm_per_rad, equilibrium_rad, feedforward_nm, settle_s=1.0, recovery_s=1.0
+    bag_path,
+    stiffness_nm_per_rad,
+    equilibrium_rad,
+    feedforward_nm,
+    settle_s=1.0,
+    recovery_s=1.0,
+    stall_s=STALL_S,
 ):
     """|T - T_d| [N m] of a spring-commanded joint, and where it may be judged.
 
@@ -179,10 +185,11 @@ def spring_error_where_commanded(
     ``settle_s`` of the bag, in the 0.1 s windows of plant/status in which no muscle was in the
     safe state, nor in the ``recovery_s`` before (a vented joint takes about a second to be back
     on its spring: the start-up's settling), nor in the window after; and in which no step ran on
-    a duty older than STALL_S, nor in the window before (the joint, kicked by the stall, settles
-    in about 0.07 s). What the machine did to the loop is measured by the same run, from its
-    plant/status, and left out. Returns (the samples' stamps [ns], error, judged mask, windows
-    judged).
+    a duty older than ``stall_s``, nor in the window after one that did (the joint, kicked by the
+    stall, settles in about 0.07 s). What the machine did to the loop is measured by the same run,
+    from its plant/status, and left out. ``stall_s`` None: stalls are judged too (a test whose
+    fault might stall the loop it judges). Returns (the samples' stamps [ns], error, judged mask,
+    windows judged).
     """
     bag = read_bag(bag_path, ["plant/true_state", "plant/status"])
     status = bag.series("plant/status")
@@ -200,8 +207,9 @@ def spring_error_where_commanded(
     # meanwhile its last command holds
     commanded = ~recent & ~np.append(safe[1:], True)
     commanded[:before] = False
-    stalled = status.column("oldest_duty_age_s")[first] > STALL_S
-    commanded &= ~stalled & ~np.insert(stalled[:-1], 0, False)
+    if stall_s is not None:
+        stalled = status.column("oldest_duty_age_s")[first] > stall_s
+        commanded &= ~stalled & ~np.insert(stalled[:-1], 0, False)
     truth = bag.series("plant/true_state")
     stamps, rows = np.unique(truth.stamp_ns, return_index=True)
     t_s = (stamps - stamps[0]) * 1e-9

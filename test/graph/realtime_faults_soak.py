@@ -286,7 +286,8 @@ def test_a_fault_in_one_joint_leaves_the_other_tracking_as_before(tmp_path):
     graph.stop()
     graph.assert_recorded_without_gaps()
     joint_2 = graph.bag / "joint_2"
-    stamps, error, judged, _ = spring_error_where_commanded(joint_2, *SPRING)
+    # Stalls of joint 2's loop judged too: a fault in joint 1 that stalled it would be the finding.
+    stamps, error, judged, _ = spring_error_where_commanded(joint_2, *SPRING, stall_s=None)
     before = error[judged & (stamps < hung_ns)]
     after = error[judged & (stamps > hung_ns) & (stamps < stopped_ns)]
     assert before.size >= 300 and after.size >= 500, (before.size, after.size)

@@ -8,7 +8,7 @@ that, from plant/status (every 0.1 s of plant time): the valve driver's watchdog
 commands for command_timeout_s, 50 ms, goes safe) and the late periods (a duty more than a period
 after its sample, none, or a period stepped without a sample). The bound is on the 0.1 s windows
 in which every muscle was commanded, in them and in the second before (a vented joint takes about
-that to be back on its spring), and in which no step ran on a duty older than 10 ms, in them and
+that to be back on its spring), and in which no step ran on a duty older than 20 ms, in them and
 in the window before (a stall: a process or the machine did not run the loop, and the plant,
 on the wall clock, went on with the valves as they were). Late periods alone are no reason to
 leave a window out: this layout is late in 10-40 % of its periods on an idle machine and 60-70 %

@@ -16,8 +16,13 @@ import pytest
 from pam_joint_control.analysis.bag_reader import read_bag, read_diagnostics
 from pam_joint_control.core.health import ERROR
 from pam_joint_control.graph.bringup import Bringup, GraphSpec
+from pam_joint_control.schema.config_file import default_config, parameters_for
+from pam_joint_sim.simulator_parameters import PLANT_SIMULATOR
 
 START_TIMEOUT_S = 60.0
+COMMAND_TIMEOUT_S = parameters_for("plant_simulator", PLANT_SIMULATOR, default_config())[
+    "command_timeout_s"
+]
 
 
 @pytest.fixture
@@ -131,7 +136,7 @@ def test_the_restart_policy_starts_a_dead_controller_again_and_it_rejoins(start_
 
 
 def test_a_stalled_valve_driver_shows_the_stall_in_its_status(start_graph, tmp_path):
-    """SIGSTOP of the simulator for 25 ms, shorter than its 50 ms command watchdog.
+    """SIGSTOP of the simulator for 25 ms, shorter than its command watchdog's 50 ms.
 
     Resumed, it catches up on the wall clock with the duties it held: its plant/status says how
     old the oldest of them was (what the real-time tracking tests leave out), or, had the machine
@@ -157,6 +162,10 @@ def test_a_stalled_valve_driver_shows_the_stall_in_its_status(start_graph, tmp_p
     # The last duty before the stop answered a sample at most a period before it; the catch-up
     # steps run to at least 25 ms after it, less the period a step starts before its end.
     assert tripped or age_s[after].max() >= 0.023, (age_s[after], trips[after])
+    # Whatever the machine did: a duty is taken at most command_timeout_s after its stamp (older
+    # is stale, refused) and held at most command_timeout_s more (then the watchdog trips), give
+    # or take the period a step starts before the tick. A clock mixed up would be far beyond.
+    assert age_s.max() <= 2 * COMMAND_TIMEOUT_S + 0.002, age_s.max()
 
 
 INTRUDER = r"""
