@@ -31,6 +31,7 @@ import signal
 import sys
 import traceback
 from pathlib import Path
+from typing import NoReturn
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -44,6 +45,7 @@ from pam_joint_control.ros.node_runtime import (
     close_nodes,
     default_loopback_environment,
     dump_stacks_on_request_and_crash,
+    exit_process,
     log_start,
     refuse_to_start,
     settle_garbage_collector,
@@ -59,7 +61,7 @@ NODE_CLASSES = {
 SIMULATOR_MODULE = "pam_joint_control.nodes.plant_simulator"
 
 
-def main(argv=None) -> int:
+def main(argv=None) -> NoReturn:
     argv = sys.argv[1:] if argv is None else argv
     entries = json.loads(Path(argv[0]).read_text())
     default_loopback_environment()
@@ -116,8 +118,8 @@ def main(argv=None) -> int:
         code = 1
     finally:
         close_nodes(nodes, ack_budget_for(stop), unfinished)
-    return code
+    exit_process(code)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

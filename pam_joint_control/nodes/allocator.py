@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NoReturn
 
 from pam_joint_control.core.allocator import joint_setpoint_at, targets_for_setpoint
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
@@ -49,7 +50,7 @@ from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import FUTURE_ALLOWANCE_NS, RejectionLog
 from pam_joint_control.ros.joint_state_input import JointStateInput
 from pam_joint_control.ros.managed_node import ManagedNode
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.node_runtime import exit_process, run_node
 from pam_joint_control.schema.node_parameters import ALLOCATOR, geometry_from, joint_name_of
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import (
@@ -384,9 +385,9 @@ class Allocator(ManagedNode):
         )
 
 
-def main(args=None) -> int:
-    return run_node(Allocator, args)
+def main(args=None) -> NoReturn:
+    exit_process(run_node(Allocator, args))
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

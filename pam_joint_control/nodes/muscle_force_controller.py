@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NoReturn
 
 from pam_joint_control.core.health import ERROR, STALE, WARN, Health
 from pam_joint_control.core.input_sync import NEW, OUT_OF_ORDER, REPEAT, StampedInputs
@@ -27,7 +28,7 @@ from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.managed_node import ManagedNode
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.node_runtime import exit_process, run_node
 from pam_joint_control.schema.node_parameters import SMC, force_loop_from, joint_name_of
 from pam_joint_msgs_py.endpoints import create_publisher
 from pam_joint_msgs_py.topics import muscle_topics
@@ -279,9 +280,9 @@ class MuscleForceController(ManagedNode):
         )
 
 
-def main(args=None) -> int:
-    return run_node(MuscleForceController, args)
+def main(args=None) -> NoReturn:
+    exit_process(run_node(MuscleForceController, args))
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

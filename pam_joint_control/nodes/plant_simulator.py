@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import time
+from typing import NoReturn
 
 from pam_joint_control.core.health import ERROR, WARN, Health
 from pam_joint_control.core.supervision import safe_duties
@@ -26,7 +27,7 @@ from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.managed_node import ManagedNode
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.node_runtime import exit_process, run_node
 from pam_joint_control.schema.node_parameters import joint_name_of
 from pam_joint_msgs_py.cdr import JointStateCodec, serialize_clock
 from pam_joint_msgs_py.endpoints import create_publisher
@@ -660,9 +661,9 @@ def run_in_real_time(simulators: list, executor, stop) -> int:
     return 0
 
 
-def main(args=None) -> int:
-    return run_node(PlantSimulator, args)
+def main(args=None) -> NoReturn:
+    exit_process(run_node(PlantSimulator, args))
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

@@ -16,6 +16,7 @@ import json
 import shutil
 import time
 from pathlib import Path
+from typing import NoReturn
 
 from rclpy.node import Node
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -28,7 +29,7 @@ from pam_joint_control.ros.declared_parameters import (
 )
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.node_runtime import exit_process, run_node
 from pam_joint_control.schema.node_parameters import MODEL, RECORDER
 from pam_joint_msgs_py import qos
 from pam_joint_msgs_py.topics import all_topics
@@ -202,9 +203,9 @@ class Recorder(Node):
             )
 
 
-def main(args=None) -> int:
-    return run_node(Recorder, args)
+def main(args=None) -> NoReturn:
+    exit_process(run_node(Recorder, args))
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

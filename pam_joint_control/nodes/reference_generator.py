@@ -20,6 +20,8 @@ time under use_sim_time), never twice with one stamp.
 
 from __future__ import annotations
 
+from typing import NoReturn
+
 from pam_joint_control.core.external_commands import (
     ACTIVE,
     EXTERNAL_COMMAND_MODES,
@@ -46,7 +48,7 @@ from pam_joint_control.ros.hot_loop import HotLoop
 from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.joint_state_input import JointStateInput
 from pam_joint_control.ros.managed_node import ManagedNode
-from pam_joint_control.ros.node_runtime import run_node
+from pam_joint_control.ros.node_runtime import exit_process, run_node
 from pam_joint_control.schema.node_parameters import REFERENCE_GENERATOR, joint_name_of
 from pam_joint_msgs_py import qos
 from pam_joint_msgs_py.endpoints import create_publisher
@@ -305,9 +307,9 @@ class ReferenceGenerator(ManagedNode):
         self.published += 1
 
 
-def main(args=None) -> int:
-    return run_node(ReferenceGenerator, args)
+def main(args=None) -> NoReturn:
+    exit_process(run_node(ReferenceGenerator, args))
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

@@ -20,6 +20,7 @@ allowed; no traceback), EXIT_START_UP_ERROR (1) on any other error.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import faulthandler
 import gc
 import os
@@ -28,6 +29,7 @@ import sys
 import tempfile
 import time
 import traceback
+from typing import NoReturn
 
 try:
     import fcntl
@@ -204,6 +206,26 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
     finally:
         close_nodes([node] if node is not None else [], ack_budget_for(stop), unfinished)
     return code
+
+
+def exit_process(code: int) -> NoReturn:
+    """End this node process now with ``code``, skipping the interpreter's and C's exit handlers.
+
+    Called once its nodes are torn down (close_nodes): everything the process owed is written, its
+    participant deleted, rclpy's logging finished. What is left to run is exit()'s destruction of
+    the libraries' static objects, and there Fast DDS 2.14 can crash: its own threads outlive them
+    (seen: a controller exited -11 after its summary line and its teardown, dmesg showing a
+    segfault at address 0 in libfastrtps.so on one of its threads; faulthandler, switched off by
+    then, printed nothing). The graph then reports a node that failed, and a finished experiment
+    fails with it. os._exit ends the process before that; Python's and C's buffers are flushed
+    first.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed or broken stream: nothing left to save
+            stream.flush()
+    with contextlib.suppress(OSError, AttributeError):  # not a C library we can load: no buffers
+        ctypes.CDLL(None).fflush(None)
+    os._exit(code)
 
 
 # How long a process that ends waits for its readers to acknowledge what it published. On a stop (a
