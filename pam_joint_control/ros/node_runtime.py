@@ -78,8 +78,8 @@ def dump_stacks_on_request_and_crash() -> None:
 
     Even while the main thread is stuck in C: the bringup asks for it before it kills a node that
     outlived its grace period, so a hang says where it was; and a crash says what the node was
-    doing (seen: SIGABRT after a node's summary line, that is in its teardown, and a segfault
-    inside libfastrtps).
+    doing. A crash after the teardown, in exit()'s destructors, comes after faulthandler is off:
+    exit_process ends the process before them.
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     faulthandler.enable(all_threads=True)
@@ -213,17 +213,18 @@ def exit_process(code: int) -> NoReturn:
 
     Called once its nodes are torn down (close_nodes): everything the process owed is written, its
     participant deleted, rclpy's logging finished. What is left to run is exit()'s destruction of
-    the libraries' static objects, and there Fast DDS 2.14 can crash: its own threads outlive them
-    (seen: a controller exited -11 after its summary line and its teardown, dmesg showing a
-    segfault at address 0 in libfastrtps.so on one of its threads; faulthandler, switched off by
-    then, printed nothing). The graph then reports a node that failed, and a finished experiment
-    fails with it. os._exit ends the process before that; Python's and C's buffers are flushed
-    first.
+    the libraries' static objects, and there, most likely, Fast DDS 2.14 can crash: its own threads
+    outlive them (seen: a controller exited -11 after its summary line and its teardown, dmesg
+    showing a segfault at address 0 in libfastrtps.so on one of its threads; faulthandler, switched
+    off near the end of Python's finalization, printed nothing). The graph then reports a node that
+    failed, and a finished experiment fails with it. os._exit ends the process before that;
+    Python's and C's buffers are flushed first. Skipped too: atexit handlers (none of ours; a
+    coverage tool's would lose its data).
     """
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):  # a closed or broken stream: nothing left to save
             stream.flush()
-    with contextlib.suppress(OSError, AttributeError):  # not a C library we can load: no buffers
+    with contextlib.suppress(Exception):  # no C library to load (not POSIX): no buffers to flush
         ctypes.CDLL(None).fflush(None)
     os._exit(code)
 
