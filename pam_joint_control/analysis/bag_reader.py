@@ -8,7 +8,6 @@ through the rosbags typestore.
 
 from __future__ import annotations
 
-import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -171,9 +170,10 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
             # Only messages of the contract's layout count, or of an earlier version of it;
             # anything else (a foreign or broken publisher) is left out and counted in
             # ``malformed``.
+            versions = _layout_versions(topic.layout)
             good, rows = [], []
             for i, payload in enumerate(payloads):
-                row = _row_of_layout(topic.layout, payload)
+                row = _row_of_layout(versions, payload)
                 if row is not None:
                     good.append(i)
                     rows.append(row)
@@ -202,25 +202,25 @@ def read_bag(path, relative_topics=None, progress: bool = False) -> BagContents:
     return contents
 
 
-def _row_of_layout(layout: ArrayLayout, payload: bytes) -> np.ndarray | None:
-    """Return the layout's values in one serialized message, or None if it is not of it.
+def _row_of_layout(versions: tuple, payload: bytes) -> np.ndarray | None:
+    """Return a layout's values in one serialized message, or None if it is not of it.
 
-    A message of an earlier version of the layout, one with only its leading fields (a bag
-    recorded before fields were appended), gives NaN for the fields it lacks: its label names its
-    fields, so none is misread.
+    ``versions``: _layout_versions of the layout. A message of an earlier version, one with only
+    its leading fields (a bag recorded before fields were appended), gives NaN for the fields it
+    lacks: its label names its fields, so none is misread.
     """
-    for width, prefix in _layout_versions(layout):
+    full_width = versions[0][0]
+    for width, prefix in versions:
         if len(payload) == len(prefix) + 8 * width and payload.startswith(prefix):
             values = np.frombuffer(payload, dtype="<f8", offset=len(prefix))
-            if width == len(layout.fields):
+            if width == full_width:
                 return values
-            row = np.full(len(layout.fields), np.nan)
+            row = np.full(full_width, np.nan)
             row[:width] = values
             return row
     return None
 
 
-@functools.cache
 def _layout_versions(layout: ArrayLayout) -> tuple:
     """(width, CDR prefix) of the layout, then of each of its leading parts (past the stamp)."""
     return tuple(
