@@ -462,23 +462,30 @@ class Bringup:
             manager.close()
 
     def _await_recorders(self, manager, recorders: dict) -> None:
-        """Block until each recorder matched a publisher on every controller topic of its joint."""
+        """Block until each recorder and the controllers' writers matched each other.
+
+        On every controller topic of the recorder's joint.
+        """
         topics = self.controller_topics()
         for namespace, recorder in recorders.items():
             resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
+            ours = {_namespaced(namespace, name) for name, _ in self.controller_nodes()}
             # The graph view (the manager's own discovery) is not the recorder's matching: its
             # participant can match the controllers' publishers hundreds of ms later (seen: a bag
             # missing its first 0.3 s once the simulator's activation was served at once, not up to
-            # 100 ms late). The recorder says on /diagnostics when it matched them.
+            # 100 ms late). The recorder says on /diagnostics when it matched them. Nor is the
+            # recorder's matching the writers': each controller says how many readers its writers
+            # matched (seen: a lockstep bag without the allocator's first target, on a loaded CI
+            # machine, although the recorder had matched the allocator).
             manager.spin_until(
                 lambda: all(
                     recorder.label in manager.subscribers_of(topic)
-                    and manager.publishers_of(topic)
+                    and _writers_matched_every_reader(manager, topic, ours)
                     for topic in resolved
                 )
                 and manager.reported(recorder.label, "awaited_publishers_matched") == "True",
                 60.0,
-                f"{recorder.label} beside a publisher on each of {', '.join(resolved)}",
+                f"{recorder.label} and the writers of {', '.join(resolved)} matched",
             )
 
     def _raise_if_one_exited(self) -> None:
@@ -581,6 +588,20 @@ class Bringup:
                 node.process.kill()
                 node.process.wait()
         return {node.label: node.process.returncode for node in self.processes}
+
+
+def _writers_matched_every_reader(manager, topic: str, writers: set) -> bool:
+    """Whether ``topic`` has a writer among ``writers`` and each reports every reader matched.
+
+    Every reader of the manager's graph view (fully qualified node names): a writer's count on
+    /diagnostics (matched_readers.<topic>) at least their number.
+    """
+    present = manager.publishers_of(topic) & writers
+    readers = len(manager.subscribers_of(topic))
+    return bool(present) and all(
+        int(manager.reported(writer, f"matched_readers.{topic}") or -1) >= readers
+        for writer in present
+    )
 
 
 def _namespaced(namespace: str, node: str) -> str:

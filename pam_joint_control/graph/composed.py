@@ -51,6 +51,8 @@ from pam_joint_control.ros.node_runtime import (
     settle_garbage_collector,
 )
 from pam_joint_control.schema.parameters import InvalidParameters
+from pam_joint_msgs_py.endpoints import contract_publishers
+from pam_joint_msgs_py.topics import DIAGNOSTICS
 
 NODE_CLASSES = {
     "pam_joint_control.nodes.reference_generator": "ReferenceGenerator",
@@ -99,6 +101,16 @@ def main(argv=None) -> NoReturn:
                 owner.hot.adopt(node.hot)
             owner.hot.serve_clock_of(node)
         owner.hot.connect_in_process(nodes)
+        for simulator in simulators:
+            # A recorder outside sees the other nodes' outputs only through the middleware: the
+            # first step waits until their writers matched it (diagnostics aside: no step's data).
+            simulator.composed_outputs = [
+                (publisher, publisher.local_readers)
+                for node in nodes
+                if node not in simulators
+                for publisher in contract_publishers(node)
+                if publisher.topic_name != DIAGNOSTICS.name
+            ]
         settle_garbage_collector()
         if len(simulators) > 1:  # one valve driver for several joints (bringup --deployment)
             from pam_joint_control.nodes.plant_simulator import run_in_real_time

@@ -104,6 +104,9 @@ class PlantSimulator(ManagedNode):
         self.stepping_started = None
         self.stepping_ended = None
         self.sent_step = None  # (stamp_ns, [(publisher, bytes)]) of the last step published
+        # Composed (graph/composed.py): (publisher, readers in this process) of every other node's
+        # output, which a recorder outside must have matched too before the first step.
+        self.composed_outputs = []
         # real time: sensor-to-duty latency
         self.timing = CommandTiming(self.params["control_period_s"])
         self.commanding = [True, True]  # False: that muscle's valves are in the safe state
@@ -360,11 +363,16 @@ class PlantSimulator(ManagedNode):
 
     # -- lockstep --------------------------------------------------------------------------
     def _graph_connected(self) -> bool:
-        """Whether the graph is there to start.
+        """Whether the graph is there to start (nothing is missing)."""
+        return not self._missing_for_start()
 
-        Every duty topic has a publisher, every sensor topic its subscribers. The analysis topics
+    def _missing_for_start(self) -> list:
+        """Return what the graph still lacks to start, each as "<topic>: <what>".
+
+        Every duty topic a publisher, every sensor topic its subscribers. The analysis topics
         (true state, status) too, as many as min_analysis_subscribers: a message sent before the
-        recorder matched its publisher would be lost.
+        recorder matched its publisher would be lost; so, composed, every output of the other
+        nodes of this process (``composed_outputs``) beyond its readers in the process.
         """
         needed = self.params["min_subscribers"]
         joint_needed = self.params["min_joint_states_subscribers"]
@@ -372,9 +380,16 @@ class PlantSimulator(ManagedNode):
         required += [(p, needed) for p in self.sensor_publishers]
         analysis = self.params["min_analysis_subscribers"]
         required += [(p, analysis) for p in (self.truth_publisher, self.status_publisher)]
-        return all(s.get_publisher_count() > 0 for s in self.duty_subscriptions) and all(
-            p.get_subscription_count() >= count for p, count in required
-        )
+        required += [(p, local + analysis) for p, local in self.composed_outputs]
+        missing = [
+            f"{s.topic_name}: no publisher" for s in self.duty_subscriptions
+            if s.get_publisher_count() == 0
+        ]
+        for publisher, count in required:
+            matched = publisher.get_subscription_count()
+            if matched < count:
+                missing.append(f"{publisher.topic_name}: {matched} of {count} readers matched")
+        return missing
 
     def _wait_for_duties(self, executor, stop, stamp_ns: int, timeout_s: float) -> bool:
         """Wait until every awaited muscle sent its duties for ``stamp_ns``.
@@ -422,7 +437,10 @@ class PlantSimulator(ManagedNode):
         """Exit code when the graph did not connect: 2 after startup_timeout_s, 0 when stopped."""
         if stop.requested:
             return 0
-        self.get_logger().error("controllers did not appear within startup_timeout_s")
+        self.get_logger().error(
+            "the graph did not connect within startup_timeout_s: "
+            + "; ".join(self._missing_for_start())
+        )
         return 2
 
     def _run_lockstep(self, executor, stop) -> int | None:

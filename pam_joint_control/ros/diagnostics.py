@@ -2,6 +2,13 @@
 
 Each status names the node (its fully qualified name) and, as hardware_id, the joint it serves,
 so that an operator watching the /diagnostics of several joints knows which hardware is meant.
+
+Each status also says, per output topic, how many readers the node's writer has matched
+(``matched_readers.<resolved topic>``), and a report goes out as soon as one of those counts
+changes. Matching is the writer's own: a reader that matched a writer (what a subscriber can see)
+gets nothing until the writer matched it too, which can come hundreds of ms later on a loaded
+machine. So a supervisor that must not start a run before a recorder gets every message (the
+bringup) waits for the writers' counts, which only the writing process knows.
 """
 
 from __future__ import annotations
@@ -12,8 +19,20 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from pam_joint_control.core.health import Health
 from pam_joint_control.schema.node_parameters import joint_name_of
-from pam_joint_msgs_py.endpoints import create_publisher
+from pam_joint_msgs_py.endpoints import contract_publishers, create_publisher
 from pam_joint_msgs_py.topics import DIAGNOSTICS
+
+# How often the matched-reader counts are looked at (a few C calls): a supervisor waiting for a
+# writer to match waits at most this long beyond the match.
+MATCH_CHECK_PERIOD_S = 0.05
+
+
+def matched_reader_counts(node) -> dict:
+    """Return {resolved topic: readers its writer matched} of ``node``'s contract publishers."""
+    return {
+        publisher.topic_name: publisher.subscription_count()
+        for publisher in contract_publishers(node)
+    }
 
 
 class DiagnosticsReporter:
@@ -44,7 +63,9 @@ class DiagnosticsReporter:
         self.name = node.get_fully_qualified_name()
         self.last_summary = None
         self.last_publish = 0.0
+        self.matched_readers = None  # the counts last published
         hot_loop.every(period_s, self.publish)
+        hot_loop.every(MATCH_CHECK_PERIOD_S, self._publish_if_matching_changed)
 
     def publish(self) -> None:
         if self.refresh is not None:
@@ -62,12 +83,21 @@ class DiagnosticsReporter:
             KeyValue(key=f"condition.{key}", value=text)
             for key, (_, text) in self.health.conditions.items()
         ]
+        self.matched_readers = matched_reader_counts(self.node)
+        status.values += [
+            KeyValue(key=f"matched_readers.{topic}", value=str(count))
+            for topic, count in self.matched_readers.items()
+        ]
         array = DiagnosticArray()
         array.header.stamp = self.node.get_clock().now().to_msg()
         array.status = [status]
         self.publisher.publish(array)
         self.last_summary = (level, message)
         self.last_publish = time.monotonic()
+
+    def _publish_if_matching_changed(self) -> None:
+        if matched_reader_counts(self.node) != self.matched_readers:
+            self.publish()
 
     def publish_if_changed(self) -> None:
         """Publish at once if the summary differs from the last one.

@@ -268,7 +268,12 @@ def on_batch_steps(bag, name: str, column: str, batch) -> np.ndarray:
     """
     series = bag.series(name)
     stamps, first = np.unique(series.stamp_ns, return_index=True)
-    assert np.array_equal(stamps, np.round(batch.time_s * 1e9).astype(np.int64)), name
+    expected = np.round(batch.time_s * 1e9).astype(np.int64)
+    missing, extra = np.setdiff1d(expected, stamps), np.setdiff1d(stamps, expected)
+    assert not missing.size and not extra.size, (
+        f"{name}: {missing.size} steps missing (first {missing[:5] * 1e-9} s), "
+        f"{extra.size} not the batch loop's (first {extra[:5] * 1e-9} s)"
+    )
     return series.column(column)[first]
 
 

@@ -118,3 +118,38 @@ def test_the_command_line_flag_shares_joint_states():
     )
     assert spec.shared_joint_states and spec.joints == 2
     assert not spec_from_arguments(argument_parser().parse_args([])).shared_joint_states
+
+
+class _GraphView:
+    """What the bringup's lifecycle manager knows: graph view and the reports on /diagnostics."""
+
+    def __init__(self, publishers, subscribers, reports):
+        self.publishers, self.subscribers, self.reports = publishers, subscribers, reports
+
+    def publishers_of(self, topic):
+        return set(self.publishers)
+
+    def subscribers_of(self, topic):
+        return set(self.subscribers)
+
+    def reported(self, node, key):
+        return self.reports.get(node, {}).get(key)
+
+
+def test_a_run_starts_only_once_each_writer_matched_every_reader_of_the_graph_view():
+    """The allocator's target writer: read by smc_1 and the recorder, so two matches are needed."""
+    from pam_joint_control.graph.bringup import _writers_matched_every_reader
+
+    topic, ours = "/muscle_1/target", {"/allocator", "/smc_1"}
+    key = f"matched_readers.{topic}"
+
+    def started(publishers, reports):
+        view = _GraphView(publishers, {"/smc_1", "/recorder"}, reports)
+        return _writers_matched_every_reader(view, topic, ours)
+
+    assert not started({"/allocator"}, {})  # no report yet
+    assert not started({"/allocator"}, {"/allocator": {key: "1"}})  # the recorder unmatched
+    assert started({"/allocator"}, {"/allocator": {key: "2"}})
+    assert not started(set(), {})  # no writer of ours yet
+    # Another node's writer (a test's, an operator's) does not report and is not waited for.
+    assert started({"/allocator", "/hostile"}, {"/allocator": {key: "2"}})
