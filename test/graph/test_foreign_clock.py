@@ -203,9 +203,12 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
             ]
 
         # Every sample's targets in, then the allocator's own count of them (1 Hz diagnostics):
-        # two reports after the run that count the same steps, at least every target this test
-        # got (with exact pairing the steps left waiting for a setpoint never run; more steps than
-        # targets here is a target this test's reader lost, which the latest run then fails on).
+        # two reports after the run that count the same steps, at least one per stamp this test
+        # got targets of (with exact pairing the steps left waiting for a setpoint never run; more
+        # steps than stamps here is a target this test's reader lost, which the latest run then
+        # fails on). Stamps, not messages: exact pairing re-sends a step's targets, uncounted, when
+        # a setpoint of a step already run on the held one comes late (the warm-up's setpoints
+        # have the samples' stamps), as it does for a simulator's re-send.
         if pairing == "latest":
             _wait_for(lambda: samples[-1] in targets, "the last sample's targets", spin, 10.0)
 
@@ -215,7 +218,7 @@ def test_a_foreign_clock_and_setpoints_need_latest_pairing_and_get_it(tmp_path, 
             reports = reports_of("allocator")
             for (earlier, before), (later, after) in zip(reports, reports[1:]):
                 if later - earlier >= 0.5 and before["steps"] == after["steps"]:
-                    if int(after["steps"]) >= len(targets):
+                    if int(after["steps"]) >= len(set(targets)):
                         return after
             return None
 
