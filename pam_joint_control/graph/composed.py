@@ -129,7 +129,8 @@ def main(argv=None) -> NoReturn:
         traceback.print_exc()
         code = 1
     finally:
-        close_nodes(nodes, ack_budget_for(stop), unfinished)
+        if not close_nodes(nodes, ack_budget_for(stop), unfinished) and not code:
+            code = 1
     exit_process(code)
 
 

@@ -14,7 +14,8 @@ defaults discovery to loopback, with default_loopback_environment.
 
 Exit codes of run_node: 0 after a stop or a finished run, EXIT_INVALID_PARAMETERS (2) when a
 start-up parameter is invalid (one line names every invalid parameter, its value and what is
-allowed; no traceback), EXIT_START_UP_ERROR (1) on any other error.
+allowed; no traceback), EXIT_START_UP_ERROR (1) on any other error, also one in the teardown
+(close_nodes goes on past it and prints it).
 """
 
 from __future__ import annotations
@@ -204,8 +205,10 @@ def run_node(node_class, args=None, poll_s: float = 0.05) -> int:
             print(message, file=sys.stderr)
         code = EXIT_START_UP_ERROR
     finally:
-        close_nodes([node] if node is not None else [], ack_budget_for(stop), unfinished)
-    return code
+        torn_down = close_nodes(
+            [node] if node is not None else [], ack_budget_for(stop), unfinished
+        )
+    return code if torn_down or code else EXIT_START_UP_ERROR
 
 
 def exit_process(code: int) -> NoReturn:
@@ -243,25 +246,46 @@ def ack_budget_for(stop: StopFlag) -> float:
     return STOP_ACK_BUDGET_S if stop.requested else FINISHED_ACK_BUDGET_S
 
 
-def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S, unfinished=()) -> None:
+def close_nodes(nodes, ack_budget_s: float = STOP_ACK_BUDGET_S, unfinished=()) -> bool:
     """Call each node's ``shutdown()``, then destroy the nodes and shut the context down.
 
     In between, wait up to ``ack_budget_s`` in all for the readers to acknowledge what was
     published (a process that ends while the middleware still delivers loses its last messages to a
     slower reader, say a recorder). ``unfinished`` nodes (their construction failed, e.g.
     InvalidStartupParameters.node) are only destroyed, with the others.
+
+    A step that raises is printed with its traceback and the rest still runs: one node's failing
+    shutdown must not leave another's bag open or the participant alive. Returns whether every step
+    went through.
     """
+    clean = True
+
+    def attempt(what: str, step) -> None:
+        nonlocal clean
+        try:
+            step()
+        except Exception:
+            clean = False
+            print(f"teardown: {what} failed:", file=sys.stderr)
+            traceback.print_exc()
+
     for node in nodes:
         if hasattr(node, "shutdown"):
-            node.shutdown()
+            attempt(f"{node.get_name()}.shutdown()", node.shutdown)
     deadline = time.monotonic() + ack_budget_s
     for node in nodes:
         for publisher in contract_publishers(node):
-            publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
+            attempt(
+                f"waiting for the readers of {publisher.topic_name}",
+                lambda: publisher.wait_for_all_acked(
+                    Duration(seconds=max(deadline - time.monotonic(), 0.0))
+                ),
+            )
     with one_middleware_teardown_at_a_time():
         for node in (*nodes, *unfinished):
-            node.destroy_node()
-        rclpy.try_shutdown()
+            attempt(f"destroying {node.get_name()}", node.destroy_node)
+        attempt("shutting rclpy down", rclpy.try_shutdown)
+    return clean
 
 
 # The middleware teardown lock: how long a process waits for it before it tears down anyway (a
