@@ -47,7 +47,7 @@ from pam_joint_control.core.supervision import (
 from pam_joint_control.ros.declared_parameters import DeclaredParameters
 from pam_joint_control.ros.diagnostics import DiagnosticsReporter
 from pam_joint_control.ros.hot_loop import HotLoop
-from pam_joint_control.ros.input_checks import FUTURE_ALLOWANCE_NS, RejectionLog
+from pam_joint_control.ros.input_checks import RejectionLog
 from pam_joint_control.ros.joint_state_input import JointStateInput
 from pam_joint_control.ros.managed_node import ManagedNode
 from pam_joint_control.ros.node_runtime import exit_process, run_node
@@ -250,21 +250,17 @@ class Allocator(ManagedNode):
     def _on_setpoint(self, stamp_ns: int, setpoint) -> None:
         # Live again only on a setpoint that counts: a stray old or future one must not make the
         # steps wait again (each wait costs a lockstep timeout).
-        if not self.setpoint_live and self._acceptable("setpoint", stamp_ns):
+        if self._offer("setpoint", stamp_ns, (stamp_ns, setpoint)) and not self.setpoint_live:
             self.get_logger().info("setpoints back: blending to them")
             self.setpoint_live = True
-        self._offer("setpoint", stamp_ns, (stamp_ns, setpoint))
 
-    def _acceptable(self, name: str, stamp_ns: int) -> bool:
-        """Whether an offer of ``name`` at ``stamp_ns`` would be taken (not old, not future)."""
-        held = self.inputs.latest[name]
-        if held is not None and stamp_ns < held[0]:
-            return False
-        return stamp_ns <= self.get_clock().now().nanoseconds + FUTURE_ALLOWANCE_NS
+    def _offer(self, name: str, stamp_ns: int, value) -> bool:
+        """Offer an input to the pairing and run what it allows; return whether it was taken.
 
-    def _offer(self, name: str, stamp_ns: int, value) -> None:
+        Not taken: from the future or older than the last one (both rejected and counted).
+        """
         if self.rejections.from_the_future_of(name, stamp_ns, self.get_clock()):
-            return
+            return False
         result = self.inputs.offer(name, stamp_ns, value)
         if result.verdict == NEW:
             self._step(result.stamp_ns, result.values["measurement"], *result.values["setpoint"])
@@ -273,6 +269,8 @@ class Allocator(ManagedNode):
                 publisher.publish(message)
         elif result.verdict == OUT_OF_ORDER:
             self.rejections.reject(name, "stamp older than the last one")
+            return False
+        return True
 
     def _go_on_past_a_missed_setpoint(self, stamp_ns: int) -> None:
         """Exact pairing: run the waiting steps on the held setpoint if the simulator went on.
