@@ -63,11 +63,6 @@ class ContractPublisher:
             self._local_readers, self._deliver = local_readers, deliver
 
     @property
-    def local_readers(self) -> int:
-        """The subscriptions of this process the route reaches (0: not routed)."""
-        return self._local_readers
-
-    @property
     def routed_in_process(self) -> bool:
         return self._deliver is not None
 

@@ -231,6 +231,10 @@ class Topic:
     subscribers: str
     description: str
     layout: ArrayLayout | None = None
+    # A controller output's readers in a joint's graph, by node name (``subscribers`` says it for
+    # people): whom, with a recorder, its writer must have matched before a recorded run starts
+    # (the bringup's start gate). Left empty for the other topics.
+    readers: tuple = ()
 
 
 def muscle_topic(muscle_index: int, leaf: str) -> str:
@@ -265,6 +269,7 @@ JOINT_SETPOINT = Topic(
     "allocator",
     "torque and stiffness setpoint with rates",
     JOINT_SETPOINT_LAYOUT,
+    readers=("allocator",),
 )
 IMPEDANCE_SETPOINT = Topic(
     "impedance_setpoint",
@@ -275,6 +280,7 @@ IMPEDANCE_SETPOINT = Topic(
     "equilibrium angle, stiffness and feed-forward torque with rates; the allocator commands "
     "torque S_d (theta_d - theta) + T_ff and stiffness S_d at the measured angle theta",
     IMPEDANCE_SETPOINT_LAYOUT,
+    readers=("allocator",),
 )
 MUSCLE_FORCE_SETPOINT = Topic(
     "muscle_force_setpoint",
@@ -284,6 +290,7 @@ MUSCLE_FORCE_SETPOINT = Topic(
     "allocator",
     "per-muscle force setpoint with rates (Fig. 6)",
     MUSCLE_FORCE_SETPOINT_LAYOUT,
+    readers=("allocator",),
 )
 # Which setpoint topic carries each reference mode (open_loop has none: the excitation goes to
 # the controllers directly).
@@ -394,6 +401,7 @@ def muscle_topics(muscle_index: int) -> dict:
             f"smc_{muscle_index}",
             "force and pressure target (eq 11), pressure rate",
             MUSCLE_TARGET_LAYOUT,
+            readers=(f"smc_{muscle_index}",),
         ),
         "excitation": Topic(
             muscle_topic(muscle_index, "excitation"),
@@ -404,6 +412,7 @@ def muscle_topics(muscle_index: int) -> dict:
             "average-model input u (eq 12) driven open loop "
             "and the sweep frequency it measures (0: settling); identification, Fig. 5",
             EXCITATION_LAYOUT,
+            readers=(f"smc_{muscle_index}",),
         ),
         "valve_duty": Topic(
             muscle_topic(muscle_index, "valve_duty"),
@@ -413,6 +422,7 @@ def muscle_topics(muscle_index: int) -> dict:
             "plant_simulator",
             "inlet and exhaust valve duty cycles, never both > 0",
             VALVE_DUTY_LAYOUT,
+            readers=("plant_simulator",),
         ),
         "controller_state": Topic(
             muscle_topic(muscle_index, "controller_state"),

@@ -437,8 +437,7 @@ PLANT_SIMULATOR = ParameterSchema(
             0,
             "-",
             "subscribers plant/true_state and plant/status must have before the first step (the "
-            "bringup sets 1 with a recorder, so that the bag holds them from the first step); "
-            "composed, every other node's output too, beyond its readers in the process",
+            "bringup sets 1 with a recorder, so that the bag holds them from the first step)",
             0,
             100,
             read_only=True,

@@ -44,7 +44,7 @@ from pam_joint_control.schema.config_file import (
     yaml_value,
 )
 from pam_joint_control.schema.scenarios import SCENARIOS
-from pam_joint_msgs_py.topics import JOINT_STATES, SETPOINT_TOPIC_OF_MODE
+from pam_joint_msgs_py.topics import JOINT_STATES, SETPOINT_TOPIC_OF_MODE, all_topics
 
 CONTROLLER_NODES = (
     ("reference_generator", "pam_joint_control.nodes.reference_generator"),
@@ -328,10 +328,14 @@ class Bringup:
         nodes = (
             (*self.controller_nodes(), SIMULATOR) if with_simulator else self.controller_nodes()
         )
+        # Recorded, the simulator's first step waits for the recorder on the controllers' outputs
+        # too (composed.py): no recorder outside sees them before this process starts.
+        recorded = {"recorded_outputs": self.controller_topics()} if self.spec.record else {}
         return self._composed_process(
             COMPOSED if with_simulator else CONTROLLERS,
             namespace,
             [(node, module, namespace) for node, module in nodes],
+            simulator_entry=recorded if with_simulator else {},
         )
 
     def deployment_processes(self) -> list:
@@ -349,13 +353,20 @@ class Bringup:
             self._composed_process(SIMULATORS, base, plants),
         ]
 
-    def _composed_process(self, name: str, namespace: str, members: list) -> NodeProcess:
+    def _composed_process(
+        self, name: str, namespace: str, members: list, simulator_entry: dict | None = None
+    ) -> NodeProcess:
         """Return the process (composed.py) of the nodes ``members``: (node, module, namespace).
 
-        Each node gets the parameters and remaps it would get in a process of its own.
+        Each node gets the parameters and remaps it would get in a process of its own; the
+        simulator's entry also ``simulator_entry``.
         """
         entries = [
-            {"module": module, "ros_args": self.node_process(node, module, where).ros_args}
+            {
+                "module": module,
+                "ros_args": self.node_process(node, module, where).ros_args,
+                **((simulator_entry or {}) if (node, module) == SIMULATOR else {}),
+            }
             for node, module, where in members
         ]
         label = namespace.strip("/").replace("/", "_") or "root"
@@ -388,8 +399,9 @@ class Bringup:
         """Start recorders, controllers and simulators at once; bring the managed ones up.
 
         Nodes in their own processes start unconfigured (autostart false): they are configured,
-        the controllers activated, and each simulator activated once its recorder sees every
-        controller topic (_bring_up). Composed processes start their nodes themselves.
+        the controllers activated, and each simulator activated once its recorder and the writers
+        of every controller topic matched each other (_bring_up). Composed processes start their
+        nodes themselves.
         """
         from pam_joint_control.tooling.kernel_warmup import ensure_compiled
 
@@ -418,7 +430,8 @@ class Bringup:
                 self._launch(managed["controllers"][-1])
         if spec.deployment:
             # Both processes start their nodes themselves. The simulators' one starts once every
-            # recorder sees every controller publisher, as a managed simulator is activated.
+            # recorder and the controller writers matched each other, as a managed simulator is
+            # activated.
             controllers, plants = self.deployment_processes()
             self._launch(controllers)
             if recorders:
@@ -426,14 +439,15 @@ class Bringup:
 
                 manager = LifecycleManager("pam_joint_bringup", alive=self._raise_if_one_exited)
                 try:
-                    self._await_recorders(manager, recorders)
+                    self._await_recorders(manager, recorders, simulators_started=False)
                 finally:
                     manager.close()
             self._launch(plants)
             return
         for namespace in spec.namespaces():
             # Composed, the recorder cannot see the controllers before their process starts; the
-            # simulator waits for its subscribers (min_subscribers) instead.
+            # simulator's own start gate waits instead, for its subscribers and, recorded, for the
+            # recorder on every controller output (recorded_outputs, composed.py).
             if spec.composed:
                 self._launch(self._composed(namespace))
                 continue
@@ -444,9 +458,9 @@ class Bringup:
     def _bring_up(self, controllers: list, simulators: list, recorders: dict) -> None:
         """Configure the managed nodes, activate the controllers, then the simulators.
 
-        A simulator only once its recorder sees, in the graph, a publisher of every controller
-        topic and its own subscription to it: volatile topics, a message sent before the recorder
-        matched its publisher is lost, and the simulator's first sample starts every publication.
+        A simulator only once its recorder and the writers of every controller topic matched each
+        other (_await_recorders): volatile topics, a message sent before then is lost to the
+        recorder, and the simulator's first sample starts every publication.
         """
         if not controllers and not simulators:
             return
@@ -461,31 +475,41 @@ class Bringup:
         finally:
             manager.close()
 
-    def _await_recorders(self, manager, recorders: dict) -> None:
+    def _await_recorders(self, manager, recorders: dict, simulators_started: bool = True) -> None:
         """Block until each recorder and the controllers' writers matched each other.
 
-        On every controller topic of the recorder's joint.
+        On every controller topic of the recorder's joint: the recorder matched a writer, and each
+        writer matched the recorder and the topic's readers in the graph (Topic.readers; the
+        simulator's only if ``simulators_started``).
         """
-        topics = self.controller_topics()
+        contract = {topic.name: topic for topic in all_topics()}
         for namespace, recorder in recorders.items():
-            resolved = [f"{namespace.rstrip('/')}/{topic}" for topic in topics]
-            ours = {_namespaced(namespace, name) for name, _ in self.controller_nodes()}
+            writers = {_namespaced(namespace, name) for name, _ in self.controller_nodes()}
+            readers_of = {
+                f"{namespace.rstrip('/')}/{name}": {recorder.label}
+                | {
+                    _namespaced(namespace, reader)
+                    for reader in contract[name].readers
+                    if simulators_started or reader != SIMULATOR[0]
+                }
+                for name in self.controller_topics()
+            }
             # The graph view (the manager's own discovery) is not the recorder's matching: its
             # participant can match the controllers' publishers hundreds of ms later (seen: a bag
             # missing its first 0.3 s once the simulator's activation was served at once, not up to
             # 100 ms late). The recorder says on /diagnostics when it matched them. Nor is the
-            # recorder's matching the writers': each controller says how many readers its writers
-            # matched (seen: a lockstep bag without the allocator's first target, on a loaded CI
-            # machine, although the recorder had matched the allocator).
+            # recorder's match the writers' (a reliable writer sends only to readers it matched):
+            # each controller says how many readers its writers matched (a lockstep bag on a loaded
+            # CI machine lacked steps of muscle_1/target while it had every plant/true_state, whose
+            # writer the simulator itself checks so before its first step).
             manager.spin_until(
                 lambda: all(
-                    recorder.label in manager.subscribers_of(topic)
-                    and _writers_matched_every_reader(manager, topic, ours)
-                    for topic in resolved
+                    _writers_matched(manager, topic, writers, readers)
+                    for topic, readers in readers_of.items()
                 )
                 and manager.reported(recorder.label, "awaited_publishers_matched") == "True",
                 60.0,
-                f"{recorder.label} and the writers of {', '.join(resolved)} matched",
+                f"{recorder.label} and the writers of {', '.join(readers_of)} matched",
             )
 
     def _raise_if_one_exited(self) -> None:
@@ -590,17 +614,22 @@ class Bringup:
         return {node.label: node.process.returncode for node in self.processes}
 
 
-def _writers_matched_every_reader(manager, topic: str, writers: set) -> bool:
-    """Whether ``topic`` has a writer among ``writers`` and each reports every reader matched.
+def _writers_matched(manager, topic: str, writers: set, readers: set) -> bool:
+    """Whether ``topic`` has a writer among ``writers``, and each matched its ``readers``.
 
-    Every reader of the manager's graph view (fully qualified node names): a writer's count on
-    /diagnostics (matched_readers.<topic>) at least their number.
+    The readers (fully qualified node names) in the manager's graph view, and each writer's count
+    on /diagnostics (matched_readers.<topic>) at least their number. A count, not names: the
+    middleware tells a writer how many readers it matched, not which (another node's reader, an
+    operator's echo, can stand in for one; never for long, as they are all matched in the end).
     """
     present = manager.publishers_of(topic) & writers
-    readers = len(manager.subscribers_of(topic))
-    return bool(present) and all(
-        int(manager.reported(writer, f"matched_readers.{topic}") or -1) >= readers
-        for writer in present
+    return (
+        bool(present)
+        and readers <= manager.subscribers_of(topic)
+        and all(
+            int(manager.reported(writer, f"matched_readers.{topic}") or -1) >= len(readers)
+            for writer in present
+        )
     )
 
 

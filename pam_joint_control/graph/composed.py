@@ -18,7 +18,9 @@ joint's plant, as one valve driver serves every joint) step on one grid in the f
 (plant_simulator.run_in_real_time).
 
 NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps
-and parameter files it gives separate processes). The process ends when the simulator's run ends (a
+and parameter files it gives separate processes); a recorded graph's simulator entry also has
+``"recorded_outputs": [relative topic, ...]``, the other nodes' outputs its first step waits for a
+recorder on. The process ends when the simulator's run ends (a
 lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the
 nodes are destroyed and the context shut down.
 """
@@ -30,6 +32,7 @@ import json
 import signal
 import sys
 import traceback
+from collections import Counter
 from pathlib import Path
 from typing import NoReturn
 
@@ -52,7 +55,6 @@ from pam_joint_control.ros.node_runtime import (
 )
 from pam_joint_control.schema.parameters import InvalidParameters
 from pam_joint_msgs_py.endpoints import contract_publishers
-from pam_joint_msgs_py.topics import DIAGNOSTICS
 
 NODE_CLASSES = {
     "pam_joint_control.nodes.reference_generator": "ReferenceGenerator",
@@ -61,6 +63,23 @@ NODE_CLASSES = {
     "pam_joint_control.nodes.plant_simulator": "PlantSimulator",
 }
 SIMULATOR_MODULE = "pam_joint_control.nodes.plant_simulator"
+
+
+def recorded_outputs_to_wait_for(recorded, namespace: str, nodes, local_readers) -> list:
+    """Return (publisher, readers to match) of ``nodes``' outputs a recorder outside records.
+
+    ``recorded``: their names relative to ``namespace``; ``local_readers``: resolved topic ->
+    subscriptions of this process. A recorder outside sees these outputs only through the
+    middleware, once their writers matched it: a simulator's first step waits for that (a
+    best-effort writer, which never matches the reliable recorder, is left out).
+    """
+    wanted = {f"{namespace.rstrip('/')}/{name}" for name in recorded}
+    return [
+        (publisher, local_readers[publisher.topic_name] + 1)
+        for node in nodes
+        for publisher in contract_publishers(node)
+        if publisher.topic_name in wanted and publisher.routable
+    ]
 
 
 def main(argv=None) -> NoReturn:
@@ -86,6 +105,7 @@ def main(argv=None) -> NoReturn:
         simulators = [
             node for node, entry in zip(nodes, entries) if entry["module"] == SIMULATOR_MODULE
         ]
+        simulator_entries = [entry for entry in entries if entry["module"] == SIMULATOR_MODULE]
         if len(simulators) > 1 and any(simulator.lockstep for simulator in simulators):
             raise ValueError("lockstep owns /clock: a composed graph holds one lockstep simulator")
         # The simulators' loop drives the graph; without one (the controllers apart from their
@@ -101,16 +121,12 @@ def main(argv=None) -> NoReturn:
                 owner.hot.adopt(node.hot)
             owner.hot.serve_clock_of(node)
         owner.hot.connect_in_process(nodes)
-        for simulator in simulators:
-            # A recorder outside sees the other nodes' outputs only through the middleware: the
-            # first step waits until their writers matched it (diagnostics aside: no step's data).
-            simulator.composed_outputs = [
-                (publisher, publisher.local_readers)
-                for node in nodes
-                if node not in simulators
-                for publisher in contract_publishers(node)
-                if publisher.topic_name != DIAGNOSTICS.name
-            ]
+        local_readers = Counter(subscribed.topic_name for subscribed in owner.hot.subscriptions)
+        others = [node for node in nodes if node not in simulators]
+        for simulator, entry in zip(simulators, simulator_entries):
+            simulator.composed_outputs = recorded_outputs_to_wait_for(
+                entry.get("recorded_outputs", ()), simulator.get_namespace(), others, local_readers
+            )
         settle_garbage_collector()
         if len(simulators) > 1:  # one valve driver for several joints (bringup --deployment)
             from pam_joint_control.nodes.plant_simulator import run_in_real_time

@@ -104,8 +104,8 @@ class PlantSimulator(ManagedNode):
         self.stepping_started = None
         self.stepping_ended = None
         self.sent_step = None  # (stamp_ns, [(publisher, bytes)]) of the last step published
-        # Composed (graph/composed.py): (publisher, readers in this process) of every other node's
-        # output, which a recorder outside must have matched too before the first step.
+        # Composed (graph/composed.py): (publisher, readers it must have matched) of the other
+        # nodes' outputs that a recorder outside records.
         self.composed_outputs = []
         # real time: sensor-to-duty latency
         self.timing = CommandTiming(self.params["control_period_s"])
@@ -371,8 +371,8 @@ class PlantSimulator(ManagedNode):
 
         Every duty topic a publisher, every sensor topic its subscribers. The analysis topics
         (true state, status) too, as many as min_analysis_subscribers: a message sent before the
-        recorder matched its publisher would be lost; so, composed, every output of the other
-        nodes of this process (``composed_outputs``) beyond its readers in the process.
+        recorder matched its publisher would be lost; so, composed, the other nodes' outputs
+        (``composed_outputs``) their readers.
         """
         needed = self.params["min_subscribers"]
         joint_needed = self.params["min_joint_states_subscribers"]
@@ -380,7 +380,7 @@ class PlantSimulator(ManagedNode):
         required += [(p, needed) for p in self.sensor_publishers]
         analysis = self.params["min_analysis_subscribers"]
         required += [(p, analysis) for p in (self.truth_publisher, self.status_publisher)]
-        required += [(p, local + analysis) for p, local in self.composed_outputs]
+        required += self.composed_outputs
         missing = [
             f"{s.topic_name}: no publisher" for s in self.duty_subscriptions
             if s.get_publisher_count() == 0

@@ -28,7 +28,7 @@ def test_each_writer_s_matched_readers_are_reported_as_they_change():
         )
         nodes += [writer, listener, readers]
         loop = HotLoop(writer)
-        create_publisher(writer, JOINT_SETPOINT)
+        publisher = create_publisher(writer, JOINT_SETPOINT)
         # No periodic report within the test: every report seen is one made on a change.
         DiagnosticsReporter(writer, loop, Health(), period_s=3600.0)
         reported = {}
@@ -61,8 +61,14 @@ def test_each_writer_s_matched_readers_are_reported_as_they_change():
         until_reported("2")
         readers.destroy_subscription(subscriptions[0])
         until_reported("1")
-        # Its own writer of /diagnostics counts too: the listener is its reader.
-        assert int(reported["matched_readers./diagnostics"]) >= 1
+        # The writer's own count, not the graph's (which says 1 here too): made to differ, it is
+        # what is reported.
+        matched = publisher.subscription_count
+        publisher.subscription_count = lambda: matched() + 40
+        until_reported("41")
+        assert writer.count_subscribers(JOINT_SETPOINT.name) == 1
+        # Not the reports' own topic: its readers are whoever listens to them.
+        assert "matched_readers./diagnostics" not in reported
     finally:
         for node in nodes:
             node.destroy_node()

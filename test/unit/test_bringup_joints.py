@@ -120,36 +120,118 @@ def test_the_command_line_flag_shares_joint_states():
     assert not spec_from_arguments(argument_parser().parse_args([])).shared_joint_states
 
 
-class _GraphView:
-    """What the bringup's lifecycle manager knows: graph view and the reports on /diagnostics."""
+class _Manager:
+    """The bringup's lifecycle manager as _await_recorders sees it: a graph view, reports."""
 
-    def __init__(self, publishers, subscribers, reports):
-        self.publishers, self.subscribers, self.reports = publishers, subscribers, reports
+    def __init__(self, publishers: dict, subscribers: dict, matched: dict):
+        self.publishers, self.subscribers, self.matched = publishers, subscribers, matched
+        self.waited_for = None
 
     def publishers_of(self, topic):
-        return set(self.publishers)
+        return set(self.publishers.get(topic, ()))
 
     def subscribers_of(self, topic):
-        return set(self.subscribers)
+        return set(self.subscribers.get(topic, ()))
 
     def reported(self, node, key):
-        return self.reports.get(node, {}).get(key)
+        if key == "awaited_publishers_matched":
+            return "True"
+        count = self.matched.get((node, key.removeprefix("matched_readers.")))
+        return None if count is None else str(count)  # None: not reported yet
+
+    def spin_until(self, condition, timeout_s, what):
+        self.waited_for = condition()  # the graph does not change here: one look
 
 
-def test_a_run_starts_only_once_each_writer_matched_every_reader_of_the_graph_view():
-    """The allocator's target writer: read by smc_1 and the recorder, so two matches are needed."""
-    from pam_joint_control.graph.bringup import _writers_matched_every_reader
+def _joint_2_graph(tmp_path, simulators_started=True, **changes):
+    """Whether the start gate of joint 2 (of two) opens on a graph where every match was made.
 
-    topic, ours = "/muscle_1/target", {"/allocator", "/smc_1"}
-    key = f"matched_readers.{topic}"
+    ``changes`` replace entries of that graph: (writer, topic) -> matched count, or a topic ->
+    its subscribers.
+    """
+    spec = GraphSpec(
+        clock_mode="realtime", joints=2, record=tmp_path / "bag", log_dir=tmp_path / "logs"
+    )
+    bringup = Bringup(spec)
+    ns = "/joint_2"
+    readers = {
+        f"{ns}/joint_setpoint": {f"{ns}/allocator", f"{ns}/recorder"},
+        **{f"{ns}/muscle_{i}/target": {f"{ns}/smc_{i}", f"{ns}/recorder"} for i in (1, 2)},
+        **{f"{ns}/muscle_{i}/valve_duty": {f"{ns}/recorder"} for i in (1, 2)},
+    }
+    if simulators_started:
+        for i in (1, 2):
+            readers[f"{ns}/muscle_{i}/valve_duty"].add(f"{ns}/plant_simulator")
+    writers = {
+        f"{ns}/joint_setpoint": f"{ns}/reference_generator",
+        **{f"{ns}/muscle_{i}/target": f"{ns}/allocator" for i in (1, 2)},
+        **{f"{ns}/muscle_{i}/valve_duty": f"{ns}/smc_{i}" for i in (1, 2)},
+    }
+    matched = {(writers[topic], topic): len(names) for topic, names in readers.items()}
+    for key, value in changes.get("matched", {}).items():
+        matched[key] = value
+    readers.update(changes.get("readers", {}))
+    manager = _Manager({t: {w} for t, w in writers.items()}, readers, matched)
+    recorder = bringup.node_process(*RECORDER, ns, bringup.recorder_values(ns))
+    bringup._await_recorders(manager, {ns: recorder}, simulators_started)
+    return manager.waited_for
 
-    def started(publishers, reports):
-        view = _GraphView(publishers, {"/smc_1", "/recorder"}, reports)
-        return _writers_matched_every_reader(view, topic, ours)
 
-    assert not started({"/allocator"}, {})  # no report yet
-    assert not started({"/allocator"}, {"/allocator": {key: "1"}})  # the recorder unmatched
-    assert started({"/allocator"}, {"/allocator": {key: "2"}})
-    assert not started(set(), {})  # no writer of ours yet
-    # Another node's writer (a test's, an operator's) does not report and is not waited for.
-    assert started({"/allocator", "/hostile"}, {"/allocator": {key: "2"}})
+def test_a_recorded_run_starts_only_once_each_writer_matched_the_recorder_and_its_readers(
+    tmp_path,
+):
+    """Joint 2 of two: each controller writer must have matched its graph readers and the recorder.
+
+    The allocator's target writer, read by smc_1 and the recorder: matched by one only, it holds
+    the start back, also when the graph view does not list smc_1 yet.
+    """
+    target = "/joint_2/muscle_1/target"
+    assert _joint_2_graph(tmp_path)
+    assert not _joint_2_graph(tmp_path, matched={("/joint_2/allocator", target): 1})
+    assert not _joint_2_graph(tmp_path, matched={("/joint_2/allocator", target): None})
+    assert not _joint_2_graph(
+        tmp_path,
+        matched={("/joint_2/allocator", target): 1},
+        readers={target: {"/joint_2/recorder"}},
+    )
+    # A reader that is not the graph's (an operator's echo) is not waited for ...
+    echo = {"/joint_2/recorder", "/joint_2/smc_1", "/operator_echo"}
+    assert _joint_2_graph(tmp_path, readers={target: echo})
+    # ... nor, before the simulators start (the deployment layout), the simulator.
+    assert _joint_2_graph(tmp_path, simulators_started=False)
+    duty = "/joint_2/muscle_2/valve_duty"
+    assert not _joint_2_graph(tmp_path, matched={("/joint_2/smc_2", duty): 1})
+
+
+class _Publisher:
+    def __init__(self, topic_name: str, routable: bool = True):
+        self.topic_name, self.routable = topic_name, routable
+
+
+class _Node:
+    def __init__(self, *publishers):
+        self.contract_publishers = list(publishers)
+
+
+def test_a_composed_simulator_waits_for_a_recorder_on_the_recorded_outputs_only():
+    """Composed: its first step waits until each recorded output's writer has its readers here + 1.
+
+    Not on an output nobody records (controller_state off the list), nor a best-effort writer.
+    """
+    from collections import Counter
+
+    from pam_joint_control.graph.composed import recorded_outputs_to_wait_for
+
+    target = _Publisher("/joint_2/muscle_1/target")
+    duty = _Publisher("/joint_2/muscle_1/valve_duty")
+    state = _Publisher("/joint_2/muscle_1/controller_state")
+    best_effort = _Publisher("/joint_2/muscle_2/valve_duty", routable=False)
+    local = Counter({"/joint_2/muscle_1/target": 1, "/joint_2/muscle_1/valve_duty": 1})
+    waits = recorded_outputs_to_wait_for(
+        ["muscle_1/target", "muscle_1/valve_duty", "muscle_2/valve_duty"],
+        "/joint_2",
+        [_Node(target), _Node(duty, state, best_effort)],
+        local,
+    )
+    assert waits == [(target, 2), (duty, 2)]
+    assert recorded_outputs_to_wait_for([], "/joint_2", [_Node(target)], local) == []
