@@ -120,6 +120,7 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
     status = bag.series("plant/status")
     assert status.column("lockstep_timeouts")[-1] >= 1
     every_step = np.arange(0, 5_000_000_001, 1_000_000)
+    duties_missing = []
     for index in (1, 2):
         missing = np.setdiff1d(every_step, bag.series(f"muscle_{index}/target").stamp_ns)
         assert missing.size == 0, (index, missing[:5])
@@ -137,6 +138,9 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
         # began about 2 s in) with its duties.
         assert status.column(f"muscle_{index}_safe")[-1] == 0.0, index
         assert (missing < 3_000_000_000).all(), (index, missing[-5:])
+        duties_missing.append(missing.size)
+    # The stall itself costs no muscle a step: one of them at least has every step's duties.
+    assert min(duties_missing) == 0, duties_missing
 
 
 def test_stopped_reference_generator_is_held_then_ramped_to_safe(tmp_path, own_domain):
