@@ -20,9 +20,9 @@ joint's plant, as one valve driver serves every joint) step on one grid in the f
 NODES.json lists ``{"module": ..., "ros_args": [...]}`` as the bringup writes it (the same remaps
 and parameter files it gives separate processes); a recorded graph's simulator entry also has
 ``"recorded_outputs": [relative topic, ...]``, the other nodes' outputs its first step waits for a
-recorder on. The process ends when the simulator's run ends (a
-lockstep run of fixed duration) or on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the
-nodes are destroyed and the context shut down.
+recorder on. The process ends when the simulator's run ends (a lockstep run of fixed duration) or
+on SIGINT/SIGTERM; every node's ``shutdown()`` runs, then the nodes are destroyed and the context
+shut down.
 """
 
 from __future__ import annotations

@@ -371,8 +371,8 @@ class PlantSimulator(ManagedNode):
 
         Every duty topic a publisher, every sensor topic its subscribers. The analysis topics
         (true state, status) too, as many as min_analysis_subscribers: a message sent before the
-        recorder matched its publisher would be lost; so, composed, the other nodes' outputs
-        (``composed_outputs``) their readers.
+        recorder matched its publisher would be lost. Composed, also the other nodes' recorded
+        outputs (``composed_outputs``), as many readers as each needs.
         """
         needed = self.params["min_subscribers"]
         joint_needed = self.params["min_joint_states_subscribers"]
