@@ -116,9 +116,14 @@ def test_stalled_allocator_catches_up_on_every_step_it_missed(tmp_path):
     graph.assert_recorded_without_gaps()
     bag = read_bag(graph.bag)
     _assert_invariants(bag)
-    # the stall did hold up steps
+    # The stall did hold up steps: the simulator went on without the allocator's (lockstep
+    # timeouts), or it was held up itself, publishing nothing for the stall (seen idle, once in
+    # about 25 runs: its publish to the stopped allocator waited, decision 0023). Either way every
+    # step must have its targets and duties below; only the first way tests the catch-up.
     status = bag.series("plant/status")
-    assert status.column("lockstep_timeouts")[-1] >= 1
+    if status.column("lockstep_timeouts")[-1] == 0:
+        samples_ns = np.sort(bag.series("plant/true_state").receive_ns)
+        assert np.diff(samples_ns).max() >= 1.0e9, "no lockstep timeout, and the simulator ran on"
     every_step = np.arange(0, 5_000_000_001, 1_000_000)
     duties_missing = []
     for index in (1, 2):
