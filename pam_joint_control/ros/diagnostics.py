@@ -92,9 +92,9 @@ class DiagnosticsReporter:
         self.last_summary = (level, message)
         self.last_publish = time.monotonic()
 
-    def _send(self, health_status: DiagnosticStatus) -> None:
-        """Publish ``health_status`` with the current matched-reader counts appended."""
-        self.matched_readers = matched_reader_counts(self.node)
+    def _send(self, health_status: DiagnosticStatus, counts: dict | None = None) -> None:
+        """Publish ``health_status`` with the matched-reader counts appended (``counts``: read)."""
+        self.matched_readers = matched_reader_counts(self.node) if counts is None else counts
         status = DiagnosticStatus(
             level=health_status.level,
             name=health_status.name,
@@ -117,12 +117,13 @@ class DiagnosticsReporter:
         Not a refresh: a node's refresh closes its counting windows (e.g. saturated steps since the
         last report), and readers coming and going must not shorten them.
         """
-        if matched_reader_counts(self.node) == self.matched_readers:
+        counts = matched_reader_counts(self.node)
+        if counts == self.matched_readers:
             return
         if self.last_status is None:
             self.publish()  # no report yet: the first one
         else:
-            self._send(self.last_status)
+            self._send(self.last_status, counts)
 
     def publish_if_changed(self) -> None:
         """Publish at once if the summary differs from the last one.
